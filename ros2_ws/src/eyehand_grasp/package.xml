@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>eyehand_grasp</name>
+  <version>0.1.0</version>
+  <description>Eye-arm model: abstract recurrent neural network (Neural Gas + mixture of PPCA), baselines, evaluation, grasp node.</description>
+  <maintainer email="eyehand@example.org">eyehand developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>eyehand_common</exec_depend>
+  <exec_depend>eyehand_sim</exec_depend>
+  <exec_depend>eyehand_foveation</exec_depend>
+  <exec_depend>eyehand_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

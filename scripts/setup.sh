@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Create (or reuse) .venv at the repository root with the pinned dependencies
+# and the workspace packages installed in editable mode.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="$root/.venv"
+python="${PYTHON:-python3}"
+
+if ! "$python" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' 2>/dev/null; then
+  echo "eyehand: Python 3.11 or newer is needed (found: $("$python" --version 2>&1 || echo none)); set PYTHON=/path/to/python3.11" >&2
+  exit 1
+fi
+
+stamp="$venv/.eyehand-installed"
+want="$(cat "$root/requirements.txt" "$root/constraints.txt" "$root"/ros2_ws/src/*/setup.py | sha256sum | cut -d' ' -f1)"
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
+  exit 0
+fi
+
+echo "eyehand: setting up $venv (pinned versions from requirements.txt, constraints.txt)" >&2
+[ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade 'pip>=24' 'setuptools>=69' wheel
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$root/requirements.txt" -c "$root/constraints.txt"
+for pkg in eyehand_common eyehand_sim eyehand_foveation eyehand_grasp; do
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e "$root/ros2_ws/src/$pkg"
+done
+echo "$want" > "$stamp"
+echo "eyehand: environment ready; console scripts are in $venv/bin" >&2
