@@ -1,0 +1,250 @@
+"""rosbag2 recording and reading through ``rosbags``.
+
+Bags are ordinary rosbag2 directories (``metadata.yaml`` plus one ``.mcap``
+or ``.db3`` file) with every message definition embedded, our eyehand_msgs
+types included, so ``ros2 bag info/play`` and independent readers (``mcap`` +
+``mcap-ros2-support``) open them without our code.
+"""
+import threading
+from pathlib import Path
+from typing import NamedTuple
+
+from rosbags.interfaces import (
+    MessageDefinitionFormat,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+
+from eyehand_common import messages
+
+STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+BAG_VERSION = 9  # rosbag2 metadata version written by Jazzy
+
+
+class BagError(RuntimeError):
+    """A bag cannot be written or read as asked."""
+
+
+class BagMessage(NamedTuple):
+    topic: str
+    typename: str
+    t_ns: int
+    msg: object
+
+
+def rosbag_qos(qos=None):
+    """The offered QoS profile stored in the bag for a topic.
+
+    ``qos`` is a ``rosbags`` :class:`Qos`, ``None`` (ROS 2's default:
+    reliable, volatile, keep-last 10), or any profile object with
+    ``reliability``/``durability``/``history``/``depth`` attributes whose
+    values name the policy (enum members or strings such as
+    ``'best_effort'``), like the transport port's profiles and rclpy's.
+    """
+    if isinstance(qos, Qos):
+        return qos
+    if qos is None:
+        return Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
+                   QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
+
+    def policy(enum, name, default):
+        value = getattr(qos, name, None)
+        if value is None:
+            return default
+        key = str(getattr(value, 'name', value)).rsplit('.', 1)[-1].upper()
+        try:
+            return enum[key]
+        except KeyError:
+            raise BagError(f'QoS {name} {value!r} is not one of {", ".join(m.name.lower() for m in enum)}') from None
+
+    return Qos(
+        policy(QosHistory, 'history', QosHistory.KEEP_LAST),
+        int(getattr(qos, 'depth', 10) or 0),
+        policy(QosReliability, 'reliability', QosReliability.RELIABLE),
+        policy(QosDurability, 'durability', QosDurability.VOLATILE),
+        QosTime(0, 0), QosTime(0, 0),
+        policy(QosLiveliness, 'liveliness', QosLiveliness.AUTOMATIC),
+        QosTime(0, 0), False)
+
+
+class BagRecorder:
+    """Write chosen topics to a new rosbag2 bag.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory to create; an existing path is refused.
+    storage : {'mcap', 'sqlite3'}
+
+    Types come from :func:`eyehand_common.messages.typestore` (ROS 2 Jazzy
+    plus eyehand_msgs); their definitions are embedded in the bag.
+
+    ``write`` is thread-safe, so subscription callbacks on several threads
+    may share one recorder. Use it as a context manager, or call ``close``
+    in a ``finally``: the bag is only complete (index and metadata.yaml
+    written) once closed.
+    """
+
+    def __init__(self, path, storage='mcap'):
+        if storage not in STORAGES:
+            raise BagError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
+        self.path = Path(path)
+        self.storage = storage
+        if self.path.exists():
+            raise BagError(f'{self.path}: exists already; a bag is never overwritten, choose another output path')
+        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        self._writer.open()
+        self._connections = {}
+        self._typenames = {}
+        self._counts = {}
+        self._lock = threading.Lock()
+
+    def add_topic(self, topic, typename, qos=None):
+        try:
+            typename = messages.check_type(typename)
+        except messages.MessageTypeError as exc:
+            raise BagError(f'{topic}: {exc}') from None
+        with self._lock:
+            self._check_open()
+            if topic in self._connections:
+                raise BagError(f'{topic}: already recorded (as {self._typenames[topic]})')
+            self._connections[topic] = self._writer.add_connection(
+                topic, typename, typestore=messages.typestore(), offered_qos_profiles=[rosbag_qos(qos)])
+            self._typenames[topic] = typename
+            self._counts[topic] = 0
+
+    def write(self, topic, msg, t_ns):
+        """Store ``msg`` (a message object or its CDR bytes) received at ``t_ns``."""
+        if topic not in self._connections:
+            raise BagError(f'{topic}: not a recorded topic; add_topic it first (recorded: {", ".join(self._connections) or "none"})')
+        t_ns = int(t_ns)
+        if t_ns < 0:
+            raise BagError(f'{topic}: timestamp must be >= 0 ns, got {t_ns}')
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            data = bytes(msg)
+        else:
+            try:
+                data = messages.serialize(msg, self._typenames[topic])
+            except messages.MessageTypeError as exc:
+                raise BagError(f'{topic}: {exc}') from None
+        with self._lock:
+            self._check_open()
+            self._writer.write(self._connections[topic], t_ns, data)
+            self._counts[topic] += 1
+
+    @property
+    def topics(self):
+        return dict(self._typenames)
+
+    @property
+    def message_counts(self):
+        with self._lock:
+            return dict(self._counts)
+
+    @property
+    def closed(self):
+        return self._writer is None
+
+    def _check_open(self):
+        if self._writer is None:
+            raise BagError(f'{self.path}: recorder is closed')
+
+    def close(self):
+        with self._lock:
+            writer, self._writer = self._writer, None
+            if writer is not None:
+                writer.close()
+        return self.path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+        return False
+
+    def __repr__(self):
+        state = 'closed' if self.closed else 'open'
+        return f'BagRecorder({str(self.path)!r}, storage={self.storage!r}, {len(self._connections)} topics, {state})'
+
+
+def _embedded_types(connections):
+    types = {}
+    for connection in connections:
+        definition = connection.msgdef
+        if definition.format == MessageDefinitionFormat.MSG:
+            types.update(get_types_from_msg(definition.data, connection.msgtype))
+        elif definition.format == MessageDefinitionFormat.IDL:
+            separator = '=' * 80 + '\n'
+            for part in definition.data.split(separator)[1:] or [definition.data]:
+                types.update(get_types_from_idl(part.split('\n', 1)[1] if part.startswith('IDL: ') else part))
+    return types
+
+
+def _open_reader(path):
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'{path}: no such bag')
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as exc:
+        raise BagError(f'{path}: not a readable rosbag2 bag ({exc})') from None
+    return reader
+
+
+def bag_topics(path):
+    """``{topic: (typename, message_count)}`` of a bag, from its metadata."""
+    reader = _open_reader(path)
+    try:
+        return {topic: (info.msgtype, info.msgcount) for topic, info in reader.topics.items()}
+    finally:
+        reader.close()
+
+
+def read_bag(path, topics=None, raw=False):
+    """Iterate ``(topic, typename, t_ns, msg)`` over a bag in recorded order.
+
+    Messages are decoded with the project's type store when it knows a type
+    with the same definition hash, so they are the same classes the nodes
+    use; other types are decoded from the definitions embedded in the bag.
+    ``raw=True`` yields the CDR bytes instead. ``topics`` restricts the
+    iteration to those topics.
+    """
+    reader = _open_reader(path)
+    try:
+        connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        if not connections:
+            return
+        decoders = {}
+        if not raw and connections:
+            store = messages.typestore()
+            foreign = {c.id for c in connections
+                       if c.msgtype not in store.types or (c.digest and store.hash_rihs01(c.msgtype) != c.digest)}
+            embedded = None
+            if foreign:
+                embedded = get_typestore(Stores.EMPTY)
+                try:
+                    embedded.register(_embedded_types(c for c in connections if c.id in foreign))
+                except Exception as exc:
+                    raise BagError(f'{path}: cannot use the message definitions embedded in the bag ({exc})') from None
+            for c in connections:
+                decoders[c.id] = embedded if c.id in foreign else store
+        for connection, t_ns, data in reader.messages(connections=connections):
+            if raw:
+                msg = data
+            else:
+                try:
+                    msg = decoders[connection.id].deserialize_cdr(data, connection.msgtype)
+                except Exception as exc:
+                    raise BagError(f'{path}: {connection.topic} message at {t_ns} ns does not decode as '
+                                   f'{connection.msgtype} ({exc})') from None
+            yield BagMessage(connection.topic, connection.msgtype, t_ns, msg)
+    finally:
+        reader.close()
