@@ -1,0 +1,190 @@
+"""Topological (population) coding of the eye-arm pattern vector.
+
+Each of the 14 variables (6 pre-grasp angles, 6 grasp angles, pan, tilt) is
+coded by four Gaussian neurons whose centres are equally spaced over the
+variable's range ``[low, high]``:
+
+    c_k = low + k (high - low) / 3,   k = 0..3
+    a_k = exp(-(v - c_k)^2 / (2 sigma^2)),   sigma = width * (high - low) / 3
+
+(``width`` = 1 by default: the tuning width equals the spacing of the
+centres).  Decoding fits a Gaussian of that width to the four activations:
+``ln a_k + c_k^2 / (2 sigma^2) = alpha + v c_k / sigma^2`` is linear in
+``(alpha, v)``; it is solved by least squares weighted by ``a_k^2`` (the
+log of a small activation carries little information), which is exact for
+noise-free activations.
+
+The range of each variable is where the training data live (the data range,
+padded by ``margin`` of its span on both sides), not the joint limits: a
+wrist joint that covers the whole circle is then coded over the interval the
+IK solutions actually use, and nothing is wrapped — a posture at +179 deg and
+one at -179 deg are different arm postures and stay far apart in the
+pattern space.  The 4 shape values are appended unchanged, and every one of
+the 60 dimensions is then divided by its standard deviation over the
+training patterns (``scale_``), as in the paper.
+"""
+import numpy as np
+
+NEURONS_PER_VARIABLE = 4
+
+
+def _check_2d(values, columns, what):
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 1:
+        values = values[None, :]
+    if values.ndim != 2 or values.shape[1] != columns:
+        raise ValueError(f'{what}: got {values.shape[-1] if values.ndim else 0} columns, expected {columns}')
+    return values
+
+
+class PopulationCode:
+    """Four (``neurons``) Gaussian neurons per variable over given ranges."""
+
+    def __init__(self, low, high, neurons=NEURONS_PER_VARIABLE, width=1.0):
+        self.low = np.atleast_1d(np.asarray(low, dtype=float))
+        self.high = np.atleast_1d(np.asarray(high, dtype=float))
+        if self.low.shape != self.high.shape:
+            raise ValueError(f'low has {self.low.size} values, high has {self.high.size}')
+        if np.any(self.high <= self.low):
+            raise ValueError('every range needs high > low')
+        if neurons < 3:
+            raise ValueError(f'decoding a Gaussian needs at least 3 neurons per variable, got {neurons}')
+        self.neurons = int(neurons)
+        self.width = float(width)
+        steps = np.arange(self.neurons) / (self.neurons - 1)
+        self.centres = self.low[:, None] + steps[None, :] * (self.high - self.low)[:, None]
+        self.sigma = self.width * (self.high - self.low) / (self.neurons - 1)
+
+    @property
+    def n_variables(self):
+        return self.low.size
+
+    @property
+    def n_codes(self):
+        return self.low.size * self.neurons
+
+    def encode(self, values):
+        """(n, n_variables) values -> (n, n_variables * neurons) activations."""
+        values = _check_2d(values, self.n_variables, 'PopulationCode.encode')
+        diff = values[:, :, None] - self.centres[None]
+        return np.exp(-0.5 * (diff / self.sigma[None, :, None]) ** 2).reshape(len(values), -1)
+
+    def decode(self, activations, clip=True):
+        """(n, n_variables * neurons) activations -> (n, n_variables) values.
+
+        With ``clip`` the result is limited to ``[low - spacing, high + spacing]``
+        (a recalled activation pattern far off any Gaussian can otherwise give
+        an arbitrary vertex).
+        """
+        activations = _check_2d(activations, self.n_codes, 'PopulationCode.decode')
+        a = np.clip(activations.reshape(len(activations), self.n_variables, self.neurons), 1e-12, None)
+        c = self.centres[None]
+        s2 = (self.sigma ** 2)[None, :, None]
+        target = np.log(a) + c ** 2 / (2 * s2)
+        w = a ** 2
+        # weighted least squares for target = alpha + beta * c; v = beta * sigma^2
+        sw = w.sum(-1)
+        mc = (w * c).sum(-1) / sw
+        mt = (w * target).sum(-1) / sw
+        cov = (w * (c - mc[..., None]) * (target - mt[..., None])).sum(-1)
+        var = (w * (c - mc[..., None]) ** 2).sum(-1)
+        values = cov / np.maximum(var, 1e-300) * self.sigma[None] ** 2
+        # nearly all weight on one neuron: the slope is undetermined, take that neuron's centre
+        degenerate = var < 1e-12 * (self.high - self.low)[None] ** 2
+        if np.any(degenerate):
+            values = np.where(degenerate, mc, values)
+        if clip:
+            spacing = (self.high - self.low) / (self.neurons - 1)
+            values = np.clip(values, self.low - spacing, self.high + spacing)
+        return values
+
+
+class PatternCoder:
+    """The 60-d pattern: 14 coded variables (56 values) + 4 shape values, unit variance.
+
+    Column layout of the raw variables (``fit``/``encode`` input, n x 14):
+    pre-grasp angles 0-5, grasp angles 6-11, pan 12, tilt 13.  The coded
+    pattern keeps that order (4 neurons each), then the shape values.
+    """
+
+    n_angles = 12
+    n_variables = 14
+    n_shape = 4
+
+    def __init__(self, neurons=NEURONS_PER_VARIABLE, width=1.0, margin=0.02):
+        self.neurons = neurons
+        self.width = width
+        self.margin = margin
+
+    @property
+    def n_features(self):
+        return self.n_variables * self.neurons + self.n_shape
+
+    @property
+    def input_columns(self):
+        """Pattern columns of the clamped inputs: pan, tilt and shape."""
+        n = self.neurons
+        return np.r_[12 * n:14 * n, 14 * n:14 * n + self.n_shape]
+
+    @property
+    def output_columns(self):
+        """Pattern columns of the free outputs: the 12 coded angles."""
+        return np.arange(12 * self.neurons)
+
+    def fit(self, variables, shape):
+        variables = _check_2d(variables, self.n_variables, 'PatternCoder.fit variables')
+        shape = _check_2d(shape, self.n_shape, 'PatternCoder.fit shape')
+        if len(variables) != len(shape) or len(variables) < 2:
+            raise ValueError(f'need >= 2 patterns and as many shape rows: got {len(variables)} and {len(shape)}')
+        low, high = variables.min(0), variables.max(0)
+        span = np.maximum(high - low, 1e-6)
+        self.low_ = low - self.margin * span
+        self.high_ = high + self.margin * span
+        self.code_ = PopulationCode(self.low_, self.high_, self.neurons, self.width)
+        raw = self._raw(variables, shape)
+        self.scale_ = np.maximum(raw.std(0), 1e-9)
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, 'scale_'):
+            raise RuntimeError('PatternCoder is not fitted yet; call fit(variables, shape) first')
+
+    def _raw(self, variables, shape):
+        return np.hstack([self.code_.encode(variables), shape])
+
+    def encode(self, variables, shape):
+        """(n, 14) variables and (n, 4) shape values -> (n, 60) scaled patterns."""
+        self._check_fitted()
+        variables = _check_2d(variables, self.n_variables, 'PatternCoder.encode variables')
+        shape = _check_2d(shape, self.n_shape, 'PatternCoder.encode shape')
+        return self._raw(variables, shape) / self.scale_
+
+    def encode_inputs(self, pan_tilt, shape):
+        """(n, 2) pan/tilt and (n, 4) shape -> (n, 12) scaled input dimensions."""
+        self._check_fitted()
+        pan_tilt = _check_2d(pan_tilt, 2, 'PatternCoder.encode_inputs pan_tilt')
+        shape = _check_2d(shape, self.n_shape, 'PatternCoder.encode_inputs shape')
+        sub = PopulationCode(self.low_[12:], self.high_[12:], self.neurons, self.width)
+        return np.hstack([sub.encode(pan_tilt), shape]) / self.scale_[self.input_columns]
+
+    def decode_angles(self, outputs):
+        """(n, 48) scaled output dimensions -> (n, 12) angles (pre-grasp 0-5, grasp 6-11)."""
+        self._check_fitted()
+        outputs = _check_2d(outputs, 12 * self.neurons, 'PatternCoder.decode_angles')
+        sub = PopulationCode(self.low_[:12], self.high_[:12], self.neurons, self.width)
+        return sub.decode(outputs * self.scale_[self.output_columns])
+
+    def state(self):
+        self._check_fitted()
+        return {'coder_low': self.low_, 'coder_high': self.high_, 'coder_scale': self.scale_,
+                'coder_params': np.array([self.neurons, self.width, self.margin], dtype=float)}
+
+    @classmethod
+    def from_state(cls, arrays):
+        neurons, width, margin = (float(v) for v in arrays['coder_params'])
+        coder = cls(int(neurons), width, margin)
+        coder.low_ = np.asarray(arrays['coder_low'], dtype=float)
+        coder.high_ = np.asarray(arrays['coder_high'], dtype=float)
+        coder.scale_ = np.asarray(arrays['coder_scale'], dtype=float)
+        coder.code_ = PopulationCode(coder.low_, coder.high_, coder.neurons, coder.width)
+        return coder
