@@ -41,36 +41,39 @@ class BagMessage(NamedTuple):
 def rosbag_qos(qos=None):
     """The offered QoS profile stored in the bag for a topic.
 
-    ``qos`` is a ``rosbags`` :class:`Qos`, ``None`` (ROS 2's default:
-    reliable, volatile, keep-last 10), or any profile object with
-    ``reliability``/``durability``/``history``/``depth`` attributes whose
-    values name the policy (enum members or strings such as
-    ``'best_effort'``), like the transport port's profiles and rclpy's.
+    ``qos`` is ``None`` (ROS 2's default: reliable, volatile, keep-last 10),
+    a history depth, one of the transport port's profiles (SENSOR_DATA,
+    COMMAND, LATCHED), an rclpy-style profile (``reliability``,
+    ``durability``, ``history``, ``depth`` naming the policies), or a
+    ``rosbags`` :class:`Qos`.
     """
     if isinstance(qos, Qos):
         return qos
-    if qos is None:
-        return Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
-                   QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
+    if qos is None or (isinstance(qos, int) and not isinstance(qos, bool)):
+        depth = 10 if qos is None else qos
+        reliability, durability, history = QosReliability.RELIABLE, QosDurability.VOLATILE, QosHistory.KEEP_LAST
+    elif hasattr(qos, 'reliable'):
+        depth = qos.depth
+        reliability = QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT
+        durability = QosDurability.TRANSIENT_LOCAL if getattr(qos, 'transient_local', False) else QosDurability.VOLATILE
+        history = QosHistory.KEEP_LAST
+    else:
+        def policy(enum, name, default):
+            value = getattr(qos, name, None)
+            if value is None:
+                return default
+            key = str(getattr(value, 'name', value)).rsplit('.', 1)[-1].upper()
+            try:
+                return enum[key]
+            except KeyError:
+                raise BagError(f'QoS {name} {value!r} is not one of {", ".join(m.name.lower() for m in enum)}') from None
 
-    def policy(enum, name, default):
-        value = getattr(qos, name, None)
-        if value is None:
-            return default
-        key = str(getattr(value, 'name', value)).rsplit('.', 1)[-1].upper()
-        try:
-            return enum[key]
-        except KeyError:
-            raise BagError(f'QoS {name} {value!r} is not one of {", ".join(m.name.lower() for m in enum)}') from None
-
-    return Qos(
-        policy(QosHistory, 'history', QosHistory.KEEP_LAST),
-        int(getattr(qos, 'depth', 10) or 0),
-        policy(QosReliability, 'reliability', QosReliability.RELIABLE),
-        policy(QosDurability, 'durability', QosDurability.VOLATILE),
-        QosTime(0, 0), QosTime(0, 0),
-        policy(QosLiveliness, 'liveliness', QosLiveliness.AUTOMATIC),
-        QosTime(0, 0), False)
+        depth = getattr(qos, 'depth', 10)
+        reliability = policy(QosReliability, 'reliability', QosReliability.RELIABLE)
+        durability = policy(QosDurability, 'durability', QosDurability.VOLATILE)
+        history = policy(QosHistory, 'history', QosHistory.KEEP_LAST)
+    never = QosTime(0, 0)  # ROS 2's "default" for deadline, lifespan and lease: infinite
+    return Qos(history, int(depth), reliability, durability, never, never, QosLiveliness.AUTOMATIC, never, False)
 
 
 class BagRecorder:

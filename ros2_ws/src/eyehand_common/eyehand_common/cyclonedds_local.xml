@@ -1,0 +1,26 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- eyehand's default Cyclone DDS configuration for a graph on one machine:
+     loopback only, unicast discovery (loopback carries no multicast on many
+     hosts). Replaced by your own CYCLONEDDS_URI, or disabled with
+     EYEHAND_DDS_LOCAL=0 (Cyclone's defaults, for graphs across hosts). -->
+<CycloneDDS xmlns="https://cdds.io/config">
+  <Domain Id="any">
+    <General>
+      <Interfaces>
+        <NetworkInterface name="lo"/>
+      </Interfaces>
+      <AllowMulticast>false</AllowMulticast>
+      <MaxMessageSize>65500B</MaxMessageSize>
+    </General>
+    <Discovery>
+      <ParticipantIndex>auto</ParticipantIndex>
+      <MaxAutoParticipantIndex>40</MaxAutoParticipantIndex>
+      <Peers>
+        <Peer address="127.0.0.1"/>
+      </Peers>
+    </Discovery>
+    <Internal>
+      <SocketReceiveBufferSize min="default" max="8MB"/>
+    </Internal>
+  </Domain>
+</CycloneDDS>

@@ -1,0 +1,251 @@
+"""Message types without ROS: the rosbags type store for ROS 2 Jazzy plus eyehand_msgs.
+
+The eyehand_msgs definitions are parsed from the very .msg files that rosidl
+builds on a ROS 2 machine, so both transports see one definition. Messages
+are rosbags dataclasses; CDR is rosbags' serialiser (what ROS 2 writes).
+"""
+import difflib
+import functools
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+from rosbags.interfaces import Nodetype
+
+OWN_PACKAGE = 'eyehand_msgs'
+
+
+class MessageTypeError(TypeError):
+    """An unknown message type, a field that does not exist or has the wrong type."""
+
+
+class MalformedMessageError(ValueError):
+    """Bytes that are not a valid CDR encoding of the expected message type."""
+
+
+def normalize_typename(typename):
+    """'sensor_msgs/Image' and 'sensor_msgs/msg/Image' -> 'sensor_msgs/msg/Image'."""
+    if not isinstance(typename, str):
+        raise MessageTypeError(f'message type must be a string like "sensor_msgs/msg/Image", got {typename!r}')
+    parts = typename.strip('/').split('/')
+    if len(parts) == 2:
+        parts.insert(1, 'msg')
+    if len(parts) != 3 or not all(parts):
+        raise MessageTypeError(f'malformed message type {typename!r}; expected "<package>/msg/<Name>"')
+    return '/'.join(parts)
+
+
+def _msg_dir_candidates():
+    env = os.environ.get('EYEHAND_MSGS_DIR')
+    if env:
+        yield Path(env), 'EYEHAND_MSGS_DIR'
+        return
+    # editable install / source tree: ros2_ws/src/eyehand_common/eyehand_common/messages.py
+    yield Path(__file__).resolve().parents[2] / OWN_PACKAGE / 'msg', 'source tree'
+    for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
+        yield Path(prefix) / 'share' / OWN_PACKAGE / 'msg', 'AMENT_PREFIX_PATH'
+    yield Path(sys.prefix) / 'share' / OWN_PACKAGE / 'msg', 'sys.prefix'
+
+
+def msg_dir():
+    """The directory holding eyehand_msgs' .msg files."""
+    tried = []
+    for path, origin in _msg_dir_candidates():
+        if path.is_dir() and any(path.glob('*.msg')):
+            return path
+        tried.append(f'{path} ({origin})')
+    raise MessageTypeError(f'{OWN_PACKAGE} .msg files not found; looked in: {"; ".join(tried)}. '
+                           f'Set EYEHAND_MSGS_DIR to the msg directory of {OWN_PACKAGE}.')
+
+
+def own_message_types():
+    """Type names of eyehand_msgs, from the .msg files."""
+    return sorted(f'{OWN_PACKAGE}/msg/{p.stem}' for p in msg_dir().glob('*.msg'))
+
+
+@functools.lru_cache(maxsize=None)
+def typestore():
+    """The ROS 2 Jazzy type store with eyehand_msgs registered (cached)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for path in sorted(msg_dir().glob('*.msg')):
+        name = f'{OWN_PACKAGE}/msg/{path.stem}'
+        try:
+            types.update(get_types_from_msg(path.read_text(), name))
+        except Exception as exc:
+            raise MessageTypeError(f'{path}: cannot parse message definition: {exc}') from None
+    store.register(types)
+    return store
+
+
+def check_type(typename):
+    """Normalised ``typename`` if the store knows it, else a clear MessageTypeError."""
+    name = normalize_typename(typename)
+    store = typestore()
+    if name not in store.fielddefs:
+        close = difflib.get_close_matches(name, store.fielddefs.keys(), n=3)
+        hint = f'; did you mean {", ".join(close)}?' if close else ''
+        raise MessageTypeError(f'unknown message type {typename!r}{hint}')
+    return name
+
+
+def message_class(typename):
+    return typestore().types[check_type(typename)]
+
+
+def typename_of(msg):
+    """'pkg/msg/Name' of a message instance (rosbags dataclass), or None."""
+    return getattr(type(msg), '__msgtype__', None)
+
+
+def fields_of(typename):
+    """[(field name, rosbags field description)] of a message type."""
+    return typestore().fielddefs[check_type(typename)][1]
+
+
+def _base_default(basetype):
+    if basetype in ('string', 'wstring', 'bounded_string'):
+        return ''
+    if basetype == 'bool':
+        return False
+    if basetype in ('float32', 'float64', 'float128'):
+        return 0.0
+    return 0
+
+
+def _dtype(basetype):
+    return np.dtype({'bool': 'bool', 'char': 'uint8', 'byte': 'uint8', 'float128': 'longdouble'}.get(basetype, basetype))
+
+
+def _is_string(desc):
+    return desc[0] == Nodetype.BASE and desc[1][0] in ('string', 'wstring', 'bounded_string')
+
+
+def _default(desc):
+    kind = desc[0]
+    if kind == Nodetype.BASE:
+        return _base_default(desc[1][0])
+    if kind == Nodetype.NAME:
+        return new_message(desc[1])
+    sub, length = desc[1]
+    if kind == Nodetype.SEQUENCE:
+        length = 0
+    if sub[0] == Nodetype.BASE and not _is_string(sub):
+        return np.zeros(length, dtype=_dtype(sub[1][0]))
+    return [_default(sub) for _ in range(length)]
+
+
+def _coerce(typename, field, desc, value):
+    kind = desc[0]
+    where = f'{typename}.{field}'
+    if kind == Nodetype.NAME:
+        got = typename_of(value)
+        if got != desc[1]:
+            raise MessageTypeError(f'{where}: expected a {desc[1]} message, got {got or type(value).__name__}')
+        return value
+    if kind == Nodetype.BASE:
+        base = desc[1][0]
+        if _is_string(desc):
+            if not isinstance(value, str):
+                raise MessageTypeError(f'{where}: expected str, got {type(value).__name__}')
+            return value
+        if base == 'bool':
+            if not isinstance(value, (bool, np.bool_)):
+                raise MessageTypeError(f'{where}: expected bool, got {type(value).__name__}')
+            return bool(value)
+        if base.startswith('float'):
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise MessageTypeError(f'{where}: expected a number, got {type(value).__name__}')
+            return float(value)
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            raise MessageTypeError(f'{where}: expected an integer ({base}), got {type(value).__name__}')
+        info = np.iinfo(_dtype(base))
+        if not info.min <= int(value) <= info.max:
+            raise MessageTypeError(f'{where}: {value} out of range for {base}')
+        return int(value)
+    sub, length = desc[1]
+    if sub[0] == Nodetype.BASE and not _is_string(sub):
+        if isinstance(value, (bytes, bytearray, memoryview)) and _dtype(sub[1][0]) == np.uint8:
+            array = np.frombuffer(value, dtype=np.uint8)
+        else:
+            try:
+                array = np.asarray(value, dtype=_dtype(sub[1][0]))
+            except (TypeError, ValueError) as exc:
+                raise MessageTypeError(f'{where}: cannot convert to {sub[1][0]} array: {exc}') from None
+        array = array.reshape(-1)
+        if not array.flags.c_contiguous:
+            array = np.ascontiguousarray(array)
+    else:
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+            raise MessageTypeError(f'{where}: expected a list, got {type(value).__name__}')
+        array = [_coerce(typename, f'{field}[{i}]', sub, v) for i, v in enumerate(value)]
+    if kind == Nodetype.ARRAY and len(array) != length:
+        raise MessageTypeError(f'{where}: got {len(array)} elements, expected {length}')
+    if kind == Nodetype.SEQUENCE and length and len(array) > length:
+        raise MessageTypeError(f'{where}: got {len(array)} elements, at most {length} allowed')
+    return array
+
+
+def new_message(typename, **fields):
+    """A message of ``typename``; fields not given get their defaults.
+
+    Numeric arrays are numpy arrays (a uint8 image buffer is kept without copy
+    when it is already contiguous uint8).
+    """
+    name = check_type(typename)
+    defs = dict(fields_of(name))
+    unknown = sorted(set(fields) - set(defs))
+    if unknown:
+        raise MessageTypeError(f'{name} has no field {", ".join(map(repr, unknown))}; fields: {", ".join(defs)}')
+    values = {}
+    for field, desc in defs.items():
+        values[field] = _coerce(name, field, desc, fields[field]) if field in fields else _default(desc)
+    return typestore().types[name](**values)
+
+
+def serialize(msg, typename=None):
+    """CDR bytes (with the 4-byte encapsulation header) of ``msg``, as ROS 2 writes them."""
+    name = check_type(typename) if typename else typename_of(msg)
+    got = typename_of(msg)
+    if got is None or got != name:
+        raise MessageTypeError(f'cannot serialise a {got or type(msg).__name__} as {name}')
+    try:
+        return bytes(typestore().serialize_cdr(msg, name, little_endian=True))
+    except MessageTypeError:
+        raise
+    except Exception as exc:
+        raise MessageTypeError(f'cannot serialise {name}: {type(exc).__name__}: {exc}') from None
+
+
+def deserialize(data, typename):
+    """The message of ``typename`` encoded in CDR ``data``; MalformedMessageError when invalid."""
+    name = check_type(typename)
+    store = typestore()
+    try:
+        msg = store.deserialize_cdr(data, name)
+        # rosbags accepts trailing bytes only; a sample that claims more than it holds is invalid
+        size = 4 + store.get_msgdef(name).getsize_cdr(0, msg, store)
+    except Exception as exc:
+        raise MalformedMessageError(f'malformed {name} sample ({len(data)} bytes): {exc}') from None
+    if size > len(data):
+        raise MalformedMessageError(f'malformed {name} sample: {len(data)} bytes, its fields need {size}')
+    return msg
+
+
+def message_definition(typename):
+    """The ROS 2 message definition text (as recorded in rosbag2 metadata)."""
+    return typestore().generate_msgdef(check_type(typename), ros_version=2)[0]
+
+
+def type_hash(typename):
+    """ROS 2's RIHS01 type hash, 'RIHS01_<hex>'."""
+    return typestore().hash_rihs01(check_type(typename))
+
+
+def dds_type_name(typename):
+    """The DDS type name rmw_cyclonedds uses: 'pkg::msg::dds_::Name_'."""
+    package, interface, name = check_type(typename).split('/')
+    return f'{package}::{interface}::dds_::{name}_'

@@ -1,0 +1,255 @@
+"""Offline replay: feed a recorded bag into node cores and compare their outputs with the recording.
+
+A node's work is written once as a *core step*: an object with ``inputs``
+(topics it consumes), ``outputs`` (topics it produces) and
+``__call__(topic, msg, t_ns)`` returning the output messages as
+``(topic, msg)`` pairs (or nothing). The live node calls it from its
+subscription callbacks and publishes what it returns (:func:`attach_step`);
+:func:`replay` calls the very same object with the recorded inputs, in
+recorded order, without the simulator, and :func:`compare_streams` checks
+the outputs field by field against the recorded outputs.
+
+For the replay to match, a step must be deterministic given its inputs:
+no wall clock, no unseeded randomness, output stamps taken from input
+messages (``t_ns`` is the receive time, which differs between the node and
+the recorder).
+"""
+import dataclasses
+import math
+import os
+import re
+from typing import NamedTuple
+
+import numpy as np
+
+from eyehand_common.bag import read_bag
+
+
+class ReplayError(RuntimeError):
+    """A step that cannot be replayed as declared."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CoreStep:
+    """Wrap a plain function ``step(topic, msg, t_ns) -> [(topic, msg), ...]`` as a core step."""
+
+    inputs: tuple
+    outputs: tuple
+    step: object
+    name: str = ''
+
+    def __post_init__(self):
+        object.__setattr__(self, 'inputs', tuple(self.inputs))
+        object.__setattr__(self, 'outputs', tuple(self.outputs))
+        if not callable(self.step):
+            raise ReplayError(f'step {self.name or self.step!r} is not callable')
+
+    def __call__(self, topic, msg, t_ns):
+        return self.step(topic, msg, t_ns)
+
+
+def step_name(step):
+    return getattr(step, 'name', '') or type(step).__name__
+
+
+def run_step(step, topic, msg, t_ns):
+    """The ``(topic, msg)`` outputs of one call, checked against ``step.outputs``."""
+    result = step(topic, msg, t_ns)
+    if result is None:
+        return []
+    if isinstance(result, tuple) and len(result) == 2 and isinstance(result[0], str):
+        result = [result]
+    outputs = []
+    for item in result:
+        try:
+            out_topic, out_msg = item
+        except (TypeError, ValueError):
+            raise ReplayError(f'{step_name(step)} returned {item!r} for {topic}; expected (topic, message) pairs') from None
+        if out_topic not in step.outputs:
+            raise ReplayError(f'{step_name(step)} produced {out_topic}, not one of its declared outputs '
+                              f'{", ".join(step.outputs) or "(none)"}')
+        outputs.append((out_topic, out_msg))
+    return outputs
+
+
+def _check_steps(steps):
+    steps = list(steps)
+    for step in steps:
+        for attr in ('inputs', 'outputs'):
+            if not isinstance(getattr(step, attr, None), (tuple, list)):
+                raise ReplayError(f'{step_name(step)} has no {attr} tuple of topics')
+        if not callable(step):
+            raise ReplayError(f'{step_name(step)} is not callable as step(topic, msg, t_ns)')
+    produced = {}
+    for step in steps:
+        for topic in step.outputs:
+            if topic in produced:
+                raise ReplayError(f'{topic} is an output of both {produced[topic]} and {step_name(step)}')
+            produced[topic] = step_name(step)
+    return steps
+
+
+class Mismatch(NamedTuple):
+    topic: str
+    index: object      # position among the topic's messages; None for a count mismatch
+    field: str         # dotted path, e.g. 'foveated_image.data[1234]'; '<count>' for counts
+    recorded: object
+    replayed: object
+
+    def __str__(self):
+        where = self.topic if self.index is None else f'{self.topic}[{self.index}]'
+        return f'{where} {self.field}: recorded {self.recorded!r}, replayed {self.replayed!r}'
+
+
+def _is_message(value):
+    return dataclasses.is_dataclass(value) and not isinstance(value, type)
+
+
+def _message_fields(msg):
+    return [f.name for f in dataclasses.fields(msg) if not f.name.startswith('__')]
+
+
+def _ignored(path, ignore):
+    bare = re.sub(r'\[\d+\]', '', path)
+    return any(bare == p or bare.startswith(p + '.') or bare.startswith(p + '[') for p in ignore)
+
+
+def _close(a, b, rtol, atol):
+    if isinstance(a, float) or isinstance(b, float):
+        if math.isnan(a) and math.isnan(b):
+            return True
+        return math.isclose(a, b, rel_tol=rtol, abs_tol=atol) or a == b
+    return a == b
+
+
+def compare_messages(recorded, replayed, rtol=0.0, atol=0.0, ignore=(), path=''):
+    """``[(field, recorded value, replayed value)]`` where two messages differ.
+
+    Numbers compare within ``rtol``/``atol`` (exactly by default; NaN equals
+    NaN), everything else exactly; arrays report their first differing
+    element. ``ignore`` lists dotted field paths (indices left out, e.g.
+    ``'header.stamp'``) that are not compared.
+    """
+    if path and _ignored(path, ignore):
+        return []
+    here = path or '<message>'
+    if _is_message(recorded) or _is_message(replayed):
+        if not (_is_message(recorded) and _is_message(replayed)):
+            return [(here, type(recorded).__name__, type(replayed).__name__)]
+        rec_type = getattr(recorded, '__msgtype__', type(recorded).__name__)
+        rep_type = getattr(replayed, '__msgtype__', type(replayed).__name__)
+        if rec_type != rep_type:
+            return [(here + '.<type>' if path else '<type>', rec_type, rep_type)]
+        out = []
+        for name in _message_fields(recorded):
+            sub = f'{path}.{name}' if path else name
+            out.extend(compare_messages(getattr(recorded, name), getattr(replayed, name), rtol, atol, ignore, sub))
+        return out
+    if isinstance(recorded, np.ndarray) or isinstance(replayed, np.ndarray):
+        a, b = np.asarray(recorded), np.asarray(replayed)
+        if a.shape != b.shape:
+            return [(f'{here}.shape', a.shape, b.shape)]
+        if a.dtype.kind in 'fc' or b.dtype.kind in 'fc':
+            same = np.isclose(a, b, rtol=rtol, atol=atol, equal_nan=True) | (a == b)
+        else:
+            same = a == b
+        if same.all():
+            return []
+        i = int(np.flatnonzero(~same)[0])
+        return [(f'{here}[{i}]', a.flat[i].item(), b.flat[i].item())]
+    if isinstance(recorded, (list, tuple)) and isinstance(replayed, (list, tuple)):
+        if len(recorded) != len(replayed):
+            return [(f'{here}.<length>', len(recorded), len(replayed))]
+        out = []
+        for i, (a, b) in enumerate(zip(recorded, replayed)):
+            out.extend(compare_messages(a, b, rtol, atol, ignore, f'{path}[{i}]'))
+        return out
+    if isinstance(recorded, (bytes, bytearray, memoryview)) or isinstance(replayed, (bytes, bytearray, memoryview)):
+        return compare_messages(np.frombuffer(bytes(recorded), np.uint8), np.frombuffer(bytes(replayed), np.uint8),
+                                rtol, atol, ignore, path)
+    try:
+        same = _close(recorded, replayed, rtol, atol)
+    except TypeError:
+        same = False
+    return [] if same else [(here, recorded, replayed)]
+
+
+def compare_streams(recorded, replayed, rtol=0.0, atol=0.0, ignore=()):
+    """Mismatches between ``{topic: [msg, ...]}`` streams, message by message in order.
+
+    Every topic of either side is compared; a different number of messages
+    gives a ``'<count>'`` mismatch and the common prefix is still compared.
+    """
+    mismatches = []
+    for topic in sorted(set(recorded) | set(replayed)):
+        rec, rep = list(recorded.get(topic, ())), list(replayed.get(topic, ()))
+        if len(rec) != len(rep):
+            mismatches.append(Mismatch(topic, None, '<count>', len(rec), len(rep)))
+        for i, (a, b) in enumerate(zip(rec, rep)):
+            for field, x, y in compare_messages(a, b, rtol, atol, ignore):
+                mismatches.append(Mismatch(topic, i, field, x, y))
+    return mismatches
+
+
+@dataclasses.dataclass
+class ReplayReport:
+    """What a replay fed, produced and found."""
+
+    inputs: dict       # {topic: number of recorded messages fed}
+    replayed: dict     # {topic: [(t_ns of the input that produced it, msg), ...]}
+    recorded: dict     # {topic: [(t_ns, msg), ...]} recorded on the steps' output topics
+    mismatches: list
+
+    @property
+    def ok(self):
+        return not self.mismatches
+
+    def summary(self, limit=20):
+        lines = []
+        for topic in sorted(set(self.replayed) | set(self.recorded)):
+            lines.append(f'{topic}: recorded {len(self.recorded.get(topic, ()))}, '
+                         f'replayed {len(self.replayed.get(topic, ()))}')
+        fed = ', '.join(f'{t} {n}' for t, n in sorted(self.inputs.items())) or 'nothing'
+        lines.insert(0, f'fed {fed}')
+        if self.ok:
+            lines.append('replay matches the recording')
+        else:
+            lines.append(f'{len(self.mismatches)} mismatches:')
+            lines.extend(f'  {m}' for m in self.mismatches[:limit])
+            if len(self.mismatches) > limit:
+                lines.append(f'  ... {len(self.mismatches) - limit} more')
+        return '\n'.join(lines)
+
+
+def replay(bag, steps, rtol=0.0, atol=0.0, ignore=(), progress=None):
+    """Feed a recording into core ``steps`` and compare their outputs with it.
+
+    ``bag`` is a bag path or an iterable of ``(topic, typename, t_ns, msg)``
+    (what :func:`eyehand_common.bag.read_bag` yields). Each step receives
+    the recorded messages of its ``inputs`` in recorded order; recorded
+    messages are fed even on topics that another step also produces, so
+    each step is checked on its own. Outputs are compared with the messages
+    recorded on the steps' ``outputs``. ``progress`` is an optional callable
+    called once per message read (e.g. a tqdm ``update``).
+    """
+    steps = _check_steps(steps)
+    listeners = {}
+    for step in steps:
+        for topic in step.inputs:
+            listeners.setdefault(topic, []).append(step)
+    output_topics = {topic for step in steps for topic in step.outputs}
+    messages = read_bag(bag) if isinstance(bag, (str, os.PathLike)) else bag
+    fed, replayed, recorded = {}, {topic: [] for topic in output_topics}, {topic: [] for topic in output_topics}
+    for topic, _typename, t_ns, msg in messages:
+        if progress is not None:
+            progress()
+        if topic in output_topics:
+            recorded[topic].append((t_ns, msg))
+        if topic in listeners:
+            fed[topic] = fed.get(topic, 0) + 1
+        for step in listeners.get(topic, ()):
+            for out_topic, out_msg in run_step(step, topic, msg, t_ns):
+                replayed[out_topic].append((t_ns, out_msg))
+    mismatches = compare_streams({t: [m for _, m in v] for t, v in recorded.items()},
+                                 {t: [m for _, m in v] for t, v in replayed.items()}, rtol, atol, ignore)
+    return ReplayReport(fed, replayed, recorded, mismatches)

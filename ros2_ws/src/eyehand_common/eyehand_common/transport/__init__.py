@@ -1,0 +1,122 @@
+"""The transport port: one node API, an rclpy adapter and a Cyclone DDS adapter.
+
+    node = create_node('sim_node', argv)
+    rate = node.declare_parameter('image_rate_hz', 10.0, 'Stereo image publish rate (Hz)',
+                                  validate=lambda v: None if v > 0 else 'must be > 0')
+    pub = node.create_publisher('sensor_msgs/msg/Image', '/stereo/left/image_raw', SENSOR_DATA)
+    node.create_subscription('std_msgs/msg/Float64MultiArray', '/pan_tilt_controller/commands', cb, COMMAND)
+    node.create_timer(1.0 / rate, tick)
+    pub.publish(node.new_message('sensor_msgs/msg/Image', height=240, ...))
+
+``EYEHAND_TRANSPORT=rclpy|dds`` forces an adapter; unset means rclpy when it
+imports, else dds. Callbacks run only in the thread that spins.
+"""
+import os
+import signal
+import sys
+
+from ..messages import MalformedMessageError, MessageTypeError
+from ._common import (
+    CLOCK, COMMAND, LATCHED, SENSOR_DATA, NodeBase as Node, ParameterError, QosProfile, TransportError,
+    finite_positive,
+)
+
+__all__ = [
+    'create_node', 'run_node', 'select_transport', 'Node', 'QosProfile', 'SENSOR_DATA', 'COMMAND', 'LATCHED',
+    'CLOCK', 'ParameterError', 'TransportError', 'MessageTypeError', 'MalformedMessageError', 'finite_positive',
+]
+
+TRANSPORTS = ('rclpy', 'dds')
+
+
+def _rclpy_import_error():
+    try:
+        import rclpy  # noqa: F401
+        from . import rclpy_adapter  # noqa: F401
+    except Exception as exc:  # a half-sourced ROS install fails with more than ImportError
+        return exc
+    return None
+
+
+def select_transport(environ=None):
+    """'rclpy' or 'dds', from EYEHAND_TRANSPORT and what imports."""
+    environ = os.environ if environ is None else environ
+    forced = environ.get('EYEHAND_TRANSPORT', '').strip().lower()
+    if forced and forced not in TRANSPORTS:
+        raise TransportError(f'EYEHAND_TRANSPORT={environ["EYEHAND_TRANSPORT"]!r} is not a transport; '
+                             f'use rclpy or dds, or unset it')
+    if forced == 'dds':
+        return 'dds'
+    error = _rclpy_import_error()
+    if error is None:
+        return 'rclpy'
+    if forced == 'rclpy':
+        raise TransportError(f'EYEHAND_TRANSPORT=rclpy but rclpy cannot be imported ({type(error).__name__}: '
+                             f'{error}); source ROS 2 Jazzy (source /opt/ros/jazzy/setup.bash) '
+                             f'or use EYEHAND_TRANSPORT=dds')
+    return 'dds'
+
+
+def create_node(name, argv=None):
+    """A node on the selected adapter; ``argv`` (default sys.argv) may carry ``--ros-args -p name:=value``."""
+    if select_transport() == 'rclpy':
+        from .rclpy_adapter import RclpyNode
+        return RclpyNode(name, argv)
+    from .dds import DdsNode
+    return DdsNode(name, argv)
+
+
+def _node_of(obj):
+    if isinstance(obj, Node):
+        return obj
+    node = getattr(obj, 'node', None)
+    if isinstance(node, Node):
+        return node
+    raise TypeError(f'run_node: the factory returned {type(obj).__name__}, '
+                    f'which is neither a transport Node nor has one as .node')
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run_node(factory, argv=None):
+    """The ros2/demos main(): ``factory(argv)`` -> a Node (or an object with ``.node``), spin, clean up.
+
+    Parameter errors print one line on stderr and exit with code 2; a
+    transport that cannot start, or an unknown message type, with code 1.
+    """
+    obj = node = None
+    shutdown = None
+    if threading_main():
+        signal.signal(signal.SIGTERM, _terminate)
+    try:
+        try:
+            if select_transport() == 'rclpy':
+                from .rclpy_adapter import shutdown
+            obj = factory(argv)
+            node = _node_of(obj)
+        except ParameterError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            raise SystemExit(2) from None
+        except (TransportError, MessageTypeError) as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            raise SystemExit(1) from None
+        node.spin()
+    except KeyboardInterrupt:
+        pass
+    except Exception as exc:
+        if type(exc).__name__ != 'ExternalShutdownException':
+            raise
+    finally:
+        if obj is not None and obj is not node and callable(getattr(obj, 'destroy', None)):
+            obj.destroy()
+        if node is not None:
+            node.destroy()
+        if shutdown is not None:
+            shutdown()
+
+
+def threading_main():
+    import threading
+    return threading.current_thread() is threading.main_thread()

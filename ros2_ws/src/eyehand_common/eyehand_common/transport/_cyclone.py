@@ -1,0 +1,225 @@
+"""Cyclone DDS with ROS 2's wire conventions, carrying pre-serialised CDR bytes.
+
+This is the one module that touches cyclonedds' non-public C layer
+(``ddspy_write`` / ``ddspy_take``): cyclonedds-python would otherwise
+serialise every element of a ``sequence<uint8>`` in Python (~80 images/s).
+The payload is rosbags' CDR, byte-identical to what rmw_cyclonedds writes.
+"""
+import os
+import threading
+from importlib import metadata
+from pathlib import Path
+
+from .. import messages
+from ._common import TransportError
+
+TESTED_CYCLONEDDS = '11.0.1'
+LOCAL_CONFIG = Path(__file__).resolve().parent.parent / 'cyclonedds_local.xml'
+MAX_DOMAIN_ID = 232
+
+try:
+    from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.idl import make_idl_struct
+    import cyclonedds.idl.types as idl_types
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+    from cyclonedds._clayer import ddspy_take, ddspy_write
+    IMPORT_ERROR = None
+except ImportError as exc:  # reported when the dds adapter is chosen
+    IMPORT_ERROR = exc
+
+ANY_STATE = None if IMPORT_ERROR else SampleState.Any | ViewState.Any | InstanceState.Any
+
+
+def check_available():
+    if IMPORT_ERROR is not None:
+        raise TransportError(f'dds transport unavailable: cannot import cyclonedds ({IMPORT_ERROR}); '
+                             f'install cyclonedds=={TESTED_CYCLONEDDS} (bash scripts/setup.sh)')
+
+
+def cyclonedds_version():
+    try:
+        return metadata.version('cyclonedds')
+    except metadata.PackageNotFoundError:
+        return 'unknown'
+
+
+def apply_local_config(environ=os.environ):
+    """Point Cyclone DDS at the loopback configuration unless the user chose one.
+
+    A user's CYCLONEDDS_URI always wins; EYEHAND_DDS_LOCAL=0 keeps Cyclone's
+    own defaults (multicast on the default interface, for multi-host graphs).
+    Returns the configuration in force (None = Cyclone's defaults).
+    """
+    if environ.get('CYCLONEDDS_URI'):
+        return environ['CYCLONEDDS_URI']
+    if environ.get('EYEHAND_DDS_LOCAL', '1').strip().lower() in ('0', 'false', 'no', 'off'):
+        return None
+    environ['CYCLONEDDS_URI'] = LOCAL_CONFIG.as_uri()
+    return environ['CYCLONEDDS_URI']
+
+
+def domain_id(environ=os.environ):
+    text = environ.get('ROS_DOMAIN_ID', '').strip() or '0'
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise TransportError(f'ROS_DOMAIN_ID={text!r} is not a domain id (0..{MAX_DOMAIN_ID})')
+    return value
+
+
+_lock = threading.Lock()
+_participant = None
+_topics = {}
+_idl_types = {}
+
+
+def participant():
+    """The process's one DomainParticipant (rmw_cyclonedds also uses one per context)."""
+    global _participant
+    check_available()
+    with _lock:
+        if _participant is None:
+            apply_local_config()
+            did = domain_id()
+            try:
+                _participant = DomainParticipant(did, qos=Qos(Policy.Userdata(data=b'enclave=/;')))
+            except Exception as exc:
+                raise TransportError(f'cannot create a DDS participant on domain {did} '
+                                     f'(CYCLONEDDS_URI={os.environ.get("CYCLONEDDS_URI")!r}): {exc}') from None
+        return _participant
+
+
+_BASE = None if IMPORT_ERROR else {
+    'bool': bool, 'byte': idl_types.byte, 'char': idl_types.uint8,
+    'int8': idl_types.int8, 'uint8': idl_types.uint8, 'int16': idl_types.int16, 'uint16': idl_types.uint16,
+    'int32': idl_types.int32, 'uint32': idl_types.uint32, 'int64': idl_types.int64, 'uint64': idl_types.uint64,
+    'float32': idl_types.float32, 'float64': idl_types.float64,
+}
+
+
+def _idl_field(desc):
+    kind = desc[0]
+    if kind == messages.Nodetype.NAME:
+        return idl_type(desc[1])
+    if kind == messages.Nodetype.BASE:
+        base, bound = desc[1]
+        if base in ('string', 'bounded_string'):
+            return idl_types.bounded_str[bound] if bound else str
+        if base not in _BASE:
+            raise TransportError(f'field type {base} is not supported by the dds transport')
+        return _BASE[base]
+    sub, length = desc[1]
+    if kind == messages.Nodetype.ARRAY:
+        return idl_types.array[_idl_field(sub), length]
+    return idl_types.sequence[_idl_field(sub), length] if length else idl_types.sequence[_idl_field(sub)]
+
+
+def idl_type(typename):
+    """A cyclonedds struct named like rmw_cyclonedds names it; it only gives the topic its type.
+
+    Samples never go through it: they travel as rosbags CDR bytes.
+    """
+    name = messages.check_type(typename)
+    if name not in _idl_types:
+        fields = {field: _idl_field(desc) for field, desc in messages.fields_of(name)}
+        dds_name = messages.dds_type_name(name)
+        _idl_types[name] = make_idl_struct(dds_name.rsplit('::', 1)[-1], dds_name, fields, dataclassify=False)
+    return _idl_types[name]
+
+
+def ros_topic_name(name):
+    """'/stereo/left/image_raw' -> 'rt/stereo/left/image_raw' (rmw's prefix for topics)."""
+    if not name or not isinstance(name, str) or name.endswith('/') or '//' in name or ' ' in name:
+        raise TransportError(f'invalid topic name {name!r}')
+    return 'rt/' + name.lstrip('/')
+
+
+def topic(name, typename):
+    """The DDS topic for ROS topic ``name`` of ``typename`` (one per name, as in ROS 2)."""
+    dp = participant()
+    dds_name = ros_topic_name(name)
+    typename = messages.check_type(typename)
+    with _lock:
+        have = _topics.get(dds_name)
+        if have is not None:
+            if have[0] != typename:
+                raise TransportError(f'topic {name} already has type {have[0]} in this process, not {typename}')
+            return have[1]
+        t = Topic(dp, dds_name, idl_type(typename))
+        _topics[dds_name] = (typename, t)
+        return t
+
+
+def _qos(profile, typename, writer):
+    policies = [
+        Policy.Reliability.Reliable(max_blocking_time=100_000_000) if profile.reliable
+        else Policy.Reliability.BestEffort,
+        Policy.History.KeepLast(profile.depth),
+        Policy.Durability.TransientLocal if profile.transient_local else Policy.Durability.Volatile,
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+        Policy.Userdata(data=f'typehash={messages.type_hash(typename)};'.encode()),
+    ]
+    if writer:
+        policies.append(Policy.WriterDataLifecycle(autodispose=False))
+    return Qos(*policies)
+
+
+class RawWriter:
+    """A DataWriter fed with CDR bytes (encapsulation header included)."""
+
+    def __init__(self, name, typename, profile):
+        self.typename = messages.check_type(typename)
+        self.writer = DataWriter(participant(), topic(name, self.typename), _qos(profile, self.typename, True))
+
+    def write(self, data):
+        # Cyclone needs the serialised size to be a multiple of 4; rmw pads the same way
+        pad = -len(data) % 4
+        ret = ddspy_write(self.writer._ref, bytes(data) + b'\0' * pad if pad else bytes(data))
+        if ret < 0:
+            raise TransportError(f'DDS write failed on {self.writer.topic.get_name()} (return code {ret})')
+
+    def matched_count(self):
+        return len(self.writer.get_matched_subscriptions())
+
+    def close(self):
+        _delete(self.writer)
+
+
+class RawReader:
+    """A DataReader whose samples come out as CDR bytes."""
+
+    def __init__(self, name, typename, profile):
+        self.typename = messages.check_type(typename)
+        self.reader = DataReader(participant(), topic(name, self.typename), _qos(profile, self.typename, False))
+        self.condition = ReadCondition(self.reader, ANY_STATE)
+
+    def take(self, n=64):
+        """Up to ``n`` valid samples as (bytes, SampleInfo), oldest first."""
+        ret = ddspy_take(self.reader._ref, ANY_STATE, n)
+        if isinstance(ret, int):
+            raise TransportError(f'DDS take failed on {self.reader.topic.get_name()} (return code {ret})')
+        return [(data, info) for data, info in ret if info.valid_data]
+
+    def matched_count(self):
+        return len(self.reader.get_matched_publications())
+
+    def close(self):
+        _delete(self.condition)
+        _delete(self.reader)
+
+
+def new_waitset():
+    return WaitSet(participant())
+
+
+def _delete(entity):
+    # cyclonedds deletes an entity in __del__ (guarded against a second call)
+    try:
+        entity.__del__()
+    except Exception:
+        pass
