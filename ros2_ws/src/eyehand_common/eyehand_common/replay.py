@@ -25,6 +25,9 @@ import numpy as np
 from eyehand_common.bag import read_bag
 
 
+ARRAY_ELEMENTS_SHOWN = 3  # an image that differs everywhere must not flood the report
+
+
 class ReplayError(RuntimeError):
     """A step that cannot be replayed as declared."""
 
@@ -126,8 +129,8 @@ def compare_messages(recorded, replayed, rtol=0.0, atol=0.0, ignore=(), path='')
     """``[(field, recorded value, replayed value)]`` where two messages differ.
 
     Numbers compare within ``rtol``/``atol`` (exactly by default; NaN equals
-    NaN), everything else exactly; arrays report their first differing
-    element. ``ignore`` lists dotted field paths (indices left out, e.g.
+    NaN), everything else exactly; arrays report their first few differing
+    elements and how many more differ. ``ignore`` lists dotted field paths (indices left out, e.g.
     ``'header.stamp'``) that are not compared.
     """
     if path and _ignored(path, ignore):
@@ -153,10 +156,11 @@ def compare_messages(recorded, replayed, rtol=0.0, atol=0.0, ignore=(), path='')
             same = np.isclose(a, b, rtol=rtol, atol=atol, equal_nan=True) | (a == b)
         else:
             same = a == b
-        if same.all():
-            return []
-        i = int(np.flatnonzero(~same)[0])
-        return [(f'{here}[{i}]', a.flat[i].item(), b.flat[i].item())]
+        differ = np.flatnonzero(~same)
+        out = [(f'{here}[{i}]', a.flat[i].item(), b.flat[i].item()) for i in differ[:ARRAY_ELEMENTS_SHOWN]]
+        if len(differ) > ARRAY_ELEMENTS_SHOWN:
+            out.append((f'{here}[...]', f'{len(differ) - ARRAY_ELEMENTS_SHOWN} more of {a.size} elements differ', ''))
+        return out
     if isinstance(recorded, (list, tuple)) and isinstance(replayed, (list, tuple)):
         if len(recorded) != len(replayed):
             return [(f'{here}.<length>', len(recorded), len(replayed))]
@@ -253,3 +257,118 @@ def replay(bag, steps, rtol=0.0, atol=0.0, ignore=(), progress=None):
     mismatches = compare_streams({t: [m for _, m in v] for t, v in recorded.items()},
                                  {t: [m for _, m in v] for t, v in replayed.items()}, rtol, atol, ignore)
     return ReplayReport(fed, replayed, recorded, mismatches)
+
+
+STEP_ENTRY_POINTS = 'eyehand.replay_steps'
+
+
+def load_steps(spec, params=None):
+    """Core steps from ``module:factory`` or from a name registered under the
+    ``eyehand.replay_steps`` entry-point group; the factory is called with
+    ``params`` and returns one step or a list of them."""
+    import importlib
+    from importlib import metadata
+
+    if ':' in spec:
+        module_name, _, attr = spec.partition(':')
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc:
+            raise ReplayError(f'--step {spec}: cannot import {module_name} ({exc})') from None
+        if not hasattr(module, attr):
+            raise ReplayError(f'--step {spec}: {module_name} has no {attr!r}')
+        factory = getattr(module, attr)
+    else:
+        found = [ep for ep in metadata.entry_points(group=STEP_ENTRY_POINTS) if ep.name == spec]
+        if not found:
+            known = sorted(ep.name for ep in metadata.entry_points(group=STEP_ENTRY_POINTS))
+            raise ReplayError(f'--step {spec}: no such replay step; registered: {", ".join(known) or "none"} '
+                              f'(or give module:factory)')
+        factory = found[0].load()
+    try:
+        made = factory(**(params or {}))
+    except TypeError as exc:
+        raise ReplayError(f'--step {spec}: {exc}') from None
+    return list(made) if isinstance(made, (list, tuple)) else [made]
+
+
+def _param(text):
+    import json
+
+    name, sep, value = text.partition('=')
+    if not sep or not name:
+        raise ReplayError(f'--param {text!r}: expected name=value')
+    try:
+        return name, json.loads(value)
+    except ValueError:
+        return name, value
+
+
+def _jsonable(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if isinstance(value, (tuple, list)):
+        return [_jsonable(v) for v in value]
+    return repr(value)
+
+
+def _write_json(path, data):
+    import json
+    import tempfile
+
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp', dir=directory)
+    try:
+        with os.fdopen(fd, 'w') as f:
+            json.dump(data, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def main(argv=None):
+    """eyehand_replay: replay a bag into core steps and compare with what was recorded."""
+    import argparse
+    import sys
+
+    from tqdm import tqdm
+
+    from eyehand_common.bag import BagError, bag_topics
+
+    parser = argparse.ArgumentParser(prog='eyehand_replay', description=main.__doc__)
+    parser.add_argument('bag', help='rosbag2 directory (e.g. made by eyehand_record)')
+    parser.add_argument('--step', action='append', required=True, metavar='NAME|MODULE:FACTORY',
+                        help='core step(s) to replay; repeat for several')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                        help='keyword argument for the step factories (JSON value, else a string)')
+    parser.add_argument('--rtol', type=float, default=0.0, help='relative tolerance on numbers (default exact)')
+    parser.add_argument('--atol', type=float, default=0.0, help='absolute tolerance on numbers (default exact)')
+    parser.add_argument('--ignore', action='append', default=[], metavar='FIELD',
+                        help="dotted field path not compared, e.g. header.stamp")
+    parser.add_argument('--report', help='write the outcome as JSON to this file')
+    parser.add_argument('--show', type=int, default=20, help='mismatches printed (default 20)')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    args = parser.parse_args(argv)
+    try:
+        params = dict(_param(p) for p in args.param)
+        steps = [s for spec in args.step for s in load_steps(spec, params)]
+        total = sum(n for _, n in bag_topics(args.bag).values())
+        with tqdm(total=total, unit='msg', desc='replay', disable=args.no_progress) as bar:
+            report = replay(args.bag, steps, args.rtol, args.atol, tuple(args.ignore), progress=bar.update)
+    except (BagError, ReplayError) as exc:
+        print(f'eyehand_replay: {exc}', file=sys.stderr)
+        return 2
+    print(report.summary(limit=args.show))
+    if args.report:
+        _write_json(args.report, {
+            'bag': os.path.abspath(args.bag), 'steps': args.step, 'ok': report.ok, 'inputs': report.inputs,
+            'recorded': {t: len(v) for t, v in report.recorded.items()},
+            'replayed': {t: len(v) for t, v in report.replayed.items()},
+            'mismatches': [{k: _jsonable(v) for k, v in m._asdict().items()} for m in report.mismatches]})
+    return 0 if report.ok else 1
