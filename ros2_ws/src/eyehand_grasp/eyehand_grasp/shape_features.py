@@ -44,16 +44,15 @@ def edge_maps(image_rgb):
 
 
 def shape_features(image_rgb, threshold=1.5):
-    """Four counts of active edge pixels (0, 45, 90, 135 deg) in an RGB image.
+    """Four orientation values (0, 45, 90, 135 deg) of an RGB image.
 
-    A pixel is active for the compass direction with the strongest response
-    when that response exceeds ``threshold``.  A step edge answers 9 x its
-    redness contrast in its own direction but still 6 x in the two
-    neighbouring ones, so without this winner-take-all every edge would be
-    counted in three orientations.  9 is a full-contrast edge; 1.5 keeps
+    Pixels whose compass response exceeds ``threshold`` are the active edge
+    pixels of that direction; the value is the summed response over them.
+    (A step edge answers 9 x its redness contrast in its own direction and
+    6 x in the two neighbouring ones, so the ratios of the four sums vary
+    smoothly with the edge angle; counting only the strongest direction per
+    pixel would lose that and make 15 and 165 deg look alike.)  1.5 keeps
     edges of a brick whose redness is at least about 0.2 after smoothing.
     """
     maps = edge_maps(image_rgb)
-    best = maps.argmax(0)
-    active = maps.max(0) > threshold
-    return np.bincount(best[active].ravel(), minlength=4).astype(float)
+    return np.where(maps > threshold, maps, 0.0).reshape(4, -1).sum(1).astype(float)

@@ -1,0 +1,65 @@
+import cv2
+import numpy as np
+import pytest
+
+from eyehand_grasp.shape_features import red_filter, shape_features
+
+
+def _brick_image(angle_deg, centre=(160, 120), size=(60, 20), colour=(220, 15, 15), clutter=True):
+    image = np.full((240, 320, 3), 140, np.uint8)
+    if clutter:  # non-red objects must not count
+        cv2.rectangle(image, (20, 20), (70, 60), (20, 200, 30), -1)
+        cv2.circle(image, (270, 190), 25, (230, 230, 230), -1)
+        cv2.rectangle(image, (250, 20), (300, 90), (30, 40, 220), -1)
+    box = cv2.boxPoints((centre, size, angle_deg)).astype(np.int32)
+    cv2.fillConvexPoly(image, box, colour)
+    return image
+
+
+def test_red_filter_keeps_only_red():
+    image = _brick_image(0)
+    red = red_filter(image)
+    assert red[120, 160] > 0.7
+    assert red[40, 45] == 0 and red[190, 270] == 0 and red[50, 275] == 0
+
+
+def test_features_distinguish_brick_orientations():
+    feats = np.array([shape_features(_brick_image(a)) for a in (0, 45, 90, 135)])
+    # the long edges dominate the compass direction they run along, and it moves with the brick
+    dominant = feats.argmax(1)
+    assert len(set(dominant)) == 4
+    for i in range(4):
+        for j in range(4):
+            if i != j:
+                assert np.linalg.norm(feats[i] - feats[j]) > 0.25 * np.linalg.norm(feats[i])
+    # mirror-image orientations (15 and 165 deg) are told apart too
+    a, b = shape_features(_brick_image(15)), shape_features(_brick_image(165))
+    assert np.linalg.norm(a - b) > 0.2 * np.linalg.norm(a)
+
+
+def test_nearby_orientations_are_resolved():
+    """Nearest neighbour in feature space recovers the angle of a small brick to a few degrees."""
+    angles = np.arange(0, 180, 2.0)
+    small = dict(size=(24, 8), clutter=False)
+    table = np.array([shape_features(_brick_image(a, **small)) for a in angles])
+    probe_angles = angles[::5] + 1.0
+    probes = np.array([shape_features(_brick_image(a, centre=(150, 110), **small)) for a in probe_angles])
+    scale = table.std(0)
+    nearest = angles[(((probes[:, None] - table[None]) / scale) ** 2).sum(-1).argmin(1)]
+    err = np.abs(nearest - probe_angles) % 180
+    assert np.minimum(err, 180 - err).mean() < 6.0
+
+
+def test_features_ignore_position_and_clutter_but_depend_on_orientation():
+    a = shape_features(_brick_image(30, centre=(100, 150)))
+    b = shape_features(_brick_image(30, centre=(200, 100), clutter=False))
+    c = shape_features(_brick_image(75, centre=(100, 150)))
+    assert np.abs(a - b).sum() < 0.1 * a.sum()
+    assert np.abs(a - c).sum() > 0.3 * a.sum()
+
+
+def test_no_brick_gives_zero_and_bad_shape_is_an_error():
+    image = _brick_image(0, colour=(140, 140, 140))
+    assert shape_features(image).sum() == 0
+    with pytest.raises(ValueError, match='RGB'):
+        shape_features(np.zeros((10, 10)))
