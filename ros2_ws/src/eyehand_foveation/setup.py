@@ -19,6 +19,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'train_foveation = eyehand_foveation.training:main',
+            'eval_foveation = eyehand_foveation.evaluation:main',
         ],
     },
 )

@@ -1,0 +1,158 @@
+"""Teacher-free collection of foveation training samples.
+
+A movement starts from a random gaze over the table with a target in both
+input images, executes a random change of pan, tilt and (software)
+vergence, and enters the training set iff the target's distance to the
+input-image centre decreased in both the left and the right input image
+(the paper's minimum quality criterion: "a shift of the target position
+towards the center in both the left and right input image"). The sample
+is (controller inputs before the movement) -> (change of pan, change of
+tilt, optimum vergence after the movement - vergence before), the optimum
+vergence being the one that puts the target at the same x in both input
+images after the movement (computed from the target's image positions).
+
+Refinement (the paper's future work) draws the movement as the current
+controller's command plus uniform noise instead of a uniform random
+movement.
+"""
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from eyehand_common.io import load_npz, save_npz
+from eyehand_common.seeds import generator
+from eyehand_sim import config
+
+from .controller import INPUT_SIZE, controller_inputs
+from .geometry import HeadGeometry
+from .vision import SoftwareVergence
+
+KIND = 'foveation_samples'
+VERSION = 1
+# Half-widths of the uniform random movements (rad): twice the largest
+# target offset in the input images (about 25 deg horizontally, 19 deg
+# vertically), so that for every target the accepted movements fill the
+# whole disc of improving movements and their mean is the saccade.
+MOVEMENT_RANGE = (0.70, 0.55, 0.08)
+START_VERGENCE_NOISE = 0.03    # rad around the start fixation's vergence
+TARGET_HEIGHT_RANGE = (0.010, 0.025)   # object centres: half of the 20-50 mm object heights
+
+
+def make_geometry(image_size=config.IMAGE_SIZE, input_size=INPUT_SIZE, head=None):
+    """The head geometry and the software vergence for the simulator's cameras."""
+    geom = HeadGeometry(image_size=image_size) if head is None else HeadGeometry.from_stereo_head(head)
+    sv = SoftwareVergence((geom.width, geom.height), geom.fx, geom.cx, geom.cy, input_size)
+    return geom, sv
+
+
+def random_table_points(rng, n, margin=config.TABLE_MARGIN, z_range=TARGET_HEIGHT_RANGE):
+    x = rng.uniform(config.TABLE_X[0] + margin, config.TABLE_X[1] - margin, n)
+    y = rng.uniform(config.TABLE_Y[0] + margin, config.TABLE_Y[1] - margin, n)
+    z = rng.uniform(*z_range, n) if z_range is not None else np.zeros(n)
+    return np.stack([x, y, z], axis=1)
+
+
+def random_start_gazes(rng, n, geom, sv, vergence_noise=START_VERGENCE_NOISE):
+    """Gazes fixating random points of the table top, vergence perturbed."""
+    pan, tilt, verg = geom.gaze_at(random_table_points(rng, n, margin=0.0, z_range=None))
+    verg = sv.clamp(verg + rng.uniform(-vergence_noise, vergence_noise, n))
+    return pan, tilt, verg
+
+
+def target_view(geom, sv, points, pan, tilt, vergence):
+    """Camera and input-image coordinates of targets, and whether they are in both input images."""
+    left, zl = geom.project(points, pan, tilt, 'left')
+    right, zr = geom.project(points, pan, tilt, 'right')
+    xl, xr, yl, yr = sv.to_input(left, right, vergence)
+    w, h = sv.input_size
+    visible = ((zl > 0) & (zr > 0) & (xl >= 0) & (xl < w) & (xr >= 0) & (xr < w)
+               & (yl >= 0) & (yl < h) & (yr >= 0) & (yr < h))
+    return left, right, (xl, xr, yl, yr), visible
+
+
+def centre_distances(sv, coords):
+    xl, xr, yl, yr = coords
+    c = sv.centre
+    return np.hypot(xl - c[0], yl - c[1]), np.hypot(xr - c[0], yr - c[1])
+
+
+def clip_gaze(pan, tilt):
+    return np.clip(pan, *config.PAN_LIMITS), np.clip(tilt, *config.TILT_LIMITS)
+
+
+def _draw_starts(rng, n, geom, sv):
+    """n start situations (gaze + target in both input images)."""
+    out = []
+    need = n
+    while need > 0:
+        m = 2 * need + 16
+        pan, tilt, verg = random_start_gazes(rng, m, geom, sv)
+        points = random_table_points(rng, m)
+        _, _, coords, visible = target_view(geom, sv, points, pan, tilt, verg)
+        idx = np.flatnonzero(visible)[:need]
+        out.append((pan[idx], tilt[idx], verg[idx], points[idx]))
+        need -= len(idx)
+    return tuple(np.concatenate([o[i] for o in out]) for i in range(4))
+
+
+def evaluate_movements(geom, sv, points, pan, tilt, verg, dpan, dtilt, dverg):
+    """Execute movements geometrically; returns (accepted mask, X, Y) for all of them."""
+    _, _, before, visible_before = target_view(geom, sv, points, pan, tilt, verg)
+    pan1, tilt1 = clip_gaze(pan + dpan, tilt + dtilt)
+    verg1 = sv.clamp(verg + dverg)
+    left1, right1, after, visible_after = target_view(geom, sv, points, pan1, tilt1, verg1)
+    dl0, dr0 = centre_distances(sv, before)
+    dl1, dr1 = centre_distances(sv, after)
+    accepted = visible_before & visible_after & (dl1 < dl0) & (dr1 < dr0)
+    X = controller_inputs(pan, tilt, verg, *before)
+    Y = np.stack([pan1 - pan, tilt1 - tilt, sv.optimum_vergence(left1, right1) - verg], axis=1)
+    return accepted, X, Y
+
+
+def collect_geometric(movements, seed=0, controller=None, noise=0.5, noise_floor=(0.01, 0.01, 0.004),
+                      movement_range=MOVEMENT_RANGE, batch=50000, stream='train', progress=True,
+                      image_size=config.IMAGE_SIZE, input_size=INPUT_SIZE):
+    """Collect accepted samples from ``movements`` random movements (geometric path).
+
+    Without ``controller`` the movements are uniform in +-``movement_range``;
+    with one (refinement) they are its command plus uniform noise of
+    half-width ``noise`` x |command| + ``noise_floor`` (pan and tilt share
+    the norm of their command).
+    """
+    geom, sv = make_geometry(image_size, input_size)
+    rng = generator(seed, stream)
+    Xs, Ys = [], []
+    start = time.perf_counter()
+    done = 0
+    bar = tqdm(total=int(movements), desc='movements', unit='mv', disable=not progress, mininterval=0.5)
+    while done < movements:
+        n = min(batch, int(movements) - done)
+        pan, tilt, verg, points = _draw_starts(rng, n, geom, sv)
+        if controller is None:
+            d = rng.uniform(-1.0, 1.0, (n, 3)) * np.asarray(movement_range)
+        else:
+            _, _, before, _ = target_view(geom, sv, points, pan, tilt, verg)
+            cp, ct, cv = controller.saccade(pan, tilt, verg, *before)
+            a_pt = noise * np.hypot(cp, ct)
+            half = np.stack([a_pt + noise_floor[0], a_pt + noise_floor[1], noise * np.abs(cv) + noise_floor[2]], 1)
+            d = np.stack([cp, ct, cv], 1) + rng.uniform(-1.0, 1.0, (n, 3)) * half
+        accepted, X, Y = evaluate_movements(geom, sv, points, pan, tilt, verg, d[:, 0], d[:, 1], d[:, 2])
+        Xs.append(X[accepted])
+        Ys.append(Y[accepted])
+        done += n
+        bar.update(n)
+        bar.set_postfix(accepted=sum(len(x) for x in Xs))
+    bar.close()
+    X = np.concatenate(Xs) if Xs else np.zeros((0, 6))
+    Y = np.concatenate(Ys) if Ys else np.zeros((0, 3))
+    return {'X': X, 'Y': Y, 'movements': int(movements), 'seconds': time.perf_counter() - start}
+
+
+def save_samples(path, samples, **meta):
+    return save_npz(path, KIND, VERSION, X=samples['X'], Y=samples['Y'], movements=np.asarray(samples['movements']),
+                    **{k: np.asarray(v) for k, v in meta.items()})
+
+
+def load_samples(path):
+    return load_npz(path, KIND, VERSION, required=('X', 'Y', 'movements'))

@@ -1,0 +1,109 @@
+"""The foveation controller: a 6-30-3 MLP from gaze and target coordinates to a saccade.
+
+Inputs (the paper's six): pan, tilt, vergence (rad), target x in the left
+input image, target x in the right input image, and the combined target y
+(mean of left and right y), in input-image pixels. Outputs: change of pan,
+tilt and vergence (rad).
+"""
+import os
+
+import numpy as np
+
+from eyehand_common.io import ModelFileError, load_npz, save_npz
+
+from .rprop import RpropMLP
+from .vision import SoftwareVergence
+
+KIND = 'foveation_controller'
+VERSION = 1
+INPUT_NAMES = ('pan', 'tilt', 'vergence', 'target_x_left', 'target_x_right', 'target_y')
+OUTPUT_NAMES = ('delta_pan', 'delta_tilt', 'delta_vergence')
+# Input images of 256 x 192 inside 320 x 240 camera images: as large as the
+# vergence shift allows, so the input images still show most of the table;
+# +-32 px of shift admits vergence up to 13 deg (objects down to 0.43 m,
+# the table needs 11-19 px).
+INPUT_SIZE = (256, 192)
+
+
+def data_dir():
+    return os.environ.get('EYEHAND_DATA_DIR') or os.path.join(os.getcwd(), 'data')
+
+
+def default_model_path():
+    """``$EYEHAND_DATA_DIR/foveation_controller.npz`` (default ``./data/``)."""
+    return os.path.join(data_dir(), 'foveation_controller.npz')
+
+
+def controller_inputs(pan, tilt, vergence, x_left, x_right, y_left, y_right):
+    """The six controller inputs, (n, 6), combining the left and right height into one value."""
+    cols = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (pan, tilt, vergence, x_left, x_right,
+                                                                       0.5 * (np.asarray(y_left, dtype=float)
+                                                                              + np.asarray(y_right, dtype=float)))))
+    return np.stack([c.ravel() for c in cols], axis=1)
+
+
+class FoveationController:
+    """The MLP plus the software-vergence geometry it was trained with."""
+
+    def __init__(self, n_hidden=30, epochs=12000, variant='irprop+', random_state=None, progress=False):
+        self.n_hidden = n_hidden
+        self.epochs = epochs
+        self.variant = variant
+        self.random_state = random_state
+        self.progress = progress
+
+    def fit(self, X, y, vergence_geometry, warm_start=False):
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != len(INPUT_NAMES):
+            raise ValueError(f'got {X.shape[-1] if X.ndim else 0} features, expected {len(INPUT_NAMES)}')
+        if warm_start and hasattr(self, 'mlp_'):
+            self.mlp_.epochs = self.epochs
+            self.mlp_.progress = self.progress
+            self.mlp_.fit(X, y, warm_start=True)
+        else:
+            self.mlp_ = RpropMLP(n_hidden=self.n_hidden, epochs=self.epochs, variant=self.variant,
+                                 random_state=self.random_state, progress=self.progress).fit(X, y)
+        self.vergence_geometry_ = vergence_geometry
+        self.info_ = {'training_error': self.mlp_.training_error_, 'epochs': self.mlp_.n_epochs_,
+                      'training_time_s': self.mlp_.training_time_s_, 'samples': len(X)}
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, 'mlp_'):
+            raise RuntimeError('this FoveationController is not fitted yet: call fit or load a model first')
+
+    def predict(self, X):
+        self._check_fitted()
+        return self.mlp_.predict(X)
+
+    def saccade(self, pan, tilt, vergence, x_left, x_right, y_left, y_right):
+        """(delta_pan, delta_tilt, delta_vergence) arrays for one or many gazes."""
+        out = self.predict(controller_inputs(pan, tilt, vergence, x_left, x_right, y_left, y_right))
+        return out[:, 0], out[:, 1], out[:, 2]
+
+    def save(self, path, **metadata):
+        self._check_fitted()
+        g = self.vergence_geometry_
+        geometry = np.array([g.camera_size[0], g.camera_size[1], g.fx, g.cx, g.cy, g.input_size[0], g.input_size[1]])
+        info = {f'info_{k}': np.asarray(v) for k, v in {**self.info_, **metadata}.items()}
+        return save_npz(path, KIND, VERSION, **self.mlp_.state_arrays(), vergence_geometry=geometry,
+                        n_hidden=np.asarray(self.mlp_.W1_.shape[1]), **info)
+
+    @classmethod
+    def load(cls, path):
+        arrays = load_npz(path, KIND, VERSION, required=('W1_', 'vergence_geometry'))
+        try:
+            mlp = RpropMLP.from_state_arrays(arrays)
+            if mlp.W1_.shape[0] != len(INPUT_NAMES) or mlp.W2_.shape[1] != len(OUTPUT_NAMES):
+                raise ValueError(f'network is {mlp.W1_.shape[0]}-{mlp.W1_.shape[1]}-{mlp.W2_.shape[1]}, '
+                                 f'expected {len(INPUT_NAMES)}-n-{len(OUTPUT_NAMES)}')
+            W, H, fx, cx, cy, w, h = (float(v) for v in arrays['vergence_geometry'])
+            geometry = SoftwareVergence((int(W), int(H)), fx, cx, cy, (int(w), int(h)))
+        except (KeyError, ValueError, TypeError) as exc:
+            raise ModelFileError(f'{path}: damaged {KIND!r} file ({exc})') from None
+        model = cls(n_hidden=mlp.W1_.shape[1])
+        model.mlp_ = mlp
+        model.vergence_geometry_ = geometry
+        model.info_ = {k[5:]: arrays[k].item() if arrays[k].ndim == 0 else arrays[k]
+                       for k in arrays if k.startswith('info_')}
+        return model

@@ -1,0 +1,156 @@
+"""``eval_foveation``: the paper's foveation test.
+
+A scene of >= 30 objects over the 800 x 800 mm table, a random start gaze
+(fixating a random point of the table) and a randomly selected target
+object among those in both input images; saccades are counted until the
+target centre lies within the centre region (a centred square of
+``region`` x the input-image area) of both input images; more than 10
+saccades is a failure. The default path renders the images and runs the
+vision core (selection, then correlation re-identification after every
+saccade); ``--geometric`` uses the camera model instead. Seeds come from
+the 'eval' and 'scene' streams, which never coincide with training's.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from eyehand_common.io import ModelFileError
+from eyehand_common.seeds import generator
+from eyehand_sim import config
+
+from .collection import clip_gaze, make_geometry, random_table_points, target_view
+from .controller import FoveationController, default_model_path
+
+MAX_SACCADES = 10
+PAPER = {0.01: (99, 2.05, 1.42), 0.0025: (69, 3.61, 2.19)}
+
+
+def random_scene(rng, n_objects):
+    """Object centres spread over the table (geometric path), like the simulator's scenes."""
+    sizes = rng.uniform(*config.OBJECT_SIZE_RANGE, n_objects)
+    points = random_table_points(rng, n_objects, z_range=None)
+    points[:, 2] = sizes / 2.0
+    return points
+
+
+def _start(rng, geom, sv, points):
+    """Random start gaze with at least one object in both input images; returns gaze and visible indices."""
+    for _ in range(1000):
+        pan, tilt, verg = geom.gaze_at(random_table_points(rng, 1, margin=0.0, z_range=None)[0])
+        _, _, _, visible = target_view(geom, sv, points, pan, tilt, verg)
+        if visible.any():
+            return float(pan), float(tilt), float(verg), np.flatnonzero(visible)
+    raise RuntimeError('no start gaze sees an object')
+
+
+def foveate_geometric(model, geom, sv, point, pan, tilt, verg, region, max_saccades=MAX_SACCADES):
+    """Closed-loop foveation of a world point with the camera model; returns (success, saccades, gaze)."""
+    for saccade in range(max_saccades + 1):
+        _, _, coords, visible = target_view(geom, sv, point[None], pan, tilt, verg)
+        if not visible[0]:
+            return False, saccade, (pan, tilt, verg)
+        xl, xr, yl, yr = (float(c[0]) for c in coords)
+        c = sv.centre
+        half = sv.centre_region_half_side(region)
+        if max(abs(xl - c[0]), abs(xr - c[0]), abs(yl - c[1]), abs(yr - c[1])) <= half:
+            return True, saccade, (pan, tilt, verg)
+        if saccade == max_saccades:
+            break
+        dp, dt, dv = (float(v[0]) for v in model.saccade(pan, tilt, verg, xl, xr, yl, yr))
+        pan, tilt = (float(v) for v in clip_gaze(pan + dp, tilt + dt))
+        verg = float(sv.clamp(verg + dv))
+    return False, max_saccades, (pan, tilt, verg)
+
+
+def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False, progress=True,
+             image_size=config.IMAGE_SIZE):
+    geom, sv = make_geometry(image_size, model.vergence_geometry_.input_size)
+    rng = generator(seed, 'eval')
+    scene_rng = generator(seed, 'scene')
+    results = []
+    runner = None
+    if not geometric:
+        from .rendered import RenderedFoveation
+        runner = RenderedFoveation(model, num_objects=objects, image_size=image_size)
+    start = time.perf_counter()
+    for trial in tqdm(range(int(trials)), desc=f'trials ({"geometric" if geometric else "rendered"})',
+                      disable=not progress, mininterval=0.5):
+        if geometric:
+            points = random_scene(scene_rng, objects)
+            pan, tilt, verg, visible = _start(rng, geom, sv, points)
+            target = int(rng.choice(visible))
+            ok, n, _ = foveate_geometric(model, geom, sv, points[target], pan, tilt, verg, region)
+            results.append({'success': ok, 'saccades': n})
+        else:
+            results.append(runner.trial(int(scene_rng.integers(2**31)), rng, region))
+    if runner is not None:
+        runner.close()
+    ok = [r for r in results if r['success']]
+    sacc = np.array([r['saccades'] for r in ok], dtype=float)
+    summary = {'trials': int(trials), 'successes': len(ok),
+               'mean_saccades': float(sacc.mean()) if len(sacc) else float('nan'),
+               'sd_saccades': float(sacc.std(ddof=1)) if len(sacc) > 1 else float('nan'),
+               'region': float(region), 'seed': int(seed), 'objects': int(objects),
+               'path': 'geometric' if geometric else 'rendered',
+               'seconds': time.perf_counter() - start}
+    if not geometric:
+        summary['ground_truth_successes'] = sum(1 for r in results if r.get('ground_truth_success'))
+        summary['lost'] = sum(1 for r in results if r.get('lost'))
+    return summary, results
+
+
+def table(summary):
+    paper = PAPER.get(round(summary['region'], 6))
+    lines = [f'{"":<28}{"successes":>12}{"mean saccades":>16}{"SD":>8}',
+             f'{"this model (" + summary["path"] + ")":<28}{summary["successes"]:>8}/{summary["trials"]:<3}'
+             f'{summary["mean_saccades"]:>16.2f}{summary["sd_saccades"]:>8.2f}']
+    if paper:
+        lines.append(f'{"paper":<28}{paper[0]:>8}/100{paper[1]:>16.2f}{paper[2]:>8.2f}')
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog='eval_foveation', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--trials', type=int, default=100)
+    p.add_argument('--region', type=float, default=0.01, help='centre region as a fraction of the input image area')
+    p.add_argument('--seed', type=int, default=0, help='evaluation seed (eval/scene streams)')
+    p.add_argument('--objects', type=int, default=30)
+    p.add_argument('--model', default=None, help=f'controller file (default {default_model_path()})')
+    p.add_argument('--geometric', action='store_true', help='camera model instead of rendered images')
+    p.add_argument('--json', default=None, help='write the summary as JSON here')
+    p.add_argument('--no-progress', action='store_true')
+    a = p.parse_args(argv)
+    if a.trials < 1 or a.objects < 1 or a.seed < 0:
+        p.error('--trials and --objects must be >= 1 and --seed >= 0')
+    if not 0.0 < a.region <= 1.0:
+        p.error(f'--region must be in (0, 1], got {a.region}')
+    path = a.model or default_model_path()
+    try:
+        model = FoveationController.load(path)
+    except ModelFileError as exc:
+        print(f'eval_foveation: {exc}', file=sys.stderr)
+        return 2
+    summary, _ = evaluate(model, a.trials, a.region, a.seed, a.objects, a.geometric, progress=not a.no_progress)
+    print(f'foveation test: region {a.region:g} of the input image '
+          f'(square of {2 * model.vergence_geometry_.centre_region_half_side(a.region):.1f} px), '
+          f'{a.objects} objects, seed {a.seed}, {summary["path"]} path, model {path}')
+    print(table(summary))
+    if 'ground_truth_successes' in summary:
+        print(f'ground truth check (projected object centre inside the region at the end): '
+              f'{summary["ground_truth_successes"]}/{a.trials}; target lost: {summary["lost"]}')
+    if a.json:
+        tmp = a.json + '.tmp'
+        with open(tmp, 'w') as f:
+            json.dump(summary, f, indent=2)
+        os.replace(tmp, a.json)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

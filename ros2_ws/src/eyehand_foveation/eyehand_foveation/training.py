@@ -1,0 +1,101 @@
+"""``train_foveation``: collect samples without a teacher, train the 6-30-3 RProp MLP, refine.
+
+Paper scale by default: 350,000 random movements, 30 hidden units, 12,000
+epochs. ``--refine-rounds N`` adds the paper's future-work iteration: each
+round collects samples from the current controller's commands plus noise
+and continues training on all samples so far.
+"""
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+from eyehand_common.io import ModelFileError
+
+from .collection import collect_geometric, save_samples
+from .controller import FoveationController, default_model_path
+from .collection import make_geometry
+
+
+def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
+          refine_noise=0.5, refine_epochs=None, variant='irprop+', progress=True, log=print):
+    """Collect, train and refine; returns (controller, report dict)."""
+    wall = time.perf_counter()
+    _, sv = make_geometry()
+    samples = collect_geometric(movements, seed=seed, progress=progress)
+    X, Y = samples['X'], samples['Y']
+    log(f'collected {len(X)} samples from {movements} random movements in {samples["seconds"]:.1f} s')
+    if len(X) < 10:
+        raise RuntimeError(f'only {len(X)} samples accepted from {movements} movements; use more movements')
+    model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant, random_state=np.random.default_rng(
+        np.random.SeedSequence([seed, 7])), progress=progress).fit(X, Y, sv)
+    log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
+        f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
+    rounds = []
+    total_epochs = model.info_['epochs']
+    for r in range(int(refine_rounds)):
+        extra = collect_geometric(refine_movements or movements, seed=seed * 1000 + r, controller=model,
+                                  noise=refine_noise, stream='refine', progress=progress)
+        X = np.concatenate([X, extra['X']])
+        Y = np.concatenate([Y, extra['Y']])
+        model.epochs = refine_epochs or epochs
+        model.fit(X, Y, sv, warm_start=True)
+        total_epochs += model.info_['epochs']
+        rounds.append({'round': r + 1, 'new_samples': len(extra['X']), 'samples': len(X),
+                       'training_error': model.info_['training_error']})
+        log(f'refinement round {r + 1}: +{len(extra["X"])} samples from {refine_movements or movements} noisy '
+            f'controller movements (noise {refine_noise}); {len(X)} samples, training error '
+            f'{model.info_["training_error"]:.5f} after {model.info_["epochs"]} more epochs')
+    report = {'movements': int(movements), 'samples': int(len(X)), 'initial_samples': int(len(samples['X'])),
+              'epochs': int(total_epochs), 'hidden': int(n_hidden), 'seed': int(seed), 'refine_rounds': int(refine_rounds),
+              'refine_noise': float(refine_noise), 'training_error': float(model.info_['training_error']),
+              'wall_time_s': time.perf_counter() - wall, 'rounds': rounds}
+    model.info_.update({'samples': len(X), 'epochs': total_epochs, 'seed': seed, 'movements': movements,
+                        'refine_rounds': refine_rounds, 'refine_noise': refine_noise,
+                        'wall_time_s': report['wall_time_s']})
+    return model, report
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog='train_foveation', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--movements', type=int, default=350000, help='random movements to collect (default 350000)')
+    p.add_argument('--epochs', type=int, default=12000, help='RProp epochs (default 12000)')
+    p.add_argument('--hidden', type=int, default=30, help='hidden units (default 30)')
+    p.add_argument('--variant', choices=('irprop+', 'irprop-'), default='irprop+')
+    p.add_argument('--seed', type=int, default=0, help='training seed (train/refine streams; default 0)')
+    p.add_argument('--refine-rounds', type=int, default=0, help='refinement rounds (default 0)')
+    p.add_argument('--refine-movements', type=int, default=None, help='movements per round (default: --movements)')
+    p.add_argument('--refine-noise', type=float, default=0.5,
+                   help='uniform noise half-width as a fraction of the command (default 0.5)')
+    p.add_argument('--refine-epochs', type=int, default=None, help='epochs per round (default: --epochs)')
+    p.add_argument('--output', '--model', dest='output', default=None,
+                   help=f'model file (default {default_model_path()}; $EYEHAND_DATA_DIR overrides the folder)')
+    p.add_argument('--samples', default=None, help='also write the initial samples to this npz')
+    p.add_argument('--no-progress', action='store_true')
+    a = p.parse_args(argv)
+    for name in ('movements', 'epochs', 'hidden'):
+        if getattr(a, name) < 1:
+            p.error(f'--{name} must be >= 1, got {getattr(a, name)}')
+    if a.seed < 0 or a.refine_rounds < 0 or a.refine_noise < 0:
+        p.error('--seed, --refine-rounds and --refine-noise must be >= 0')
+    out = a.output or default_model_path()
+    model, report = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
+                          a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress)
+    if a.samples:
+        samples = collect_geometric(a.movements, seed=a.seed, progress=False)
+        save_samples(a.samples, samples, seed=a.seed)
+    try:
+        model.save(out)
+    except (OSError, ModelFileError) as exc:
+        print(f'train_foveation: cannot write {out}: {exc}', file=sys.stderr)
+        return 1
+    print(f'final training error {report["training_error"]:.5f}; {report["samples"]} samples, '
+          f'{report["epochs"]} epochs, wall time {report["wall_time_s"]:.1f} s; wrote {os.path.abspath(out)}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
