@@ -117,6 +117,11 @@ IMAGE_SIZE = (320, 240)       # (width, height) default
 HFOV = _d(60.0)
 NEAR_CLIP = 0.02
 FAR_CLIP = 5.0
+# PyBullet's ER_TINY_RENDERER shows in pixel (i, j) the ray through
+# (i, j + 1) rather than the pixel centre (i + 0.5, j + 0.5): measured with
+# rendered sphere centroids, which sat 0.5 px right of and 0.5 px above
+# their projections without this correction.
+TINY_RENDERER_SAMPLE_OFFSET = (-0.5, 0.5)
 
 # The brick (exactly one red object, so goal "red" selects it).
 BRICK_SIZE = (0.074, 0.024, 0.024)   # length (brick x), width, height
