@@ -1,0 +1,126 @@
+"""Geometric path of the foveation controller: camera model, acceptance criterion, training, closed loop."""
+import numpy as np
+import pytest
+
+from eyehand_common.io import ModelFileError, save_npz
+from eyehand_foveation.collection import collect_geometric, evaluate_movements, make_geometry, target_view
+from eyehand_foveation.controller import FoveationController
+from eyehand_foveation.evaluation import evaluate, foveate_geometric
+from eyehand_sim.camera_model import StereoHead
+
+
+@pytest.fixture(scope='module')
+def geometry():
+    return make_geometry()
+
+
+@pytest.fixture(scope='module')
+def small_model():
+    """A small controller trained quickly (40,000 movements, 800 epochs)."""
+    _, sv = make_geometry()
+    s = collect_geometric(40000, seed=11, progress=False)
+    return FoveationController(n_hidden=30, epochs=800, random_state=0).fit(s['X'], s['Y'], sv)
+
+
+def test_batched_geometry_matches_the_simulator_camera_model(geometry):
+    geom, _ = geometry
+    head = StereoHead()
+    rng = np.random.default_rng(0)
+    points = np.column_stack([rng.uniform(-0.4, 0.4, 20), rng.uniform(-0.4, 0.4, 20), rng.uniform(0, 0.05, 20)])
+    for pan, tilt in ((0.0, 0.6), (0.3, 0.9), (-0.4, 0.75)):
+        for eye in ('left', 'right'):
+            ours, z = geom.project(points, pan, tilt, eye)
+            theirs, front = head.project(points, pan, tilt, eye)
+            assert front.all() and (z > 0).all()
+            np.testing.assert_allclose(ours, theirs, atol=1e-9)
+    p = np.array([0.1, -0.2, 0.02])
+    np.testing.assert_allclose(geom.gaze_at(p), head.gaze_at(p), atol=1e-9)
+
+
+def test_fixating_a_point_puts_it_at_the_centre_of_both_input_images(geometry):
+    geom, sv = geometry
+    p = np.array([0.2, 0.1, 0.015])
+    pan, tilt, verg = geom.gaze_at(p)
+    _, _, (xl, xr, yl, yr), visible = target_view(geom, sv, p[None], pan, tilt, verg)
+    assert visible[0]
+    np.testing.assert_allclose([xl[0], xr[0], yl[0], yr[0]], [128, 128, 96, 96], atol=1e-6)
+
+
+def test_acceptance_criterion_needs_improvement_in_both_input_images(geometry):
+    geom, sv = geometry
+    fix = np.array([0.0, 0.0, 0.0])
+    target = np.array([0.12, 0.08, 0.015])[None]
+    pan, tilt, verg = (np.array([v]) for v in geom.gaze_at(fix))
+    pt, tt, vt = geom.gaze_at(target[0])
+    towards = evaluate_movements(geom, sv, target, pan, tilt, verg, pt - pan, tt - tilt, vt - verg)
+    away = evaluate_movements(geom, sv, target, pan, tilt, verg, pan - pt, tilt - tt, verg - vt)
+    assert towards[0][0] and not away[0][0]
+    # The vergence target is the optimum after the movement, whatever vergence change was executed.
+    wrong_verg = evaluate_movements(geom, sv, target, pan, tilt, verg, pt - pan, tt - tilt, np.array([0.0]))
+    assert wrong_verg[2][0, 2] == pytest.approx(vt - verg[0], abs=1e-9)
+    np.testing.assert_allclose(towards[2][0, :2], [pt - pan[0], tt - tilt[0]])
+    # Target fixated by pan/tilt but at equal x right of centre in both input images (vergence too
+    # strong): a further vergence increase improves the right image and worsens the left one -> rejected,
+    # the right decrease improves both -> accepted.
+    pan2, tilt2 = np.array([pt]), np.array([tt])
+    _, _, (xl, xr, _, _), _ = target_view(geom, sv, target, pan2, tilt2, np.array([vt]))
+    assert abs(xl[0] - xr[0]) < 1e-6
+    over = np.array([vt + 0.02])
+    up = evaluate_movements(geom, sv, target, pan2, tilt2, over, np.zeros(1), np.zeros(1), np.array([0.01]))
+    down = evaluate_movements(geom, sv, target, pan2, tilt2, over, np.zeros(1), np.zeros(1), np.array([-0.02]))
+    assert not up[0][0] and down[0][0]
+
+
+def test_collection_is_seeded_and_accepts_a_minority(geometry):
+    a = collect_geometric(20000, seed=3, progress=False)
+    b = collect_geometric(20000, seed=3, progress=False)
+    c = collect_geometric(20000, seed=4, progress=False)
+    np.testing.assert_array_equal(a['X'], b['X'])
+    assert a['X'].shape[1] == 6 and a['Y'].shape[1] == 3 and len(a['X']) == len(a['Y'])
+    assert 0.05 < len(a['X']) / 20000 < 0.35
+    assert not np.array_equal(a['X'][:10], c['X'][:10])
+
+
+def test_small_trained_controller_foveates_in_closed_loop(geometry, small_model):
+    geom, sv = geometry
+    rng = np.random.default_rng(5)
+    successes, saccades = 0, []
+    for _ in range(40):
+        p = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), 0.015])
+        start = geom.gaze_at(p + np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), -0.015]))
+        ok, n, _ = foveate_geometric(small_model, geom, sv, p, *(float(v) for v in start), 0.01)
+        successes += ok
+        saccades.append(n)
+    assert successes >= 36
+    assert np.mean(saccades) < 3.0
+
+
+def test_evaluation_summary_and_untrained_guess_fails(small_model):
+    summary, results = evaluate(small_model, trials=20, region=0.01, seed=2, objects=30, geometric=True,
+                                progress=False)
+    assert set(summary) >= {'trials', 'successes', 'mean_saccades', 'sd_saccades', 'region', 'seed', 'objects', 'path'}
+    assert summary['successes'] >= 17 and summary['path'] == 'geometric'
+    assert len(results) == 20
+    # A controller fitted to zero saccades never moves: only lucky starts succeed.
+    _, sv = make_geometry()
+    X = np.random.default_rng(0).normal(size=(50, 6))
+    lazy = FoveationController(n_hidden=3, epochs=5, random_state=0).fit(X, np.zeros((50, 3)), sv)
+    lazy_summary, _ = evaluate(lazy, trials=20, region=0.01, seed=2, objects=30, geometric=True, progress=False)
+    assert lazy_summary['successes'] <= 2
+
+
+def test_model_file_round_trip_and_clear_errors(tmp_path, small_model):
+    path = small_model.save(tmp_path / 'fov.npz', seed=11)
+    again = FoveationController.load(path)
+    X = np.array([[0.0, 0.8, 0.1, 100.0, 110.0, 90.0]])
+    np.testing.assert_array_equal(again.predict(X), small_model.predict(X))
+    assert again.vergence_geometry_.input_size == (256, 192)
+    assert again.info_['seed'] == 11
+    with pytest.raises(ModelFileError, match='missing.npz: no such file'):
+        FoveationController.load(tmp_path / 'missing.npz')
+    foreign = save_npz(tmp_path / 'grasp.npz', 'eye_arm_model', 1, x=np.zeros(2))
+    with pytest.raises(ModelFileError, match="grasp.npz: is a 'eye_arm_model' file"):
+        FoveationController.load(foreign)
+    (tmp_path / 'broken.npz').write_bytes(b'PK\x03\x04 truncated')
+    with pytest.raises(ModelFileError, match='broken.npz'):
+        FoveationController.load(tmp_path / 'broken.npz')
