@@ -19,6 +19,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'eyehand_record = eyehand_common.record:main',
+            'eyehand_replay = eyehand_common.replay:main',
         ],
     },
 )

@@ -36,18 +36,22 @@ class Publisher:
 
 
 class Subscription:
-    def __init__(self, node, typename, topic, callback, qos):
+    def __init__(self, node, typename, topic, callback, qos, raw=False):
         self.node = node
         self.typename = typename
         self.topic = topic
         self.callback = callback
         self.qos = qos
+        self.raw = raw
         self._reader = _cyclone.RawReader(topic, typename, qos)
 
     def take_messages(self):
         """The messages waiting, oldest first; malformed samples are logged and dropped."""
         out = []
         for data, info in self._reader.take():
+            if self.raw:  # CDR bytes as received, for the bag recorder
+                out.append(bytes(data))
+                continue
             try:
                 out.append(messages.deserialize(data, self.typename))
             except messages.MalformedMessageError as exc:
@@ -134,11 +138,11 @@ class DdsNode(NodeBase):
         self._publishers.append(pub)
         return pub
 
-    def create_subscription(self, typename, topic, callback, qos):
+    def create_subscription(self, typename, topic, callback, qos, raw=False):
         self._check_alive()
         if not callable(callback):
             raise TransportError(f'{self._name}: subscription callback for {topic} is not callable')
-        sub = self._attach(Subscription(self, messages.check_type(typename), topic, callback, check_qos(qos)))
+        sub = self._attach(Subscription(self, messages.check_type(typename), topic, callback, check_qos(qos), raw))
         self._subscriptions.append(sub)
         return sub
 

@@ -93,13 +93,15 @@ class Publisher:
 
 
 class Subscription:
-    def __init__(self, node, typename, topic, callback, qos):
+    def __init__(self, node, typename, topic, callback, qos, raw=False):
         self.node = node
         self.typename = typename
         self.topic = topic
         self.callback = callback
         self.qos = qos
-        self._sub = node._node.create_subscription(message_class(typename), topic, callback, rclpy_qos(qos))
+        self.raw = raw
+        self._sub = node._node.create_subscription(message_class(typename), topic, callback, rclpy_qos(qos),
+                                                   raw=raw)
 
     def get_publisher_count(self):
         return self.node._node.count_publishers(self.topic)
@@ -172,8 +174,8 @@ class RclpyNode(NodeBase):
     def create_publisher(self, typename, topic, qos):
         return Publisher(self, messages.normalize_typename(typename), topic, check_qos(qos))
 
-    def create_subscription(self, typename, topic, callback, qos):
-        return Subscription(self, messages.normalize_typename(typename), topic, callback, check_qos(qos))
+    def create_subscription(self, typename, topic, callback, qos, raw=False):
+        return Subscription(self, messages.normalize_typename(typename), topic, callback, check_qos(qos), raw)
 
     def create_timer(self, period_s, callback):
         return self._node.create_timer(period_s, callback)
