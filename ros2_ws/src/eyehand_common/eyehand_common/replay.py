@@ -92,6 +92,65 @@ def _check_steps(steps):
     return steps
 
 
+def attach_step(node, step, types=None, qos=None, recorder=None):
+    """Run ``step`` live on a transport node: subscribe its inputs, publish its outputs.
+
+    Inputs arrive as CDR bytes and are decoded with the project's type store,
+    outputs are serialised the same way, so the step sees the very message
+    classes :func:`replay` gives it, whatever the adapter (rclpy or dds).
+    ``types``/``qos`` map topics to type names and QoS profiles; they default
+    to ``step.types``/``step.qos`` when present, then to the graph's
+    :data:`eyehand_common.record.KNOWN_TOPICS`. With a ``recorder``
+    (:class:`eyehand_common.bag.BagRecorder`) the node records its own inputs
+    and outputs in the order the step saw them, the surest bag for a replay.
+    Returns the publishers.
+    """
+    from eyehand_common import messages
+    from eyehand_common.record import KNOWN_TOPICS
+    from eyehand_common.transport import COMMAND
+
+    _check_steps([step])
+    types = {**getattr(step, 'types', {}), **(types or {})}
+    qos = {**getattr(step, 'qos', {}), **(qos or {})}
+
+    def typename(topic):
+        name = types.get(topic) or KNOWN_TOPICS.get(topic, (None,))[0]
+        if name is None:
+            raise ReplayError(f'{step_name(step)}: no message type known for {topic}; give it in types')
+        return messages.check_type(name)
+
+    def profile(topic):
+        return qos.get(topic) or KNOWN_TOPICS.get(topic, (None, COMMAND))[1]
+
+    publishers = {t: node.create_publisher(typename(t), t, profile(t)) for t in step.outputs}
+    if recorder is not None:
+        for topic in step.inputs + step.outputs:
+            if topic not in recorder.topics:
+                recorder.add_topic(topic, typename(topic), profile(topic))
+
+    def on_input(topic, input_type, data):
+        try:
+            msg = messages.deserialize(data, input_type)
+        except messages.MalformedMessageError as exc:
+            node.get_logger().error(f'{step_name(step)}: dropped a sample on {topic}: {exc}')
+            return
+        t_ns = round(node.now() * 1e9)
+        if recorder is not None:
+            recorder.write(topic, data, t_ns)
+        for out_topic, out_msg in run_step(step, topic, msg, t_ns):
+            out = messages.serialize(out_msg, publishers[out_topic].typename)
+            if recorder is not None:
+                recorder.write(out_topic, out, t_ns)
+            publishers[out_topic].publish_raw(out)
+
+    for topic in step.inputs:
+        input_type = typename(topic)
+        node.create_subscription(input_type, topic,
+                                 lambda data, topic=topic, input_type=input_type: on_input(topic, input_type, data),
+                                 profile(topic), raw=True)
+    return publishers
+
+
 class Mismatch(NamedTuple):
     topic: str
     index: object      # position among the topic's messages; None for a count mismatch

@@ -28,6 +28,10 @@ class Publisher:
                 f'got {got or type(msg).__name__}')
         self._writer.write(messages.serialize(msg, self.typename))
 
+    def publish_raw(self, data):
+        """Publish a message already serialised to CDR (as the replay and recording tools hold them)."""
+        self._writer.write(data)
+
     def get_subscription_count(self):
         return self._writer.matched_count()
 

@@ -85,6 +85,10 @@ class Publisher:
                 f'{self.node.get_name()}: publisher on {self.topic} takes {self.typename}, got {typename_of(msg)}')
         self._pub.publish(msg)
 
+    def publish_raw(self, data):
+        """Publish a message already serialised to CDR (rclpy publishes bytes as they are)."""
+        self._pub.publish(bytes(data))
+
     def get_subscription_count(self):
         return self._pub.get_subscription_count()
 
