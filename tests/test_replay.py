@@ -122,6 +122,25 @@ def test_each_step_gets_the_recorded_inputs_even_when_another_step_replays_them(
     assert any(m.topic == COMMAND for m in report.mismatches)
 
 
+def test_inputs_missing_from_the_bag_are_named(recorded):
+    report = replay(recorded, [CoreStep(inputs=['/never', TARGET], outputs=[], step=lambda *a: None, name='x')])
+    assert report.missing_inputs == ('/never',) and report.ok
+    assert 'never fed (not in the bag): /never' in report.summary()
+
+
+def test_steps_registered_as_entry_points_load_by_name(monkeypatch):
+    from importlib import metadata
+
+    import eyehand_common.replay as replay_module
+
+    point = metadata.EntryPoint('toy', 'test_replay:SaccadeStep', replay_module.STEP_ENTRY_POINTS)
+    monkeypatch.setattr(metadata, 'entry_points', lambda group=None: [point] if group == point.group else [])
+    steps = replay_module.load_steps('toy', {'gain': 0.5})
+    assert len(steps) == 1 and isinstance(steps[0], SaccadeStep) and steps[0].gain == 0.5
+    with pytest.raises(ReplayError, match='no such replay step; registered: toy'):
+        replay_module.load_steps('other')
+
+
 def test_replay_takes_an_iterable_of_messages_too(recorded):
     items = [m for m in read_bag(recorded)]
     calls = []

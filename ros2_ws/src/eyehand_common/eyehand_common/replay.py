@@ -258,10 +258,15 @@ def compare_streams(recorded, replayed, rtol=0.0, atol=0.0, ignore=()):
 class ReplayReport:
     """What a replay fed, produced and found."""
 
-    inputs: dict       # {topic: number of recorded messages fed}
+    inputs: dict       # {topic: number of recorded messages fed}; a step input absent here was never recorded
     replayed: dict     # {topic: [(t_ns of the input that produced it, msg), ...]}
     recorded: dict     # {topic: [(t_ns, msg), ...]} recorded on the steps' output topics
     mismatches: list
+    expected_inputs: tuple = ()
+
+    @property
+    def missing_inputs(self):
+        return tuple(t for t in self.expected_inputs if t not in self.inputs)
 
     @property
     def ok(self):
@@ -274,6 +279,8 @@ class ReplayReport:
                          f'replayed {len(self.replayed.get(topic, ()))}')
         fed = ', '.join(f'{t} {n}' for t, n in sorted(self.inputs.items())) or 'nothing'
         lines.insert(0, f'fed {fed}')
+        if self.missing_inputs:
+            lines.insert(1, f'never fed (not in the bag): {", ".join(self.missing_inputs)}')
         if self.ok:
             lines.append('replay matches the recording')
         else:
@@ -315,7 +322,7 @@ def replay(bag, steps, rtol=0.0, atol=0.0, ignore=(), progress=None):
                 replayed[out_topic].append((t_ns, out_msg))
     mismatches = compare_streams({t: [m for _, m in v] for t, v in recorded.items()},
                                  {t: [m for _, m in v] for t, v in replayed.items()}, rtol, atol, ignore)
-    return ReplayReport(fed, replayed, recorded, mismatches)
+    return ReplayReport(fed, replayed, recorded, mismatches, tuple(sorted(listeners)))
 
 
 STEP_ENTRY_POINTS = 'eyehand.replay_steps'
