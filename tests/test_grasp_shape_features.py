@@ -47,7 +47,7 @@ def test_nearby_orientations_are_resolved():
     scale = table.std(0)
     nearest = angles[(((probes[:, None] - table[None]) / scale) ** 2).sum(-1).argmin(1)]
     err = np.abs(nearest - probe_angles) % 180
-    assert np.minimum(err, 180 - err).mean() < 6.0
+    assert np.minimum(err, 180 - err).mean() < 3.0
 
 
 def test_features_ignore_position_and_clutter_but_depend_on_orientation():

@@ -19,6 +19,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'collect_grasp = eyehand_grasp.collection:main',
+            'train_grasp = eyehand_grasp.training:main',
+            'eval_grasp = eyehand_grasp.evaluation:main',
         ],
     },
 )

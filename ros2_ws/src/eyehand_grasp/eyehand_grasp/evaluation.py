@@ -1,0 +1,192 @@
+"""The paper's eye-arm test: the abstract RNN against the look-up table, GMR and an MLP.
+
+Training patterns come from ``generator(train_seed, 'train')``, test
+patterns from ``generator(test_seed, 'test')`` (collected and cached under
+``data/`` when missing).  Every model gets the same scaled 60-d training
+patterns, the test patterns' input dimensions (pan, tilt, shape) as queries,
+and its output dimensions are decoded the same way.  Forward kinematics of
+the decoded grasp posture is compared with the grasp the test pattern was
+made from: mean absolute error in x and y on the table and z vertical (mm),
+gripper yaw error modulo the brick's 180 deg symmetry (deg), and the share
+of trials the geometric model (:mod:`eyehand_grasp.graspability`) calls
+graspable.  Model fitting draws from ``generator(train_seed, 'init')``.
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from eyehand_common.seeds import generator
+from eyehand_sim import robot_model as rm
+
+from .baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
+from .collection import CAMERAS, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, patterns
+from .graspability import GraspabilityModel, orientation_error
+from .model import EyeArmModel, angles_to_postures, pattern_variables
+
+PAPER = {  # the paper's rows (Results): None = not reported
+    'abstract_rnn': {'error_x_mm': 3.5, 'error_y_mm': 4.2, 'error_z_mm': 1.6, 'orientation_error_deg': 2.9,
+                     'graspable_fraction': 0.925},
+    'lut': {'error_x_mm': 6.5, 'error_y_mm': 7.5, 'error_z_mm': None, 'orientation_error_deg': 3.7,
+            'graspable_fraction': None},
+}
+MODEL_NAMES = ('abstract_rnn', 'lut', 'gmr', 'mlp')
+
+
+def grasp_errors(grasp_postures, data, graspability=None):
+    """Per-trial |dx|, |dy|, |dz| (m), yaw error (rad) and graspable flags for decoded grasp postures."""
+    graspability = graspability or GraspabilityModel()
+    T = rm.forward_kinematics(np.asarray(grasp_postures, dtype=float))
+    target = np.asarray(data['grasp_position'], dtype=float)
+    abs_err = np.abs(T[:, :3, 3] - target)
+    yaw = np.arctan2(T[:, 1, 0], T[:, 0, 0])
+    yaw_err = orientation_error(yaw, data['grasp_yaw'])
+    brick = np.asarray(data['brick_pose'], dtype=float)
+    ok = np.array([graspability.graspable(T[i], brick[i, :3], brick[i, 3]) for i in range(len(T))])
+    return abs_err, yaw_err, ok
+
+
+def summarise(abs_err, yaw_err, ok):
+    return {'error_x_mm': float(abs_err[:, 0].mean() * 1e3), 'error_y_mm': float(abs_err[:, 1].mean() * 1e3),
+            'error_z_mm': float(abs_err[:, 2].mean() * 1e3),
+            'orientation_error_deg': float(np.degrees(yaw_err).mean()),
+            'graspable_fraction': float(ok.mean())}
+
+
+def _timed(fn, *args):
+    t = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t
+
+
+def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_TEST_PATTERNS, units=160,
+             components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
+             latency_queries=50, progress=True):
+    train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, progress=progress)
+    test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, progress=progress)
+    results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
+                            latency_queries, progress)
+    return {'train_seed': train_seed, 'test_seed': test_seed, 'patterns': int(len(train['grasp_postures'])),
+            'test_patterns': int(len(test['grasp_postures'])), 'units': units, 'components': components,
+            'mode': mode, 'camera': camera, 'gmr_components': gmr_components, 'mlp_hidden': list(mlp_hidden),
+            'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER}
+
+
+def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_components=32, mlp_hidden=(100,),
+                  models=MODEL_NAMES, latency_queries=50, progress=True, **model_params):
+    """Fit every model on the ``train`` data dict and score it on ``test``; {name: measures}."""
+    rng = generator(train_seed, 'init')
+    results = {}
+    steps = tqdm(total=len(models), desc='eval_grasp: fit + recall', unit='model', disable=not progress,
+                 file=sys.stderr)
+    model, fit_s = _timed(EyeArmModel(units, components, random_state=rng, **model_params).fit, train)
+    coder = model.coder_
+    X = coder.encode(pattern_variables(train), train['shape'])
+    Q = coder.encode_inputs(test['pan_tilt'], test['shape'])
+    fitted = {'abstract_rnn': (model.rnn_, fit_s)}
+    makers = {'lut': lambda: LookUpTable(coder.input_columns),
+              'gmr': lambda: GaussianMixtureRegression(coder.input_columns, n_components=gmr_components,
+                                                       random_state=rng),
+              'mlp': lambda: MLPBaseline(coder.input_columns, hidden_layer_sizes=tuple(mlp_hidden),
+                                         random_state=rng)}
+    graspability = GraspabilityModel()
+    extra = {}
+    for name in models:
+        if name not in fitted:
+            fitted[name] = _timed(makers[name]().fit, X)
+        estimator, fit_s = fitted[name]
+        outputs, recall_s = _timed(estimator.predict, Q)
+        pre, grasp = angles_to_postures(coder.decode_angles(outputs))
+        abs_err, yaw_err, ok = grasp_errors(grasp, test, graspability)
+        pre_err = np.linalg.norm(rm.forward_kinematics(pre)[:, :3, 3] - test['grasp_position']
+                                 - [0.0, 0.0, 0.06], axis=1)
+        results[name] = summarise(abs_err, yaw_err, ok)
+        # batch latency: the whole test set in one call, decoding included
+        results[name].update(recall_ms_per_query=recall_s * 1e3 / len(Q), fit_seconds=fit_s,
+                             pre_grasp_position_error_mm=float(pre_err.mean() * 1e3),
+                             max_position_error_mm=float(np.linalg.norm(abs_err, axis=1).max() * 1e3))
+        steps.update(1)
+    steps.close()
+    if 'abstract_rnn' in results:
+        n = min(latency_queries, len(Q))
+        t = time.perf_counter()
+        for i in range(n):
+            model.recall(test['pan_tilt'][i:i + 1], test['shape'][i:i + 1])
+        results['abstract_rnn']['recall_ms_single_query'] = (time.perf_counter() - t) * 1e3 / n
+        _, distance, unit = model.rnn_.recall(Q)
+        extra['abstract_rnn'] = {'units_used_in_test': int(len(np.unique(unit))),
+                                 'em_iterations': int(model.rnn_.mixture_.n_iter_),
+                                 'em_converged': bool(model.rnn_.mixture_.converged_),
+                                 'final_log_likelihood': float(model.rnn_.mixture_.log_likelihoods_[-1])}
+    for name, more in extra.items():
+        results[name].update(more)
+    return results
+
+
+def format_table(report):
+    cols = ('error_x_mm', 'error_y_mm', 'error_z_mm', 'orientation_error_deg', 'graspable_fraction',
+            'recall_ms_per_query', 'fit_seconds')
+    head = f'{"model":<22}{"x mm":>8}{"y mm":>8}{"z mm":>8}{"yaw deg":>9}{"grasp %":>9}{"ms/query":>10}{"fit s":>8}'
+    lines = [head, '-' * len(head)]
+
+    def fmt(row, c):
+        v = row.get(c)
+        if v is None:
+            return '-'
+        return f'{100 * v:.1f}' if c == 'graspable_fraction' else f'{v:.2f}' if c != 'fit_seconds' else f'{v:.1f}'
+    widths = (8, 8, 8, 9, 9, 10, 8)
+    for name, row in report['models'].items():
+        lines.append(f'{name:<22}' + ''.join(f'{fmt(row, c):>{w}}' for c, w in zip(cols, widths)))
+    for name, row in report['paper'].items():
+        lines.append(f'{"paper " + name:<22}' + ''.join(f'{fmt(row, c):>{w}}' for c, w in zip(cols, widths)))
+    return '\n'.join(lines)
+
+
+def write_json(path, obj):
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp', dir=directory)
+    try:
+        with os.fdopen(fd, 'w') as f:
+            json.dump(obj, f, indent=2)
+            f.write('\n')
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='eval_grasp', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--train-seed', type=int, default=0)
+    parser.add_argument('--test-seed', type=int, default=0)
+    parser.add_argument('--patterns', type=int, default=PAPER_PATTERNS, help='training patterns')
+    parser.add_argument('--test-patterns', type=int, default=PAPER_TEST_PATTERNS)
+    parser.add_argument('--units', type=int, default=160)
+    parser.add_argument('--components', type=int, default=3, help='principal components per unit')
+    parser.add_argument('--mode', choices=MODES, default='fast')
+    parser.add_argument('--camera', choices=CAMERAS, default='fixed')
+    parser.add_argument('--gmr-components', type=int, default=32)
+    parser.add_argument('--mlp-hidden', type=int, nargs='+', default=[100])
+    parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
+    parser.add_argument('--json', default=None, help='write the report here (atomically)')
+    args = parser.parse_args(argv)
+    report = evaluate(args.train_seed, args.test_seed, args.patterns, args.test_patterns, args.units,
+                      args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models)
+    print(format_table(report))
+    if args.json:
+        write_json(args.json, report)
+        print(f'wrote {args.json}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,352 @@
+"""``grasp_node``: foveated brick -> recalled postures -> grasp and lift in the arm controller.
+
+On a successful ``/foveation/result`` (eyehand_msgs/FoveationResult) for
+the brick's colour, the node takes the first left camera image stamped at
+or after the result (the head rests at the foveated gaze), recalls the
+pre-grasp and grasp postures with the abstract RNN
+(:class:`eyehand_grasp.model.EyeArmModel`), publishes them on
+``/grasp/plan`` and sends one trajectory_msgs/JointTrajectory home ->
+pre-grasp -> grasp (linear joint paths) on ``/arm_controller/joint_trajectory``.
+When the controller reports the trajectory done on ``/arm_controller/status``
+it closes the gripper (``/gripper_controller/commands``), waits for the
+fingers, lifts back to the pre-grasp posture and publishes one
+eyehand_msgs/GraspResult on ``/grasp/result``. Every failure (a failed or
+malformed foveation result, a wrong image, a missing or damaged model, a
+rejected trajectory, a timeout) is logged and ends in a failure result;
+the node keeps running.
+
+The per-message work is :class:`GraspSequence`, a core step for
+:mod:`eyehand_common.replay`: deterministic given its input messages (its
+clock is the stamps of ``/joint_states``), so ``eyehand_replay --step
+eyehand_grasp.grasp_node:replay_step`` reproduces a recorded run offline.
+"""
+import math
+import os
+
+import numpy as np
+
+from eyehand_common import messages
+from eyehand_common.images import from_image_msg
+from eyehand_common.io import ModelFileError
+from eyehand_common.transport import COMMAND, LATCHED, SENSOR_DATA, create_node, run_node
+from eyehand_sim import config
+from eyehand_sim import robot_model
+
+from .model import EyeArmModel
+from .paths import default_model_path
+
+FOVEATION_RESULT = '/foveation/result'
+LEFT_IMAGE = '/stereo/left/image_raw'
+ARM_STATUS = '/arm_controller/status'
+JOINT_STATES = '/joint_states'
+ARM_TRAJECTORY = '/arm_controller/joint_trajectory'
+GRIPPER_COMMANDS = '/gripper_controller/commands'
+GRASP_PLAN = '/grasp/plan'
+GRASP_RESULT = '/grasp/result'
+
+TOPIC_TYPES = {
+    FOVEATION_RESULT: 'eyehand_msgs/msg/FoveationResult',
+    LEFT_IMAGE: 'sensor_msgs/msg/Image',
+    ARM_STATUS: 'std_msgs/msg/String',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    ARM_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory',
+    GRIPPER_COMMANDS: 'std_msgs/msg/Float64MultiArray',
+    GRASP_PLAN: 'eyehand_msgs/msg/GraspPlan',
+    GRASP_RESULT: 'eyehand_msgs/msg/GraspResult',
+}
+TOPIC_QOS = {
+    FOVEATION_RESULT: COMMAND, LEFT_IMAGE: SENSOR_DATA, ARM_STATUS: COMMAND, JOINT_STATES: SENSOR_DATA,
+    ARM_TRAJECTORY: COMMAND, GRIPPER_COMMANDS: COMMAND, GRASP_PLAN: COMMAND, GRASP_RESULT: LATCHED,
+}
+
+# Both fingers pressing on the 24 mm brick leave about 24 mm between the pads;
+# an empty grip closes to GRIPPER_CLOSED.
+HELD_MIN_OPENING = 0.5 * config.BRICK_SIZE[1]
+
+
+def _stamp_s(header):
+    return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
+
+
+def _duration(seconds):
+    ns = int(round(seconds * 1e9))
+    return messages.new_message('builtin_interfaces/msg/Duration', sec=ns // 1_000_000_000,
+                                nanosec=ns % 1_000_000_000)
+
+
+def move_duration(q_from, q_to, max_velocity=config.ARM_MAX_VELOCITY, minimum_s=0.1):
+    """Seconds of a linear joint move at ``max_velocity`` on the joint that moves most."""
+    delta = float(np.max(np.abs(np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))))
+    return max(minimum_s, delta / max_velocity)
+
+
+def joint_trajectory(postures, start, header, max_velocity=config.ARM_MAX_VELOCITY):
+    """A JointTrajectory through ``postures`` from ``start`` (not a point itself): each
+    segment a linear joint path timed by :func:`move_duration`."""
+    points, t, previous = [], 0.0, np.asarray(start, dtype=float)
+    for q in postures:
+        q = np.asarray(q, dtype=float)
+        t += move_duration(previous, q, max_velocity)
+        points.append(messages.new_message('trajectory_msgs/msg/JointTrajectoryPoint', positions=q,
+                                           time_from_start=_duration(t)))
+        previous = q
+    return messages.new_message('trajectory_msgs/msg/JointTrajectory', header=header,
+                                joint_names=list(config.ARM_JOINTS), points=points)
+
+
+class GraspSequence:
+    """The grasp node's work as a core step (see :mod:`eyehand_common.replay`).
+
+    ``step(topic, msg, t_ns)`` returns the ``(topic, message)`` pairs to
+    publish. Phases: idle -> image (waiting for the left image after a
+    successful foveation) -> approach (trajectory to the grasp posture sent)
+    -> close (fingers closing) -> lift (trajectory to the pre-grasp posture
+    sent) -> idle, with one GraspResult at the end of every attempt.
+    """
+
+    name = 'grasp_node'
+    inputs = (FOVEATION_RESULT, LEFT_IMAGE, ARM_STATUS, JOINT_STATES)
+    outputs = (ARM_TRAJECTORY, GRIPPER_COMMANDS, GRASP_PLAN, GRASP_RESULT)
+    types = TOPIC_TYPES
+    qos = TOPIC_QOS
+
+    def __init__(self, model_path=None, target_colour='red', gripper_close_s=config.GRIPPER_TIME_S,
+                 image_timeout_s=2.0, motion_timeout_s=30.0, held_min_opening=HELD_MIN_OPENING,
+                 max_velocity=config.ARM_MAX_VELOCITY, logger=None):
+        self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
+        self.target_colour = target_colour
+        self.gripper_close_s = float(gripper_close_s)
+        self.image_timeout_s = float(image_timeout_s)
+        self.motion_timeout_s = float(motion_timeout_s)
+        self.held_min_opening = float(held_min_opening)
+        self.max_velocity = float(max_velocity)
+        self.logger = logger
+        self.model = None
+        self.phase = 'idle'
+        self.arm = None            # latest arm joint positions (6,)
+        self.opening = None        # latest finger opening (m, both fingers)
+        self.clock = None          # latest /joint_states stamp (s): the step's clock
+        self.attempt = None
+
+    # -- logging and messages ----------------------------------------------
+    def _log(self, level, text):
+        if self.logger is not None:
+            getattr(self.logger, level)(text)
+
+    def _header(self, stamp=None):
+        if stamp is None:
+            stamp = messages.new_message('builtin_interfaces/msg/Time')
+            if self.clock is not None:
+                ns = int(round(self.clock * 1e9))
+                stamp = messages.new_message('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000,
+                                             nanosec=ns % 1_000_000_000)
+        return messages.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
+
+    def _plan_msg(self, a):
+        nan6 = np.full(6, math.nan)
+        return messages.new_message(
+            'eyehand_msgs/msg/GraspPlan', header=self._header(),
+            pre_grasp_posture=a.get('pre_grasp', nan6), grasp_posture=a.get('grasp', nan6),
+            recall_distance=float(a.get('recall_distance', math.nan)), winning_unit=int(a.get('winning_unit', -1)))
+
+    def _finish(self, a, success, outcome, reason='', lift_height=0.0):
+        self.phase = 'idle'
+        self.attempt = None
+        text = f'grasp {outcome}' + (f': {reason}' if reason else '')
+        self._log('info' if success else 'error', text)
+        msg = messages.new_message('eyehand_msgs/msg/GraspResult', header=self._header(), success=bool(success),
+                                   outcome=outcome, reason=reason, plan=self._plan_msg(a),
+                                   lift_height=float(lift_height))
+        return [(GRASP_RESULT, msg)]
+
+    # -- the model ----------------------------------------------------------
+    def _model(self):
+        if self.model is None:
+            try:
+                self.model = EyeArmModel.load(self.model_path)
+            except ModelFileError as exc:
+                raise ModelFileError(f'no usable eye-arm model: {exc} (train one with train_grasp --model '
+                                     f'{self.model_path})') from None
+            except Exception as exc:   # a damaged file can fail anywhere inside numpy
+                raise ModelFileError(f'no usable eye-arm model: {self.model_path}: damaged file '
+                                     f'({type(exc).__name__}: {exc})') from None
+            self._log('info', f'eye-arm model {os.path.abspath(self.model_path)} '
+                              f'({self.model.rnn_.n_units} units, camera {self.model.camera_mode})')
+        return self.model
+
+    # -- the step -------------------------------------------------------------
+    def __call__(self, topic, msg, t_ns):
+        if topic == JOINT_STATES:
+            return self._on_joint_states(msg)
+        if topic == FOVEATION_RESULT:
+            return self._on_foveation(msg)
+        if topic == LEFT_IMAGE:
+            return self._on_image(msg)
+        if topic == ARM_STATUS:
+            return self._on_status(msg)
+        return []
+
+    def _on_joint_states(self, msg):
+        names = list(msg.name)
+        position = np.asarray(msg.position, dtype=float)
+        if len(position) != len(names):
+            return []
+        index = {n: i for i, n in enumerate(names)}
+        if all(n in index for n in config.ARM_JOINTS):
+            arm = position[[index[n] for n in config.ARM_JOINTS]]
+            if np.all(np.isfinite(arm)):
+                self.arm = arm
+        if all(n in index for n in config.GRIPPER_JOINTS):
+            self.opening = float(sum(position[index[n]] for n in config.GRIPPER_JOINTS))
+        self.clock = _stamp_s(msg.header)
+        return self._advance()
+
+    def _on_foveation(self, msg):
+        a = {'goal_colour': str(msg.goal_colour)}
+        if str(msg.goal_colour) != self.target_colour:
+            self._log('info', f'foveation result for {msg.goal_colour!r}: not the brick ({self.target_colour}), ignored')
+            return []
+        if self.phase != 'idle':
+            self._log('warning', f'foveation result while {self.phase}: a grasp is in progress, result refused')
+            return self._refuse(a, 'busy', f'a grasp is in progress ({self.phase})')
+        if not msg.success:
+            return self._finish(a, False, 'foveation_failed',
+                                f'foveation did not succeed after {int(msg.saccade_count)} saccades')
+        gaze = (float(msg.pan), float(msg.tilt))
+        if not all(math.isfinite(v) for v in gaze):
+            return self._finish(a, False, 'rejected', f'foveation result with non-finite gaze pan={gaze[0]} '
+                                                      f'tilt={gaze[1]}')
+        try:
+            self._model()
+        except ModelFileError as exc:
+            return self._finish(a, False, 'no_model', str(exc))
+        if self.arm is None:
+            return self._finish(a, False, 'rejected', f'no arm joint state on {JOINT_STATES} yet')
+        a.update(pan=gaze[0], tilt=gaze[1], after=_stamp_s(msg.header), since=self.clock)
+        self.attempt = a
+        self.phase = 'image'
+        return []
+
+    def _refuse(self, a, outcome, reason):
+        # a refused request must not end the attempt in progress
+        self._log('error', f'grasp {outcome}: {reason}')
+        msg = messages.new_message('eyehand_msgs/msg/GraspResult', header=self._header(), success=False,
+                                   outcome=outcome, reason=reason, plan=self._plan_msg(a), lift_height=0.0)
+        return [(GRASP_RESULT, msg)]
+
+    def _on_image(self, msg):
+        if self.phase != 'image':
+            return []
+        a = self.attempt
+        if _stamp_s(msg.header) < a['after']:
+            return []
+        try:
+            if msg.encoding != 'rgb8':
+                raise ValueError(f'encoding {msg.encoding!r}, expected rgb8')
+            image = from_image_msg(msg)
+            pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], image)
+        except ValueError as exc:
+            return self._finish(a, False, 'rejected', f'left image refused: {exc}')
+        a.update(pre_grasp=pre, grasp=grasp, recall_distance=distance, winning_unit=unit)
+        if not (np.all(np.isfinite(pre)) and np.all(np.isfinite(grasp)) and math.isfinite(distance)):
+            return self._finish(a, False, 'recall_failed', 'the abstract RNN recalled non-finite postures')
+        if not (robot_model.within_limits(pre) and robot_model.within_limits(grasp)):
+            return self._finish(a, False, 'recall_failed', 'recalled postures outside the joint limits')
+        self._log('info', f'recalled grasp posture {np.round(grasp, 3).tolist()} (unit {unit}, '
+                          f'distance {distance:.3f})')
+        header = self._header()
+        self.phase = 'approach'
+        a['since'] = self.clock
+        trajectory = joint_trajectory([pre, grasp], self.arm, header, self.max_velocity)
+        return [(GRASP_PLAN, self._plan_msg(a)), (ARM_TRAJECTORY, trajectory)]
+
+    def _on_status(self, msg):
+        text = str(msg.data).strip()
+        if self.phase not in ('approach', 'lift'):
+            return []
+        a = self.attempt
+        if text.startswith('rejected'):
+            return self._finish(a, False, 'rejected', f'the arm controller {text}')
+        if not text.startswith('done'):
+            return []
+        if self.phase == 'approach':
+            self.phase = 'close'
+            a['since'] = self.clock
+            return [(GRIPPER_COMMANDS, messages.new_message(
+                'std_msgs/msg/Float64MultiArray', data=np.full(len(config.GRIPPER_JOINTS), config.GRIPPER_CLOSED)))]
+        a['opening_after_lift'] = self.opening
+        held = self.opening is not None and self.opening >= self.held_min_opening
+        if held:
+            lift = float(robot_model.forward_kinematics(a['pre_grasp'])[2, 3]
+                         - robot_model.forward_kinematics(a['grasp'])[2, 3])
+            return self._finish(a, True, 'grasped', '', lift)
+        if a.get('closed_on_brick'):
+            return self._finish(a, False, 'dropped', f'finger opening {self.opening:.4f} m after the lift')
+        return self._finish(a, False, 'missed', f'the fingers closed to {a.get("opening_closed", math.nan):.4f} m: '
+                                                f'nothing between them')
+
+    def _advance(self):
+        """Time-driven transitions, on the joint-state clock."""
+        if self.phase == 'idle' or self.clock is None or self.attempt is None:
+            return []
+        a = self.attempt
+        waited = self.clock - a['since'] if a.get('since') is not None else 0.0
+        if a.get('since') is None:
+            a['since'] = self.clock
+        if self.phase == 'image' and waited > self.image_timeout_s:
+            return self._finish(a, False, 'rejected', f'no left image stamped after the foveation result '
+                                                      f'within {self.image_timeout_s:g} s')
+        if self.phase in ('approach', 'lift') and waited > self.motion_timeout_s:
+            return self._finish(a, False, 'timeout', f'the arm controller reported nothing within '
+                                                     f'{self.motion_timeout_s:g} s of the {self.phase} trajectory')
+        if self.phase == 'close' and waited >= self.gripper_close_s:
+            a['opening_closed'] = self.opening
+            a['closed_on_brick'] = self.opening is not None and self.opening >= self.held_min_opening
+            self.phase = 'lift'
+            a['since'] = self.clock
+            return [(ARM_TRAJECTORY, joint_trajectory([a['pre_grasp']], self.arm, self._header(), self.max_velocity))]
+        return []
+
+
+def replay_step(model_path=None, target_colour='red', gripper_close_s=config.GRIPPER_TIME_S, image_timeout_s=2.0,
+                motion_timeout_s=30.0):
+    """The grasp node's core step, for ``eyehand_replay --step eyehand_grasp.grasp_node:replay_step``."""
+    return GraspSequence(model_path, target_colour, gripper_close_s, image_timeout_s, motion_timeout_s)
+
+
+def _positive(v):
+    return None if math.isfinite(v) and v > 0 else 'must be a finite number > 0'
+
+
+class GraspNode:
+    def __init__(self, argv=None):
+        from eyehand_common.replay import attach_step
+
+        node = self.node = create_node('grasp_node', argv)
+        p = node.declare_parameter
+        model_path = p('model_path', '', f'Eye-arm model file (empty: {default_model_path()}; '
+                                         f'$EYEHAND_DATA_DIR overrides the folder)')
+        colour = p('target_colour', 'red', 'Goal colour of the brick: foveation results for it are grasped',
+                   validate=lambda v: None if v.strip() else 'must not be empty')
+        close_s = p('gripper_close_s', float(config.GRIPPER_TIME_S), 'Time given to the closing fingers (s)',
+                    validate=_positive)
+        image_s = p('image_timeout_s', 2.0, 'Fail when no left image comes within this time after the '
+                                            'foveation result (s, joint-state clock)', validate=_positive)
+        motion_s = p('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within this time (s)',
+                     validate=_positive)
+        self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
+                                  logger=node.get_logger())
+        try:
+            self.step._model()
+        except ModelFileError as exc:
+            node.get_logger().error(f'{exc}; every grasp will fail until the file is there')
+        attach_step(node, self.step)
+        node.get_logger().info(f'grasp node ready: grasping foveated {colour!r} objects')
+
+
+def main(argv=None):
+    run_node(GraspNode, argv)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,136 @@
+"""The eye-arm model: pattern coding + abstract RNN, as the grasp node uses it.
+
+``EyeArmModel.predict_postures(pan, tilt, left_image)`` computes the shape
+features of the left image, clamps (pan, tilt, shape) in the abstract RNN
+and decodes the recalled 48 output values into the 6 pre-grasp and 6 grasp
+joint angles.  Decoded angles are wrapped into [-pi, pi) and clipped to the
+joint limits (forward kinematics is periodic, so wrapping changes no pose).
+
+Model file: ``eyehand_common.io`` kind ``'abstract_rnn'``, holding the
+coder's ranges and scales, the density model of the RNN and the image
+settings the shape features were computed with (``camera_mode``,
+``image_size``, ``shape_threshold``); an image of another size is refused,
+since the edge sums scale with it.
+"""
+import json
+import os
+
+import numpy as np
+
+from eyehand_common.io import ModelFileError, load_npz, save_npz
+from eyehand_common.seeds import check_random_state
+from eyehand_sim import robot_model
+
+from .abstract_rnn import AbstractRNN
+from .coding import PatternCoder
+from .shape_features import shape_features
+
+MODEL_KIND = 'abstract_rnn'
+MODEL_VERSION = 1
+
+
+def angles_to_postures(angles):
+    """(n, 12) decoded angles -> wrapped and clipped pre-grasp (n, 6) and grasp (n, 6) postures."""
+    angles = robot_model.wrap_angle(angles)
+    limits = robot_model.JOINT_LIMITS
+    pre = np.clip(angles[:, :6], limits[:, 0], limits[:, 1])
+    grasp = np.clip(angles[:, 6:], limits[:, 0], limits[:, 1])
+    return pre, grasp
+
+
+def pattern_variables(data):
+    """(n, 14) raw variables (pre-grasp, grasp, pan, tilt) of a grasp_patterns data dict."""
+    return np.hstack([data['pre_grasp_postures'], data['grasp_postures'], data['pan_tilt']])
+
+
+class EyeArmModel:
+    def __init__(self, n_units=160, n_principal=3, ng_steps_per_sample=20, em_max_iter=100, em_tol=1e-5,
+                 min_variance=1e-4, random_state=None):
+        self.n_units = n_units
+        self.n_principal = n_principal
+        self.ng_steps_per_sample = ng_steps_per_sample
+        self.em_max_iter = em_max_iter
+        self.em_tol = em_tol
+        self.min_variance = min_variance
+        self.random_state = random_state
+
+    def fit(self, data):
+        """Fit on a grasp_patterns data dict (see :mod:`eyehand_grasp.collection`)."""
+        variables = pattern_variables(data)
+        self.coder_ = PatternCoder().fit(variables, data['shape'])
+        patterns = self.coder_.encode(variables, data['shape'])
+        self.rnn_ = AbstractRNN(self.coder_.input_columns, self.n_units, self.n_principal,
+                                ng_steps_per_sample=self.ng_steps_per_sample, em_max_iter=self.em_max_iter,
+                                em_tol=self.em_tol, min_variance=self.min_variance,
+                                random_state=check_random_state(self.random_state)).fit(patterns)
+        self.image_settings_ = {k: _plain(data[k]) for k in ('camera_mode', 'image_size', 'shape_threshold')}
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, 'rnn_'):
+            raise RuntimeError('EyeArmModel is not fitted yet; call fit(data) or EyeArmModel.load(path)')
+
+    def query_inputs(self, pan_tilt, shape):
+        self._check_fitted()
+        return self.coder_.encode_inputs(pan_tilt, shape)
+
+    def recall(self, pan_tilt, shape):
+        """Batched recall: (n, 2) pan/tilt, (n, 4) shape -> pre-grasp (n, 6), grasp (n, 6), distance, unit."""
+        outputs, distance, unit = self.rnn_.recall(self.query_inputs(pan_tilt, shape))
+        pre, grasp = angles_to_postures(self.coder_.decode_angles(outputs))
+        return pre, grasp, distance, unit
+
+    def shape_of(self, left_image):
+        self._check_fitted()
+        image = np.asarray(left_image)
+        width, height = self.image_settings_['image_size']
+        if image.ndim != 3 or image.shape[:2] != (height, width):
+            raise ValueError(f'left image is {image.shape[1] if image.ndim > 1 else "?"} x {image.shape[0]} px, '
+                             f'the model was trained on {width} x {height} px images')
+        return shape_features(image, self.image_settings_['shape_threshold'])
+
+    def predict_postures(self, pan, tilt, left_image):
+        """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view."""
+        shape = self.shape_of(left_image)
+        pre, grasp, distance, unit = self.recall(np.array([[pan, tilt]], dtype=float), shape[None])
+        return pre[0], grasp[0], float(distance[0]), int(unit[0])
+
+    @property
+    def camera_mode(self):
+        self._check_fitted()
+        return self.image_settings_['camera_mode']
+
+    def save(self, path):
+        self._check_fitted()
+        meta = {'image_settings': self.image_settings_,
+                'params': {k: getattr(self, k) for k in ('n_units', 'n_principal', 'ng_steps_per_sample',
+                                                         'em_max_iter', 'em_tol', 'min_variance')}}
+        return save_npz(path, MODEL_KIND, MODEL_VERSION, meta=np.array(json.dumps(meta)),
+                        **self.coder_.state(), **self.rnn_.to_arrays())
+
+    @classmethod
+    def load(cls, path):
+        required = ('meta', 'coder_low', 'coder_high', 'coder_scale', 'coder_params') + \
+            tuple('rnn_' + k for k in AbstractRNN.ARRAY_NAMES)
+        arrays = load_npz(path, MODEL_KIND, MODEL_VERSION, required=required)
+        try:
+            meta = json.loads(str(arrays['meta']))
+            model = cls(**meta['params'])
+            model.image_settings_ = meta['image_settings']
+            model.coder_ = PatternCoder.from_state(arrays)
+            model.rnn_ = AbstractRNN.from_arrays(arrays)
+        except (ValueError, KeyError, TypeError, np.linalg.LinAlgError) as exc:
+            raise ModelFileError(f'{os.fspath(path)}: damaged {MODEL_KIND!r} file ({exc})') from None
+        if model.rnn_.n_features_in_ != model.coder_.n_features:
+            raise ModelFileError(f'{os.fspath(path)}: model has {model.rnn_.n_features_in_} features, '
+                                 f'its coder {model.coder_.n_features}')
+        return model
+
+
+def _plain(value):
+    value = np.asarray(value)
+    if value.dtype.kind in 'US':
+        return str(value)
+    if value.ndim == 0:
+        return value.item()
+    return value.tolist()

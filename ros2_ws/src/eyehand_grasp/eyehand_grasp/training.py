@@ -1,0 +1,58 @@
+"""train_grasp: fit the eye-arm model (Neural Gas + mixture of PPCA) and save it.
+
+The training patterns are read from ``--data`` or, by default, from the
+cached file for (``--seed``, ``--patterns``, ``--mode``, ``--camera``) under
+``data/``, collected first when missing.  Fitting draws from
+``generator(seed, 'init')``.
+"""
+import argparse
+import sys
+import time
+
+from eyehand_common.seeds import generator
+
+from .collection import CAMERAS, MODES, PAPER_PATTERNS, load_patterns, patterns
+from .model import EyeArmModel
+from .paths import default_model_path
+
+
+def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100):
+    return EyeArmModel(units, components, ng_steps_per_sample=ng_steps_per_sample, em_max_iter=em_max_iter,
+                       random_state=generator(seed, 'init')).fit(data)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='train_grasp', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--data', default=None, help='grasp_patterns file (default: cached collection, see --seed)')
+    parser.add_argument('--seed', type=int, default=0, help='training-data seed and fitting seed')
+    parser.add_argument('--patterns', type=int, default=PAPER_PATTERNS,
+                        help='patterns to collect when the data file is missing (small = fast)')
+    parser.add_argument('--mode', choices=MODES, default='fast')
+    parser.add_argument('--camera', choices=CAMERAS, default='fixed')
+    parser.add_argument('--units', type=int, default=160)
+    parser.add_argument('--components', type=int, default=3)
+    parser.add_argument('--ng-steps-per-sample', type=int, default=20, help='Neural Gas steps = this x patterns')
+    parser.add_argument('--em-max-iter', type=int, default=100)
+    parser.add_argument('--model', default=None, help=f'output model file (default {default_model_path()})')
+    args = parser.parse_args(argv)
+    if args.data:
+        data, path = load_patterns(args.data), args.data
+    else:
+        data, path = patterns(None, args.patterns, args.seed, 'train', args.mode, args.camera)
+    n = len(data['grasp_postures'])
+    units = min(args.units, n)
+    if units < args.units:
+        print(f'train_grasp: only {n} patterns, using {units} units', file=sys.stderr)
+    start = time.perf_counter()
+    model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter)
+    seconds = time.perf_counter() - start
+    out = args.model or default_model_path()
+    model.save(out)
+    mix = model.rnn_.mixture_
+    print(f'{out}: {units} units x {args.components} components from {n} patterns ({path}); '
+          f'fit {seconds:.1f} s, EM {mix.n_iter_} iterations, log-likelihood {mix.log_likelihoods_[-1]:.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
