@@ -300,7 +300,7 @@ def replay(bag, steps, rtol=0.0, atol=0.0, ignore=(), progress=None):
     messages are fed even on topics that another step also produces, so
     each step is checked on its own. Outputs are compared with the messages
     recorded on the steps' ``outputs``. ``progress`` is an optional callable
-    called once per message read (e.g. a tqdm ``update``).
+    called once per message read on the steps' topics (e.g. a tqdm ``update``).
     """
     steps = _check_steps(steps)
     listeners = {}
@@ -308,9 +308,12 @@ def replay(bag, steps, rtol=0.0, atol=0.0, ignore=(), progress=None):
         for topic in step.inputs:
             listeners.setdefault(topic, []).append(step)
     output_topics = {topic for step in steps for topic in step.outputs}
-    messages = read_bag(bag) if isinstance(bag, (str, os.PathLike)) else bag
+    wanted = set(listeners) | output_topics
+    messages = read_bag(bag, topics=wanted) if isinstance(bag, (str, os.PathLike)) else bag
     fed, replayed, recorded = {}, {topic: [] for topic in output_topics}, {topic: [] for topic in output_topics}
     for topic, _typename, t_ns, msg in messages:
+        if topic not in wanted:
+            continue
         if progress is not None:
             progress()
         if topic in output_topics:
@@ -424,7 +427,8 @@ def main(argv=None):
     try:
         params = dict(_param(p) for p in args.param)
         steps = [s for spec in args.step for s in load_steps(spec, params)]
-        total = sum(n for _, n in bag_topics(args.bag).values())
+        wanted = {t for s in steps for t in tuple(getattr(s, 'inputs', ())) + tuple(getattr(s, 'outputs', ()))}
+        total = sum(n for t, (_, n) in bag_topics(args.bag).items() if t in wanted)
         with tqdm(total=total, unit='msg', desc='replay', disable=args.no_progress) as bar:
             report = replay(args.bag, steps, args.rtol, args.atol, tuple(args.ignore), progress=bar.update)
     except (BagError, ReplayError) as exc:
