@@ -10,7 +10,9 @@
         <NetworkInterface name="lo"/>
       </Interfaces>
       <AllowMulticast>false</AllowMulticast>
+      <!-- loopback carries 64 kB datagrams: an image goes in a few fragments, not hundreds -->
       <MaxMessageSize>65500B</MaxMessageSize>
+      <FragmentSize>62000B</FragmentSize>
     </General>
     <Discovery>
       <ParticipantIndex>auto</ParticipantIndex>
@@ -21,6 +23,10 @@
     </Discovery>
     <Internal>
       <SocketReceiveBufferSize min="default" max="8MB"/>
+      <!-- let a reliable writer keep several images unacknowledged before it throttles -->
+      <Watermarks>
+        <WhcHigh>8MB</WhcHigh>
+      </Watermarks>
     </Internal>
   </Domain>
 </CycloneDDS>

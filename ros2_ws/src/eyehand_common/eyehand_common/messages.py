@@ -81,6 +81,7 @@ def typestore():
     return store
 
 
+@functools.lru_cache(maxsize=1024)
 def check_type(typename):
     """Normalised ``typename`` if the store knows it, else a clear MessageTypeError."""
     name = normalize_typename(typename)
@@ -138,55 +139,95 @@ def _default(desc):
     return [_default(sub) for _ in range(length)]
 
 
-def _coerce(typename, field, desc, value):
+def _fail(where, expected, value):
+    raise MessageTypeError(f'{where}: expected {expected}, got {type(value).__name__}')
+
+
+def _converter(where, desc):
+    """A function checking and converting a value given for a field described by ``desc``."""
     kind = desc[0]
-    where = f'{typename}.{field}'
     if kind == Nodetype.NAME:
-        got = typename_of(value)
-        if got != desc[1]:
-            raise MessageTypeError(f'{where}: expected a {desc[1]} message, got {got or type(value).__name__}')
-        return value
+        want = desc[1]
+
+        def message(value):
+            if getattr(type(value), '__msgtype__', None) != want:
+                got = typename_of(value) or type(value).__name__
+                raise MessageTypeError(f'{where}: expected a {want} message, got {got}')
+            return value
+        return message
     if kind == Nodetype.BASE:
         base = desc[1][0]
         if _is_string(desc):
-            if not isinstance(value, str):
-                raise MessageTypeError(f'{where}: expected str, got {type(value).__name__}')
-            return value
+            return lambda v: v if isinstance(v, str) else _fail(where, 'str', v)
         if base == 'bool':
-            if not isinstance(value, (bool, np.bool_)):
-                raise MessageTypeError(f'{where}: expected bool, got {type(value).__name__}')
-            return bool(value)
+            return lambda v: bool(v) if isinstance(v, (bool, np.bool_)) else _fail(where, 'bool', v)
         if base.startswith('float'):
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise MessageTypeError(f'{where}: expected a number, got {type(value).__name__}')
-            return float(value)
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            raise MessageTypeError(f'{where}: expected an integer ({base}), got {type(value).__name__}')
+            def number(v):
+                if type(v) is float:
+                    return v
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                    _fail(where, 'a number', v)
+                return float(v)
+            return number
         info = np.iinfo(_dtype(base))
-        if not info.min <= int(value) <= info.max:
-            raise MessageTypeError(f'{where}: {value} out of range for {base}')
-        return int(value)
+        low, high = int(info.min), int(info.max)
+
+        def integer(v):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+                _fail(where, f'an integer ({base})', v)
+            v = int(v)
+            if not low <= v <= high:
+                raise MessageTypeError(f'{where}: {v} out of range for {base}')
+            return v
+        return integer
     sub, length = desc[1]
+    fixed = kind == Nodetype.ARRAY
+
+    def check_length(n):
+        if fixed and n != length:
+            raise MessageTypeError(f'{where}: got {n} elements, expected {length}')
+        if not fixed and length and n > length:
+            raise MessageTypeError(f'{where}: got {n} elements, at most {length} allowed')
+
     if sub[0] == Nodetype.BASE and not _is_string(sub):
-        if isinstance(value, (bytes, bytearray, memoryview)) and _dtype(sub[1][0]) == np.uint8:
-            array = np.frombuffer(value, dtype=np.uint8)
-        else:
-            try:
-                array = np.asarray(value, dtype=_dtype(sub[1][0]))
-            except (TypeError, ValueError) as exc:
-                raise MessageTypeError(f'{where}: cannot convert to {sub[1][0]} array: {exc}') from None
-        array = array.reshape(-1)
-        if not array.flags.c_contiguous:
-            array = np.ascontiguousarray(array)
-    else:
+        dtype = _dtype(sub[1][0])
+
+        def numeric(value):
+            if isinstance(value, (bytes, bytearray, memoryview)) and dtype == np.uint8:
+                array = np.frombuffer(value, dtype=np.uint8)
+            else:
+                try:
+                    array = np.asarray(value, dtype=dtype)
+                except (TypeError, ValueError) as exc:
+                    raise MessageTypeError(f'{where}: cannot convert to {sub[1][0]} array: {exc}') from None
+            array = array.reshape(-1)
+            if not array.flags.c_contiguous:
+                array = np.ascontiguousarray(array)
+            check_length(array.size)
+            return array
+        return numeric
+    element = _converter(f'{where}[]', sub)
+
+    def elements(value):
         if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
-            raise MessageTypeError(f'{where}: expected a list, got {type(value).__name__}')
-        array = [_coerce(typename, f'{field}[{i}]', sub, v) for i, v in enumerate(value)]
-    if kind == Nodetype.ARRAY and len(array) != length:
-        raise MessageTypeError(f'{where}: got {len(array)} elements, expected {length}')
-    if kind == Nodetype.SEQUENCE and length and len(array) > length:
-        raise MessageTypeError(f'{where}: got {len(array)} elements, at most {length} allowed')
-    return array
+            _fail(where, 'a list', value)
+        check_length(len(value))
+        return [element(v) for v in value]
+    return elements
+
+
+@functools.lru_cache(maxsize=None)
+def _plan(name):
+    """(class, {field: converter}, {field: default factory}) of a known type."""
+    converters, defaults = {}, {}
+    for field, desc in fields_of(name):
+        converters[field] = _converter(f'{name}.{field}', desc)
+        if desc[0] == Nodetype.BASE:
+            value = _base_default(desc[1][0])
+            defaults[field] = lambda value=value: value
+        else:
+            defaults[field] = lambda desc=desc: _default(desc)
+    return typestore().types[name], converters, defaults
 
 
 def new_message(typename, **fields):
@@ -196,36 +237,55 @@ def new_message(typename, **fields):
     when it is already contiguous uint8).
     """
     name = check_type(typename)
-    defs = dict(fields_of(name))
-    unknown = sorted(set(fields) - set(defs))
-    if unknown:
-        raise MessageTypeError(f'{name} has no field {", ".join(map(repr, unknown))}; fields: {", ".join(defs)}')
-    values = {}
-    for field, desc in defs.items():
-        values[field] = _coerce(name, field, desc, fields[field]) if field in fields else _default(desc)
-    return typestore().types[name](**values)
+    cls, converters, defaults = _plan(name)
+    if not converters.keys() >= fields.keys():
+        unknown = sorted(set(fields) - set(converters))
+        raise MessageTypeError(f'{name} has no field {", ".join(map(repr, unknown))}; '
+                               f'fields: {", ".join(converters)}')
+    return cls(**{f: converters[f](fields[f]) if f in fields else make() for f, make in defaults.items()})
 
 
 def serialize(msg, typename=None):
     """CDR bytes (with the 4-byte encapsulation header) of ``msg``, as ROS 2 writes them."""
-    name = check_type(typename) if typename else typename_of(msg)
+    return bytes(serialize_into(msg, typename))
+
+
+def serialize_into(msg, typename=None, buffer=None, align=1):
+    """CDR of ``msg`` as a memoryview, in ``buffer`` (a bytearray, reused when large enough).
+
+    The view's length is rounded up to ``align`` with zero bytes (Cyclone DDS wants 4).
+    """
     got = typename_of(msg)
+    name = check_type(typename) if typename else got
     if got is None or got != name:
         raise MessageTypeError(f'cannot serialise a {got or type(msg).__name__} as {name}')
+    store = typestore()
+    msgdef = store.get_msgdef(name)
     try:
-        return bytes(typestore().serialize_cdr(msg, name, little_endian=True))
-    except MessageTypeError:
-        raise
+        size = 4 + msgdef.getsize_cdr(0, msg, store)
+        padded = size + (-size % align)
+        if buffer is None or len(buffer) < padded:
+            buffer = bytearray(padded)
+        view = memoryview(buffer)[:padded]
+        view[:4] = b'\x00\x01\x00\x00'
+        view[size:padded] = bytes(padded - size)
+        end = msgdef.serialize_cdr_le(view[4:], 0, msg, store)
     except Exception as exc:
         raise MessageTypeError(f'cannot serialise {name}: {type(exc).__name__}: {exc}') from None
+    if end + 4 != size:
+        raise MessageTypeError(f'cannot serialise {name}: wrote {end + 4} bytes, expected {size}')
+    return view
 
 
 def deserialize(data, typename):
-    """The message of ``typename`` encoded in CDR ``data``; MalformedMessageError when invalid."""
+    """The message of ``typename`` encoded in CDR ``data``; MalformedMessageError when invalid.
+
+    Numeric arrays of the message are views on ``data`` (no copy).
+    """
     name = check_type(typename)
     store = typestore()
     try:
-        msg = store.deserialize_cdr(data, name)
+        msg = store.deserialize_cdr(memoryview(data), name)
         # rosbags accepts trailing bytes only; a sample that claims more than it holds is invalid
         size = 4 + store.get_msgdef(name).getsize_cdr(0, msg, store)
     except Exception as exc:

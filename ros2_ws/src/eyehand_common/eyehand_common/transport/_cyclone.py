@@ -177,9 +177,11 @@ class RawWriter:
         self.writer = DataWriter(participant(), topic(name, self.typename), _qos(profile, self.typename, True))
 
     def write(self, data):
-        # Cyclone needs the serialised size to be a multiple of 4; rmw pads the same way
+        """Write one sample; Cyclone wants whole 4-byte units (rmw pads with zeros the same way)."""
         pad = -len(data) % 4
-        ret = ddspy_write(self.writer._ref, bytes(data) + b'\0' * pad if pad else bytes(data))
+        if pad:
+            data = bytes(data) + bytes(pad)
+        ret = ddspy_write(self.writer._ref, data)
         if ret < 0:
             raise TransportError(f'DDS write failed on {self.writer.topic.get_name()} (return code {ret})')
 

@@ -1,6 +1,7 @@
 """The dds adapter: a node on Cyclone DDS that a ROS 2 graph sees as one of its own."""
 import math
 import re
+import threading
 import time
 
 from .. import messages
@@ -19,6 +20,8 @@ class Publisher:
         self.topic = topic
         self.qos = qos
         self._writer = _cyclone.RawWriter(topic, typename, qos)
+        self._buffer = None
+        self._lock = threading.Lock()
 
     def publish(self, msg):
         got = messages.typename_of(msg)
@@ -26,7 +29,10 @@ class Publisher:
             raise messages.MessageTypeError(
                 f'{self.node.get_name()}: publisher on {self.topic} takes {self.typename}, '
                 f'got {got or type(msg).__name__}')
-        self._writer.write(messages.serialize(msg, self.typename))
+        with self._lock:  # Cyclone copies the sample, so one buffer serves every publish
+            view = messages.serialize_into(msg, self.typename, self._buffer, align=4)
+            self._buffer = view.obj
+            self._writer.write(view)
 
     def publish_raw(self, data):
         """Publish a message already serialised to CDR (as the replay and recording tools hold them)."""
