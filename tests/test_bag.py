@@ -145,6 +145,12 @@ def test_sensor_data_qos_is_stored(tmp_path):
     qos = info['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles'][0]
     assert (qos['reliability'], qos['durability'], qos['history'], qos['depth']) == ('best_effort', 'volatile', 'keep_last', 5)
     assert info['topics_with_message_count'][0]['topic_metadata']['type'] == 'sensor_msgs/msg/Image'
+    from eyehand_common.transport import LATCHED, SENSOR_DATA
+
+    assert rosbag_qos(SENSOR_DATA)[:4] == rosbag_qos(Profile())[:4]
+    latched = rosbag_qos(LATCHED)
+    assert (latched.reliability.name, latched.durability.name, latched.depth) == ('RELIABLE', 'TRANSIENT_LOCAL', 1)
+    assert rosbag_qos(3).depth == 3 and rosbag_qos(None).reliability.name == 'RELIABLE'
     Profile.reliability = 'sometimes'
     with pytest.raises(BagError, match="reliability 'sometimes'"):
         rosbag_qos(Profile())
