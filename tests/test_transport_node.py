@@ -187,6 +187,7 @@ def test_new_message_defaults_and_nested_values():
         assert info.height == 0 and info.distortion_model == '' and info.d.shape == (0,)
         assert info.k.dtype == np.float64 and list(info.k[[0, 4, 8]]) == [1.0, 1.0, 1.0]
         assert info.roi.do_rectify is False
+        assert node.new_message('geometry_msgs/msg/Pose').orientation.w == 1.0  # the .msg default, as in rclpy
         plan = node.new_message('eyehand_msgs/msg/GraspPlan', grasp_posture=[0.1] * 6, winning_unit=-1)
         result = node.new_message('eyehand_msgs/msg/GraspResult', plan=plan, outcome='grasped')
         assert result.plan.winning_unit == -1 and result.header.frame_id == ''

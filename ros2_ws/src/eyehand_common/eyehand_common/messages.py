@@ -16,6 +16,10 @@ from rosbags.interfaces import Nodetype
 OWN_PACKAGE = 'eyehand_msgs'
 
 
+# .msg default values that rosbags' type store does not carry; rclpy's messages have them
+FIELD_DEFAULTS = {('geometry_msgs/msg/Quaternion', 'w'): 1.0}
+
+
 class MessageTypeError(TypeError):
     """An unknown message type, a field that does not exist or has the wrong type."""
 
@@ -223,7 +227,7 @@ def _plan(name):
     for field, desc in fields_of(name):
         converters[field] = _converter(f'{name}.{field}', desc)
         if desc[0] == Nodetype.BASE:
-            value = _base_default(desc[1][0])
+            value = FIELD_DEFAULTS.get((name, field), _base_default(desc[1][0]))
             defaults[field] = lambda value=value: value
         else:
             defaults[field] = lambda desc=desc: _default(desc)

@@ -51,6 +51,45 @@ class CoreStep:
         return self.step(topic, msg, t_ns)
 
 
+class ExactTimeStep:
+    """A core step over sets of messages with the same ``header.stamp``, one per input topic.
+
+    Like message_filters' TimeSynchronizer: ``step(inputs, t_ns)`` is called
+    with ``{topic: msg}`` once every input has delivered a message of one
+    stamp. What it sees does not depend on how the topics interleave (a
+    recorder in another process may store simultaneous messages of
+    different topics in another order than the node got them), only on
+    each topic's own order, which DDS and the bag keep. Sets older than a
+    completed one can no longer complete and are dropped, as are the oldest
+    when more than ``queue_size`` are pending.
+    """
+
+    def __init__(self, inputs, outputs, step, queue_size=10, name='', types=None, qos=None):
+        if not callable(step):
+            raise ReplayError(f'step {name or step!r} is not callable')
+        if int(queue_size) < 1:
+            raise ReplayError(f'queue_size must be >= 1, got {queue_size}')
+        self.inputs, self.outputs = tuple(inputs), tuple(outputs)
+        self.step, self.queue_size, self.name = step, int(queue_size), name
+        self.types, self.qos = dict(types or {}), dict(qos or {})
+        self.pending_ = {}
+
+    def __call__(self, topic, msg, t_ns):
+        header = getattr(msg, 'header', None)
+        if header is None:
+            raise ReplayError(f'{step_name(self)}: {topic} messages have no header to synchronise on')
+        stamp = (header.stamp.sec, header.stamp.nanosec)
+        self.pending_.setdefault(stamp, {})[topic] = msg
+        if len(self.pending_[stamp]) < len(self.inputs):
+            while len(self.pending_) > self.queue_size:
+                del self.pending_[min(self.pending_)]
+            return None
+        complete = self.pending_.pop(stamp)
+        for older in [s for s in self.pending_ if s < stamp]:
+            del self.pending_[older]
+        return self.step(complete, t_ns)
+
+
 def step_name(step):
     return getattr(step, 'name', '') or type(step).__name__
 

@@ -6,6 +6,7 @@ serialise every element of a ``sequence<uint8>`` in Python (~80 images/s).
 The payload is rosbags' CDR, byte-identical to what rmw_cyclonedds writes.
 """
 import os
+import sys
 import threading
 from importlib import metadata
 from pathlib import Path
@@ -86,6 +87,9 @@ def participant():
         if _participant is None:
             apply_local_config()
             did = domain_id()
+            if cyclonedds_version() != TESTED_CYCLONEDDS:
+                sys.stderr.write(f'[WARN] eyehand dds transport: cyclonedds {cyclonedds_version()} installed, '
+                                 f'tested with {TESTED_CYCLONEDDS} (raw-bytes writes use its C layer)\n')
             try:
                 _participant = DomainParticipant(did, qos=Qos(Policy.Userdata(data=b'enclave=/;')))
             except Exception as exc:
