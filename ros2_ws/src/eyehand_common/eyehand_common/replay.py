@@ -12,7 +12,11 @@ the outputs field by field against the recorded outputs.
 For the replay to match, a step must be deterministic given its inputs:
 no wall clock, no unseeded randomness, output stamps taken from input
 messages (``t_ns`` is the receive time, which differs between the node and
-the recorder).
+the recorder). A recorder in another process keeps each topic's order but
+may interleave simultaneous messages of different topics differently from
+the node: a step that combines topics should pair them by stamp
+(:class:`ExactTimeStep`), or the node records its own inputs
+(``attach_step(..., recorder=...)``).
 """
 import dataclasses
 import math
