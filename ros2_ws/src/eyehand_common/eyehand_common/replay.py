@@ -79,6 +79,8 @@ class ExactTimeStep:
         self.pending_ = {}
 
     def __call__(self, topic, msg, t_ns):
+        if topic not in self.inputs:
+            raise ReplayError(f'{step_name(self)}: {topic} is not one of its inputs {", ".join(self.inputs)}')
         header = getattr(msg, 'header', None)
         if header is None:
             raise ReplayError(f'{step_name(self)}: {topic} messages have no header to synchronise on')
@@ -167,7 +169,7 @@ def attach_step(node, step, types=None, qos=None, recorder=None):
 
     publishers = {t: node.create_publisher(typename(t), t, profile(t)) for t in step.outputs}
     if recorder is not None:
-        for topic in step.inputs + step.outputs:
+        for topic in tuple(step.inputs) + tuple(step.outputs):
             if topic not in recorder.topics:
                 recorder.add_topic(topic, typename(topic), profile(topic))
 
