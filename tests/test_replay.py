@@ -277,5 +277,7 @@ def test_exact_time_step_in_replay_of_a_reordered_recording(tmp_path):
             for out_topic, out in run_step(step, topic, msg, t):
                 bag.write(out_topic, out, t * 1000)
     assert replay(tmp_path / 'live', [synced()]).ok
-    with pytest.raises(ReplayError, match='disparity: /x messages have no header'):
-        synced()('/x', new('std_msgs/msg/Int32'), 0)
+    with pytest.raises(ReplayError, match='disparity: /left messages have no header'):
+        synced()('/left', new('std_msgs/msg/Int32'), 0)
+    with pytest.raises(ReplayError, match='disparity: /x is not one of its inputs /left, /right, /joints'):
+        synced()('/x', items[0][1], 0)
