@@ -9,10 +9,11 @@ SHELL ["/bin/bash", "-c"]
 ENV DEBIAN_FRONTEND=noninteractive PIP_BREAK_SYSTEM_PACKAGES=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 
 RUN apt-get update && apt-get install -y --no-install-recommends \
-      python3-pip python3-numpy ros-jazzy-rmw-cyclonedds-cpp \
+      build-essential python3-pip python3-numpy ros-jazzy-rmw-cyclonedds-cpp \
       ros-jazzy-sensor-msgs ros-jazzy-trajectory-msgs ros-jazzy-rosbag2-storage-mcap \
     && rm -rf /var/lib/apt/lists/*
 
+# pybullet has no wheel for Python 3.12 (Ubuntu 24.04): pip compiles it (~15 min).
 COPY docker/requirements-jazzy.txt /tmp/requirements-jazzy.txt
 RUN python3 -m pip install --no-cache-dir --ignore-installed -r /tmp/requirements-jazzy.txt
 
