@@ -12,13 +12,16 @@ two OS processes on loopback:
 
 Transports: ``port`` (two eyehand nodes: to_image_msg + rosbags CDR + our DDS
 writer, callback with from_image_msg), ``raw`` (cyclonedds with pre-serialised
-bytes, no message objects), ``tcp`` (one TCP connection carrying the same bytes).
+bytes, no message objects), ``tcp`` (one TCP connection carrying the same bytes;
+TCP's own flow control keeps it lossless, so it streams without the ack window).
+The CPU column is each process's CPU time per image during the throughput run.
 
     .venv/bin/python scripts/bench_transport.py --out results/bench_transport.json
 """
 import argparse
 import json
 import os
+import resource
 import socket
 import struct
 import subprocess
@@ -33,6 +36,7 @@ TRANSPORTS = ('port', 'raw', 'tcp')
 IMAGE = 'sensor_msgs/msg/Image'
 ACK = 'std_msgs/msg/UInt64'
 STAMP_OFFSET = 4  # header.stamp.sec right after the CDR encapsulation
+CPU_START = [0.0]  # CPU time when the measured part of a child began
 
 
 def payload(size, seed):
@@ -94,6 +98,7 @@ def receive_port(args, expected):
 
     node.create_subscription(IMAGE, '/bench/image', on_image, COMMAND)
     print('ready', flush=True)
+    CPU_START[0] = cpu_seconds()
     end = time.monotonic() + args.timeout
     while state['n'] < args.expect and time.monotonic() < end:
         node.spin_once(0.05)
@@ -114,6 +119,7 @@ def receive_raw(args, expected):
     size = int(np.prod(expected))  # no deserialisation: the payload must at least hold the pixels
     ok = True
     print('ready', flush=True)
+    CPU_START[0] = cpu_seconds()
     end = time.monotonic() + args.timeout
     while n < args.expect and time.monotonic() < end:
         waitset.wait(50_000_000)
@@ -147,6 +153,7 @@ def _recv_exact(conn, n):
 def receive_tcp(args, expected):
     server = socket.create_server(('127.0.0.1', 0))
     print('ready', server.getsockname()[1], flush=True)
+    CPU_START[0] = cpu_seconds()
     server.settimeout(args.timeout)
     conn, _ = server.accept()
     conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -196,6 +203,7 @@ def send_port(args, image):
     wait_matched(pub.get_subscription_count)
     time.sleep(0.2)
     schedule = paced(args)
+    CPU_START[0] = cpu_seconds()
     start = time.monotonic()
     for i in range(args.expect):
         if schedule is None:
@@ -222,6 +230,7 @@ def send_raw(args, image):
     time.sleep(0.2)
     acked = 0
     schedule = paced(args)
+    CPU_START[0] = cpu_seconds()
     start = time.monotonic()
     for i in range(args.expect):
         if schedule is None:
@@ -246,6 +255,7 @@ def send_tcp(args, image, port):
     conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     prefix = struct.pack('<I', len(buf))
     schedule = paced(args)
+    CPU_START[0] = cpu_seconds()
     start = time.monotonic()
     for i in range(args.expect):
         if schedule is not None:
@@ -257,10 +267,16 @@ def send_tcp(args, image, port):
 
 # --- orchestration ----------------------------------------------------------------------------------
 
+def cpu_seconds():
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def child(args):
     expected = SIZES[args.size] + (3,)
     if args.child == 'receiver':
         result = {'port': receive_port, 'raw': receive_raw, 'tcp': receive_tcp}[args.transport](args, expected)
+        result['receiver_cpu_s'] = cpu_seconds() - CPU_START[0]
         print(json.dumps(result), flush=True)
     else:
         image = payload(args.size, args.seed)
@@ -270,6 +286,7 @@ def child(args):
             send_raw(args, image)
         else:
             send_tcp(args, image, args.tcp_port)
+        print(json.dumps({'sender_cpu_s': cpu_seconds() - CPU_START[0]}), flush=True)
 
 
 def run_pair(args, transport, size, mode, expect, env):
@@ -284,11 +301,12 @@ def run_pair(args, transport, size, mode, expect, env):
         if not ready or ready[0] != 'ready':
             raise RuntimeError(f'{transport} receiver did not start')
         extra = ['--tcp-port', ready[1]] if transport == 'tcp' else []
-        sender = subprocess.Popen(common + ['--child', 'sender'] + extra, env=env)
+        sender = subprocess.Popen(common + ['--child', 'sender'] + extra, env=env, stdout=subprocess.PIPE, text=True)
         procs.append(sender)
         out, _ = receiver.communicate(timeout=args.timeout + 30)
-        sender.wait(timeout=30)
+        sender_out, _ = sender.communicate(timeout=30)
         result = json.loads(out.strip().splitlines()[-1])
+        result.update(json.loads(sender_out.strip().splitlines()[-1]))
         result['sent'] = expect
         return result
     finally:
@@ -298,9 +316,16 @@ def run_pair(args, transport, size, mode, expect, env):
                 p.wait(timeout=10)
 
 
+def cpu_per_message(run):
+    """CPU per image of each process in a throughput run (set-up excluded)."""
+    send = run['sender_cpu_s'] / run['sent'] * 1e3
+    recv = run['receiver_cpu_s'] / run['sent'] * 1e3
+    return f'{send:.2f} + {recv:.2f}'
+
+
 def table(results, sizes):
     lines = [f'{"size":8} {"transport":10} {"msg/s":>9} {"MB/s":>8} {"lost":>5} {"p50 ms":>8} {"p99 ms":>8} '
-             f'{"vs raw":>7}']
+             f'{"vs raw":>7} {"cpu ms/msg (send+recv)":>23}']
     for size in sizes:
         raw = results[size]['raw']['throughput'].get('msg_per_s')
         for transport in TRANSPORTS:
@@ -310,7 +335,8 @@ def table(results, sizes):
             ratio = rate / raw if raw else float('nan')
             lines.append(f'{size:8} {transport:10} {rate:9.0f} {thr.get("mb_per_s", float("nan")):8.1f} '
                          f'{thr["sent"] - thr["received"]:5d} {lat.get("p50_ms", float("nan")):8.2f} '
-                         f'{lat.get("p99_ms", float("nan")):8.2f} {ratio:7.2f}')
+                         f'{lat.get("p99_ms", float("nan")):8.2f} {ratio:7.2f} '
+                         f'{cpu_per_message(thr):>23}')
     return '\n'.join(lines)
 
 
