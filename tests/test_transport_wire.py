@@ -186,3 +186,47 @@ def test_latched_topic_reaches_a_late_joiner(node):
     finally:
         late.destroy()
         pub.destroy()
+
+
+def test_ros_discovery_info_maps_nodes_to_their_endpoints(node):
+    from cyclonedds.core import Policy, Qos
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    from cyclonedds._clayer import ddspy_read
+
+    info_type = 'rmw_dds_common/msg/ParticipantEntitiesInfo'
+    owner = create_node('graph_owner')
+    pub = owner.create_publisher('std_msgs/msg/Float64MultiArray', '/wire/graph', COMMAND)
+    owner.create_subscription('sensor_msgs/msg/JointState', '/wire/graph_in', print, COMMAND)
+    dp = DomainParticipant(_cyclone.domain_id())
+    qos = Qos(Policy.Reliability.Reliable(0), Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
+    info_reader = DataReader(dp, Topic(dp, 'ros_discovery_info', _cyclone.idl_type(info_type)), qos)
+    data_reader, dp2 = foreign_reader('/wire/graph', 'std_msgs/msg/Float64MultiArray', COMMAND)[::-1]
+    try:
+        assert wait_for(lambda: data_reader.get_matched_publications())
+        writer_key = data_reader.get_matched_publication_data(data_reader.get_matched_publications()[0]).key
+
+        def latest():
+            samples = ddspy_read(info_reader._ref, _cyclone.ANY_STATE, 4)
+            return [messages.deserialize(d, info_type) for d, i in samples if i.valid_data]
+
+        def owner_entry():
+            for info in latest():
+                for entry in info.node_entities_info_seq:
+                    if entry.node_name == 'graph_owner':
+                        return info, entry
+            return None
+
+        assert wait_for(owner_entry)
+        info, entry = owner_entry()
+        assert entry.node_namespace == '/'
+        assert bytes(info.gid.data) == _cyclone.participant().guid.bytes
+        assert [bytes(g.data) for g in entry.writer_gid_seq] == [writer_key.bytes]
+        assert len(entry.reader_gid_seq) == 1
+        owner.destroy()
+        assert wait_for(lambda: owner_entry() is None)
+    finally:
+        owner.destroy()
+        del info_reader, data_reader, dp, dp2

@@ -143,10 +143,10 @@ def ros_topic_name(name):
     return 'rt/' + name.lstrip('/')
 
 
-def topic(name, typename):
+def topic(name, typename, dds_name=None):
     """The DDS topic for ROS topic ``name`` of ``typename`` (one per name, as in ROS 2)."""
     dp = participant()
-    dds_name = ros_topic_name(name)
+    dds_name = dds_name or ros_topic_name(name)
     typename = messages.check_type(typename)
     with _lock:
         have = _topics.get(dds_name)
@@ -176,9 +176,11 @@ def _qos(profile, typename, writer):
 class RawWriter:
     """A DataWriter fed with CDR bytes (encapsulation header included)."""
 
-    def __init__(self, name, typename, profile):
+    def __init__(self, name, typename, profile, dds_name=None):
         self.typename = messages.check_type(typename)
-        self.writer = DataWriter(participant(), topic(name, self.typename), _qos(profile, self.typename, True))
+        self.writer = DataWriter(participant(), topic(name, self.typename, dds_name),
+                                 _qos(profile, self.typename, True))
+        self.gid = self.writer.guid.bytes
 
     def write(self, data):
         """Write one sample; Cyclone wants whole 4-byte units (rmw pads with zeros the same way)."""
@@ -202,6 +204,7 @@ class RawReader:
     def __init__(self, name, typename, profile):
         self.typename = messages.check_type(typename)
         self.reader = DataReader(participant(), topic(name, self.typename), _qos(profile, self.typename, False))
+        self.gid = self.reader.guid.bytes
         self.condition = ReadCondition(self.reader, ANY_STATE)
 
     def take(self, n=64):
@@ -217,6 +220,54 @@ class RawReader:
     def close(self):
         _delete(self.condition)
         _delete(self.reader)
+
+
+class GraphInfo:
+    """The process's nodes and their endpoints on ``ros_discovery_info``, as rmw_cyclonedds publishes them.
+
+    ROS 2 tools read it to tell which node owns which reader and writer
+    (``ros2 node list``, ``ros2 node info``); topics are visible without it.
+    """
+
+    TOPIC = 'ros_discovery_info'
+    TYPE = 'rmw_dds_common/msg/ParticipantEntitiesInfo'
+
+    def __init__(self):
+        from ._common import QosProfile
+
+        self.nodes = {}
+        self._lock = threading.Lock()
+        self._writer = RawWriter(self.TOPIC, self.TYPE, QosProfile('discovery', True, 1, True), dds_name=self.TOPIC)
+
+    def message(self):
+        gid = lambda data: messages.new_message('rmw_dds_common/msg/Gid', data=bytearray(data))  # noqa: E731
+        infos = [messages.new_message('rmw_dds_common/msg/NodeEntitiesInfo', node_namespace='/', node_name=name,
+                                      reader_gid_seq=[gid(g) for g in readers],
+                                      writer_gid_seq=[gid(g) for g in writers])
+                 for name, readers, writers in self.nodes.values()]
+        return messages.new_message(self.TYPE, gid=gid(participant().guid.bytes), node_entities_info_seq=infos)
+
+    def update(self, key, name=None, readers=(), writers=()):
+        """Set (or, with name None, remove) one node's entry and publish the whole table."""
+        with self._lock:
+            if name is None:
+                self.nodes.pop(key, None)
+            else:
+                self.nodes[key] = (name, list(readers), list(writers))
+            self._writer.write(messages.serialize(self.message()))
+
+
+_graph = None
+_graph_lock = threading.Lock()
+
+
+def graph():
+    """The process's GraphInfo (created with the first node)."""
+    global _graph
+    with _graph_lock:
+        if _graph is None:
+            _graph = GraphInfo()
+        return _graph
 
 
 def new_waitset():

@@ -123,6 +123,11 @@ class DdsNode(NodeBase):
         self._destroyed = False
         if self.declare_parameter('use_sim_time', False, 'Take time from /clock (rosgraph_msgs/Clock)'):
             self._sim_clock = self._attach(Subscription(self, 'rosgraph_msgs/msg/Clock', '/clock', None, CLOCK))
+        self._announce()
+
+    def _announce(self):
+        readers = [s._reader.gid for s in self._subscriptions + ([self._sim_clock] if self._sim_clock else [])]
+        _cyclone.graph().update(id(self), self._name, readers, [p._writer.gid for p in self._publishers])
 
     def get_name(self):
         return self._name
@@ -146,6 +151,7 @@ class DdsNode(NodeBase):
         self._check_alive()
         pub = Publisher(self, messages.check_type(typename), topic, check_qos(qos))
         self._publishers.append(pub)
+        self._announce()
         return pub
 
     def create_subscription(self, typename, topic, callback, qos, raw=False):
@@ -154,6 +160,7 @@ class DdsNode(NodeBase):
             raise TransportError(f'{self._name}: subscription callback for {topic} is not callable')
         sub = self._attach(Subscription(self, messages.check_type(typename), topic, callback, check_qos(qos), raw))
         self._subscriptions.append(sub)
+        self._announce()
         return sub
 
     def create_timer(self, period_s, callback):
@@ -242,3 +249,4 @@ class DdsNode(NodeBase):
             pub.destroy()
         self._timers.clear()
         _cyclone._delete(self._waitset)
+        _cyclone.graph().update(id(self))
