@@ -112,7 +112,8 @@ def test_reidentification_keeps_the_target_among_same_colour_objects():
     # other yellow discs are inside the search window too.
     shifted = [(c, (x - 37, y + 12), r, s) for c, (x, y), r, s in objs]
     after = _scene(objects=shifted)
-    new = vision.reidentify(before, before, target, after, after, 'yellow', predicted_shift=(-12.0, 12.0))
+    guess = target.left + (-12.0, 12.0)
+    new = vision.reidentify(before, before, target, after, after, 'yellow', predicted=(guess, guess))
     assert abs(new.left[0] - (160.5 - 37)) < 0.5 and abs(new.left[1] - 112.5) < 0.5
     assert new.score > 0.9
 

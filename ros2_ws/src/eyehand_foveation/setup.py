@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'train_foveation = eyehand_foveation.training:main',
             'eval_foveation = eyehand_foveation.evaluation:main',
+            'foveation_node = eyehand_foveation.node:main',
         ],
     },
 )

@@ -30,11 +30,11 @@ from .vision import SoftwareVergence
 
 KIND = 'foveation_samples'
 VERSION = 1
-# Half-widths of the uniform random movements (rad): twice the largest
+# Half-widths of the uniform random movements (rad): more than twice the largest
 # target offset in the input images (about 25 deg horizontally, 19 deg
 # vertically), so that for every target the accepted movements fill the
 # whole disc of improving movements and their mean is the saccade.
-MOVEMENT_RANGE = (0.70, 0.55, 0.08)
+MOVEMENT_RANGE = (0.85, 0.65, 0.10)
 START_VERGENCE_NOISE = 0.03    # rad around the start fixation's vergence
 TARGET_HEIGHT_RANGE = (0.010, 0.025)   # object centres: half of the 20-50 mm object heights
 

@@ -76,3 +76,15 @@ class HeadGeometry:
         depth = np.linalg.norm(d, axis=-1) - self.forward_offset
         vergence = 2.0 * np.arctan(0.5 * self.baseline / depth)
         return pan, tilt, vergence
+
+    def triangulate(self, left_xy, right_xy, pan, tilt):
+        """World point seen at ``left_xy`` and ``right_xy`` (parallel cameras: depth from the disparity)."""
+        left_xy = np.asarray(left_xy, dtype=float)
+        right_xy = np.asarray(right_xy, dtype=float)
+        disparity = np.maximum(left_xy[..., 0] - right_xy[..., 0], 1e-3)
+        z = self.fx * self.baseline / disparity
+        x = (0.5 * (left_xy[..., 0] + right_xy[..., 0]) - self.cx) / self.fx * z
+        y = (0.5 * (left_xy[..., 1] + right_xy[..., 1]) - self.cy) / self.fy * z
+        forward, left, up = self.head_axes(pan, tilt)
+        centre = self.pivot + self.forward_offset * forward
+        return centre + z[..., None] * forward - x[..., None] * left - y[..., None] * up

@@ -357,20 +357,24 @@ class TargetVision:
         right_xy, score = self._stereo_partner(left, right, colour, left_xy)
         return Target(left_xy, right_xy, score)
 
-    def reidentify(self, prev_left, prev_right, target, left, right, colour, predicted_shift=(0.0, 0.0)):
+    def reidentify(self, prev_left, prev_right, target, left, right, colour, predicted=None):
         """Find ``target`` (from the previous images) in the new images by correlation.
 
-        ``predicted_shift`` is the expected image motion (dx, dy) in pixels
-        from the motor command (an efference copy); the search window is
-        centred there.
+        ``predicted`` is (left_xy, right_xy), where the motor command should
+        have moved the target (an efference copy); the search windows are
+        centred there, or at the old positions when it is None.
         """
         left, right = check_image(left, 'left image'), check_image(right, 'right image', left.shape[:2])
         h = self.template_half_size
+        if predicted is None:
+            predicted = (target.left, target.right)
         out = []
         score_min = 1.0
-        for prev, new, xy, what in ((prev_left, left, target.left, 'left'), (prev_right, right, target.right, 'right')):
+        for prev, new, xy, guess, what in ((prev_left, left, target.left, predicted[0], 'left'),
+                                           (prev_right, right, target.right, predicted[1], 'right')):
             template, offset = _patch(prev, xy[0], xy[1], h)
-            guess = (xy[0] + predicted_shift[0], xy[1] + predicted_shift[1])
+            if not np.all(np.isfinite(guess)):
+                raise TargetNotFound(f'the {colour} target is predicted outside the {what} image')
             x, y, score = match(template, offset, new, guess, self.search_radius_px)
             if score < self.min_score:
                 raise TargetNotFound(f'the {colour} target was lost in the {what} image (correlation {score:.2f})')

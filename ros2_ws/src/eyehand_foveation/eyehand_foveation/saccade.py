@@ -1,0 +1,106 @@
+"""The saccade loop (ROS-free): select the goal-coloured target, then per stereo pair
+re-identify it, test the centre region and command the next saccade.
+
+Used by the rendered evaluation (images from the simulator in-process) and
+by ``foveation_node`` (images from topics); both feed it stereo pairs taken
+after the head has settled.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .collection import clip_gaze
+from .geometry import HeadGeometry
+from .vision import TargetNotFound, TargetVision, check_image
+
+
+@dataclass
+class SaccadeStep:
+    done: bool
+    success: bool = False
+    command: tuple = None          # (pan, tilt) to execute next, absolute rad
+    reason: str = ''
+    result: dict = field(default_factory=dict)
+
+
+class SaccadeLoop:
+    def __init__(self, controller, vision=None, region=0.0025, max_saccades=10, geometry=None):
+        self.controller = controller
+        self.vision = TargetVision() if vision is None else vision
+        self.region = region
+        self.max_saccades = max_saccades
+        sv = controller.vergence_geometry_
+        self.sv = sv
+        if geometry is None:
+            geometry = HeadGeometry(image_size=sv.camera_size)
+            geometry.fx = geometry.fy = sv.fx
+            geometry.cx, geometry.cy = sv.cx, sv.cy
+        self.geometry = geometry
+        sv.centre_region_half_side(region)
+        self.vergence = float(np.mean(sv.vergence_range))
+        self.colour = None
+
+    def start(self, colour, vergence=None, hint_left=None):
+        """Begin foveating the ``colour`` object (nearest ``hint_left`` in the left image, else the most salient)."""
+        self.vision.gate.check_colour(colour)
+        self.colour = colour
+        self.hint_left = hint_left
+        if vergence is not None:
+            self.vergence = float(self.sv.clamp(vergence))
+        self.saccades = 0
+        self.target = None
+        self.previous = None
+        self.predicted = None
+
+    def _result(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
+        coords = (np.full(2, np.nan), np.full(2, np.nan))
+        if self.target is not None:
+            xl, xr, yl, yr = self.sv.to_input(self.target.left, self.target.right, self.vergence)
+            coords = (np.array([xl, yl]), np.array([xr, yr]))
+        foveated = None
+        if left is not None:
+            foveated = self.sv.crop(left, left, self.vergence)[0]
+        return {'success': bool(success), 'saccade_count': int(self.saccades), 'goal_colour': self.colour,
+                'centre_region': float(self.region), 'target_left': coords[0], 'target_right': coords[1],
+                'pan': float(pan), 'tilt': float(tilt), 'vergence': float(self.vergence),
+                'foveated_image': foveated, 'reason': reason}
+
+    def _done(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
+        return SaccadeStep(True, success, None, reason, self._result(success, reason, left, pan, tilt))
+
+    def step(self, left, right, pan, tilt):
+        """One stereo pair taken at gaze (pan, tilt) after the head settled."""
+        if self.colour is None:
+            raise RuntimeError('call start(colour) before step()')
+        W, H = self.sv.camera_size
+        try:
+            left = check_image(left, 'left image', (H, W))
+            right = check_image(right, 'right image', (H, W))
+        except ValueError as exc:
+            return self._done(False, str(exc))
+        if not (np.isfinite(pan) and np.isfinite(tilt)):
+            return self._done(False, f'gaze is not finite (pan {pan}, tilt {tilt})')
+        try:
+            if self.target is None:
+                self.target = self.vision.select(left, right, self.colour, self.hint_left)
+            else:
+                self.target = self.vision.reidentify(*self.previous, self.target, left, right, self.colour,
+                                                     predicted=self.predicted)
+        except TargetNotFound as exc:
+            return self._done(False, str(exc), left, pan, tilt)
+        xl, xr, yl, yr = self.sv.to_input(self.target.left, self.target.right, self.vergence)
+        if self.sv.in_centre_region(self.target.left, self.target.right, self.vergence, self.region):
+            return self._done(True, 'target in the centre region of both input images', left, pan, tilt)
+        if self.saccades >= self.max_saccades:
+            return self._done(False, f'not foveated after {self.max_saccades} saccades', left, pan, tilt)
+        dp, dt, dv = (float(v[0]) for v in self.controller.saccade(pan, tilt, self.vergence, xl, xr, yl, yr))
+        new_pan, new_tilt = (float(v) for v in clip_gaze(pan + dp, tilt + dt))
+        # Efference copy: where the target should appear after the saccade (stereo depth from its
+        # disparity), the centre of the correlation search.
+        point = self.geometry.triangulate(self.target.left, self.target.right, pan, tilt)
+        self.predicted = (self.geometry.project(point, new_pan, new_tilt, 'left')[0],
+                          self.geometry.project(point, new_pan, new_tilt, 'right')[0])
+        self.previous = (left, right)
+        self.vergence = float(self.sv.clamp(self.vergence + dv))
+        self.saccades += 1
+        return SaccadeStep(False, command=(new_pan, new_tilt))
