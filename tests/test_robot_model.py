@@ -150,3 +150,38 @@ def test_within_limits_and_home_posture():
     q[1, 4] = math.radians(140)   # past the wrist-pitch limit
     q[2, 0] = -math.radians(175)
     np.testing.assert_array_equal(rm.within_limits(q), [True, False, False])
+
+
+def test_forward_kinematics_agrees_with_pybullet_link_poses():
+    pb = pytest.importorskip('pybullet')
+    from eyehand_sim import urdf_model
+    client = pb.connect(pb.DIRECT)
+    try:
+        arm = pb.loadURDF(urdf_model.ARM_URDF, config.ARM_BASE_XYZ, useFixedBase=True, physicsClientId=client)
+        names = {pb.getJointInfo(arm, j, physicsClientId=client)[12].decode(): j
+                 for j in range(pb.getNumJoints(arm, physicsClientId=client))}
+        q = random_joints(generator(4, 'test'), 200)
+        T = rm.forward_kinematics(q)
+        wrist = rm.wrist_centre(q)
+        worst_pos = worst_rot = 0.0
+        for k in range(len(q)):
+            for j, v in enumerate(q[k]):
+                pb.resetJointState(arm, j, v, physicsClientId=client)
+            grasp = pb.getLinkState(arm, names[urdf_model.GRASP_FRAME], computeForwardKinematics=True, physicsClientId=client)
+            R = np.array(pb.getMatrixFromQuaternion(grasp[5])).reshape(3, 3)
+            link5 = pb.getLinkState(arm, names['link_5'], computeForwardKinematics=True, physicsClientId=client)
+            worst_pos = max(worst_pos, np.linalg.norm(np.array(grasp[4]) - T[k, :3, 3]),
+                            np.linalg.norm(np.array(link5[4]) - wrist[k]))
+            worst_rot = max(worst_rot, np.abs(R - T[k, :3, :3]).max())
+        assert worst_pos < 1e-4     # 0.1 mm
+        assert worst_rot < 1e-6
+    finally:
+        pb.disconnect(client)
+
+
+def test_shipped_urdfs_are_generated_from_the_config():
+    from eyehand_sim import urdf_model
+    with open(urdf_model.ARM_URDF) as f:
+        assert f.read() == urdf_model.arm_urdf(), 'run: python -m eyehand_sim.urdf_model'
+    with open(urdf_model.HEAD_URDF) as f:
+        assert f.read() == urdf_model.head_urdf(), 'run: python -m eyehand_sim.urdf_model'

@@ -56,7 +56,6 @@ TABLE_HEIGHT = 0.75           # floor at z = -TABLE_HEIGHT
 TABLE_X = (-0.40, 0.40)
 TABLE_Y = (-0.40, 0.40)
 TABLE_RGBA = (0.55, 0.55, 0.55, 1.0)   # neutral grey: no hue to confuse the colour gate
-FLOOR_RGBA = (0.30, 0.30, 0.30, 1.0)
 
 # Arm (see module docstring for the kinematic chain).
 ARM_BASE_XYZ = (0.0, -0.50, 0.0)
@@ -83,9 +82,11 @@ ARM_JOINT_LIMITS = (          # (lower, upper) rad
 )
 ARM_MAX_VELOCITY = 1.5        # rad/s per joint: default duration of a linear joint move
 ARM_MAX_TORQUE = 400.0        # N m, position-controller limit in physics
-# Home posture: arm turned away from the table (towards -y) and folded down
-# beside the pedestal, out of the cameras' view of the table top.
-ARM_HOME = (_d(-90.0), _d(-20.0), _d(150.0), 0.0, _d(60.0), 0.0)
+# Home posture: the arm turned away from the table (base yaw -90 deg points
+# the arm plane to -y), upper arm leaning outwards, forearm and gripper
+# hanging down beside the pedestal. Every link stays at y < -0.44, so no
+# line of sight from the head (y = 0) to the table top (y >= -0.4) meets it.
+ARM_HOME = (_d(-90.0), _d(20.0), _d(150.0), 0.0, _d(10.0), 0.0)
 
 # Gripper: two prismatic fingers, joint value = distance of the finger's
 # inner pad face from the grasp frame's y-z plane (half the opening).
@@ -94,6 +95,12 @@ FINGER_TRAVEL = (0.0, 0.035)
 GRIPPER_OPEN = 0.030          # 60 mm opening: brick's 24 mm short side with 18 mm margin each side
 GRIPPER_CLOSED = 0.0          # commanded when closing; the brick stops the fingers
 GRIPPER_FORCE = 40.0          # N per finger
+# Closed fingers are held this far inside where the brick stopped them. The
+# PyBullet position motor's force grows with the error, so this sets the
+# grip: 0.5 mm dropped the brick on a fast move, 3 mm held it within 1.6 mm
+# over pick, move home and back (measured). Commanding 0 instead saturates
+# both motors and lets the finger pair drift sideways (4-7 mm measured).
+GRIPPER_SQUEEZE = 0.003
 FINGER_THICKNESS = 0.010      # along the closing axis
 FINGER_WIDTH = 0.022          # along the grasp frame's y
 FINGER_PAD_LENGTH = 0.024     # pads reach 12 mm beyond the grasp point along the approach
@@ -138,7 +145,9 @@ PRE_GRASP_HEIGHT = 0.06       # the paper's pre-grasp posture 6 cm above the gra
 REACHABLE_RECT_X = (-0.20, 0.20)
 REACHABLE_RECT_Y = (-0.35, -0.10)
 
-# Other objects: boxes and cylinders in hue-distinct colours, none red.
+# Other objects: boxes and cylinders in six hue-distinct saturated colours,
+# none red (nor orange, too close to red for a colour gate), none white: the
+# tiny renderer's background is white.
 OBJECT_COLOURS = {            # name -> rgba; hue in degrees in the comment
     'yellow': (0.90, 0.85, 0.10, 1.0),    # 57
     'green': (0.10, 0.75, 0.15, 1.0),     # 124
@@ -146,7 +155,6 @@ OBJECT_COLOURS = {            # name -> rgba; hue in degrees in the comment
     'blue': (0.10, 0.20, 0.90, 1.0),      # 233
     'purple': (0.50, 0.15, 0.80, 1.0),    # 272
     'magenta': (0.85, 0.10, 0.75, 1.0),   # 307
-    'white': (0.95, 0.95, 0.95, 1.0),     # none (saturation ~0)
 }
 OBJECT_SHAPES = ('box', 'cylinder')
 OBJECT_SIZE_RANGE = (0.020, 0.050)  # edge or diameter, and height
@@ -160,3 +168,6 @@ TABLE_MARGIN = 0.02           # keep objects this far inside the table edge
 TIME_STEP = 1.0 / 240.0
 GRAVITY = -9.81
 PATH_CHECK_STEP = math.radians(1.0)  # collision-check resolution of linear joint paths (largest joint change)
+COLLISION_MARGIN = 0.002     # m: closer than this to the table, head, floor or an object counts as a collision
+SETTLE_S = 0.2               # s of physics after a move, holding the target
+GRIPPER_TIME_S = 0.5         # s of physics to open or close the fingers

@@ -1,0 +1,483 @@
+"""The PyBullet world of the eye-hand setup, as an in-process API.
+
+One :class:`World` owns one PyBullet client (DIRECT by default, GUI on
+request), so several worlds can live in one process. Images are rendered
+with ER_TINY_RENDERER from the view and projection matrices of
+:class:`eyehand_sim.camera_model.StereoHead`, so they agree with the
+geometric camera model. The arm is moved along linear joint paths by
+position-controlled motors in physics; a brick is held by the fingers'
+contact and friction only.
+"""
+import math
+
+import numpy as np
+import pybullet as pb
+
+from eyehand_common.seeds import generator
+
+from . import config
+from . import robot_model
+from . import urdf_model
+from .camera_model import StereoHead
+
+_HELD_MIN_FORCE = 0.5   # N of normal force on each finger for the brick to count as held
+
+
+def _yaw_quaternion(yaw):
+    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
+
+
+def _yaw_of(quaternion):
+    x, y, z, w = quaternion
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class World:
+    """Table, arm with gripper, pan-tilt stereo head, the red brick and other objects.
+
+    Parameters
+    ----------
+    gui : bool
+        Open PyBullet's GUI instead of running headless.
+    seed : int
+        Scene seed for the first :meth:`reset`.
+    num_objects : int
+        Number of objects besides the brick.
+    image_size : (int, int)
+        Default (width, height) of rendered images.
+    """
+
+    def __init__(self, gui=False, seed=0, num_objects=config.NUM_OBJECTS, image_size=config.IMAGE_SIZE):
+        self.gui = bool(gui)
+        self.num_objects = self._check_num_objects(num_objects)
+        self.head = StereoHead(*image_size)
+        self._heads = {tuple(image_size): self.head}
+        self.client = pb.connect(pb.GUI if self.gui else pb.DIRECT)
+        if self.client < 0:
+            raise RuntimeError('could not start a PyBullet client' + (' with a GUI (is there a display?)' if gui else ''))
+        self._objects = {}          # name -> dict(id, colour, shape, size)
+        self._steps = 0
+        try:
+            self._build_static()
+            self.reset(seed)
+        except Exception:
+            pb.disconnect(self.client)
+            raise
+
+    # ----------------------------------------------------------------- setup
+    @staticmethod
+    def _check_num_objects(n):
+        n = int(n)
+        if n < 0:
+            raise ValueError(f'num_objects must be >= 0, got {n}')
+        return n
+
+    def _pb(self, fn, *args, **kwargs):
+        return fn(*args, physicsClientId=self.client, **kwargs)
+
+    def _build_static(self):
+        self._pb(pb.setGravity, 0.0, 0.0, config.GRAVITY)
+        self._pb(pb.setTimeStep, config.TIME_STEP)
+        if self.gui:
+            self._pb(pb.configureDebugVisualizer, pb.COV_ENABLE_GUI, 0)
+        floor_z = -config.TABLE_HEIGHT
+        # The floor is not drawn: in ER_TINY_RENDERER it added ~40 ms a frame at 320 x 240.
+        plane = self._pb(pb.createCollisionShape, pb.GEOM_PLANE)
+        self.floor_id = self._pb(pb.createMultiBody, 0, plane, -1, basePosition=[0, 0, floor_z])
+        self._pb(pb.changeVisualShape, self.floor_id, -1, rgbaColor=(0, 0, 0, 0))
+        half = [config.TABLE_SIZE_XY[0] / 2, config.TABLE_SIZE_XY[1] / 2, config.TABLE_THICKNESS / 2]
+        top_col = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
+        top_vis = self._pb(pb.createVisualShape, pb.GEOM_BOX, halfExtents=half, rgbaColor=config.TABLE_RGBA)
+        self.table_id = self._pb(pb.createMultiBody, 0, top_col, top_vis, basePosition=[0, 0, -half[2]])
+        self._pb(pb.changeDynamics, self.table_id, -1, lateralFriction=config.OBJECT_FRICTION)
+
+        self.arm_id = self._pb(pb.loadURDF, urdf_model.ARM_URDF, config.ARM_BASE_XYZ, useFixedBase=True,
+                               flags=pb.URDF_USE_INERTIA_FROM_FILE)
+        self.head_id = self._pb(pb.loadURDF, urdf_model.HEAD_URDF, config.HEAD_PIVOT_XYZ, useFixedBase=True)
+        arm_joints = {self._pb(pb.getJointInfo, self.arm_id, j)[1].decode(): j
+                      for j in range(self._pb(pb.getNumJoints, self.arm_id))}
+        head_joints = {self._pb(pb.getJointInfo, self.head_id, j)[1].decode(): j
+                       for j in range(self._pb(pb.getNumJoints, self.head_id))}
+        self._arm_idx = [arm_joints[n] for n in config.ARM_JOINTS]
+        self._finger_idx = [arm_joints[n] for n in config.GRIPPER_JOINTS]
+        self._grasp_idx = arm_joints['grasp_frame_joint']
+        self._head_visuals = [(v[1], v[7]) for v in self._pb(pb.getVisualShapeData, self.head_id)]
+        self._pan_idx = head_joints[config.PAN_JOINT]
+        self._tilt_idx = head_joints[config.TILT_JOINT]
+        for j in self._finger_idx:
+            self._pb(pb.changeDynamics, self.arm_id, j, lateralFriction=config.FINGER_FRICTION,
+                     spinningFriction=0.002, frictionAnchor=True)
+        # Motors instead of PyBullet's default velocity motors on every joint.
+        for j in range(self._pb(pb.getNumJoints, self.arm_id)):
+            self._pb(pb.changeDynamics, self.arm_id, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0)
+
+    # ------------------------------------------------------------ the scene
+    def reset(self, seed, num_objects=None):
+        """New scene from ``seed``: brick in the grasp rectangle at a random yaw,
+        ``num_objects`` others over the whole table, none overlapping; arm at
+        home, gripper open, head gazing at the table centre."""
+        if num_objects is not None:
+            self.num_objects = self._check_num_objects(num_objects)
+        rng = generator(seed, 'scene')
+        for obj in self._objects.values():
+            self._pb(pb.removeBody, obj['id'])
+        self._objects = {}
+        self._steps = 0
+        self.seed = int(seed)
+
+        self._set_arm_state(config.ARM_HOME, config.GRIPPER_OPEN)
+        pan, tilt, _ = self.head.gaze_at((0.0, 0.0, 0.0))
+        self.set_pan_tilt(pan, tilt)
+
+        placed = []   # (x, y, bounding radius)
+        bx = rng.uniform(*config.REACHABLE_RECT_X)
+        by = rng.uniform(*config.REACHABLE_RECT_Y)
+        byaw = rng.uniform(-math.pi, math.pi)
+        sx, sy, sz = config.BRICK_SIZE
+        self._add_box(config.BRICK_NAME, 'red', config.BRICK_RGBA, (sx, sy, sz), config.BRICK_MASS, config.BRICK_FRICTION,
+                      bx, by, byaw)
+        placed.append((bx, by, math.hypot(sx, sy) / 2))
+
+        colours = list(config.OBJECT_COLOURS)
+        order = rng.permutation(len(colours))
+        lo, hi = config.OBJECT_SIZE_RANGE
+        for i in range(self.num_objects):
+            colour = colours[order[i % len(colours)]]
+            shape = config.OBJECT_SHAPES[rng.integers(len(config.OBJECT_SHAPES))]
+            height = rng.uniform(lo, hi)
+            if shape == 'box':
+                size = (rng.uniform(lo, hi), rng.uniform(lo, hi), height)
+            else:
+                d = rng.uniform(lo, hi)
+                size = (d, d, height)
+            radius = math.hypot(size[0], size[1]) / 2
+            x, y = self._free_spot(rng, radius, placed)
+            placed.append((x, y, radius))
+            yaw = rng.uniform(-math.pi, math.pi)
+            name = f'object_{i:02d}'
+            if shape == 'box':
+                self._add_box(name, colour, config.OBJECT_COLOURS[colour], size, config.OBJECT_MASS, config.OBJECT_FRICTION, x, y, yaw)
+            else:
+                self._add_cylinder(name, colour, config.OBJECT_COLOURS[colour], size, x, y, yaw)
+        return self
+
+    def _free_spot(self, rng, radius, placed, tries=2000):
+        m = config.TABLE_MARGIN + radius
+        for _ in range(tries):
+            x = rng.uniform(config.TABLE_X[0] + m, config.TABLE_X[1] - m)
+            y = rng.uniform(config.TABLE_Y[0] + m, config.TABLE_Y[1] - m)
+            if all(math.hypot(x - px, y - py) >= radius + pr + config.OBJECT_CLEARANCE for px, py, pr in placed):
+                return x, y
+        raise RuntimeError(f'could not place object {len(placed)} without overlap after {tries} tries; '
+                           f'use fewer than {self.num_objects} objects')
+
+    def _add_box(self, name, colour, rgba, size, mass, friction, x, y, yaw):
+        half = [s / 2 for s in size]
+        col = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
+        vis = self._pb(pb.createVisualShape, pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba)
+        self._add_body(name, colour, 'box', size, mass, friction, col, vis, x, y, yaw)
+
+    def _add_cylinder(self, name, colour, rgba, size, x, y, yaw):
+        r, h = size[0] / 2, size[2]
+        col = self._pb(pb.createCollisionShape, pb.GEOM_CYLINDER, radius=r, height=h)
+        vis = self._pb(pb.createVisualShape, pb.GEOM_CYLINDER, radius=r, length=h, rgbaColor=rgba)
+        self._add_body(name, colour, 'cylinder', size, config.OBJECT_MASS, config.OBJECT_FRICTION, col, vis, x, y, yaw)
+
+    def _add_body(self, name, colour, shape, size, mass, friction, col, vis, x, y, yaw):
+        body = self._pb(pb.createMultiBody, mass, col, vis, basePosition=[x, y, size[2] / 2],
+                        baseOrientation=_yaw_quaternion(yaw))
+        self._pb(pb.changeDynamics, body, -1, lateralFriction=friction, spinningFriction=0.001, rollingFriction=0.0)
+        self._objects[name] = {'id': body, 'colour': colour, 'shape': shape, 'size': tuple(float(s) for s in size)}
+
+    def object_ids(self):
+        """name -> PyBullet body id (the values in a segmentation image)."""
+        return {name: obj['id'] for name, obj in self._objects.items()}
+
+    def place_object(self, name, x, y, yaw):
+        """Put an object (or the brick) upright on the table at (x, y) with ``yaw``, at rest."""
+        if name not in self._objects:
+            raise KeyError(f'no object {name!r}; objects are {", ".join(self._objects)}')
+        obj = self._objects[name]
+        self._pb(pb.resetBasePositionAndOrientation, obj['id'], [x, y, obj['size'][2] / 2], _yaw_quaternion(yaw))
+        self._pb(pb.resetBaseVelocity, obj['id'], [0, 0, 0], [0, 0, 0])
+
+    def place_brick(self, x, y, yaw):
+        self.place_object(config.BRICK_NAME, x, y, yaw)
+
+    def object_pose(self, name):
+        """(position (3,), quaternion xyzw (4,)) of an object."""
+        pos, quat = self._pb(pb.getBasePositionAndOrientation, self._objects[name]['id'])
+        return np.array(pos), np.array(quat)
+
+    def brick_pose(self):
+        """(position (3,), yaw of the brick's long axis about z)."""
+        pos, quat = self.object_pose(config.BRICK_NAME)
+        return pos, _yaw_of(quat)
+
+    def ground_truth(self):
+        """Every object: dicts {name, colour, shape, position, orientation (quat xyzw), size}."""
+        out = []
+        for name, obj in self._objects.items():
+            pos, quat = self.object_pose(name)
+            out.append({'name': name, 'colour': obj['colour'], 'shape': obj['shape'], 'position': pos,
+                        'orientation': quat, 'size': np.array(obj['size'])})
+        return out
+
+    # ------------------------------------------------------------- joints
+    @property
+    def time(self):
+        """Simulated seconds since the last reset."""
+        return self._steps * config.TIME_STEP
+
+    def _set_arm_state(self, q, finger):
+        for j, v in zip(self._arm_idx, q):
+            self._pb(pb.resetJointState, self.arm_id, j, float(v), 0.0)
+        for j in self._finger_idx:
+            self._pb(pb.resetJointState, self.arm_id, j, float(finger), 0.0)
+        self._arm_target = np.array(q, dtype=float)
+        self._finger_targets = [float(finger)] * 2
+        self._apply_motors(self._arm_target)
+
+    def _apply_motors(self, q, qd=None):
+        self._pb(pb.setJointMotorControlArray, self.arm_id, self._arm_idx, pb.POSITION_CONTROL,
+                 targetPositions=list(q), targetVelocities=[0.0] * 6 if qd is None else list(qd),
+                 forces=[config.ARM_MAX_TORQUE] * 6, positionGains=[0.3] * 6, velocityGains=[1.0] * 6)
+        self._pb(pb.setJointMotorControlArray, self.arm_id, self._finger_idx, pb.POSITION_CONTROL,
+                 targetPositions=list(self._finger_targets), forces=[config.GRIPPER_FORCE] * 2,
+                 positionGains=[0.05] * 2, velocityGains=[1.0] * 2)
+
+    def arm_joints(self):
+        """Current arm joint positions (6,)."""
+        return np.array([s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)])
+
+    def get_joints(self):
+        """name -> position for the arm, gripper, pan and tilt joints."""
+        names = config.ARM_JOINTS + config.GRIPPER_JOINTS
+        states = self._pb(pb.getJointStates, self.arm_id, self._arm_idx + self._finger_idx)
+        out = {n: float(s[0]) for n, s in zip(names, states)}
+        out[config.PAN_JOINT] = float(self._pb(pb.getJointState, self.head_id, self._pan_idx)[0])
+        out[config.TILT_JOINT] = float(self._pb(pb.getJointState, self.head_id, self._tilt_idx)[0])
+        return out
+
+    def set_joints(self, positions):
+        """Teleport joints (name -> position) and hold them there; for tests and data collection."""
+        known = config.ARM_JOINTS + config.GRIPPER_JOINTS + (config.PAN_JOINT, config.TILT_JOINT)
+        unknown = [n for n in positions if n not in known]
+        if unknown:
+            raise KeyError(f'unknown joint(s) {", ".join(unknown)}; joints are {", ".join(known)}')
+        q = self.arm_joints()
+        for i, n in enumerate(config.ARM_JOINTS):
+            if n in positions:
+                q[i] = positions[n]
+        finger = positions.get(config.GRIPPER_JOINTS[0], positions.get(config.GRIPPER_JOINTS[1], None))
+        if finger is None:
+            finger = self._pb(pb.getJointState, self.arm_id, self._finger_idx[0])[0]
+        self._set_arm_state(q, finger)
+        for n in config.GRIPPER_JOINTS:
+            if n in positions:
+                self._pb(pb.resetJointState, self.arm_id, self._finger_idx[config.GRIPPER_JOINTS.index(n)], float(positions[n]), 0.0)
+        if config.PAN_JOINT in positions or config.TILT_JOINT in positions:
+            pan, tilt = self.pan_tilt()
+            self.set_pan_tilt(positions.get(config.PAN_JOINT, pan), positions.get(config.TILT_JOINT, tilt))
+
+    def pan_tilt(self):
+        return (float(self._pb(pb.getJointState, self.head_id, self._pan_idx)[0]),
+                float(self._pb(pb.getJointState, self.head_id, self._tilt_idx)[0]))
+
+    def set_pan_tilt(self, pan, tilt):
+        """Move the head to (pan, tilt), clamped to the unit's limits; returns the clamped values."""
+        pan = float(np.clip(pan, *config.PAN_LIMITS))
+        tilt = float(np.clip(tilt, *config.TILT_LIMITS))
+        for j, v in ((self._pan_idx, pan), (self._tilt_idx, tilt)):
+            self._pb(pb.resetJointState, self.head_id, j, v, 0.0)
+            self._pb(pb.setJointMotorControl2, self.head_id, j, pb.POSITION_CONTROL, targetPosition=v, force=50.0)
+        return pan, tilt
+
+    def grasp_pose(self):
+        """world_from_grasp of the gripper as PyBullet has it (4, 4)."""
+        s = self._pb(pb.getLinkState, self.arm_id, self._grasp_idx, computeForwardKinematics=True)
+        T = np.eye(4)
+        T[:3, :3] = np.array(pb.getMatrixFromQuaternion(s[5])).reshape(3, 3)
+        T[:3, 3] = s[4]
+        return T
+
+    def step(self, n=1):
+        """Advance physics by n steps of config.TIME_STEP."""
+        for _ in range(int(n)):
+            self._pb(pb.stepSimulation)
+        self._steps += int(n)
+
+    # ------------------------------------------------------------ rendering
+    def _head_at(self, size):
+        if size is None:
+            return self.head
+        key = (int(size[0]), int(size[1]))
+        if key not in self._heads:
+            self._heads[key] = self.head.with_size(*key)
+        return self._heads[key]
+
+    def render(self, eye='left', size=None, segmentation=False):
+        """RGB image (H, W, 3) uint8 of one camera at the current pan/tilt;
+        with ``segmentation`` also the (H, W) body-id image."""
+        head = self._head_at(size)
+        pan, tilt = self.pan_tilt()
+        w, h = head.width, head.height
+        flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
+        # The tiny renderer does not clip at the near plane: the head's own
+        # geometry around the lenses would stall it, so it is hidden meanwhile.
+        for link, _ in self._head_visuals:
+            self._pb(pb.changeVisualShape, self.head_id, link, rgbaColor=(0, 0, 0, 0))
+        try:
+            _, _, rgba, _, seg = self._pb(pb.getCameraImage, w, h, head.view_matrix(pan, tilt, eye),
+                                          head.projection_matrix(sample_offset=config.TINY_RENDERER_SAMPLE_OFFSET),
+                                          renderer=pb.ER_TINY_RENDERER, shadow=0, flags=flags)
+        finally:
+            for link, rgba_link in self._head_visuals:
+                self._pb(pb.changeVisualShape, self.head_id, link, rgbaColor=rgba_link)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        if segmentation:
+            return rgb, np.asarray(seg, dtype=np.int32).reshape(h, w)
+        return rgb
+
+    def render_stereo(self, size=None):
+        """(left, right) RGB images."""
+        return self.render('left', size), self.render('right', size)
+
+    # ------------------------------------------------------------ the arm
+    def _ids_of(self, names):
+        out = set()
+        for n in names:
+            if n not in self._objects:
+                raise KeyError(f'no object {n!r} to ignore; objects are {", ".join(self._objects)}')
+            out.add(self._objects[n]['id'])
+        return out
+
+    def brick_held(self):
+        """True when both fingers press on the brick."""
+        brick = self._objects[config.BRICK_NAME]['id']
+        for j in self._finger_idx:
+            contacts = self._pb(pb.getContactPoints, self.arm_id, brick, j, -1)
+            if sum(c[9] for c in contacts) < _HELD_MIN_FORCE:
+                return False
+        return True
+
+    def _colliding(self, ignore_ids):
+        for c in self._pb(pb.getContactPoints, bodyA=self.arm_id):
+            if c[2] in ignore_ids or c[2] == self.arm_id:
+                continue
+            if c[8] < config.COLLISION_MARGIN:
+                return True
+        return False
+
+    def path_collides(self, q_from, q_to, ignore=()):
+        """True if the linear joint path q_from -> q_to brings the arm within
+        config.COLLISION_MARGIN of the table, head, floor or an object.
+
+        Checked kinematically at steps of config.PATH_CHECK_STEP of the
+        largest joint change; the brick is ignored while it is held, and so
+        are the objects named in ``ignore``. The world is left as it was.
+        """
+        q_from = np.asarray(q_from, dtype=float).reshape(6)
+        q_to = np.asarray(q_to, dtype=float).reshape(6)
+        ignore_ids = self._ids_of(ignore)
+        if self.brick_held():
+            ignore_ids.add(self._objects[config.BRICK_NAME]['id'])
+        saved = self._pb(pb.getJointStates, self.arm_id, self._arm_idx)
+        n = max(1, int(math.ceil(np.max(np.abs(q_to - q_from)) / config.PATH_CHECK_STEP)))
+        try:
+            for k in range(n + 1):
+                q = q_from + (k / n) * (q_to - q_from)
+                for j, v in zip(self._arm_idx, q):
+                    self._pb(pb.resetJointState, self.arm_id, j, float(v), 0.0)
+                self._pb(pb.performCollisionDetection)
+                if self._colliding(ignore_ids):
+                    return True
+            return False
+        finally:
+            for j, s in zip(self._arm_idx, saved):
+                self._pb(pb.resetJointState, self.arm_id, j, s[0], s[1])
+            self._pb(pb.performCollisionDetection)
+
+    def move_arm(self, q_target, duration_s=None, check_collision=True, ignore=()):
+        """Move the arm in physics along the linear joint path to ``q_target``.
+
+        Returns True if it collided: when ``check_collision`` is set and the
+        path would collide (see :meth:`path_collides`) the arm does not move;
+        otherwise True if the arm touched something not ignored on the way.
+        """
+        q_target = np.asarray(q_target, dtype=float).reshape(6)
+        if not robot_model.within_limits(q_target):
+            raise ValueError(f'target posture {np.round(q_target, 4).tolist()} is outside the joint limits')
+        q_from = self.arm_joints()
+        if check_collision and self.path_collides(q_from, q_target, ignore):
+            return True
+        delta = q_target - q_from
+        if duration_s is None:
+            duration_s = max(0.1, float(np.max(np.abs(delta))) / config.ARM_MAX_VELOCITY)
+        n = max(1, int(math.ceil(duration_s / config.TIME_STEP)))
+        qd = delta / (n * config.TIME_STEP)
+        ignore_ids = self._ids_of(ignore)
+        held = self.brick_held()
+        brick_id = self._objects[config.BRICK_NAME]['id']
+        touched = False
+        for k in range(1, n + 1):
+            self._arm_target = q_from + (k / n) * delta
+            self._apply_motors(self._arm_target, qd)
+            self.step()
+            skip = ignore_ids | ({brick_id} if held or self.brick_held() else set())
+            touched = touched or self._colliding(skip)
+        self._apply_motors(self._arm_target)
+        self.step(int(config.SETTLE_S / config.TIME_STEP))
+        return touched
+
+    def gripper(self, open=True):
+        """Open or close the fingers in physics; returns the finger opening (m, both fingers).
+
+        Closing drives both fingers in until they stop, then holds each at
+        config.GRIPPER_SQUEEZE inside where it stopped (see config for why)."""
+        steps = int(config.GRIPPER_TIME_S / config.TIME_STEP)
+        if open:
+            self._finger_targets = [config.GRIPPER_OPEN] * 2
+            self._apply_motors(self._arm_target)
+            self.step(steps)
+            return self.gripper_opening()
+        self._finger_targets = [config.GRIPPER_CLOSED] * 2
+        self._apply_motors(self._arm_target)
+        done = 0
+        while done < steps:
+            self.step(10)
+            done += 10
+            states = self._pb(pb.getJointStates, self.arm_id, self._finger_idx)
+            if done >= 30 and all(abs(s[1]) < 1e-3 for s in states):
+                break
+        positions = [s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._finger_idx)]
+        self._finger_targets = [max(config.GRIPPER_CLOSED, q - config.GRIPPER_SQUEEZE) for q in positions]
+        self._apply_motors(self._arm_target)
+        self.step(max(0, steps - done))
+        return self.gripper_opening()
+
+    def close_gripper(self):
+        return self.gripper(open=False)
+
+    def gripper_opening(self):
+        return float(sum(s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._finger_idx)))
+
+    def close(self):
+        if self.client is not None and self.client >= 0:
+            try:
+                pb.disconnect(self.client)
+            except pb.error:
+                pass
+            self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

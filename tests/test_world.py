@@ -1,0 +1,206 @@
+import colorsys
+import math
+
+import numpy as np
+import pytest
+
+pb = pytest.importorskip('pybullet')
+
+from eyehand_sim import config  # noqa: E402
+from eyehand_sim import robot_model as rm  # noqa: E402
+from eyehand_sim.world import World  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def world():
+    w = World(seed=0)
+    yield w
+    w.close()
+
+
+def test_scene_contents_follow_the_issue(world):
+    world.reset(3)
+    gt = world.ground_truth()
+    assert len(gt) == 1 + config.NUM_OBJECTS
+    red = [o for o in gt if o['colour'] == 'red']
+    assert [o['name'] for o in red] == [config.BRICK_NAME]
+    brick = red[0]
+    np.testing.assert_allclose(brick['size'], config.BRICK_SIZE)
+    assert math.isclose(brick['size'][0], 0.074)
+    assert brick['size'][1] + 0.01 < 2 * config.GRIPPER_OPEN   # fits the open gripper with margin
+    others = [o for o in gt if o['name'] != config.BRICK_NAME]
+    assert len({o['colour'] for o in others}) >= 6
+    assert {o['shape'] for o in others} == {'box', 'cylinder'}
+    # rendered colours are hue-distinct from red (the colour gate's target)
+    for name, rgba in config.OBJECT_COLOURS.items():
+        hue = colorsys.rgb_to_hsv(*rgba[:3])[0] * 360
+        assert min(hue, 360 - hue) >= 45, name
+    xy = np.array([o['position'][:2] for o in gt])
+    radius = np.array([math.hypot(*o['size'][:2]) / 2 for o in gt])
+    assert (np.abs(xy) + radius[:, None] <= 0.4).all()
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    assert (d >= radius[:, None] + radius[None] - 1e-9).all()   # footprints do not overlap
+    assert config.REACHABLE_RECT_X[0] <= brick['position'][0] <= config.REACHABLE_RECT_X[1]
+    assert config.REACHABLE_RECT_Y[0] <= brick['position'][1] <= config.REACHABLE_RECT_Y[1]
+    for o in gt:   # resting on the table
+        assert math.isclose(o['position'][2], o['size'][2] / 2, abs_tol=1e-9)
+
+
+def test_reset_is_determined_by_the_seed(world):
+    def scene(seed):
+        world.reset(seed, num_objects=10)
+        return [(o['name'], o['colour'], o['shape'], tuple(np.round(o['position'], 9)), tuple(o['size']))
+                for o in world.ground_truth()]
+    a, b, c = scene(5), scene(6), scene(5)
+    assert a == c and a != b
+    assert len(a) == 11
+    world.reset(0, num_objects=config.NUM_OBJECTS)
+
+
+def test_joints_get_set_and_pan_tilt_clamping(world):
+    world.reset(0)
+    j = world.get_joints()
+    assert set(j) == set(config.ARM_JOINTS + config.GRIPPER_JOINTS + (config.PAN_JOINT, config.TILT_JOINT))
+    np.testing.assert_allclose([j[n] for n in config.ARM_JOINTS], config.ARM_HOME, atol=1e-9)
+    q = np.array([0.3, 0.5, 1.0, -0.2, 0.4, 0.1])
+    world.set_joints(dict(zip(config.ARM_JOINTS, q)))
+    np.testing.assert_allclose(world.arm_joints(), q, atol=1e-12)
+    world.step(60)   # the motors hold a teleported posture
+    np.testing.assert_allclose(world.arm_joints(), q, atol=1e-3)
+    np.testing.assert_allclose(world.grasp_pose(), rm.forward_kinematics(world.arm_joints()), atol=1e-6)
+    pan, tilt = world.set_pan_tilt(5.0, -5.0)
+    assert (pan, tilt) == (config.PAN_LIMITS[1], config.TILT_LIMITS[0])
+    assert world.pan_tilt() == (pan, tilt)
+    with pytest.raises(KeyError, match='elbow'):
+        world.set_joints({'elbow': 0.0})
+    t0 = world.time
+    world.step(24)
+    assert math.isclose(world.time - t0, 24 * config.TIME_STEP)
+    world.reset(0)
+    assert world.time == 0.0
+
+
+@pytest.mark.parametrize('size', [None, (640, 480)])
+def test_render_agrees_with_the_camera_model(world, size):
+    world.reset(1, num_objects=0)
+    head = world.head if size is None else world.head.with_size(*size)
+    shape = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.008, rgbaColor=[1, 1, 0, 1], physicsClientId=world.client)
+    marker = pb.createMultiBody(0, -1, shape, physicsClientId=world.client)
+    try:
+        errors = []
+        for k, (point, aim) in enumerate([((0.1, 0.1, 0.02), (0.0, 0.0, 0.0)), ((-0.3, 0.25, 0.05), (-0.2, 0.2, 0.0)),
+                                           ((0.3, -0.3, 0.01), (0.35, -0.2, 0.0)), ((0.0, -0.1, 0.1), (0.1, 0.0, 0.0))]):
+            pb.resetBasePositionAndOrientation(marker, point, [0, 0, 0, 1], physicsClientId=world.client)
+            pan, tilt = world.set_pan_tilt(*head.gaze_at(aim)[:2])
+            eye = ('left', 'right')[k % 2]
+            rgb, seg = world.render(eye, size=size, segmentation=True)
+            assert rgb.shape == (head.height, head.width, 3) and rgb.dtype == np.uint8
+            rows, cols = np.nonzero(seg == marker)
+            assert len(rows) >= 4
+            uv, front = head.project(np.array([point]), pan, tilt, eye)
+            errors.append(np.abs(np.array([cols.mean() + 0.5, rows.mean() + 0.5]) - uv[0]).max())
+        assert max(errors) < 1.0, errors
+    finally:
+        pb.removeBody(marker, physicsClientId=world.client)
+    left, right = world.render_stereo(size)
+    assert left.shape == right.shape and not np.array_equal(left, right)
+
+
+def test_brick_is_red_in_the_image_where_the_model_projects_it(world):
+    world.reset(2)
+    pos, _ = world.brick_pose()
+    pan, tilt = world.set_pan_tilt(*world.head.gaze_at(pos)[:2])
+    rgb = world.render('left').astype(int)
+    uv, _ = world.head.project(pos[None], pan, tilt, 'left')
+    u, v = np.floor(uv[0]).astype(int)
+    r, g, b = rgb[v, u]
+    assert r > 100 and r > 2 * g and r > 2 * b
+
+
+def test_home_posture_leaves_the_table_in_view(world):
+    world.reset(0, num_objects=0)
+    xs, ys = np.meshgrid(np.linspace(-0.39, 0.39, 40), np.linspace(-0.39, 0.39, 40))
+    table = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
+    seen = 0
+    for aim in [(-0.3, -0.35, 0.0), (0.3, -0.35, 0.0), (0.0, -0.3, 0.0), (0.0, 0.0, 0.0)]:
+        pan, tilt = world.set_pan_tilt(*world.head.gaze_at(aim)[:2])
+        _, seg = world.render('left', segmentation=True)
+        uv, front = world.head.project(table, pan, tilt, 'left')
+        inside = front & world.head.in_image(uv)
+        px = np.floor(uv[inside]).astype(int)
+        ids = seg[px[:, 1], px[:, 0]]
+        seen += len(ids)
+        assert not (ids == world.arm_id).any()
+        assert np.isin(ids, [world.table_id, world.object_ids()[config.BRICK_NAME]]).all()
+    assert seen > 1000
+
+
+def test_path_collision_checking(world):
+    world.reset(0, num_objects=0)
+    pos, yaw = world.brick_pose()
+    above = rm.inverse_kinematics_down(pos + [0.0, 0.0, 0.10], yaw + math.pi / 2)[0]
+    into_table = rm.inverse_kinematics_down((pos[0] + 0.1, pos[1], -0.02), yaw + math.pi / 2)[0]
+    world.set_joints(dict(zip(config.ARM_JOINTS, above)))
+    before = world.arm_joints()
+    assert not world.path_collides(above, above)
+    assert world.path_collides(above, into_table)
+    np.testing.assert_allclose(world.arm_joints(), before)  # the check leaves the arm where it was
+    # coming down onto the brick with the closing axis along it hits the brick...
+    on_brick = rm.inverse_kinematics_down(pos + [0.0, 0.0, 0.006], yaw)[0]
+    assert world.path_collides(above, on_brick)
+    assert not world.path_collides(above, on_brick, ignore=(config.BRICK_NAME,))
+    # ...and a refused move does not move the arm
+    assert world.move_arm(on_brick) is True
+    np.testing.assert_allclose(world.arm_joints(), before, atol=1e-9)
+    # ...across it, it does not; turned, the brick is in the way again
+    across = rm.inverse_kinematics_down(pos + [0.0, 0.0, 0.006], yaw + math.pi / 2)[0]
+    assert not world.path_collides(above, across)
+    world.place_brick(pos[0], pos[1], yaw + math.pi / 2)
+    assert world.path_collides(above, across)
+
+
+def test_pick_and_place_lifts_the_brick_by_friction():
+    with World(seed=4, num_objects=0) as w:
+        pos, yaw = w.brick_pose()
+        closing_yaw = yaw + math.pi / 2      # fingers close across the brick's width
+        pre, pre_branch = rm.inverse_kinematics_down(pos[:2].tolist() + [config.BRICK_GRASP_Z + config.PRE_GRASP_HEIGHT],
+                                                     closing_yaw, return_branches=True)
+        grasp, grasp_branch = rm.inverse_kinematics_down(pos[:2].tolist() + [config.BRICK_GRASP_Z], closing_yaw,
+                                                         return_branches=True)
+        pairs = [(pre[i], grasp[list(grasp_branch).index(b)]) for i, b in enumerate(pre_branch) if b in grasp_branch]
+        free = [(p, g) for p, g in pairs
+                if not w.path_collides(w.arm_joints(), p) and not w.path_collides(p, g)]
+        assert free, 'no collision-free IK branch to the brick'
+        q_pre, q_grasp = free[0]
+        w.gripper(open=True)
+        assert w.move_arm(q_pre) is False
+        assert w.move_arm(q_grasp) is False
+        np.testing.assert_allclose(w.grasp_pose()[:3, 3], rm.forward_kinematics(q_grasp)[:3, 3], atol=5e-4)
+        opening = w.close_gripper()
+        assert abs(opening - config.BRICK_SIZE[1]) < 0.002     # stopped by the brick
+        assert w.brick_held()
+        z0 = w.brick_pose()[0][2]
+        assert w.move_arm(q_pre) is False
+        w.step(120)
+        lifted = w.brick_pose()[0]
+        assert lifted[2] - z0 > 0.05
+        # held by contact and friction: no constraint ties the brick to the gripper
+        assert pb.getNumConstraints(physicsClientId=w.client) == 0
+        assert w.brick_held()
+        # put it back down
+        assert w.move_arm(q_grasp) is False
+        w.gripper(open=True)
+        assert not w.brick_held()
+        assert w.move_arm(q_pre) is False
+        placed, _ = w.brick_pose()
+        assert abs(placed[2] - config.BRICK_SIZE[2] / 2) < 1e-3
+        assert np.linalg.norm(placed[:2] - pos[:2]) < 0.01
+
+
+def test_two_worlds_in_one_process_are_independent():
+    with World(seed=1, num_objects=5) as a, World(seed=2, num_objects=5) as b:
+        assert a.client != b.client
+        a.set_joints({config.ARM_JOINTS[0]: 0.5})
+        assert b.get_joints()[config.ARM_JOINTS[0]] == pytest.approx(config.ARM_HOME[0])
+        assert not np.allclose(a.brick_pose()[0], b.brick_pose()[0])
