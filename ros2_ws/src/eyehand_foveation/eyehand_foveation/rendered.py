@@ -111,15 +111,15 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
                      movement_range=MOVEMENT_RANGE, world=None, vision=None, progress=True, stream='train'):
     """Rendered-path collection; returns dict of X, Y (rendered) and X_geometric, Y_geometric, accepted flags.
 
-    Movements whose target the vision core cannot find before or after are
-    counted in ``lost`` and skipped.
+    Movements whose target the vision core cannot find before (``lost_before``)
+    or after (``lost_after``) the movement are counted and skipped.
     """
     scene = _Scene(num_objects, image_size, world)
     vision = TargetVision() if vision is None else vision
     rng = generator(seed, stream)
     geom, sv = scene.geom, scene.sv
-    rows = {k: [] for k in ('X', 'Y', 'Xg', 'Yg', 'accepted', 'accepted_geometric')}
-    lost = 0
+    rows = {k: [] for k in ('X', 'Y', 'Xg', 'Yg', 'after', 'after_geometric', 'accepted', 'accepted_geometric')}
+    lost_before = lost_after = 0
     for m in tqdm(range(int(movements)), desc='rendered movements', disable=not progress, mininterval=0.5):
         if m % movements_per_scene == 0:
             scene.reset(int(rng.integers(2**31)))
@@ -135,12 +135,17 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
             t0 = vision.select(left0, right0, colour, hint_left=hint)
             if np.hypot(*(t0.left - hint)) > 4.0:
                 raise TargetNotFound('another object was selected')
+        except TargetNotFound:
+            lost_before += 1
+            continue
+        try:
             left1, right1 = scene.look(pan1, tilt1)
             point = geom.triangulate(t0.left, t0.right, pan, tilt)
             predicted = (geom.project(point, pan1, tilt1, 'left')[0], geom.project(point, pan1, tilt1, 'right')[0])
             t1 = vision.reidentify(left0, right0, t0, left1, right1, colour, predicted=predicted)
         except TargetNotFound:
-            lost += 1
+            # Mostly movements that took the target out of view: rejected in either path.
+            lost_after += 1
             continue
         before = sv.to_input(t0.left, t0.right, verg)
         after = sv.to_input(t1.left, t1.right, verg1)
@@ -160,9 +165,12 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
         _, _, _, vis = target_view(geom, sv, scene.positions[target][None], np.array([pan1]), np.array([tilt1]),
                                    np.array([verg1]))
         rows['accepted_geometric'].append(bool(vis[0] and g1[0] < g0[0] and g1[1] < g0[1]))
+        rows['after'].append(np.array(after, dtype=float))
+        rows['after_geometric'].append(np.array(gafter, dtype=float))
         rows['Xg'].append(controller_inputs(pan, tilt, verg, *gbefore)[0])
         rows['Yg'].append([pan1 - pan, tilt1 - tilt, float(sv.optimum_vergence(gl1, gr1)) - verg])
-    out = {k: np.asarray(v, dtype=float if k[0] in 'XY' else bool) for k, v in rows.items()}
-    out['lost'] = lost
+    out = {k: np.asarray(v, dtype=bool if k.startswith('accepted') else float) for k, v in rows.items()}
+    out['lost_before'] = lost_before
+    out['lost_after'] = lost_after
     out['movements'] = int(movements)
     return out

@@ -305,14 +305,15 @@ class TargetVision:
     centroid of the goal-colour blob at the matched place (sub-pixel).
     """
 
-    def __init__(self, gate=None, template_half_size=10, search_radius_px=(70, 50), min_blob_area=4,
-                 min_score=0.4, max_blob_distance_px=6.0):
+    def __init__(self, gate=None, template_half_size=10, search_radius_px=(25, 25), min_blob_area=4,
+                 min_score=0.4, max_blob_distance_px=6.0, max_disparity_px=64):
         self.gate = ColourGate() if gate is None else gate
         self.template_half_size = template_half_size
         self.search_radius_px = search_radius_px
         self.min_blob_area = min_blob_area
         self.min_score = min_score
         self.max_blob_distance_px = max_blob_distance_px
+        self.max_disparity_px = max_disparity_px
 
     def colour_blobs(self, image, colour):
         return blobs(self.gate.salience(image, colour), self.min_blob_area)[0]
@@ -334,7 +335,7 @@ class TargetVision:
         h = self.template_half_size
         template, offset = _patch(left, left_xy[0], left_xy[1], h)
         # Parallel cameras: same row, the right-image x is smaller by the disparity (>= 0).
-        r = max(self.search_radius_px[0], 1)
+        r = max(self.max_disparity_px // 2, 1)
         guess = (left_xy[0] - r, left_xy[1])
         x, y, score = match(template, offset, right, guess, (r, 3))
         if score < self.min_score:
