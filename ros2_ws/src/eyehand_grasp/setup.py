@@ -22,6 +22,11 @@ setup(
             'collect_grasp = eyehand_grasp.collection:main',
             'train_grasp = eyehand_grasp.training:main',
             'eval_grasp = eyehand_grasp.evaluation:main',
+            'grasp_node = eyehand_grasp.grasp_node:main',
+            'eval_combined = eyehand_grasp.combined:main',
+        ],
+        'eyehand.replay_steps': [
+            'grasp = eyehand_grasp.grasp_node:replay_step',
         ],
     },
 )

@@ -1,0 +1,369 @@
+"""``eval_combined``: the paper's combined experiment on the running node graph, in physics.
+
+Each trial puts the brick at a random pose in the reachable region among
+the other objects (``/sim/scene_request``), sends the goal "red" to the
+foveation node, and waits for its ``/foveation/result`` and the grasp
+node's ``/grasp/result``. Success is judged on the simulator's ground truth
+(``/sim/scene_state``, evaluation only): the brick lifted by at least
+``--lift-min-m`` (5 cm) and still that high ``--hold-s`` (1 s, sim time)
+later. Brick poses and scene seeds come from ``generator(seed, 'eval')``.
+
+The driver talks to a running graph (``scripts/run_graph.sh`` starts one),
+or starts sim_node, foveation_node and grasp_node itself with
+``--start-graph``.
+"""
+import argparse
+import datetime
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from eyehand_common.seeds import generator
+from eyehand_common.transport import COMMAND, LATCHED, create_node
+from eyehand_sim import config
+
+SCENE_REQUEST = '/sim/scene_request'
+SCENE_STATE = '/sim/scene_state'
+FOVEATION_GOAL = '/foveation/goal'
+FOVEATION_RESULT = '/foveation/result'
+GRASP_RESULT = '/grasp/result'
+CLOCK = '/clock'
+
+PAPER = {'trials': 10, 'fixated': 9, 'grasped': 6, 'mean_saccades': 2.9, 'journal_fixated_and_grasped': 0.94}
+NODES = ('sim_node', 'foveation_node', 'grasp_node')
+
+
+class GraphError(RuntimeError):
+    """The graph did not answer in time, or a node of it died."""
+
+
+def brick_poses(n, seed):
+    """(n, 3) brick (x, y, yaw) uniform in the reachable rectangle, and n scene seeds."""
+    rng = generator(seed, 'eval')
+    x = rng.uniform(*config.REACHABLE_RECT_X, n)
+    y = rng.uniform(*config.REACHABLE_RECT_Y, n)
+    yaw = rng.uniform(-math.pi, math.pi, n)
+    scene_seeds = rng.integers(0, 2**31 - 1, n)
+    return np.stack([x, y, yaw], axis=1), scene_seeds
+
+
+def _stamp_s(header):
+    return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
+
+
+def _yaw(q):
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+class TrialDriver:
+    """A node that runs combined-experiment trials on the graph's topics."""
+
+    def __init__(self, argv=None, goal_colour='red', liveness=None):
+        node = self.node = create_node('eval_combined', argv)
+        self.goal_colour = goal_colour
+        self.liveness = liveness       # callable raising GraphError when a node died
+        self.scene_pub = node.create_publisher('eyehand_msgs/msg/SceneRequest', SCENE_REQUEST, COMMAND)
+        self.goal_pub = node.create_publisher('std_msgs/msg/String', FOVEATION_GOAL, COMMAND)
+        self.scenes, self.foveations, self.grasps = [], [], []
+        self.sim_time = None
+        node.create_subscription('eyehand_msgs/msg/SceneState', SCENE_STATE, self.scenes.append, LATCHED)
+        node.create_subscription('eyehand_msgs/msg/FoveationResult', FOVEATION_RESULT, self.foveations.append,
+                                 COMMAND)
+        node.create_subscription('eyehand_msgs/msg/GraspResult', GRASP_RESULT, self.grasps.append, LATCHED)
+        node.create_subscription('rosgraph_msgs/msg/Clock', CLOCK, self._on_clock, 1)
+
+    def _on_clock(self, msg):
+        self.sim_time = float(msg.clock.sec) + 1e-9 * float(msg.clock.nanosec)
+
+    def destroy(self):
+        self.node.destroy()
+
+    def wait(self, predicate, timeout_s, what):
+        end = time.monotonic() + timeout_s
+        while True:
+            value = predicate()
+            if value:
+                return value
+            if self.liveness is not None:
+                self.liveness()
+            if time.monotonic() > end:
+                raise GraphError(f'{what}: nothing within {timeout_s:g} s')
+            self.node.spin_once(0.05)
+
+    def wait_for_graph(self, timeout_s):
+        """Until the simulator, foveation and grasp nodes are matched on the driver's topics."""
+        def ready():
+            return (self.scene_pub.get_subscription_count() > 0 and self.goal_pub.get_subscription_count() > 0
+                    and self.sim_time is not None)
+        self.wait(ready, timeout_s, f'waiting for the graph ({SCENE_REQUEST}, {FOVEATION_GOAL} subscribers, '
+                                    f'{CLOCK})')
+
+    def reset_scene(self, scene_seed, pose, num_objects, timeout_s):
+        before = len(self.scenes)
+        x, y, yaw = (float(v) for v in pose)
+        msg = self.node.new_message('eyehand_msgs/msg/SceneRequest', seed=int(scene_seed),
+                                    num_objects=int(num_objects), place_brick=True,
+                                    brick_x=x, brick_y=y, brick_yaw=yaw)
+        self.scene_pub.publish(msg)
+
+        def fresh():
+            return next((s for s in self.scenes[before:] if int(s.seed) == int(scene_seed)), None)
+        return self.wait(fresh, timeout_s, f'scene {scene_seed} on {SCENE_STATE}')
+
+    def latest_brick(self):
+        state = self.scenes[-1]
+        p = state.brick_pose.position
+        return _stamp_s(state.header), np.array([p.x, p.y, p.z]), _yaw(state.brick_pose.orientation)
+
+    def brick_at_or_after(self, t, timeout_s):
+        """(stamp, position, yaw) of the brick from the first scene state stamped at or after ``t``."""
+        def found():
+            for s in self.scenes:
+                if _stamp_s(s.header) >= t - 1e-9:
+                    p = s.brick_pose.position
+                    return _stamp_s(s.header), np.array([p.x, p.y, p.z]), _yaw(s.brick_pose.orientation)
+            return None
+        return self.wait(found, timeout_s, f'brick ground truth at sim time {t:.2f} s on {SCENE_STATE}')
+
+    def trial(self, index, scene_seed, pose, num_objects=0, lift_min_m=0.05, hold_s=1.0, timeout_s=120.0):
+        start = time.monotonic()
+        record = {'trial': int(index), 'scene_seed': int(scene_seed),
+                  'brick_pose': {'x': float(pose[0]), 'y': float(pose[1]), 'yaw': float(pose[2])}}
+        state = self.reset_scene(scene_seed, pose, num_objects, timeout_s)
+        z0 = float(state.brick_pose.position.z)
+        record['brick_pose']['z'] = z0
+        record['objects'] = len(state.objects)
+        del self.scenes[:-1]
+        n_fov, n_grasp = len(self.foveations), len(self.grasps)
+        self.goal_pub.publish(self.node.new_message('std_msgs/msg/String', data=self.goal_colour))
+        fov = self.wait(lambda: next((f for f in self.foveations[n_fov:] if f.goal_colour == self.goal_colour),
+                                     None), timeout_s, f'{FOVEATION_RESULT} for goal {self.goal_colour!r}')
+        record.update(fixated=bool(fov.success), saccades=int(fov.saccade_count),
+                      centre_region=float(fov.centre_region),
+                      gaze={'pan': float(fov.pan), 'tilt': float(fov.tilt), 'vergence': float(fov.vergence)})
+        grasp = self.wait(lambda: self.grasps[n_grasp] if len(self.grasps) > n_grasp else None, timeout_s,
+                          f'{GRASP_RESULT} after the foveation result')
+        plan = grasp.plan
+        record.update(outcome=str(grasp.outcome), reason=str(grasp.reason), grasp_node_success=bool(grasp.success),
+                      pre_grasp_posture=[float(v) for v in plan.pre_grasp_posture],
+                      grasp_posture=[float(v) for v in plan.grasp_posture],
+                      recall_distance=float(plan.recall_distance), winning_unit=int(plan.winning_unit))
+        lifted = held = False
+        if grasp.success:
+            t_lift = _stamp_s(grasp.header)
+            _, p_lift, _ = self.brick_at_or_after(t_lift, timeout_s)
+            _, p_hold, _ = self.brick_at_or_after(t_lift + hold_s, timeout_s)
+            record.update(lift_m=float(p_lift[2] - z0), hold_lift_m=float(p_hold[2] - z0))
+            lifted = p_lift[2] - z0 >= lift_min_m
+            held = lifted and p_hold[2] - z0 >= lift_min_m
+            if grasp.success and not held:
+                record['outcome'] = 'dropped' if lifted else 'not_lifted'
+        record.update(lifted=bool(lifted), grasped=bool(held), seconds=round(time.monotonic() - start, 2))
+        return record
+
+
+def summarise(records, seed):
+    fixated = [r for r in records if r['fixated']]
+    saccades = [r['saccades'] for r in fixated]
+    return {'trials': len(records), 'seed': int(seed), 'fixated': len(fixated),
+            'grasped': sum(1 for r in records if r['grasped']),
+            'fixated_and_grasped': sum(1 for r in records if r['fixated'] and r['grasped']),
+            'mean_saccades': float(np.mean(saccades)) if saccades else None,
+            'sd_saccades': float(np.std(saccades, ddof=1)) if len(saccades) > 1 else None,
+            'outcomes': {o: sum(1 for r in records if r['outcome'] == o) for o in sorted({r['outcome'] for r in records})},
+            'paper': PAPER, 'records': records}
+
+
+def format_table(records):
+    lines = [f'{"trial":>5} {"x m":>7} {"y m":>7} {"yaw deg":>8} {"fixated":>7} {"sacc":>4} {"outcome":>16} '
+             f'{"lift mm":>7} {"held":>5} {"s":>6}']
+    for r in records:
+        b = r['brick_pose']
+        lift = r.get('hold_lift_m')
+        lines.append(f'{r["trial"]:>5} {b["x"]:>7.3f} {b["y"]:>7.3f} {math.degrees(b["yaw"]):>8.1f} '
+                     f'{"yes" if r["fixated"] else "no":>7} {r["saccades"]:>4} {r["outcome"]:>16} '
+                     f'{"-" if lift is None else f"{lift * 1e3:.0f}":>7} {"yes" if r["grasped"] else "no":>5} '
+                     f'{r["seconds"]:>6.1f}')
+    return '\n'.join(lines)
+
+
+def format_summary(s):
+    ms = '-' if s['mean_saccades'] is None else f'{s["mean_saccades"]:.2f}'
+    sd = '' if s['sd_saccades'] is None else f' (SD {s["sd_saccades"]:.2f})'
+    return (f'{s["trials"]} trials, seed {s["seed"]}: fixated {s["fixated"]}/{s["trials"]}, '
+            f'grasped (lifted >= 5 cm, held 1 s) {s["grasped"]}/{s["trials"]}, fixated and grasped '
+            f'{s["fixated_and_grasped"]}/{s["trials"]}; mean saccades {ms}{sd} over fixated trials; '
+            f'outcomes {s["outcomes"]}  [paper: 9/10 fixated, 6/10 grasped, 2.9 saccades]')
+
+
+def write_json(path, data):
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp', dir=directory)
+    try:
+        with os.fdopen(fd, 'w') as f:
+            json.dump(data, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+class GraphProcesses:
+    """sim_node, foveation_node and grasp_node as separate processes, each in its own
+    process group with its log in ``log_dir``; :meth:`stop` ends every one it started."""
+
+    def __init__(self, log_dir, foveation_model=None, grasp_model=None, centre_region=0.0025, extra_args=None,
+                 bin_dir=None, env=None):
+        self.log_dir = Path(log_dir)
+        self.bin_dir = Path(bin_dir) if bin_dir else Path(sys.executable).parent
+        self.args = {name: ['--ros-args', '-p', 'use_sim_time:=true'] for name in NODES}
+        if foveation_model:
+            self.args['foveation_node'] += ['-p', f'model_path:={foveation_model}']
+        self.args['foveation_node'] += ['-p', f'centre_region:={centre_region}']
+        if grasp_model:
+            self.args['grasp_node'] += ['-p', f'model_path:={grasp_model}']
+        for name, more in (extra_args or {}).items():
+            self.args[name] += list(more)
+        self.env = dict(os.environ if env is None else env)
+        self.env.setdefault('EYEHAND_TRANSPORT', 'dds')
+        self.env['PYTHONUNBUFFERED'] = '1'
+        self.procs = {}
+
+    def start(self):
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for name in NODES:
+            exe = self.bin_dir / name
+            if not exe.exists():
+                self.stop()
+                raise GraphError(f'{exe} not found: run bash scripts/setup.sh')
+            log = open(self.log_dir / f'{name}.log', 'wb')
+            try:
+                self.procs[name] = subprocess.Popen([str(exe)] + self.args[name], stdout=log, stderr=subprocess.STDOUT,
+                                                    env=self.env, start_new_session=True)
+            finally:
+                log.close()
+        return self
+
+    def check(self):
+        """Raise GraphError naming the node(s) that exited."""
+        dead = [f'{n} (exit code {p.returncode}, log {self.log_dir / (n + ".log")})'
+                for n, p in self.procs.items() if p.poll() is not None]
+        if dead:
+            raise GraphError('node died: ' + ', '.join(dead))
+
+    def stop(self, timeout_s=10.0):
+        """SIGINT each process group, then SIGKILL what is left; returns {name: exit code}."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        end = time.monotonic() + timeout_s
+        for p in self.procs.values():
+            try:
+                p.wait(max(0.1, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for p in self.procs.values():
+            try:
+                os.killpg(p.pid, signal.SIGKILL)   # also any child left in the group
+            except (ProcessLookupError, PermissionError):
+                pass
+            if p.poll() is None:
+                p.wait(5)
+        return {n: p.returncode for n, p in self.procs.items()}
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_timeout_s=120.0, lift_min_m=0.05,
+        hold_s=1.0, liveness=None, progress=True, argv=None, log=print):
+    """Run ``trials`` trials on the graph; returns the summary dict (written to ``json_path`` as it grows)."""
+    from tqdm import tqdm
+
+    poses, scene_seeds = brick_poses(trials, seed)
+    driver = TrialDriver(argv, liveness=liveness)
+    records = []
+    try:
+        driver.wait_for_graph(graph_timeout_s)
+        with tqdm(total=trials, desc='eval_combined', unit='trial', disable=not progress, file=sys.stderr) as bar:
+            for i in range(trials):
+                records.append(driver.trial(i, scene_seeds[i], poses[i], num_objects, lift_min_m, hold_s, timeout_s))
+                r = records[-1]
+                bar.set_postfix(fixated=sum(x['fixated'] for x in records), grasped=sum(x['grasped'] for x in records))
+                bar.update(1)
+                if json_path:
+                    write_json(json_path, summarise(records, seed))
+    finally:
+        driver.destroy()
+    summary = summarise(records, seed)
+    if json_path:
+        write_json(json_path, summary)
+    return summary
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='eval_combined', description=__doc__.split('\n\n')[0],
+                                     epilog='Talks to a running graph unless --start-graph is given.')
+    parser.add_argument('--trials', type=int, default=100)
+    parser.add_argument('--seed', type=int, default=0, help='brick poses and scene seeds (stream "eval")')
+    parser.add_argument('--json', default=None, metavar='PATH', help='write the results here (atomically)')
+    parser.add_argument('--num-objects', type=int, default=0,
+                        help="objects besides the brick; 0 = the simulator's default")
+    parser.add_argument('--timeout-s', type=float, default=120.0, help='per step of a trial (wall clock)')
+    parser.add_argument('--graph-timeout-s', type=float, default=120.0, help='for the graph to come up')
+    parser.add_argument('--lift-min-m', type=float, default=0.05)
+    parser.add_argument('--hold-s', type=float, default=1.0)
+    parser.add_argument('--start-graph', action='store_true', help='start sim_node, foveation_node, grasp_node')
+    parser.add_argument('--foveation-model', default=None, help='with --start-graph: foveation controller file')
+    parser.add_argument('--grasp-model', default=None, help='with --start-graph: eye-arm model file')
+    parser.add_argument('--centre-region', type=float, default=0.0025, help='with --start-graph (paper: 0.25%%)')
+    parser.add_argument('--log-dir', default=None, help='with --start-graph: node logs (default runs/<time>/)')
+    parser.add_argument('--no-progress', action='store_true')
+    args = parser.parse_args(argv)
+    if args.trials < 1:
+        parser.error(f'--trials must be >= 1, got {args.trials}')
+    graph = None
+    try:
+        liveness = None
+        if args.start_graph:
+            log_dir = args.log_dir or os.path.join('runs', datetime.datetime.now().strftime('%Y%m%d-%H%M%S'))
+            graph = GraphProcesses(log_dir, args.foveation_model, args.grasp_model, args.centre_region).start()
+            liveness = graph.check
+            print(f'eval_combined: started {", ".join(NODES)}; logs in {log_dir}', file=sys.stderr)
+        summary = run(args.trials, args.seed, args.json, args.num_objects, args.timeout_s, args.graph_timeout_s,
+                      args.lift_min_m, args.hold_s, liveness, not args.no_progress)
+    except GraphError as exc:
+        print(f'eval_combined: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('eval_combined: interrupted', file=sys.stderr)
+        return 130
+    finally:
+        if graph is not None:
+            graph.stop()
+    print(format_table(summary['records']))
+    print(format_summary(summary))
+    if args.json:
+        print(f'eval_combined: results in {os.path.abspath(args.json)}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,250 @@
+"""The grasp node's core step: the grasp sequence, its failure results, and determinism for replay."""
+import math
+
+import numpy as np
+import pytest
+
+from eyehand_common import messages
+from eyehand_common.images import to_image_msg
+from eyehand_common.replay import compare_streams, run_step
+from eyehand_grasp import grasp_node as gn
+from eyehand_sim import config
+from eyehand_sim import robot_model as rm
+
+new = messages.new_message
+
+
+class StampNode:
+    """What images.to_image_msg needs from a node."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def time_msg(self, t=None):
+        return _time(self.t if t is None else t)
+
+    def new_message(self, typename, **fields):
+        return new(typename, **fields)
+
+
+def _time(t):
+    ns = int(round(t * 1e9))
+    return new('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _header(t):
+    return new('std_msgs/msg/Header', stamp=_time(t))
+
+
+@pytest.fixture(scope='module')
+def scene(tmp_path_factory):
+    """A tiny eye-arm model (seconds) and a left image of the brick at the foveating gaze."""
+    from eyehand_grasp.collection import collect_patterns
+    from eyehand_grasp.training import train
+    from eyehand_sim.camera_model import StereoHead
+    from eyehand_sim.world import World
+
+    data = collect_patterns(60, seed=3, camera='foveated', progress=False)
+    path = tmp_path_factory.mktemp('grasp_node') / 'tiny_model.npz'
+    train(data, units=8, components=3, seed=3, ng_steps_per_sample=5, em_max_iter=20).save(path)
+    with World(num_objects=0) as world:
+        world.place_brick(0.05, -0.22, 0.4)
+        pan, tilt, _ = StereoHead(*config.IMAGE_SIZE).gaze_at((0.05, -0.22, config.BRICK_SIZE[2] / 2))
+        world.set_pan_tilt(pan, tilt)
+        image = world.render('left')
+    return {'model': path, 'image': image, 'pan': pan, 'tilt': tilt}
+
+
+def joint_state(t, arm=config.ARM_HOME, opening=2 * config.GRIPPER_OPEN):
+    names = list(config.ARM_JOINTS) + list(config.GRIPPER_JOINTS) + [config.PAN_JOINT, config.TILT_JOINT]
+    return new('sensor_msgs/msg/JointState', header=_header(t), name=names,
+               position=list(arm) + [opening / 2, opening / 2, 0.0, 0.5])
+
+
+def foveation_result(t, pan, tilt, success=True, colour='red', saccades=3):
+    return new('eyehand_msgs/msg/FoveationResult', header=_header(t), success=success, saccade_count=saccades,
+               goal_colour=colour, centre_region=0.0025, pan=float(pan), tilt=float(tilt), vergence=0.1)
+
+
+def left_image(t, image):
+    node = StampNode()
+    return to_image_msg(node, np.ascontiguousarray(image), stamp=t, frame_id='left_camera')
+
+
+def status(text):
+    return new('std_msgs/msg/String', data=text)
+
+
+class Driver:
+    """Feeds a GraspSequence and keeps what it published, like the live node."""
+
+    def __init__(self, step):
+        self.step = step
+        self.out = []
+        self.t = 0.0
+
+    def feed(self, topic, msg):
+        got = run_step(self.step, topic, msg, round(self.t * 1e9))
+        self.out.extend(got)
+        return got
+
+    def joints(self, dt=0.1, steps=1, **kw):
+        got = []
+        for _ in range(steps):
+            self.t += dt
+            got += self.feed(gn.JOINT_STATES, joint_state(self.t, **kw))
+        return got
+
+    def topics(self):
+        return [t for t, _ in self.out]
+
+
+def run_sequence(scene, opening_closed=config.BRICK_SIZE[1], opening_lifted=config.BRICK_SIZE[1], image=None):
+    d = Driver(gn.GraspSequence(scene['model']))
+    d.joints(steps=3)
+    assert d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt'])) == []
+    # an image from before the result is not the foveated view
+    assert d.feed(gn.LEFT_IMAGE, left_image(d.t - 0.05, scene['image'])) == []
+    d.joints()
+    first = d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image'] if image is None else image))
+    return d, first, opening_closed, opening_lifted
+
+
+def test_successful_grasp_sends_one_trajectory_closes_lifts_and_reports(scene):
+    d, first, closed, lifted = run_sequence(scene)
+    assert [t for t, _ in first] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+    plan, trajectory = first[0][1], first[1][1]
+    assert list(trajectory.joint_names) == list(config.ARM_JOINTS)
+    assert len(trajectory.points) == 2
+    np.testing.assert_allclose(trajectory.points[0].positions, plan.pre_grasp_posture)
+    np.testing.assert_allclose(trajectory.points[1].positions, plan.grasp_posture)
+    times = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in trajectory.points]
+    assert 0 < times[0] < times[1]
+    # linear joint paths at the velocity limit: the slowest joint sets each segment's time
+    expected = np.max(np.abs(np.asarray(plan.pre_grasp_posture) - config.ARM_HOME)) / config.ARM_MAX_VELOCITY
+    assert times[0] == pytest.approx(max(0.1, expected), rel=1e-6)
+    assert rm.within_limits(plan.grasp_posture) and 0 <= plan.winning_unit < 8
+    assert math.isfinite(plan.recall_distance)
+    # the grasp posture reaches down towards the table, the pre-grasp 6 cm above it
+    T_pre, T_grasp = rm.forward_kinematics(np.array([plan.pre_grasp_posture, plan.grasp_posture]))
+    assert T_pre[2, 3] - T_grasp[2, 3] == pytest.approx(config.PRE_GRASP_HEIGHT, abs=0.03)
+
+    assert d.joints(steps=5, arm=plan.grasp_posture) == []          # moving: nothing until the controller is done
+    got = d.feed(gn.ARM_STATUS, status('done'))
+    assert [t for t, _ in got] == [gn.GRIPPER_COMMANDS]
+    np.testing.assert_allclose(got[0][1].data, [config.GRIPPER_CLOSED] * 2)
+    got = d.joints(dt=0.1, steps=int(config.GRIPPER_TIME_S / 0.1) + 1, arm=plan.grasp_posture, opening=closed)
+    assert [t for t, _ in got] == [gn.ARM_TRAJECTORY]
+    lift = got[0][1]
+    assert len(lift.points) == 1
+    np.testing.assert_allclose(lift.points[0].positions, plan.pre_grasp_posture)
+    d.joints(steps=3, arm=plan.pre_grasp_posture, opening=lifted)
+    got = d.feed(gn.ARM_STATUS, status('done'))
+    assert [t for t, _ in got] == [gn.GRASP_RESULT]
+    result = got[0][1]
+    assert result.success and result.outcome == 'grasped'
+    assert result.lift_height == pytest.approx(T_pre[2, 3] - T_grasp[2, 3])
+    np.testing.assert_allclose(result.plan.grasp_posture, plan.grasp_posture)
+    assert d.step.phase == 'idle'
+
+
+def test_empty_fingers_are_a_miss_and_a_lost_brick_is_dropped(scene):
+    for closed, lifted, outcome in ((0.0, 0.0, 'missed'), (config.BRICK_SIZE[1], 0.0, 'dropped')):
+        d, first, _, _ = run_sequence(scene)
+        grasp = first[0][1].grasp_posture
+        d.feed(gn.ARM_STATUS, status('done'))
+        d.joints(steps=int(config.GRIPPER_TIME_S / 0.1) + 1, arm=grasp, opening=closed)
+        d.joints(arm=grasp, opening=lifted)
+        (topic, result), = d.feed(gn.ARM_STATUS, status('done'))
+        assert topic == gn.GRASP_RESULT and not result.success and result.outcome == outcome, result.reason
+
+
+def failure_of(d):
+    results = [m for t, m in d.out if t == gn.GRASP_RESULT]
+    assert len(results) == 1 and gn.ARM_TRAJECTORY not in d.topics()
+    assert not results[0].success
+    return results[0]
+
+
+def test_failed_or_malformed_foveation_results_give_failure_results(scene):
+    d = Driver(gn.GraspSequence(scene['model']))
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, 0.1, 0.5, success=False))
+    assert failure_of(d).outcome == 'foveation_failed'
+    for pan, tilt in ((math.nan, 0.5), (0.1, math.inf)):
+        d = Driver(gn.GraspSequence(scene['model']))
+        d.joints()
+        d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, pan, tilt))
+        result = failure_of(d)
+        assert result.outcome == 'rejected' and 'non-finite' in result.reason
+    # another colour's result is not the brick: ignored, the node stays idle
+    d = Driver(gn.GraspSequence(scene['model']))
+    d.joints()
+    assert d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, 0.1, 0.5, colour='blue')) == []
+    assert d.step.phase == 'idle'
+
+
+def test_wrong_image_size_and_encoding_are_refused(scene):
+    d, first, _, _ = run_sequence(scene, image=scene['image'][:200, :300])
+    result = failure_of(d)
+    assert result.outcome == 'rejected' and '300 x 200' in result.reason and '320 x 240' in result.reason
+    d = Driver(gn.GraspSequence(scene['model']))
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    mono = left_image(d.t + 0.01, scene['image'][:, :, 0])
+    d.feed(gn.LEFT_IMAGE, mono)
+    assert failure_of(d).outcome == 'rejected' and 'mono8' in failure_of(d).reason
+
+
+def test_missing_or_damaged_model_fails_the_grasp_and_recovers_when_the_file_appears(scene, tmp_path):
+    missing = tmp_path / 'none.npz'
+    damaged = tmp_path / 'damaged.npz'
+    damaged.write_bytes(b'PK\x03\x04 not really a zip')
+    for path in (damaged, missing):
+        d = Driver(gn.GraspSequence(path))
+        d.joints()
+        d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+        result = failure_of(d)
+        assert result.outcome == 'no_model' and str(path) in result.reason
+    missing.write_bytes(scene['model'].read_bytes())
+    d = Driver(d.step if d.step.model_path == str(missing) else gn.GraspSequence(missing))
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    d.joints()
+    assert [t for t, _ in d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image']))] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+
+
+def test_rejected_trajectory_timeouts_and_busy(scene):
+    d, first, _, _ = run_sequence(scene)
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    busy = [m for t, m in d.out if t == gn.GRASP_RESULT]
+    assert len(busy) == 1 and busy[0].outcome == 'busy' and d.step.phase == 'approach'
+    (topic, result), = d.feed(gn.ARM_STATUS, status('rejected: joint 2 outside its limits'))
+    assert result.outcome == 'rejected' and 'joint 2' in result.reason and d.step.phase == 'idle'
+
+    d, first, _, _ = run_sequence(scene)
+    got = d.joints(dt=1.0, steps=int(d.step.motion_timeout_s) + 2)
+    assert [m.outcome for t, m in got if t == gn.GRASP_RESULT] == ['timeout']
+
+    d = Driver(gn.GraspSequence(scene['model'], image_timeout_s=1.0))
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    got = d.joints(dt=0.3, steps=5)
+    result, = [m for t, m in got if t == gn.GRASP_RESULT]
+    assert result.outcome == 'rejected' and 'no left image' in result.reason
+
+
+def test_same_inputs_same_outputs(scene):
+    def episode():
+        d, first, closed, lifted = run_sequence(scene)
+        grasp = first[0][1].grasp_posture
+        d.feed(gn.ARM_STATUS, status('done'))
+        d.joints(steps=6, arm=grasp, opening=closed)
+        d.feed(gn.ARM_STATUS, status('done'))
+        streams = {}
+        for t, m in d.out:
+            streams.setdefault(t, []).append(m)
+        return streams
+    a, b = episode(), episode()
+    assert set(a) == set(gn.GraspSequence.outputs)
+    assert compare_streams(a, b) == []
