@@ -1,0 +1,100 @@
+"""EyeArmModel and the evaluation measures on a small set.
+
+The patterns come from the real collection code (IK, gaze, coding); only the
+image is drawn by a small projective renderer of the brick (``DrawnBrick``),
+so that a few hundred patterns take a second instead of a minute of PyBullet.
+"""
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from eyehand_common.io import ModelFileError
+from eyehand_grasp.collection import collect_patterns
+from eyehand_grasp.evaluation import evaluate_data, format_table, PAPER
+from eyehand_grasp.model import EyeArmModel
+from eyehand_sim import config
+from eyehand_sim.camera_model import StereoHead
+
+
+class DrawnBrick:
+    """The parts of eyehand_sim.world.World the fast collection uses, with the brick drawn by cv2."""
+
+    def __init__(self, image_size=config.IMAGE_SIZE):
+        self.head = StereoHead(*image_size)
+        self.pan = self.tilt = 0.0
+
+    def place_brick(self, x, y, yaw):
+        self.brick = (x, y, yaw)
+
+    def set_joints(self, positions):
+        pass
+
+    def set_pan_tilt(self, pan, tilt):
+        self.pan, self.tilt = pan, tilt
+
+    def path_collides(self, q_from, q_to):
+        return False
+
+    def render(self, eye, size, scale=2):
+        x, y, yaw = self.brick
+        length, width, height = config.BRICK_SIZE
+        c, s = math.cos(yaw), math.sin(yaw)
+        corners = [[x + c * a * length / 2 - s * b * width / 2, y + s * a * length / 2 + c * b * width / 2, z]
+                   for z in (0.0, height) for a, b in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+        uv, _ = self.head.with_size(*size).project(np.array(corners), self.pan, self.tilt, eye)
+        image = np.full((size[1] * scale, size[0] * scale, 3), 140, np.uint8)
+        px = (uv * scale).astype(np.int32)
+        for i in range(4):
+            j = (i + 1) % 4
+            cv2.fillConvexPoly(image, np.array([px[i], px[j], px[4 + j], px[4 + i]]), (150, 10, 10))
+        cv2.fillConvexPoly(image, px[4:], (215, 15, 15))
+        return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+
+@pytest.fixture(scope='module')
+def small_sets():
+    train = collect_patterns(600, seed=0, split='train', world=DrawnBrick(), progress=False)
+    test = collect_patterns(60, seed=0, split='test', world=DrawnBrick(), progress=False)
+    return train, test
+
+
+def test_small_fit_and_recall_beats_the_look_up_table(small_sets):
+    train, test = small_sets
+    results = evaluate_data(train, test, units=60, models=('abstract_rnn', 'lut'), progress=False,
+                            ng_steps_per_sample=10)
+    print(format_table({'models': results, 'paper': PAPER}))
+    rnn, lut = results['abstract_rnn'], results['lut']
+    # with 600 patterns the table is sparse: the RNN's interpolation wins on position and graspability
+    # (orientation needs more units, see the paper-scale evaluation)
+    for key in ('error_x_mm', 'error_y_mm'):
+        assert rnn[key] < 0.6 * lut[key], key
+    assert rnn['graspable_fraction'] > lut['graspable_fraction'] + 0.1
+    assert rnn['graspable_fraction'] > 0.75
+
+
+def test_predict_postures_save_load_and_image_checks(small_sets, tmp_path):
+    train, test = small_sets
+    model = EyeArmModel(n_units=20, ng_steps_per_sample=5, random_state=0).fit(train)
+    world = DrawnBrick()
+    x, y, z, yaw = test['brick_pose'][0]
+    world.place_brick(x, y, yaw)
+    world.set_pan_tilt(*world.head.gaze_at((0.0, -0.225, 0.0))[:2])  # the fixed collection direction
+    image = world.render('left', config.IMAGE_SIZE)
+    pan, tilt = test['pan_tilt'][0]
+    pre, grasp, distance, unit = model.predict_postures(pan, tilt, image)
+    assert pre.shape == (6,) and grasp.shape == (6,) and 0 <= unit < 20 and np.isfinite(distance)
+    batch = model.recall(test['pan_tilt'][:1], test['shape'][:1])
+    assert np.allclose(batch[1][0], grasp)
+    path = model.save(tmp_path / 'm.npz')
+    again = EyeArmModel.load(path)
+    assert again.camera_mode == 'fixed'
+    assert np.allclose(again.predict_postures(pan, tilt, image)[1], grasp)
+    with pytest.raises(ValueError, match='160 x 120 px, the model was trained on 320 x 240'):
+        model.predict_postures(pan, tilt, image[::2, ::2])
+    with pytest.raises(ModelFileError, match='m.npz'):
+        from eyehand_grasp.collection import load_patterns
+        load_patterns(path)
+    with pytest.raises(RuntimeError, match='not fitted'):
+        EyeArmModel().predict_postures(0.0, 0.0, image)
