@@ -161,7 +161,8 @@ def test_path_collision_checking(world):
 
 
 def test_pick_and_place_lifts_the_brick_by_friction():
-    with World(seed=4, num_objects=0) as w:
+    with World(seed=4, num_objects=1) as w:
+        w.place_object('object_00', 0.35, 0.35, 0.0)   # out of the way until needed
         pos, yaw = w.brick_pose()
         closing_yaw = yaw + math.pi / 2      # fingers close across the brick's width
         pre, pre_branch = rm.inverse_kinematics_down(pos[:2].tolist() + [config.BRICK_GRASP_Z + config.PRE_GRASP_HEIGHT],
@@ -188,6 +189,17 @@ def test_pick_and_place_lifts_the_brick_by_friction():
         # held by contact and friction: no constraint ties the brick to the gripper
         assert pb.getNumConstraints(physicsClientId=w.client) == 0
         assert w.brick_held()
+        # the held brick is carried along in the path check: an object under its
+        # end (well clear of the fingers) blocks the way down, the table does not
+        assert not w.path_collides(q_pre, q_grasp)
+        size = w.ground_truth()[-1]['size']
+        along = np.array([math.cos(yaw), math.sin(yaw)])
+        spot = pos[:2] + along * (config.BRICK_SIZE[0] / 2 + size[0] / 2 - 0.008)
+        w.place_object('object_00', spot[0], spot[1], yaw)
+        held_at = w.brick_pose()[0]
+        assert w.path_collides(q_pre, q_grasp)
+        np.testing.assert_allclose(w.brick_pose()[0], held_at)   # the check put the brick back
+        w.place_object('object_00', 0.35, 0.35, 0.0)
         # put it back down
         assert w.move_arm(q_grasp) is False
         w.gripper(open=True)

@@ -168,6 +168,7 @@ TABLE_MARGIN = 0.02           # keep objects this far inside the table edge
 TIME_STEP = 1.0 / 240.0
 GRAVITY = -9.81
 PATH_CHECK_STEP = math.radians(1.0)  # collision-check resolution of linear joint paths (largest joint change)
+HELD_BRICK_PENETRATION = 0.002  # m: a held brick sinking deeper than this into something is a collision
 COLLISION_MARGIN = 0.002     # m: closer than this to the table, head, floor or an object counts as a collision
 SETTLE_S = 0.2               # s of physics after a move, holding the target
 GRIPPER_TIME_S = 0.5         # s of physics to open or close the fingers

@@ -27,6 +27,23 @@ def _yaw_quaternion(yaw):
     return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
 
 
+def _quaternion_of(R):
+    """xyzw quaternion of a rotation matrix (Shepperd's method)."""
+    t = np.trace(R)
+    if t > 0:
+        w = math.sqrt(1.0 + t) / 2.0
+        return ((R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w), w)
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    r = math.sqrt(max(0.0, 1.0 + R[i, i] - R[j, j] - R[k, k]))
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[i] = r / 2.0
+    q[j] = (R[j, i] + R[i, j]) / (2 * r)
+    q[k] = (R[k, i] + R[i, k]) / (2 * r)
+    q[3] = (R[k, j] - R[j, k]) / (2 * r)
+    return tuple(q)
+
+
 def _yaw_of(quaternion):
     x, y, z, w = quaternion
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -369,19 +386,38 @@ class World:
                 return True
         return False
 
+    def _brick_colliding(self, ignore_ids):
+        for c in self._pb(pb.getContactPoints, bodyA=self._objects[config.BRICK_NAME]['id']):
+            if c[2] == self.arm_id or c[2] in ignore_ids:
+                continue
+            if c[8] < -config.HELD_BRICK_PENETRATION:
+                return True
+        return False
+
     def path_collides(self, q_from, q_to, ignore=()):
         """True if the linear joint path q_from -> q_to brings the arm within
         config.COLLISION_MARGIN of the table, head, floor or an object.
 
         Checked kinematically at steps of config.PATH_CHECK_STEP of the
-        largest joint change; the brick is ignored while it is held, and so
-        are the objects named in ``ignore``. The world is left as it was.
+        largest joint change; the objects named in ``ignore`` are ignored.
+        A held brick is ignored as an obstacle of the arm but carried along
+        (fixed in the grasp frame) and checked itself: it collides when it
+        sinks more than config.HELD_BRICK_PENETRATION into anything, so
+        setting it down on the table is allowed. The world is left as it was.
         """
         q_from = np.asarray(q_from, dtype=float).reshape(6)
         q_to = np.asarray(q_to, dtype=float).reshape(6)
         ignore_ids = self._ids_of(ignore)
-        if self.brick_held():
-            ignore_ids.add(self._objects[config.BRICK_NAME]['id'])
+        brick = self._objects[config.BRICK_NAME]['id']
+        held = self.brick_held()
+        if held:
+            ignore_ids.add(brick)
+            saved_brick = (self._pb(pb.getBasePositionAndOrientation, brick), self._pb(pb.getBaseVelocity, brick))
+            pos, quat = saved_brick[0]
+            world_from_brick = np.eye(4)
+            world_from_brick[:3, :3] = np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+            world_from_brick[:3, 3] = pos
+            grasp_from_brick = np.linalg.inv(self.grasp_pose()) @ world_from_brick
         saved = self._pb(pb.getJointStates, self.arm_id, self._arm_idx)
         n = max(1, int(math.ceil(np.max(np.abs(q_to - q_from)) / config.PATH_CHECK_STEP)))
         try:
@@ -389,13 +425,19 @@ class World:
                 q = q_from + (k / n) * (q_to - q_from)
                 for j, v in zip(self._arm_idx, q):
                     self._pb(pb.resetJointState, self.arm_id, j, float(v), 0.0)
+                if held:
+                    T = self.grasp_pose() @ grasp_from_brick
+                    self._pb(pb.resetBasePositionAndOrientation, brick, T[:3, 3].tolist(), _quaternion_of(T[:3, :3]))
                 self._pb(pb.performCollisionDetection)
-                if self._colliding(ignore_ids):
+                if self._colliding(ignore_ids) or (held and self._brick_colliding(ignore_ids - {brick})):
                     return True
             return False
         finally:
             for j, s in zip(self._arm_idx, saved):
                 self._pb(pb.resetJointState, self.arm_id, j, s[0], s[1])
+            if held:
+                self._pb(pb.resetBasePositionAndOrientation, brick, *saved_brick[0])
+                self._pb(pb.resetBaseVelocity, brick, *saved_brick[1])
             self._pb(pb.performCollisionDetection)
 
     def move_arm(self, q_target, duration_s=None, check_collision=True, ignore=()):
