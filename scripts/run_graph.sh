@@ -1,7 +1,129 @@
 #!/usr/bin/env bash
-# Main job (placeholder until the graph exists): set up and report.
-set -euo pipefail
+# Main job: the whole graph headless. sim_node, foveation_node and grasp_node
+# run as separate processes (embedded DDS transport, or rclpy where ROS 2 is
+# sourced); N trials of goal "red" -> foveate -> grasp -> lift are driven by
+# eval_combined; the run is recorded to a rosbag2 bag. Trains the models first
+# when they are missing. Everything goes to runs/<time>/ (node logs, bag,
+# combined.json); every process started here is stopped on exit, error or
+# Ctrl-C. Exits non-zero if a node died or no trial ran.
+#
+#   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3] [--no-bag]
+#
+# Environment: EYEHAND_FOVEATION_MODEL, EYEHAND_GRASP_MODEL (model files;
+# default data/graph/*.npz), EYEHAND_TRANSPORT, ROS_DOMAIN_ID.
+set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$root/scripts/setup.sh"
-echo "eyehand: environment ready; the graph is not assembled yet" >&2
-exit 1
+
+trials=3 seed=0 num_objects=0 storage=mcap bag=1
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --trials) trials="$2"; shift 2 ;;
+    --seed) seed="$2"; shift 2 ;;
+    --num-objects) num_objects="$2"; shift 2 ;;
+    --storage) storage="$2"; shift 2 ;;
+    --no-bag) bag=0; shift ;;
+    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "run_graph: unknown option $1 (see --help)" >&2; exit 2 ;;
+  esac
+done
+case "$trials" in ''|*[!0-9]*|0) echo "run_graph: --trials must be a number >= 1, got '$trials'" >&2; exit 2 ;; esac
+
+bash "$root/scripts/setup.sh" || exit 1
+bin="$root/.venv/bin"
+if [ -z "${EYEHAND_TRANSPORT:-}" ] && ! "$bin/python" -c 'import rclpy' >/dev/null 2>&1; then
+  export EYEHAND_TRANSPORT=dds
+fi
+export PYTHONUNBUFFERED=1
+
+models="$root/data/graph"
+fov_model="${EYEHAND_FOVEATION_MODEL:-$models/foveation_controller.npz}"
+grasp_model="${EYEHAND_GRASP_MODEL:-$models/eye_arm_model.npz}"
+run_dir="$root/runs/$(date -u +%Y%m%d-%H%M%S)"
+mkdir -p "$run_dir" "$(dirname "$fov_model")" "$(dirname "$grasp_model")"
+echo "run_graph: transport ${EYEHAND_TRANSPORT:-rclpy}, domain ${ROS_DOMAIN_ID:-0}, run folder $run_dir" >&2
+
+# Reduced-but-adequate training (the paper's scale is train_foveation and
+# train_grasp with their defaults): both finish in a few minutes on 2 cores.
+if [ ! -f "$fov_model" ]; then
+  echo "run_graph: no foveation controller at $fov_model: training one" >&2
+  "$bin/train_foveation" --movements 200000 --epochs 3000 --seed 0 --output "$fov_model" || exit 1
+fi
+if [ ! -f "$grasp_model" ]; then
+  echo "run_graph: no eye-arm model at $grasp_model: training one (images at the foveated gaze)" >&2
+  "$bin/train_grasp" --patterns 4069 --camera foveated --seed 0 --model "$grasp_model" || exit 1
+fi
+
+names=() pids=() eval_pid=
+cleanup() {
+  trap - EXIT INT TERM
+  local i pid
+  # TERM, not INT: a background job of a script starts with SIGINT ignored
+  [ -n "${eval_pid:-}" ] && kill -TERM "$eval_pid" 2>/dev/null
+  for pid in "${pids[@]}"; do kill -TERM -- "-$pid" 2>/dev/null; done
+  for i in $(seq 100); do
+    local alive=0
+    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ "$alive" = 0 ] && break
+    sleep 0.1
+  done
+  for pid in "${pids[@]}"; do kill -KILL -- "-$pid" 2>/dev/null; done
+  wait 2>/dev/null
+}
+trap cleanup EXIT
+trap 'echo "run_graph: interrupted" >&2; exit 130' INT TERM
+
+start() {  # name, then its command line; own process group, log in the run folder
+  local name="$1"; shift
+  setsid "$@" >"$run_dir/$name.log" 2>&1 &
+  names+=("$name") pids+=("$!")
+}
+
+common=(--ros-args -p use_sim_time:=true)
+start sim_node "$bin/sim_node" "${common[@]}"
+start foveation_node "$bin/foveation_node" "${common[@]}" -p "model_path:=$fov_model" -p centre_region:=0.0025
+start grasp_node "$bin/grasp_node" "${common[@]}" -p "model_path:=$grasp_model"
+if [ "$bag" = 1 ]; then
+  start eyehand_record "$bin/eyehand_record" --output "$run_dir/bag" --storage "$storage" --use-sim-time --no-progress \
+    --topics /clock /joint_states /stereo/left/image_raw /stereo/right/image_raw \
+    /stereo/left/camera_info /stereo/right/camera_info \
+    /foveation/goal:std_msgs/msg/String /foveation/result /foveation/gaze:eyehand_msgs/msg/GazeState \
+    /pan_tilt_controller/commands /arm_controller/joint_trajectory \
+    /arm_controller/status:std_msgs/msg/String /gripper_controller/commands:std_msgs/msg/Float64MultiArray \
+    /grasp/plan /grasp/result \
+    /sim/scene_request:eyehand_msgs/msg/SceneRequest /sim/scene_state:eyehand_msgs/msg/SceneState:latched
+fi
+
+node_died() {
+  local i
+  for i in "${!pids[@]}"; do
+    if ! kill -0 "${pids[$i]}" 2>/dev/null; then
+      echo "run_graph: ${names[$i]} died; its log, $run_dir/${names[$i]}.log, ends with:" >&2
+      tail -n 15 "$run_dir/${names[$i]}.log" >&2
+      return 0
+    fi
+  done
+  return 1
+}
+
+"$bin/eval_combined" --trials "$trials" --seed "$seed" --num-objects "$num_objects" \
+  --json "$run_dir/combined.json" >"$run_dir/eval_combined.out" &
+eval_pid=$!
+died=0
+while kill -0 "$eval_pid" 2>/dev/null; do
+  if node_died; then died=1; kill -TERM "$eval_pid" 2>/dev/null; break; fi
+  sleep 1
+done
+wait "$eval_pid"
+eval_rc=$?
+cat "$run_dir/eval_combined.out"
+
+ran=$("$bin/python" -c 'import json, sys; print(json.load(open(sys.argv[1]))["trials"])' "$run_dir/combined.json" 2>/dev/null || echo 0)
+[ "$died" = 0 ] && node_died && died=1
+cleanup
+if [ "$bag" = 1 ]; then
+  echo "run_graph: bag $run_dir/bag ($storage; open with ros2 bag info, or mcap + mcap-ros2-support)"
+fi
+echo "run_graph: results $run_dir/combined.json, node logs in $run_dir"
+if [ "$died" = 1 ]; then echo "run_graph: failed: a node died" >&2; exit 1; fi
+if [ "$ran" = 0 ]; then echo "run_graph: failed: no trial ran (eval_combined exit code $eval_rc)" >&2; exit 1; fi
+exit "$eval_rc"

@@ -263,11 +263,11 @@ class GraphProcesses:
             raise GraphError('node died: ' + ', '.join(dead))
 
     def stop(self, timeout_s=10.0):
-        """SIGINT each process group, then SIGKILL what is left; returns {name: exit code}."""
+        """SIGTERM each process group, then SIGKILL what is left; returns {name: exit code}."""
         for p in self.procs.values():
             if p.poll() is None:
                 try:
-                    os.killpg(p.pid, signal.SIGINT)
+                    os.killpg(p.pid, signal.SIGTERM)
                 except ProcessLookupError:
                     pass
         end = time.monotonic() + timeout_s
@@ -293,29 +293,41 @@ class GraphProcesses:
 
 
 def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_timeout_s=120.0, lift_min_m=0.05,
-        hold_s=1.0, liveness=None, progress=True, argv=None, log=print):
-    """Run ``trials`` trials on the graph; returns the summary dict (written to ``json_path`` as it grows)."""
+        hold_s=1.0, liveness=None, progress=True, argv=None):
+    """Run ``trials`` trials on the graph; returns the summary dict (written to ``json_path`` after
+    every trial). A graph that stops answering, or an interrupt, ends the run early: the summary
+    then holds the trials done and ``error`` says why."""
     from tqdm import tqdm
 
     poses, scene_seeds = brick_poses(trials, seed)
     driver = TrialDriver(argv, liveness=liveness)
-    records = []
+    records, error = [], None
     try:
         driver.wait_for_graph(graph_timeout_s)
         with tqdm(total=trials, desc='eval_combined', unit='trial', disable=not progress, file=sys.stderr) as bar:
             for i in range(trials):
                 records.append(driver.trial(i, scene_seeds[i], poses[i], num_objects, lift_min_m, hold_s, timeout_s))
-                r = records[-1]
-                bar.set_postfix(fixated=sum(x['fixated'] for x in records), grasped=sum(x['grasped'] for x in records))
+                bar.set_postfix(fixated=sum(r['fixated'] for r in records), grasped=sum(r['grasped'] for r in records))
                 bar.update(1)
                 if json_path:
                     write_json(json_path, summarise(records, seed))
+    except GraphError as exc:
+        error = str(exc)
+    except KeyboardInterrupt:
+        error = 'interrupted'
     finally:
         driver.destroy()
     summary = summarise(records, seed)
+    summary['requested_trials'] = int(trials)
+    if error:
+        summary['error'] = error
     if json_path:
         write_json(json_path, summary)
     return summary
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
 
 
 def main(argv=None):
@@ -339,6 +351,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.trials < 1:
         parser.error(f'--trials must be >= 1, got {args.trials}')
+    signal.signal(signal.SIGTERM, _terminate)
     graph = None
     try:
         liveness = None
@@ -349,19 +362,21 @@ def main(argv=None):
             print(f'eval_combined: started {", ".join(NODES)}; logs in {log_dir}', file=sys.stderr)
         summary = run(args.trials, args.seed, args.json, args.num_objects, args.timeout_s, args.graph_timeout_s,
                       args.lift_min_m, args.hold_s, liveness, not args.no_progress)
-    except GraphError as exc:
-        print(f'eval_combined: {exc}', file=sys.stderr)
+    except (GraphError, KeyboardInterrupt) as exc:
+        print(f'eval_combined: {exc or "interrupted"}', file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print('eval_combined: interrupted', file=sys.stderr)
-        return 130
     finally:
         if graph is not None:
             graph.stop()
-    print(format_table(summary['records']))
-    print(format_summary(summary))
+    if summary['records']:
+        print(format_table(summary['records']))
+        print(format_summary(summary))
     if args.json:
         print(f'eval_combined: results in {os.path.abspath(args.json)}')
+    if 'error' in summary:
+        print(f'eval_combined: stopped after {summary["trials"]} of {args.trials} trials: {summary["error"]}',
+              file=sys.stderr)
+        return 1
     return 0
 
 
