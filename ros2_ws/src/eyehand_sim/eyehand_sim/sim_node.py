@@ -1,0 +1,553 @@
+"""``sim_node``: the PyBullet world of the eye-hand setup on the transport port.
+
+Publishes (stamps are sim time):
+
+- ``/stereo/left/image_raw``, ``/stereo/right/image_raw`` (sensor_msgs/Image,
+  rgb8, sensor-data QoS) and ``/stereo/{left,right}/camera_info``
+  (sensor_msgs/CameraInfo, K and P from the camera model, frame ids
+  ``left_camera_optical_frame`` / ``right_camera_optical_frame``) at
+  ``image_rate_hz`` of sim time; an eye nobody subscribes to is not rendered.
+- ``/joint_states`` (sensor_msgs/JointState) at ``joint_state_rate_hz``:
+  ``arm_joint_1`` .. ``arm_joint_6`` (rad), ``finger_left_joint``,
+  ``finger_right_joint`` (m, each pad's distance from the gripper centre;
+  their sum is the opening), ``pan_joint``, ``tilt_joint`` (rad).
+- ``/clock`` (rosgraph_msgs/Clock) every physics step. Sim time starts at 0
+  and never jumps back, also not on a scene reset.
+- ``/arm_controller/status`` (std_msgs/String): ``accepted <id>``,
+  ``done <id>``, ``rejected <id>: <reason>``, ``aborted <id>: <reason>``;
+  ``<id>`` is the trajectory's header.stamp as ``<sec>.<nanosec>``.
+- ``/sim/scene_state`` (eyehand_msgs/SceneState, latched): ground truth of
+  every object after start-up and after each scene request; for evaluation.
+
+Subscribes:
+
+- ``/arm_controller/joint_trajectory`` (trajectory_msgs/JointTrajectory):
+  all six arm joints, any order. Executed by linear, simultaneous change of
+  all joint angles between waypoints (the paper's movement), from the
+  current posture, at the points' ``time_from_start`` (all zero: each
+  segment timed by ``arm_max_velocity``); header.stamp does not delay it.
+  A new trajectory replaces a running one. Rejected, with no motion, when
+  joint names are unknown, missing or repeated, a value is NaN/inf, a
+  target is outside the joint limits, times do not increase, or a segment
+  would collide with the table, the head, the floor or an object other than
+  a held brick. ``done`` when every joint is within ``goal_tolerance`` of
+  the last point, ``aborted`` if that takes longer than ``goal_time``.
+- ``/pan_tilt_controller/commands`` (std_msgs/Float64MultiArray [pan, tilt],
+  rad): clamped to the limits with a warning, reached at
+  ``pan_tilt_max_speed``; another length or NaN is logged and ignored.
+- ``/gripper_controller/commands`` (std_msgs/Float64MultiArray): ``[opening]``
+  (m between the finger pads, 0 closes) or ``[finger_left, finger_right]``
+  (joint positions, the forward_command_controller convention). Clamped to
+  0 .. 0.07 m with a warning. Fingers stopped by an object are held 3 mm
+  inside (config.GRIPPER_SQUEEZE): the brick is held by contact friction.
+- ``/sim/scene_request`` (eyehand_msgs/SceneRequest): a new scene from
+  ``seed`` (``num_objects`` 0 = the node's ``num_objects``), optionally the
+  brick at (brick_x, brick_y, brick_yaw); the arm goes home.
+"""
+import dataclasses
+import math
+
+import numpy as np
+
+from eyehand_common.images import to_image_msg
+from eyehand_common.transport import (
+    CLOCK, COMMAND, LATCHED, SENSOR_DATA, ParameterError, create_node, finite_positive, run_node,
+)
+
+from . import config
+from . import robot_model
+from .urdf_model import OPTICAL_FRAMES
+
+ARM_JOINTS = config.ARM_JOINTS
+JOINT_STATE_NAMES = ARM_JOINTS + config.GRIPPER_JOINTS + (config.PAN_JOINT, config.TILT_JOINT)
+EYES = ('left', 'right')
+FINGER_LIMITS = config.FINGER_TRAVEL
+MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
+START_TOLERANCE = 1e-3       # rad: a t = 0 first point this close to the posture is the start itself
+
+TRAJECTORY_TOPIC = '/arm_controller/joint_trajectory'
+STATUS_TOPIC = '/arm_controller/status'
+PAN_TILT_TOPIC = '/pan_tilt_controller/commands'
+GRIPPER_TOPIC = '/gripper_controller/commands'
+SCENE_REQUEST_TOPIC = '/sim/scene_request'
+SCENE_STATE_TOPIC = '/sim/scene_state'
+
+
+class CommandRejected(ValueError):
+    """A command the node does not execute; the message is the one logged reason."""
+
+
+# ---------------------------------------------------------------- pure parts
+@dataclasses.dataclass(frozen=True)
+class JointPath:
+    """Waypoints of the arm, joined by linear, simultaneous joint changes.
+
+    ``times`` (n,) seconds from the start, ``times[0] == 0``; ``postures``
+    (n, 6) rad, ``postures[0]`` the posture the path starts from.
+    """
+
+    times: np.ndarray
+    postures: np.ndarray
+
+    @property
+    def duration(self):
+        return float(self.times[-1])
+
+    @property
+    def goal(self):
+        return self.postures[-1]
+
+    def sample(self, t):
+        """(posture (6,), joint velocity (6,)) at ``t`` s; held at the ends."""
+        if t <= 0.0:
+            return self.postures[0].copy(), np.zeros(6)
+        if t >= self.duration:
+            return self.goal.copy(), np.zeros(6)
+        k = int(np.searchsorted(self.times, t, side='right')) - 1
+        t0, t1 = self.times[k], self.times[k + 1]
+        q0, q1 = self.postures[k], self.postures[k + 1]
+        velocity = (q1 - q0) / (t1 - t0)
+        return q0 + (t - t0) * velocity, velocity
+
+    def segments(self):
+        return list(zip(self.postures[:-1], self.postures[1:]))
+
+
+def _fmt_deg(rad):
+    return f'{math.degrees(rad):.2f} deg'
+
+
+def parse_trajectory(joint_names, points, start, max_velocity=config.ARM_MAX_VELOCITY,
+                     limits=robot_model.JOINT_LIMITS):
+    """The :class:`JointPath` of a trajectory from ``start``, or CommandRejected.
+
+    ``joint_names``: the trajectory's names (the six arm joints in any
+    order); ``points``: [(positions, time_from_start_s)]; ``start`` (6,):
+    the current arm posture. All times zero: each segment lasts its largest
+    joint change over ``max_velocity`` (at least 0.1 s). Otherwise times
+    must increase strictly; a first point at t = 0 is allowed only when it
+    is the start posture.
+    """
+    names = [str(n) for n in joint_names]
+    unknown = [n for n in names if n not in ARM_JOINTS]
+    if unknown:
+        raise CommandRejected(f'unknown joint name(s) {", ".join(unknown)}; the arm joints are {", ".join(ARM_JOINTS)}')
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise CommandRejected(f'joint name(s) given twice: {", ".join(repeated)}')
+    missing = [n for n in ARM_JOINTS if n not in names]
+    if missing:
+        raise CommandRejected(f'missing joint name(s) {", ".join(missing)}: a trajectory moves all six arm joints')
+    if len(points) == 0:
+        raise CommandRejected('the trajectory has no points')
+    order = [names.index(n) for n in ARM_JOINTS]
+    start = np.asarray(start, dtype=float).reshape(6)
+    postures, times = [], []
+    for i, (positions, t) in enumerate(points):
+        positions = np.asarray(positions, dtype=float).reshape(-1)
+        if positions.size != len(names):
+            raise CommandRejected(f'point {i} has {positions.size} positions for {len(names)} joint names')
+        if not np.all(np.isfinite(positions)):
+            raise CommandRejected(f'point {i} has a non-finite position ({positions.tolist()})')
+        if not math.isfinite(t) or t < 0.0:
+            raise CommandRejected(f'point {i} has time_from_start {t} s; it must be finite and >= 0')
+        q = positions[order]
+        outside = np.flatnonzero((q < limits[:, 0]) | (q > limits[:, 1]))
+        if outside.size:
+            j = int(outside[0])
+            raise CommandRejected(f'point {i}: {ARM_JOINTS[j]} = {q[j]:.4f} rad outside its limits '
+                                  f'[{limits[j, 0]:.4f}, {limits[j, 1]:.4f}]')
+        postures.append(q)
+        times.append(float(t))
+    times = np.array(times)
+    postures = np.array(postures)
+    if np.all(times == 0.0):
+        previous, t, timed = start, 0.0, []
+        for q in postures:
+            t += max(MIN_SEGMENT_S, float(np.max(np.abs(q - previous))) / max_velocity)
+            timed.append(t)
+            previous = q
+        times = np.array(timed)
+    elif times[0] == 0.0:
+        gap = float(np.max(np.abs(postures[0] - start)))
+        if gap > START_TOLERANCE:
+            raise CommandRejected(f'point 0 has time_from_start 0 s but is {_fmt_deg(gap)} away from the current '
+                                  f'posture; give it a time_from_start > 0')
+        times, postures = times[1:], postures[1:]
+        if times.size == 0:
+            return JointPath(np.zeros(1), start[None, :].copy())
+    steps = np.diff(times)
+    if np.any(steps <= 0.0):
+        i = int(np.flatnonzero(steps <= 0.0)[0]) + 1
+        raise CommandRejected(f'time_from_start must increase: point {i} at {times[i]:g} s '
+                              f'after point {i - 1} at {times[i - 1]:g} s')
+    return JointPath(np.concatenate([[0.0], times]), np.vstack([start[None, :], postures]))
+
+
+def trajectory_points(msg):
+    """[(positions, time_from_start_s)] of a trajectory_msgs/JointTrajectory."""
+    return [(np.asarray(p.positions, dtype=float), p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
+            for p in msg.points]
+
+
+def trajectory_id(msg):
+    stamp = msg.header.stamp
+    return f'{stamp.sec}.{stamp.nanosec:09d}'
+
+
+def parse_pan_tilt(data):
+    """(pan, tilt, warning or None), clamped to the unit's limits; CommandRejected on a wrong length or NaN."""
+    data = np.asarray(data, dtype=float).reshape(-1)
+    if data.size != 2:
+        raise CommandRejected(f'pan/tilt command has {data.size} values, expected 2 ([pan, tilt] in rad); ignored')
+    if not np.all(np.isfinite(data)):
+        raise CommandRejected(f'pan/tilt command {data.tolist()} is not finite; ignored')
+    pan = float(np.clip(data[0], *config.PAN_LIMITS))
+    tilt = float(np.clip(data[1], *config.TILT_LIMITS))
+    warning = None
+    if (pan, tilt) != (float(data[0]), float(data[1])):
+        warning = (f'pan/tilt command ({data[0]:.4f}, {data[1]:.4f}) rad clamped to ({pan:.4f}, {tilt:.4f}): '
+                   f'pan limits [{config.PAN_LIMITS[0]:.4f}, {config.PAN_LIMITS[1]:.4f}], '
+                   f'tilt limits [{config.TILT_LIMITS[0]:.4f}, {config.TILT_LIMITS[1]:.4f}]')
+    return pan, tilt, warning
+
+
+def parse_gripper(data):
+    """(finger_left, finger_right targets in m, warning or None) of a gripper command.
+
+    One value: the opening between the pads (0 closes); two: the finger
+    joint positions. CommandRejected on another length or NaN.
+    """
+    data = np.asarray(data, dtype=float).reshape(-1)
+    if data.size not in (1, 2):
+        raise CommandRejected(f'gripper command has {data.size} values, expected 1 ([opening] in m) '
+                              f'or 2 ([finger_left, finger_right] in m); ignored')
+    if not np.all(np.isfinite(data)):
+        raise CommandRejected(f'gripper command {data.tolist()} is not finite; ignored')
+    targets = np.repeat(data / 2.0, 2) if data.size == 1 else data
+    clamped = np.clip(targets, *FINGER_LIMITS)
+    warning = None
+    if not np.array_equal(clamped, targets):
+        lo, hi = FINGER_LIMITS
+        warning = (f'gripper command {data.tolist()} clamped to finger positions {clamped.tolist()} m '
+                   f'(each finger {lo:g} .. {hi:g} m, opening {2 * lo:g} .. {2 * hi:g} m)')
+    return float(clamped[0]), float(clamped[1]), warning
+
+
+def step_towards(current, target, max_step):
+    """``current`` moved towards ``target`` by at most ``max_step`` per component."""
+    current = np.asarray(current, dtype=float)
+    return current + np.clip(np.asarray(target, dtype=float) - current, -max_step, max_step)
+
+
+def camera_info_fields(head, eye):
+    info = head.camera_info(eye)
+    return dict(height=info['height'], width=info['width'], distortion_model=info['distortion_model'],
+                d=np.asarray(info['d'], dtype=float), k=np.asarray(info['k'], dtype=float),
+                r=np.asarray(info['r'], dtype=float), p=np.asarray(info['p'], dtype=float))
+
+
+# ---------------------------------------------------------- physics drive
+class PhysicsDrive:
+    """Non-blocking motor commands for the node's physics timer.
+
+    World.move_arm and World.gripper step physics until the move is over;
+    the node instead sets the motor targets once per step. This is the one
+    place that reaches into World's motor state (``_arm_target``,
+    ``_finger_targets``, ``_apply_motors``), so the gains stay World's.
+    """
+
+    SETTLE_STEPS = 30          # as World.gripper: fingers counted as stopped only after this many steps
+    STOPPED_SPEED = 1e-3       # m/s
+
+    def __init__(self, world):
+        self.world = world
+        self.sync()
+
+    def sync(self):
+        """Hold what the world holds now (after a reset)."""
+        self.arm_target = np.array(self.world.arm_joints(), dtype=float)
+        self.finger_command = [float(v) for v in self.finger_positions()]
+        self.finger_targets = list(self.finger_command)
+        self.finger_steps = self.SETTLE_STEPS  # nothing to settle
+        self._apply(self.arm_target)
+
+    def finger_positions(self):
+        joints = self.world.get_joints()
+        return [joints[n] for n in config.GRIPPER_JOINTS]
+
+    def finger_speeds(self):
+        import pybullet as pb
+        states = pb.getJointStates(self.world.arm_id, self.world._finger_idx, physicsClientId=self.world.client)
+        return [abs(s[1]) for s in states]
+
+    def command_fingers(self, left, right):
+        self.finger_command = [float(left), float(right)]
+        self.finger_targets = list(self.finger_command)
+        self.finger_steps = 0
+
+    def command_arm(self, q, qd=None):
+        self.arm_target = np.asarray(q, dtype=float).copy()
+        self._apply(self.arm_target, qd)
+
+    def _apply(self, q, qd=None):
+        self.world._arm_target = np.asarray(q, dtype=float).copy()
+        self.world._finger_targets = list(self.finger_targets)
+        self.world._apply_motors(self.world._arm_target, qd)
+
+    def before_step(self):
+        """Squeeze fingers that an object stopped short of their command (World.gripper's grip)."""
+        if self.finger_steps >= self.SETTLE_STEPS:
+            return
+        self.finger_steps += 1
+        if self.finger_steps < self.SETTLE_STEPS:
+            return
+        if max(self.finger_speeds()) >= self.STOPPED_SPEED:
+            self.finger_steps -= 1   # still moving: look again next step
+            return
+        positions = self.finger_positions()
+        targets = []
+        for q, command in zip(positions, self.finger_command):
+            blocked = command < q - config.GRIPPER_SQUEEZE
+            targets.append(max(config.GRIPPER_CLOSED, q - config.GRIPPER_SQUEEZE) if blocked else command)
+        self.finger_targets = targets
+        self._apply(self.arm_target)
+
+
+# ------------------------------------------------------------------ node
+def _int_range(lo, hi):
+    def check(v):
+        return None if lo <= v <= hi else f'must be an integer in [{lo}, {hi}]'
+    return check
+
+
+def _non_negative(v):
+    return None if math.isfinite(v) and v >= 0 else 'must be a finite number >= 0'
+
+
+class SimNode:
+    """The world on the transport port (see the module docstring)."""
+
+    def __init__(self, argv=None):
+        self.node = node = create_node('sim_node', argv)
+        self.world = None
+        p = node.declare_parameter
+        self.physics_rate_hz = p('physics_rate_hz', 1.0 / config.TIME_STEP,
+                                 f'Physics steps per wall-clock second; each step advances sim time by '
+                                 f'{config.TIME_STEP:.6g} s, so {1.0 / config.TIME_STEP:g} runs in real time', finite_positive)
+        self.image_rate_hz = p('image_rate_hz', 10.0, 'Stereo image (and camera_info) rate in sim time (Hz); '
+                               'at most one render per physics step', finite_positive)
+        self.joint_state_rate_hz = p('joint_state_rate_hz', 50.0, '/joint_states rate in sim time (Hz)',
+                                     finite_positive)
+        width = p('image_width', int(config.IMAGE_SIZE[0]), 'Rendered image width (px)', _int_range(16, 4096))
+        height = p('image_height', int(config.IMAGE_SIZE[1]), 'Rendered image height (px)', _int_range(16, 4096))
+        self.pan_tilt_max_speed = p('pan_tilt_max_speed', 3.0, 'Largest pan and tilt speed of the head (rad/s)',
+                                    finite_positive)
+        self.arm_max_velocity = p('arm_max_velocity', float(config.ARM_MAX_VELOCITY),
+                                  'Joint speed (rad/s) timing trajectories whose time_from_start are all zero',
+                                  finite_positive)
+        self.goal_tolerance = p('goal_tolerance', 1e-3, 'Largest joint error (rad) for a trajectory to be done',
+                                finite_positive)
+        self.goal_time = p('goal_time', 2.0, 'Sim seconds after a trajectory\'s end to come within goal_tolerance '
+                           'before it is aborted', _non_negative)
+        self.seed = p('seed', 0, 'Scene seed at start-up', _int_range(0, 2**32 - 1))
+        self.num_objects = p('num_objects', int(config.NUM_OBJECTS), 'Objects besides the brick',
+                             _int_range(0, 200))
+        gui = p('gui', False, 'Open the PyBullet GUI')
+        if node.get_parameter('use_sim_time'):
+            raise ParameterError('sim_node: parameter use_sim_time=True rejected: sim_node is the clock; '
+                                 'it publishes /clock and runs on wall time')
+        from .world import World  # PyBullet starts only after the parameters are accepted
+        try:
+            self.world = World(gui=gui, seed=self.seed, num_objects=self.num_objects, image_size=(width, height))
+        except RuntimeError as exc:
+            raise ParameterError(f'sim_node: parameters seed={self.seed}, num_objects={self.num_objects} '
+                                 f'rejected: {exc}') from None
+        self.drive = PhysicsDrive(self.world)
+        self.log = node.get_logger()
+        self.dt = config.TIME_STEP
+        self.sim_time = 0.0
+        self.pan_tilt_target = np.array(self.world.pan_tilt())
+        self.path = None
+        self.path_id = None
+        self.path_start = 0.0
+        self.next_joint_state = 0.0
+        self.next_image = 0.0
+
+        self.image_pubs = {e: node.create_publisher('sensor_msgs/msg/Image', f'/stereo/{e}/image_raw', SENSOR_DATA)
+                           for e in EYES}
+        self.info_pubs = {e: node.create_publisher('sensor_msgs/msg/CameraInfo', f'/stereo/{e}/camera_info',
+                                                   SENSOR_DATA) for e in EYES}
+        self.joint_pub = node.create_publisher('sensor_msgs/msg/JointState', '/joint_states', COMMAND)
+        self.clock_pub = node.create_publisher('rosgraph_msgs/msg/Clock', '/clock', CLOCK)
+        self.status_pub = node.create_publisher('std_msgs/msg/String', STATUS_TOPIC, COMMAND)
+        self.scene_pub = node.create_publisher('eyehand_msgs/msg/SceneState', SCENE_STATE_TOPIC, LATCHED)
+        node.create_subscription('trajectory_msgs/msg/JointTrajectory', TRAJECTORY_TOPIC, self.on_trajectory, COMMAND)
+        node.create_subscription('std_msgs/msg/Float64MultiArray', PAN_TILT_TOPIC, self.on_pan_tilt, COMMAND)
+        node.create_subscription('std_msgs/msg/Float64MultiArray', GRIPPER_TOPIC, self.on_gripper, COMMAND)
+        node.create_subscription('eyehand_msgs/msg/SceneRequest', SCENE_REQUEST_TOPIC, self.on_scene_request, COMMAND)
+        self.camera_info = {e: camera_info_fields(self.world.head, e) for e in EYES}
+        self.publish_scene_state()
+        node.create_timer(1.0 / self.physics_rate_hz, self.on_physics_step)
+        self.log.info(f'{self.world.head.width}x{self.world.head.height} images at {self.image_rate_hz:g} Hz, '
+                      f'physics at {self.physics_rate_hz:g} steps/s, scene seed {self.seed}, '
+                      f'{self.num_objects} objects')
+
+    # ------------------------------------------------------------ commands
+    def status(self, text):
+        self.status_pub.publish(self.node.new_message('std_msgs/msg/String', data=text))
+
+    def on_trajectory(self, msg):
+        tid = trajectory_id(msg)
+        try:
+            start = self.world.arm_joints()
+            path = parse_trajectory(msg.joint_names, trajectory_points(msg), start, self.arm_max_velocity)
+            for k, (a, b) in enumerate(path.segments()):
+                if self.world.path_collides(a, b):
+                    where = 'the current posture' if k == 0 else f'point {k - 1}'
+                    raise CommandRejected(f'the linear joint path from {where} to point {k} collides '
+                                          f'with the table, the head, the floor or an object')
+        except CommandRejected as exc:
+            self.log.error(f'trajectory {tid} rejected: {exc}')
+            self.status(f'rejected {tid}: {exc}')
+            return
+        if self.path is not None:
+            self.status(f'aborted {self.path_id}: replaced by trajectory {tid}')
+        self.path, self.path_id, self.path_start = path, tid, self.sim_time
+        self.status(f'accepted {tid}')
+
+    def on_pan_tilt(self, msg):
+        try:
+            pan, tilt, warning = parse_pan_tilt(msg.data)
+        except CommandRejected as exc:
+            self.log.error(str(exc))
+            return
+        if warning:
+            self.log.warning(warning)
+        self.pan_tilt_target = np.array([pan, tilt])
+
+    def on_gripper(self, msg):
+        try:
+            left, right, warning = parse_gripper(msg.data)
+        except CommandRejected as exc:
+            self.log.error(str(exc))
+            return
+        if warning:
+            self.log.warning(warning)
+        self.drive.command_fingers(left, right)
+
+    def on_scene_request(self, msg):
+        brick = (float(msg.brick_x), float(msg.brick_y), float(msg.brick_yaw))
+        if msg.place_brick:
+            half = 0.5 * max(config.BRICK_SIZE[:2])
+            on_table = (config.TABLE_X[0] + half <= brick[0] <= config.TABLE_X[1] - half
+                        and config.TABLE_Y[0] + half <= brick[1] <= config.TABLE_Y[1] - half)
+            if not (all(math.isfinite(v) for v in brick) and on_table):
+                self.log.error(f'scene request rejected: brick pose {brick} is not finite or not on the table '
+                               f'(x in {config.TABLE_X}, y in {config.TABLE_Y} m, {half:.3f} m from the edge)')
+                return
+        num_objects = int(msg.num_objects) or self.num_objects
+        previous = (self.world.seed, self.world.num_objects)
+        try:
+            self.world.reset(int(msg.seed), num_objects)
+        except (RuntimeError, ValueError) as exc:
+            self.log.error(f'scene request rejected: {exc}; restoring scene seed {previous[0]}')
+            self.world.reset(*previous)
+            return
+        if msg.place_brick:
+            self.world.place_brick(*brick)
+        if self.path is not None:
+            self.status(f'aborted {self.path_id}: scene reset')
+            self.path = None
+        self.drive.sync()
+        self.pan_tilt_target = np.array(self.world.pan_tilt())
+        self.log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
+                      + (f', brick at {brick}' if msg.place_brick else ''))
+        self.publish_scene_state()
+
+    # ------------------------------------------------------------- physics
+    def on_physics_step(self):
+        pan_tilt = step_towards(self.world.pan_tilt(), self.pan_tilt_target, self.pan_tilt_max_speed * self.dt)
+        self.world.set_pan_tilt(*pan_tilt)
+        if self.path is not None:
+            q, qd = self.path.sample(self.sim_time + self.dt - self.path_start)
+            self.drive.command_arm(q, qd)
+        self.drive.before_step()
+        self.world.step(1)
+        self.sim_time += self.dt
+        stamp = self.node.time_msg(self.sim_time)
+        self.clock_pub.publish(self.node.new_message('rosgraph_msgs/msg/Clock', clock=stamp))
+        if self.path is not None:
+            self.check_goal()
+        if self.sim_time + 1e-9 >= self.next_joint_state:
+            self.next_joint_state = _next_due(self.next_joint_state, self.sim_time, 1.0 / self.joint_state_rate_hz)
+            self.publish_joint_states(stamp)
+        if self.sim_time + 1e-9 >= self.next_image:
+            self.next_image = _next_due(self.next_image, self.sim_time, 1.0 / self.image_rate_hz)
+            self.publish_images(stamp)
+
+    def check_goal(self):
+        elapsed = self.sim_time - self.path_start
+        if elapsed < self.path.duration:
+            return
+        error = np.abs(self.world.arm_joints() - self.path.goal)
+        if float(error.max()) <= self.goal_tolerance:
+            self.status(f'done {self.path_id}')
+            self.path = None
+        elif elapsed > self.path.duration + self.goal_time:
+            j = int(np.argmax(error))
+            reason = (f'goal not reached within goal_time {self.goal_time:g} s: {ARM_JOINTS[j]} is '
+                      f'{_fmt_deg(error[j])} off')
+            self.log.error(f'trajectory {self.path_id} aborted: {reason}')
+            self.status(f'aborted {self.path_id}: {reason}')
+            self.path = None
+
+    def publish_joint_states(self, stamp):
+        joints = self.world.get_joints()
+        header = self.node.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
+        self.joint_pub.publish(self.node.new_message(
+            'sensor_msgs/msg/JointState', header=header, name=list(JOINT_STATE_NAMES),
+            position=np.array([joints[n] for n in JOINT_STATE_NAMES])))
+
+    def publish_images(self, stamp):
+        for eye, frame in zip(EYES, OPTICAL_FRAMES):
+            header = self.node.new_message('std_msgs/msg/Header', stamp=stamp, frame_id=frame)
+            if self.image_pubs[eye].get_subscription_count() > 0:
+                image = self.world.render(eye)
+                self.image_pubs[eye].publish(to_image_msg(self.node, image, stamp, frame))
+            self.info_pubs[eye].publish(self.node.new_message('sensor_msgs/msg/CameraInfo', header=header,
+                                                              **self.camera_info[eye]))
+
+    def publish_scene_state(self):
+        n = self.node
+        objects, brick_pose = [], None
+        for obj in self.world.ground_truth():
+            pose = n.new_message('geometry_msgs/msg/Pose',
+                                 position=n.new_message('geometry_msgs/msg/Point', **dict(zip('xyz', map(float, obj['position'])))),
+                                 orientation=n.new_message('geometry_msgs/msg/Quaternion',
+                                                           **dict(zip('xyzw', map(float, obj['orientation'])))))
+            if obj['name'] == config.BRICK_NAME:
+                brick_pose = pose
+            objects.append(n.new_message('eyehand_msgs/msg/ObjectState', name=obj['name'], colour=obj['colour'],
+                                         shape=obj['shape'], pose=pose, size=np.asarray(obj['size'], dtype=float)))
+        header = n.new_message('std_msgs/msg/Header', stamp=n.time_msg(self.sim_time), frame_id='world')
+        self.scene_pub.publish(n.new_message('eyehand_msgs/msg/SceneState', header=header, seed=int(self.world.seed),
+                                             brick_pose=brick_pose, objects=objects))
+
+    def destroy(self):
+        if self.world is not None:
+            self.world.close()
+            self.world = None
+
+
+def _next_due(due, now, period):
+    """The next multiple of ``period`` after ``now`` on the grid through ``due`` (no bursts after a stall)."""
+    return due + period * (math.floor((now - due) / period + 1e-9) + 1)
+
+
+def main(argv=None):
+    run_node(SimNode, argv)
+
+
+if __name__ == '__main__':
+    main()
