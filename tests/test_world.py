@@ -74,6 +74,16 @@ def test_joints_get_set_and_pan_tilt_clamping(world):
     assert world.pan_tilt() == (pan, tilt)
     with pytest.raises(KeyError, match='elbow'):
         world.set_joints({'elbow': 0.0})
+    names, pos, vel, eff = world.joint_states()
+    assert names == list(world.get_joints()) and len(pos) == len(vel) == len(eff) == 10
+    assert pos == list(world.get_joints().values())
+    # a node drives the motors and steps physics itself
+    target = q + 0.1
+    world.command_arm(target)
+    world.step(240)
+    np.testing.assert_allclose(world.arm_joints(), target, atol=1e-3)
+    with pytest.raises(ValueError, match='outside the joint limits'):
+        world.command_arm([4.0, 0, 0, 0, 0, 0])
     t0 = world.time
     world.step(24)
     assert math.isclose(world.time - t0, 24 * config.TIME_STEP)

@@ -253,6 +253,7 @@ class World:
             self._pb(pb.resetJointState, self.arm_id, j, float(finger), 0.0)
         self._arm_target = np.array(q, dtype=float)
         self._finger_targets = [float(finger)] * 2
+        self._closing = None
         self._apply_motors(self._arm_target)
 
     def _apply_motors(self, q, qd=None):
@@ -275,6 +276,47 @@ class World:
         out[config.PAN_JOINT] = float(self._pb(pb.getJointState, self.head_id, self._pan_idx)[0])
         out[config.TILT_JOINT] = float(self._pb(pb.getJointState, self.head_id, self._tilt_idx)[0])
         return out
+
+    def joint_states(self):
+        """(names, positions, velocities, efforts) of the arm, gripper, pan and
+        tilt joints, in the order of ``get_joints`` (for sensor_msgs/JointState)."""
+        names = config.ARM_JOINTS + config.GRIPPER_JOINTS + (config.PAN_JOINT, config.TILT_JOINT)
+        states = list(self._pb(pb.getJointStates, self.arm_id, self._arm_idx + self._finger_idx))
+        states += list(self._pb(pb.getJointStates, self.head_id, [self._pan_idx, self._tilt_idx]))
+        return (list(names), [float(s[0]) for s in states], [float(s[1]) for s in states], [float(s[3]) for s in states])
+
+    def command_arm(self, q, qd=None):
+        """Set the arm motors' targets without stepping (for a node that steps
+        physics itself and interpolates a trajectory); no collision check."""
+        q = np.asarray(q, dtype=float).reshape(6)
+        if not robot_model.within_limits(q):
+            raise ValueError(f'target posture {np.round(q, 4).tolist()} is outside the joint limits')
+        self._arm_target = q
+        self._apply_motors(q, None if qd is None else np.asarray(qd, dtype=float).reshape(6))
+
+    def command_gripper(self, open=True):
+        """Set the finger motors' targets without stepping: open, or close.
+
+        Closing drives both fingers in; once they have stopped (checked as
+        physics steps) each is held config.GRIPPER_SQUEEZE inside where it
+        stopped (see config for why)."""
+        if open:
+            self._finger_targets = [config.GRIPPER_OPEN] * 2
+            self._closing = None
+        else:
+            self._finger_targets = [config.GRIPPER_CLOSED] * 2
+            self._closing = 0
+        self._apply_motors(self._arm_target)
+
+    def _update_closing(self):
+        self._closing += 1
+        if self._closing < 30 or self._closing % 10:
+            return
+        states = self._pb(pb.getJointStates, self.arm_id, self._finger_idx)
+        if all(abs(s[1]) < 1e-3 for s in states):
+            self._finger_targets = [max(config.GRIPPER_CLOSED, s[0] - config.GRIPPER_SQUEEZE) for s in states]
+            self._closing = None
+            self._apply_motors(self._arm_target)
 
     def set_joints(self, positions):
         """Teleport joints (name -> position) and hold them there; for tests and data collection."""
@@ -322,7 +364,9 @@ class World:
         """Advance physics by n steps of config.TIME_STEP."""
         for _ in range(int(n)):
             self._pb(pb.stepSimulation)
-        self._steps += int(n)
+            self._steps += 1
+            if self._closing is not None:
+                self._update_closing()
 
     # ------------------------------------------------------------ rendering
     def _head_at(self, size):
@@ -473,29 +517,10 @@ class World:
         return touched
 
     def gripper(self, open=True):
-        """Open or close the fingers in physics; returns the finger opening (m, both fingers).
-
-        Closing drives both fingers in until they stop, then holds each at
-        config.GRIPPER_SQUEEZE inside where it stopped (see config for why)."""
-        steps = int(config.GRIPPER_TIME_S / config.TIME_STEP)
-        if open:
-            self._finger_targets = [config.GRIPPER_OPEN] * 2
-            self._apply_motors(self._arm_target)
-            self.step(steps)
-            return self.gripper_opening()
-        self._finger_targets = [config.GRIPPER_CLOSED] * 2
-        self._apply_motors(self._arm_target)
-        done = 0
-        while done < steps:
-            self.step(10)
-            done += 10
-            states = self._pb(pb.getJointStates, self.arm_id, self._finger_idx)
-            if done >= 30 and all(abs(s[1]) < 1e-3 for s in states):
-                break
-        positions = [s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._finger_idx)]
-        self._finger_targets = [max(config.GRIPPER_CLOSED, q - config.GRIPPER_SQUEEZE) for q in positions]
-        self._apply_motors(self._arm_target)
-        self.step(max(0, steps - done))
+        """Open or close the fingers in physics (config.GRIPPER_TIME_S); returns
+        the finger opening (m, both fingers). See :meth:`command_gripper`."""
+        self.command_gripper(open)
+        self.step(int(config.GRIPPER_TIME_S / config.TIME_STEP))
         return self.gripper_opening()
 
     def close_gripper(self):
