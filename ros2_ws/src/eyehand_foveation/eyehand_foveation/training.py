@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from eyehand_common.io import ModelFileError
+from eyehand_common.seeds import generator
 
 from .collection import collect_geometric, save_samples
 from .controller import FoveationController, default_model_path
@@ -21,7 +22,7 @@ from .collection import make_geometry
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
           refine_noise=0.5, refine_epochs=None, variant='irprop+', progress=True, log=print):
-    """Collect, train and refine; returns (controller, report dict)."""
+    """Collect, train and refine; returns (controller, report dict, initial samples)."""
     wall = time.perf_counter()
     _, sv = make_geometry()
     samples = collect_geometric(movements, seed=seed, progress=progress)
@@ -29,8 +30,8 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     log(f'collected {len(X)} samples from {movements} random movements in {samples["seconds"]:.1f} s')
     if len(X) < 10:
         raise RuntimeError(f'only {len(X)} samples accepted from {movements} movements; use more movements')
-    model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant, random_state=np.random.default_rng(
-        np.random.SeedSequence([seed, 7])), progress=progress).fit(X, Y, sv)
+    model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant, random_state=generator(seed, 'init'),
+                                progress=progress).fit(X, Y, sv)
     log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
         f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
     rounds = []
@@ -55,7 +56,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     model.info_.update({'samples': len(X), 'epochs': total_epochs, 'seed': seed, 'movements': movements,
                         'refine_rounds': refine_rounds, 'refine_noise': refine_noise,
                         'wall_time_s': report['wall_time_s']})
-    return model, report
+    return model, report, samples
 
 
 def main(argv=None):
@@ -82,10 +83,9 @@ def main(argv=None):
     if a.seed < 0 or a.refine_rounds < 0 or a.refine_noise < 0:
         p.error('--seed, --refine-rounds and --refine-noise must be >= 0')
     out = a.output or default_model_path()
-    model, report = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
+    model, report, samples = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
                           a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress)
     if a.samples:
-        samples = collect_geometric(a.movements, seed=a.seed, progress=False)
         save_samples(a.samples, samples, seed=a.seed)
     try:
         model.save(out)
