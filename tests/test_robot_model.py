@@ -185,3 +185,26 @@ def test_shipped_urdfs_are_generated_from_the_config():
         assert f.read() == urdf_model.arm_urdf(), 'run: python -m eyehand_sim.urdf_model'
     with open(urdf_model.HEAD_URDF) as f:
         assert f.read() == urdf_model.head_urdf(), 'run: python -m eyehand_sim.urdf_model'
+
+
+def test_branch_codes_name_the_arm_configuration():
+    rng = generator(5, 'test')
+    q = random_joints(rng, 300)
+    seen = set()
+    for T in rm.forward_kinematics(q):
+        sols, branches = rm.inverse_kinematics(T, return_branches=True)
+        wrist = rm.wrist_centre(sols)
+        shoulder = np.array(config.ARM_BASE_XYZ) + [0, 0, config.SHOULDER_HEIGHT]
+        for s, b, w in zip(sols, branches, wrist):
+            seen.add(int(b))
+            elbow = shoulder + config.UPPER_ARM_LENGTH * np.array(
+                [math.sin(s[1]) * math.cos(s[0]), math.sin(s[1]) * math.sin(s[0]), math.cos(s[1])])
+            line = (w - shoulder) / np.linalg.norm(w - shoulder)
+            up = np.array([0.0, 0.0, 1.0]) - line[2] * line
+            elbow_down = float(np.dot(elbow - shoulder, up)) < 0
+            # shoulder back: the base faces away from the wrist
+            facing = math.cos(s[0]) * (w - shoulder)[0] + math.sin(s[0]) * (w - shoulder)[1]
+            assert bool(b & 4) == (facing < 0), rm.BRANCH_NAMES[b]
+            assert bool(b & 2) == elbow_down, rm.BRANCH_NAMES[b]
+            assert bool(b & 1) == (s[4] < 0), rm.BRANCH_NAMES[b]
+    assert seen == set(range(8))

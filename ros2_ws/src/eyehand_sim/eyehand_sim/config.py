@@ -29,7 +29,12 @@ mirrors shoulder and elbow); they differ in the wrist.
 
 The arm base is at (0, -0.50), 0.10 m outside the table edge: the brick's
 grasp rectangle REACHABLE_RECT_X x REACHABLE_RECT_Y (400 x 250 mm) lies
-0.15-0.40 m in front of it and below the shoulder.
+0.15-0.40 m in front of it and below the shoulder. There, for the gripper
+facing down at grasp and pre-grasp height, the four elbow-up branches
+(shoulder front/back x wrist flip) are within the limits everywhere; the
+elbow-down ones need the shoulder past 150 deg. ``scripts/bench_sim.py``
+counts the branches whose home -> pre-grasp -> grasp paths are
+collision-free (seed 0, 50 placements: 3.76 on average, never fewer than 2).
 
 Head: a pan-tilt unit on a post behind the table, pan about z, tilt about
 the pan-rotated y (positive tilt looks down). The pan and tilt axes
