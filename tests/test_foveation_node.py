@@ -162,3 +162,51 @@ def test_bad_input_gives_failure_results_and_the_node_keeps_running(model_path, 
     finally:
         missing.node.destroy()
         head.node.destroy()
+
+
+@pytest.mark.processes
+def test_node_and_sim_node_in_separate_processes(model_path):
+    import subprocess
+    import sys
+    env = dict(os.environ, EYEHAND_TRANSPORT='dds', ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'])
+    bin_dir = os.path.dirname(sys.executable)
+    procs = [subprocess.Popen([os.path.join(bin_dir, 'sim_node'), '--ros-args', '-p', 'seed:=5'], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True),
+             subprocess.Popen([os.path.join(bin_dir, 'foveation_node'), '--ros-args', '-p',
+                               f'model_path:={model_path}', '-p', 'centre_region:=0.0025'], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)]
+    node = create_node('test_goal')
+    results, commands = [], []
+    node.create_subscription('eyehand_msgs/msg/FoveationResult', '/foveation/result', results.append, COMMAND)
+    node.create_subscription('std_msgs/msg/Float64MultiArray', '/pan_tilt_controller/commands',
+                             lambda m: commands.append(list(m.data)), COMMAND)
+    goal = node.create_publisher('std_msgs/msg/String', '/foveation/goal', COMMAND)
+    gazes = []
+    node.create_subscription('eyehand_msgs/msg/GazeState', '/foveation/gaze', gazes.append, COMMAND)
+    try:
+        end = time.monotonic() + 60
+        while (not gazes or goal.get_subscription_count() == 0) and time.monotonic() < end:
+            node.spin_once(0.05)
+        assert gazes, 'no gaze state: sim_node and foveation_node did not connect'
+        goal.publish(node.new_message('std_msgs/msg/String', data='red'))
+        end = time.monotonic() + 60
+        while not results and time.monotonic() < end:
+            node.spin_once(0.05)
+        assert results, 'no foveation result'
+        r = results[0]
+        assert r.success and r.goal_colour == 'red', r
+        assert r.saccade_count == len(commands) and r.saccade_count <= 10
+        half = math.sqrt(0.0025 * 256 * 192) / 2
+        assert np.all(np.abs(np.asarray(r.target_left) - [128, 96]) <= half)
+        assert abs(r.pan - commands[-1][0]) < 0.01 and abs(r.tilt - commands[-1][1]) < 0.01
+    finally:
+        node.destroy()
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                out, _ = p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                out, _ = p.communicate()
+            print(out[-3000:])
