@@ -8,7 +8,8 @@ two OS processes on loopback:
   ``--window`` unacknowledged (the receiver acks each image on a back channel),
   so a reliable transport must be lossless; messages/s and MB/s at the receiver.
 - latency: the sender publishes at ``--rate-hz`` for ``--latency-s`` seconds
-  with its wall-clock send time in the header; p50/p99 of arrival - send.
+  with its wall-clock send time in the header; p50/p99 of arrival - send, after
+  ``--warmup`` images that are not counted.
 
 Transports: ``port`` (two eyehand nodes: to_image_msg + rosbags CDR + our DDS
 writer, callback with from_image_msg), ``raw`` (cyclonedds with pre-serialised
@@ -70,7 +71,9 @@ def summary(received, first, last, latencies, nbytes):
         out['mb_per_s'] = out['msg_per_s'] * nbytes / 1e6
     if latencies:
         lat = np.asarray(latencies) * 1e3
-        out.update(p50_ms=float(np.percentile(lat, 50)), p99_ms=float(np.percentile(lat, 99)), samples=len(lat))
+        out.update(p50_ms=float(np.percentile(lat, 50)), p90_ms=float(np.percentile(lat, 90)),
+                   p99_ms=float(np.percentile(lat, 99)), max_ms=float(lat.max()), samples=len(lat),
+                   over_10ms=int((lat > 10).sum()), worst_at=[int(i) for i in np.argsort(lat)[-5:]])
     return out
 
 
@@ -103,7 +106,8 @@ def receive_port(args, expected):
     while state['n'] < args.expect and time.monotonic() < end:
         node.spin_once(0.05)
     node.destroy()
-    return summary(state['n'], state['first'], state['last'], state['lat'], int(np.prod(expected))) | {
+    nbytes = int(np.prod(expected))
+    return summary(state['n'], state['first'], state['last'], state['lat'][args.warmup:], nbytes) | {
         'shape_ok': bool(state['ok'])}
 
 
@@ -135,7 +139,7 @@ def receive_raw(args, expected):
                 ack.write(messages.serialize(messages.new_message(ACK, data=n)))
     reader.close()
     ack.close()
-    return summary(n, first, last, lat, int(np.prod(expected))) | {'shape_ok': bool(ok)}
+    return summary(n, first, last, lat[args.warmup:], int(np.prod(expected))) | {'shape_ok': bool(ok)}
 
 
 def _recv_exact(conn, n):
@@ -172,7 +176,7 @@ def receive_tcp(args, expected):
     except (EOFError, socket.timeout, OSError):
         pass
     conn.close()
-    return summary(n, first, last, lat, int(np.prod(expected))) | {'shape_ok': True}
+    return summary(n, first, last, lat[args.warmup:], int(np.prod(expected))) | {'shape_ok': True}
 
 
 # --- senders ----------------------------------------------------------------------------------------
@@ -198,10 +202,11 @@ def send_port(args, image):
 
     node = create_node('bench_sender')
     acked = [0]
-    node.create_subscription(ACK, '/bench/ack', lambda m: acked.__setitem__(0, m.data), COMMAND)
+    acks = node.create_subscription(ACK, '/bench/ack', lambda m: acked.__setitem__(0, m.data), COMMAND)
     pub = node.create_publisher(IMAGE, '/bench/image', COMMAND)
     wait_matched(pub.get_subscription_count)
-    time.sleep(0.2)
+    wait_matched(acks.get_publisher_count)
+    time.sleep(0.5)  # let discovery of the rest of the graph settle
     schedule = paced(args)
     CPU_START[0] = cpu_seconds()
     start = time.monotonic()
@@ -227,7 +232,8 @@ def send_raw(args, image):
     waitset = _cyclone.new_waitset()
     waitset.attach(acks.condition)
     wait_matched(writer.matched_count)
-    time.sleep(0.2)
+    wait_matched(acks.matched_count)
+    time.sleep(0.5)
     acked = 0
     schedule = paced(args)
     CPU_START[0] = cpu_seconds()
@@ -292,7 +298,7 @@ def child(args):
 def run_pair(args, transport, size, mode, expect, env):
     common = [sys.executable, os.path.abspath(__file__), '--transport', transport, '--size', size,
               '--mode', mode, '--expect', str(expect), '--seed', str(args.seed), '--window', str(args.window),
-              '--rate-hz', str(args.rate_hz), '--timeout', str(args.timeout)]
+              '--rate-hz', str(args.rate_hz), '--timeout', str(args.timeout), '--warmup', str(args.warmup)]
     procs = []
     try:
         receiver = subprocess.Popen(common + ['--child', 'receiver'], env=env, stdout=subprocess.PIPE, text=True)
@@ -357,7 +363,8 @@ def main(argv=None):
                         '(scaled down by pixel count for larger sizes)')
     parser.add_argument('--window', type=int, default=8, help='unacknowledged images allowed (< history depth 10)')
     parser.add_argument('--rate-hz', type=float, default=30.0)
-    parser.add_argument('--latency-s', type=float, default=5.0)
+    parser.add_argument('--latency-s', type=float, default=10.0)
+    parser.add_argument('--warmup', type=int, default=0, help='latency run: images sent first and not counted')
     parser.add_argument('--timeout', type=float, default=60.0)
     parser.add_argument('--seed', type=int, default=0, help='seed of the image content')
     parser.add_argument('--out', help='write the results as JSON here (atomically)')
@@ -384,7 +391,7 @@ def main(argv=None):
         if mode == 'throughput':
             expect = max(100, args.count * base_pixels // (h * w))
         else:
-            expect = max(10, int(args.latency_s * args.rate_hz))
+            expect = max(10, int(args.latency_s * args.rate_hz)) + args.warmup
         results[size][transport][mode] = run_pair(args, transport, size, mode, expect, env)
     meta = {'cpu_count': os.cpu_count(), 'python': sys.version.split()[0], 'argv': sys.argv[1:],
             'machine': os.uname().nodename}

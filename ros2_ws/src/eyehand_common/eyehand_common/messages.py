@@ -97,6 +97,13 @@ def check_type(typename):
     return name
 
 
+def prepare(typename):
+    """Generate the (de)serialisers of ``typename`` now, so that the first message is not late."""
+    name = check_type(typename)
+    deserialize(serialize(new_message(name)), name)  # runs every generated code path once
+    return name
+
+
 def message_class(typename):
     return typestore().types[check_type(typename)]
 
@@ -270,6 +277,9 @@ def serialize_into(msg, typename=None, buffer=None, align=1):
         padded = size + (-size % align)
         if buffer is None or len(buffer) < padded:
             buffer = bytearray(padded)
+        else:
+            # rosbags' serialiser leaves string terminators and alignment gaps untouched: start from zeros
+            buffer[:padded] = bytes(padded)
         view = memoryview(buffer)[:padded]
         view[:4] = b'\x00\x01\x00\x00'
         view[size:padded] = bytes(padded - size)

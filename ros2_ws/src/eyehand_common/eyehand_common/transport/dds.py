@@ -149,7 +149,7 @@ class DdsNode(NodeBase):
 
     def create_publisher(self, typename, topic, qos):
         self._check_alive()
-        pub = Publisher(self, messages.check_type(typename), topic, check_qos(qos))
+        pub = Publisher(self, messages.prepare(typename), topic, check_qos(qos))
         self._publishers.append(pub)
         self._announce()
         return pub
@@ -158,7 +158,7 @@ class DdsNode(NodeBase):
         self._check_alive()
         if not callable(callback):
             raise TransportError(f'{self._name}: subscription callback for {topic} is not callable')
-        sub = self._attach(Subscription(self, messages.check_type(typename), topic, callback, check_qos(qos), raw))
+        sub = self._attach(Subscription(self, messages.prepare(typename), topic, callback, check_qos(qos), raw))
         self._subscriptions.append(sub)
         self._announce()
         return sub
