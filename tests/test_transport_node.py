@@ -229,12 +229,15 @@ def test_images_round_trip_without_copy():
 def test_endpoints_generate_their_serialisers_up_front():
     # otherwise the first message on a topic pays rosbags' code generation (tens of ms)
     node = create_node('prepared_node')
+    names = ('sensor_msgs/msg/CameraInfo', 'sensor_msgs/msg/RegionOfInterest',
+             'trajectory_msgs/msg/JointTrajectory', 'trajectory_msgs/msg/JointTrajectoryPoint')
+    cache = messages.typestore().cache
+    for name in names:
+        cache.pop(name, None)
     try:
         node.create_subscription('sensor_msgs/msg/CameraInfo', '/node_test/info', print, COMMAND)
         node.create_publisher('trajectory_msgs/msg/JointTrajectory', '/node_test/traj', COMMAND)
-        cache = messages.typestore().cache
-        for name in ('sensor_msgs/msg/CameraInfo', 'sensor_msgs/msg/RegionOfInterest',
-                     'trajectory_msgs/msg/JointTrajectory', 'trajectory_msgs/msg/JointTrajectoryPoint'):
+        for name in names:
             assert name in cache, name
     finally:
         node.destroy()
