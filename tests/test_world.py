@@ -163,7 +163,13 @@ def test_path_collision_checking(world):
     # ...and a refused move does not move the arm
     assert world.move_arm(on_brick) is True
     np.testing.assert_allclose(world.arm_joints(), before, atol=1e-9)
-    # ...across it, it does not; turned, the brick is in the way again
+    # folding the forearm into the upper arm is a collision too (self-collision)
+    home = np.array(config.ARM_HOME)
+    folded = home.copy()
+    folded[2] = math.radians(160)
+    assert not world.path_collides(home, home)
+    assert world.path_collides(folded, folded)
+    # across the brick the fingers clear it; turned, the brick is in the way again
     across = rm.inverse_kinematics_down(pos + [0.0, 0.0, 0.006], yaw + math.pi / 2)[0]
     assert not world.path_collides(above, across)
     world.place_brick(pos[0], pos[1], yaw + math.pi / 2)

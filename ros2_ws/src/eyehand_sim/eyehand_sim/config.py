@@ -34,7 +34,7 @@ facing down at grasp and pre-grasp height, the four elbow-up branches
 (shoulder front/back x wrist flip) are within the limits everywhere; the
 elbow-down ones need the shoulder past 150 deg. ``scripts/bench_sim.py``
 counts the branches whose home -> pre-grasp -> grasp paths are
-collision-free (seed 0, 50 placements: 3.76 on average, never fewer than 2).
+collision-free (seed 0, 100 placements: 3.78 on average, never fewer than 2).
 
 Head: a pan-tilt unit on a post behind the table, pan about z, tilt about
 the pan-rotated y (positive tilt looks down). The pan and tilt axes
@@ -88,10 +88,11 @@ ARM_JOINT_LIMITS = (          # (lower, upper) rad
 ARM_MAX_VELOCITY = 1.5        # rad/s per joint: default duration of a linear joint move
 ARM_MAX_TORQUE = 400.0        # N m, position-controller limit in physics
 # Home posture: the arm turned away from the table (base yaw -90 deg points
-# the arm plane to -y), upper arm leaning outwards, forearm and gripper
-# hanging down beside the pedestal. Every link stays at y < -0.44, so no
-# line of sight from the head (y = 0) to the table top (y >= -0.4) meets it.
-ARM_HOME = (_d(-90.0), _d(20.0), _d(150.0), 0.0, _d(10.0), 0.0)
+# the arm plane to -y), upper arm leaning outwards, forearm at 50 deg to it
+# (150 deg folded the forearm into the upper arm), gripper pointing down
+# beside the pedestal. Every link stays at y < -0.44, so no line of sight
+# from the head (y = 0) to the table top (y >= -0.4) meets it.
+ARM_HOME = (_d(-90.0), _d(20.0), _d(130.0), 0.0, _d(30.0), 0.0)
 
 # Gripper: two prismatic fingers, joint value = distance of the finger's
 # inner pad face from the grasp frame's y-z plane (half the opening).

@@ -109,7 +109,8 @@ class World:
         self._pb(pb.changeDynamics, self.table_id, -1, lateralFriction=config.OBJECT_FRICTION)
 
         self.arm_id = self._pb(pb.loadURDF, urdf_model.ARM_URDF, config.ARM_BASE_XYZ, useFixedBase=True,
-                               flags=pb.URDF_USE_INERTIA_FROM_FILE)
+                               flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_USE_SELF_COLLISION
+                               | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT)
         self.head_id = self._pb(pb.loadURDF, urdf_model.HEAD_URDF, config.HEAD_PIVOT_XYZ, useFixedBase=True)
         arm_joints = {self._pb(pb.getJointInfo, self.arm_id, j)[1].decode(): j
                       for j in range(self._pb(pb.getNumJoints, self.arm_id))}
@@ -117,6 +118,7 @@ class World:
                        for j in range(self._pb(pb.getNumJoints, self.head_id))}
         self._arm_idx = [arm_joints[n] for n in config.ARM_JOINTS]
         self._finger_idx = [arm_joints[n] for n in config.GRIPPER_JOINTS]
+        self._finger_pair = set(self._finger_idx)
         self._grasp_idx = arm_joints['grasp_frame_joint']
         self._head_visuals = [(v[1], v[7]) for v in self._pb(pb.getVisualShapeData, self.head_id)]
         self._pan_idx = head_joints[config.PAN_JOINT]
@@ -424,9 +426,14 @@ class World:
 
     def _colliding(self, ignore_ids):
         for c in self._pb(pb.getContactPoints, bodyA=self.arm_id):
-            if c[2] in ignore_ids or c[2] == self.arm_id:
+            if c[2] in ignore_ids:
                 continue
-            if c[8] < config.COLLISION_MARGIN:
+            if c[2] == self.arm_id:
+                # links touching themselves: only interpenetration counts, and
+                # the two fingers meeting is what closing on nothing does
+                if c[8] < 0.0 and {c[3], c[4]} != self._finger_pair:
+                    return True
+            elif c[8] < config.COLLISION_MARGIN:
                 return True
         return False
 
