@@ -15,11 +15,17 @@ log of a small activation carries little information), which is exact for
 noise-free activations.
 
 The range of each variable is where the training data live (the data range,
-padded by ``margin`` of its span on both sides), not the joint limits: a
-wrist joint that covers the whole circle is then coded over the interval the
-IK solutions actually use, and nothing is wrapped — a posture at +179 deg and
-one at -179 deg are different arm postures and stay far apart in the
-pattern space.  The 4 shape values are appended unchanged, and every one of
+padded by ``margin`` = 2% of its span on both sides), not the joint limits.
+Wrapping angles: the wrist roll and tool roll joints (4 and 6) have limits
+of exactly +-pi and inverse kinematics returns them wrapped into [-pi, pi).
+For a facing-down grasp the wrist roll is 0 or -pi (the approach axis lies
+in the arm plane), the tool roll covers the whole circle.  Nothing is
+unwrapped: the cut at +-pi is the joints' limit, so +179 deg and -179 deg
+are two different postures (the linear joint path from home differs by a
+full turn) and the two sides stay far apart in pattern space, where the
+abstract RNN treats them like two branches of the one-to-many mapping.
+Decoded angles are wrapped back into [-pi, pi) (:mod:`eyehand_grasp.model`).
+The 4 shape values are appended unchanged, and every one of
 the 60 dimensions is then divided by its standard deviation over the
 training patterns (``scale_``), as in the paper.
 """
