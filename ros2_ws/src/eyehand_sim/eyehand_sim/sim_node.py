@@ -17,7 +17,8 @@ Publishes (stamps are sim time):
   ``done <id>``, ``rejected <id>: <reason>``, ``aborted <id>: <reason>``;
   ``<id>`` is the trajectory's header.stamp as ``<sec>.<nanosec>``.
 - ``/sim/scene_state`` (eyehand_msgs/SceneState, latched): ground truth of
-  every object after start-up and after each scene request; for evaluation.
+  every object at start-up, after each scene request and every
+  1 / ``scene_state_rate_hz`` s of sim time; read only by evaluation code.
 
 Subscribes:
 
@@ -285,6 +286,7 @@ class PhysicsDrive:
         self.finger_command = [float(left), float(right)]
         self.finger_targets = list(self.finger_command)
         self.finger_steps = 0
+        self._apply(self.arm_target)
 
     def command_arm(self, q, qd=None):
         self.arm_target = np.asarray(q, dtype=float).copy()
@@ -350,6 +352,8 @@ class SimNode:
                                 finite_positive)
         self.goal_time = p('goal_time', 2.0, 'Sim seconds after a trajectory\'s end to come within goal_tolerance '
                            'before it is aborted', _non_negative)
+        self.scene_state_rate_hz = p('scene_state_rate_hz', 1.0, 'Ground-truth /sim/scene_state rate in sim time '
+                                     '(Hz); 0: only at start-up and after a scene request', _non_negative)
         self.seed = p('seed', 0, 'Scene seed at start-up', _int_range(0, 2**32 - 1))
         self.num_objects = p('num_objects', int(config.NUM_OBJECTS), 'Objects besides the brick',
                              _int_range(0, 200))
@@ -373,6 +377,7 @@ class SimNode:
         self.path_start = 0.0
         self.next_joint_state = 0.0
         self.next_image = 0.0
+        self.next_scene_state = self._scene_state_period()
 
         self.image_pubs = {e: node.create_publisher('sensor_msgs/msg/Image', f'/stereo/{e}/image_raw', SENSOR_DATA)
                            for e in EYES}
@@ -402,8 +407,10 @@ class SimNode:
         try:
             start = self.world.arm_joints()
             path = parse_trajectory(msg.joint_names, trajectory_points(msg), start, self.arm_max_velocity)
+            # asked once: World.brick_held() reads contact forces, which path_collides' collision queries clear
+            ignore = (config.BRICK_NAME,) if self.world.brick_held() else ()
             for k, (a, b) in enumerate(path.segments()):
-                if self.world.path_collides(a, b):
+                if self.world.path_collides(a, b, ignore=ignore):
                     where = 'the current posture' if k == 0 else f'point {k - 1}'
                     raise CommandRejected(f'the linear joint path from {where} to point {k} collides '
                                           f'with the table, the head, the floor or an object')
@@ -485,6 +492,12 @@ class SimNode:
         if self.sim_time + 1e-9 >= self.next_image:
             self.next_image = _next_due(self.next_image, self.sim_time, 1.0 / self.image_rate_hz)
             self.publish_images(stamp)
+        if self.sim_time + 1e-9 >= self.next_scene_state:
+            self.next_scene_state = _next_due(self.next_scene_state, self.sim_time, self._scene_state_period())
+            self.publish_scene_state()
+
+    def _scene_state_period(self):
+        return 1.0 / self.scene_state_rate_hz if self.scene_state_rate_hz > 0 else math.inf
 
     def check_goal(self):
         elapsed = self.sim_time - self.path_start
