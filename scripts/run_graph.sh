@@ -10,7 +10,8 @@
 #   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3] [--no-bag]
 #
 # Environment: EYEHAND_FOVEATION_MODEL, EYEHAND_GRASP_MODEL (model files;
-# default data/graph/*.npz), EYEHAND_TRANSPORT, ROS_DOMAIN_ID.
+# default data/graph/*.npz), EYEHAND_PHYSICS_RATE_HZ (sim_node physics steps per
+# wall-clock second, 240 = real time), EYEHAND_TRANSPORT, ROS_DOMAIN_ID.
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -78,8 +79,10 @@ start() {  # name, then its command line; own process group, log in the run fold
   names+=("$name") pids+=("$!")
 }
 
+# sim_node is the clock: it publishes /clock, the other nodes run on it
 common=(--ros-args -p use_sim_time:=true)
-start sim_node "$bin/sim_node" "${common[@]}"
+start sim_node "$bin/sim_node" --ros-args -p "physics_rate_hz:=${EYEHAND_PHYSICS_RATE_HZ:-240.0}" \
+  -p scene_state_rate_hz:=10.0
 start foveation_node "$bin/foveation_node" "${common[@]}" -p "model_path:=$fov_model" -p centre_region:=0.0025
 start grasp_node "$bin/grasp_node" "${common[@]}" -p "model_path:=$grasp_model"
 if [ "$bag" = 1 ]; then

@@ -71,8 +71,11 @@ def left_image(t, image):
     return to_image_msg(node, np.ascontiguousarray(image), stamp=t, frame_id='left_camera')
 
 
-def status(text):
-    return new('std_msgs/msg/String', data=text)
+def status(word, d, reason=''):
+    """The controller's status for the last trajectory the step sent."""
+    trajectory = [m for t, m in d.out if t == gn.ARM_TRAJECTORY][-1]
+    stamp = trajectory.header.stamp
+    return new('std_msgs/msg/String', data=f'{word} {stamp.sec}.{stamp.nanosec:09d}' + (f': {reason}' if reason else ''))
 
 
 class Driver:
@@ -130,7 +133,9 @@ def test_successful_grasp_sends_one_trajectory_closes_lifts_and_reports(scene):
     assert T_pre[2, 3] - T_grasp[2, 3] == pytest.approx(config.PRE_GRASP_HEIGHT, abs=0.03)
 
     assert d.joints(steps=5, arm=plan.grasp_posture) == []          # moving: nothing until the controller is done
-    got = d.feed(gn.ARM_STATUS, status('done'))
+    assert d.feed(gn.ARM_STATUS, status('accepted', d)) == []
+    assert d.feed(gn.ARM_STATUS, new('std_msgs/msg/String', data='done 999.000000000')) == []   # not ours
+    got = d.feed(gn.ARM_STATUS, status('done', d))
     assert [t for t, _ in got] == [gn.GRIPPER_COMMANDS]
     np.testing.assert_allclose(got[0][1].data, [config.GRIPPER_CLOSED] * 2)
     got = d.joints(dt=0.1, steps=int(config.GRIPPER_TIME_S / 0.1) + 1, arm=plan.grasp_posture, opening=closed)
@@ -139,7 +144,7 @@ def test_successful_grasp_sends_one_trajectory_closes_lifts_and_reports(scene):
     assert len(lift.points) == 1
     np.testing.assert_allclose(lift.points[0].positions, plan.pre_grasp_posture)
     d.joints(steps=3, arm=plan.pre_grasp_posture, opening=lifted)
-    got = d.feed(gn.ARM_STATUS, status('done'))
+    got = d.feed(gn.ARM_STATUS, status('done', d))
     assert [t for t, _ in got] == [gn.GRASP_RESULT]
     result = got[0][1]
     assert result.success and result.outcome == 'grasped'
@@ -152,10 +157,10 @@ def test_empty_fingers_are_a_miss_and_a_lost_brick_is_dropped(scene):
     for closed, lifted, outcome in ((0.0, 0.0, 'missed'), (config.BRICK_SIZE[1], 0.0, 'dropped')):
         d, first, _, _ = run_sequence(scene)
         grasp = first[0][1].grasp_posture
-        d.feed(gn.ARM_STATUS, status('done'))
+        d.feed(gn.ARM_STATUS, status('done', d))
         d.joints(steps=int(config.GRIPPER_TIME_S / 0.1) + 1, arm=grasp, opening=closed)
         d.joints(arm=grasp, opening=lifted)
-        (topic, result), = d.feed(gn.ARM_STATUS, status('done'))
+        (topic, result), = d.feed(gn.ARM_STATUS, status('done', d))
         assert topic == gn.GRASP_RESULT and not result.success and result.outcome == outcome, result.reason
 
 
@@ -219,8 +224,14 @@ def test_rejected_trajectory_timeouts_and_busy(scene):
     d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
     busy = [m for t, m in d.out if t == gn.GRASP_RESULT]
     assert len(busy) == 1 and busy[0].outcome == 'busy' and d.step.phase == 'approach'
-    (topic, result), = d.feed(gn.ARM_STATUS, status('rejected: joint 2 outside its limits'))
+    (topic, result), = d.feed(gn.ARM_STATUS, status('rejected', d, 'joint 2 outside its limits'))
     assert result.outcome == 'rejected' and 'joint 2' in result.reason and d.step.phase == 'idle'
+
+    d, first, _, _ = run_sequence(scene)
+    d.feed(gn.ARM_STATUS, status('done', d))
+    d.joints(steps=int(config.GRIPPER_TIME_S / 0.1) + 1, opening=0.02)
+    (topic, result), = d.feed(gn.ARM_STATUS, status('aborted', d, 'goal not reached within goal_time 2 s'))
+    assert result.outcome == 'aborted' and 'lift trajectory' in result.reason and 'goal_time' in result.reason
 
     d, first, _, _ = run_sequence(scene)
     got = d.joints(dt=1.0, steps=int(d.step.motion_timeout_s) + 2)
@@ -238,9 +249,9 @@ def test_same_inputs_same_outputs(scene):
     def episode():
         d, first, closed, lifted = run_sequence(scene)
         grasp = first[0][1].grasp_posture
-        d.feed(gn.ARM_STATUS, status('done'))
+        d.feed(gn.ARM_STATUS, status('done', d))
         d.joints(steps=6, arm=grasp, opening=closed)
-        d.feed(gn.ARM_STATUS, status('done'))
+        d.feed(gn.ARM_STATUS, status('done', d))
         streams = {}
         for t, m in d.out:
             streams.setdefault(t, []).append(m)
@@ -248,3 +259,12 @@ def test_same_inputs_same_outputs(scene):
     a, b = episode(), episode()
     assert set(a) == set(gn.GraspSequence.outputs)
     assert compare_streams(a, b) == []
+
+
+def test_an_image_stamped_after_the_result_counts_even_when_it_arrives_first(scene):
+    d = Driver(gn.GraspSequence(scene['model']))
+    d.joints()
+    assert d.feed(gn.LEFT_IMAGE, left_image(d.t - 0.01, scene['image'])) == []
+    assert d.feed(gn.LEFT_IMAGE, left_image(d.t + 0.01, scene['image'])) == []
+    got = d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    assert [t for t, _ in got] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]

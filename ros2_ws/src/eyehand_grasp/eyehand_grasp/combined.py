@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from eyehand_common.seeds import generator
-from eyehand_common.transport import COMMAND, LATCHED, create_node
+from eyehand_common.transport import CLOCK as CLOCK_QOS, COMMAND, LATCHED, create_node
 from eyehand_sim import config
 
 SCENE_REQUEST = '/sim/scene_request'
@@ -78,7 +78,7 @@ class TrialDriver:
         node.create_subscription('eyehand_msgs/msg/FoveationResult', FOVEATION_RESULT, self.foveations.append,
                                  COMMAND)
         node.create_subscription('eyehand_msgs/msg/GraspResult', GRASP_RESULT, self.grasps.append, LATCHED)
-        node.create_subscription('rosgraph_msgs/msg/Clock', CLOCK, self._on_clock, 1)
+        node.create_subscription("rosgraph_msgs/msg/Clock", CLOCK, self._on_clock, CLOCK_QOS)
 
     def _on_clock(self, msg):
         self.sim_time = float(msg.clock.sec) + 1e-9 * float(msg.clock.nanosec)
@@ -123,15 +123,12 @@ class TrialDriver:
         p = state.brick_pose.position
         return _stamp_s(state.header), np.array([p.x, p.y, p.z]), _yaw(state.brick_pose.orientation)
 
-    def brick_at_or_after(self, t, timeout_s):
-        """(stamp, position, yaw) of the brick from the first scene state stamped at or after ``t``."""
-        def found():
-            for s in self.scenes:
-                if _stamp_s(s.header) >= t - 1e-9:
-                    p = s.brick_pose.position
-                    return _stamp_s(s.header), np.array([p.x, p.y, p.z]), _yaw(s.brick_pose.orientation)
-            return None
-        return self.wait(found, timeout_s, f'brick ground truth at sim time {t:.2f} s on {SCENE_STATE}')
+    def brick_heights(self, t0, t1, timeout_s):
+        """[(stamp, brick z)] of the scene states stamped in [t0, t1], once one at or after t1 arrived."""
+        self.wait(lambda: any(_stamp_s(s.header) >= t1 - 1e-9 for s in self.scenes), timeout_s,
+                  f'brick ground truth at sim time {t1:.2f} s on {SCENE_STATE}')
+        return [(_stamp_s(s.header), float(s.brick_pose.position.z)) for s in self.scenes
+                if t0 - 1e-9 <= _stamp_s(s.header) <= t1 + 1e-9]
 
     def trial(self, index, scene_seed, pose, num_objects=0, lift_min_m=0.05, hold_s=1.0, timeout_s=120.0):
         start = time.monotonic()
@@ -158,13 +155,15 @@ class TrialDriver:
                       recall_distance=float(plan.recall_distance), winning_unit=int(plan.winning_unit))
         lifted = held = False
         if grasp.success:
+            # ground truth from the lift's end through the hold: the brick must stay up all along
             t_lift = _stamp_s(grasp.header)
-            _, p_lift, _ = self.brick_at_or_after(t_lift, timeout_s)
-            _, p_hold, _ = self.brick_at_or_after(t_lift + hold_s, timeout_s)
-            record.update(lift_m=float(p_lift[2] - z0), hold_lift_m=float(p_hold[2] - z0))
-            lifted = p_lift[2] - z0 >= lift_min_m
-            held = lifted and p_hold[2] - z0 >= lift_min_m
-            if grasp.success and not held:
+            heights = self.brick_heights(t_lift, t_lift + hold_s, timeout_s)
+            gains = [z - z0 for _, z in heights]
+            record.update(lift_m=float(gains[0]), hold_lift_m=float(gains[-1]), hold_min_lift_m=float(min(gains)),
+                          hold_samples=len(gains))
+            lifted = gains[0] >= lift_min_m
+            held = lifted and min(gains) >= lift_min_m
+            if not held:
                 record['outcome'] = 'dropped' if lifted else 'not_lifted'
         record.update(lifted=bool(lifted), grasped=bool(held), seconds=round(time.monotonic() - start, 2))
         return record
@@ -227,7 +226,10 @@ class GraphProcesses:
                  bin_dir=None, env=None):
         self.log_dir = Path(log_dir)
         self.bin_dir = Path(bin_dir) if bin_dir else Path(sys.executable).parent
-        self.args = {name: ['--ros-args', '-p', 'use_sim_time:=true'] for name in NODES}
+        # sim_node is the clock (it publishes /clock); the other nodes run on it
+        self.args = {'sim_node': ['--ros-args', '-p', 'scene_state_rate_hz:=10.0'],
+                     'foveation_node': ['--ros-args', '-p', 'use_sim_time:=true'],
+                     'grasp_node': ['--ros-args', '-p', 'use_sim_time:=true']}
         if foveation_model:
             self.args['foveation_node'] += ['-p', f'model_path:={foveation_model}']
         self.args['foveation_node'] += ['-p', f'centre_region:={centre_region}']

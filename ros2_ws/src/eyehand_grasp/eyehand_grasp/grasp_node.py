@@ -8,6 +8,7 @@ pre-grasp and grasp postures with the abstract RNN
 ``/grasp/plan`` and sends one trajectory_msgs/JointTrajectory home ->
 pre-grasp -> grasp (linear joint paths) on ``/arm_controller/joint_trajectory``.
 When the controller reports the trajectory done on ``/arm_controller/status``
+(``done <id>``, the id being the trajectory's header stamp)
 it closes the gripper (``/gripper_controller/commands``), waits for the
 fingers, lifts back to the pre-grasp posture and publishes one
 eyehand_msgs/GraspResult on ``/grasp/result``. Every failure (a failed or
@@ -20,6 +21,7 @@ The per-message work is :class:`GraspSequence`, a core step for
 clock is the stamps of ``/joint_states``), so ``eyehand_replay --step
 eyehand_grasp.grasp_node:replay_step`` reproduces a recorded run offline.
 """
+import collections
 import math
 import os
 
@@ -127,6 +129,8 @@ class GraspSequence:
         self.opening = None        # latest finger opening (m, both fingers)
         self.clock = None          # latest /joint_states stamp (s): the step's clock
         self.attempt = None
+        # a few recent left images: the one after the result may arrive before the result itself
+        self.recent_images = collections.deque(maxlen=3)
 
     # -- logging and messages ----------------------------------------------
     def _log(self, level, text):
@@ -225,6 +229,9 @@ class GraspSequence:
         a.update(pan=gaze[0], tilt=gaze[1], after=_stamp_s(msg.header), since=self.clock)
         self.attempt = a
         self.phase = 'image'
+        for image in self.recent_images:
+            if _stamp_s(image.header) >= a['after']:
+                return self._recall(image)
         return []
 
     def _refuse(self, a, outcome, reason):
@@ -236,10 +243,15 @@ class GraspSequence:
 
     def _on_image(self, msg):
         if self.phase != 'image':
+            self.recent_images.append(msg)
             return []
+        if _stamp_s(msg.header) < self.attempt['after']:
+            return []
+        return self._recall(msg)
+
+    def _recall(self, msg):
         a = self.attempt
-        if _stamp_s(msg.header) < a['after']:
-            return []
+        self.recent_images.clear()
         try:
             if msg.encoding != 'rgb8':
                 raise ValueError(f'encoding {msg.encoding!r}, expected rgb8')
@@ -254,20 +266,28 @@ class GraspSequence:
             return self._finish(a, False, 'recall_failed', 'recalled postures outside the joint limits')
         self._log('info', f'recalled grasp posture {np.round(grasp, 3).tolist()} (unit {unit}, '
                           f'distance {distance:.3f})')
-        header = self._header()
         self.phase = 'approach'
         a['since'] = self.clock
-        trajectory = joint_trajectory([pre, grasp], self.arm, header, self.max_velocity)
-        return [(GRASP_PLAN, self._plan_msg(a)), (ARM_TRAJECTORY, trajectory)]
+        return [(GRASP_PLAN, self._plan_msg(a)), (ARM_TRAJECTORY, self._trajectory(a, [pre, grasp]))]
+
+    def _trajectory(self, a, postures):
+        header = self._header()
+        # the controller names a trajectory in its status by the header stamp
+        a['trajectory_id'] = f'{header.stamp.sec}.{header.stamp.nanosec:09d}'
+        return joint_trajectory(postures, self.arm, header, self.max_velocity)
 
     def _on_status(self, msg):
-        text = str(msg.data).strip()
         if self.phase not in ('approach', 'lift'):
             return []
         a = self.attempt
-        if text.startswith('rejected'):
-            return self._finish(a, False, 'rejected', f'the arm controller {text}')
-        if not text.startswith('done'):
+        word, _, rest = str(msg.data).strip().partition(' ')
+        tid, _, reason = rest.partition(':')
+        if tid.strip() != a['trajectory_id']:
+            return []       # about another trajectory
+        if word in ('rejected', 'aborted'):
+            return self._finish(a, False, word, f'the arm controller {word} the {self.phase} trajectory:'
+                                                f'{reason}')
+        if word != 'done':
             return []
         if self.phase == 'approach':
             self.phase = 'close'
@@ -304,7 +324,7 @@ class GraspSequence:
             a['closed_on_brick'] = self.opening is not None and self.opening >= self.held_min_opening
             self.phase = 'lift'
             a['since'] = self.clock
-            return [(ARM_TRAJECTORY, joint_trajectory([a['pre_grasp']], self.arm, self._header(), self.max_velocity))]
+            return [(ARM_TRAJECTORY, self._trajectory(a, [a['pre_grasp']]))]
         return []
 
 
@@ -334,14 +354,25 @@ class GraspNode:
                                             'foveation result (s, joint-state clock)', validate=_positive)
         motion_s = p('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within this time (s)',
                      validate=_positive)
+        bag_path = p('bag_path', '', 'Record the inputs and outputs in the order this node saw them to a new '
+                                     'rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
         self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
                                   logger=node.get_logger())
         try:
             self.step._model()
         except ModelFileError as exc:
             node.get_logger().error(f'{exc}; every grasp will fail until the file is there')
-        attach_step(node, self.step)
-        node.get_logger().info(f'grasp node ready: grasping foveated {colour!r} objects')
+        self.recorder = None
+        if bag_path:
+            from eyehand_common.bag import BagRecorder
+            self.recorder = BagRecorder(bag_path)
+        attach_step(node, self.step, recorder=self.recorder)
+        node.get_logger().info(f'grasp node ready: grasping foveated {colour!r} objects'
+                               + (f'; recording to {bag_path}' if bag_path else ''))
+
+    def destroy(self):
+        if self.recorder is not None:
+            self.recorder.close()
 
 
 def main(argv=None):
