@@ -12,14 +12,14 @@ if ! "$python" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)
 fi
 
 stamp="$venv/.eyehand-installed"
-want="$(cat "$root/requirements.txt" "$root/constraints.txt" "$root"/ros2_ws/src/*/setup.py | sha256sum | cut -d' ' -f1)"
+want="$(cat "$0" "$root/requirements.txt" "$root/constraints.txt" "$root"/ros2_ws/src/*/setup.py | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
   exit 0
 fi
 
 echo "eyehand: setting up $venv (pinned versions from requirements.txt, constraints.txt)" >&2
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade 'pip>=24' 'setuptools>=69' wheel
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade 'pip>=24' 'setuptools==79.0.1' 'wheel==0.48.0'
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$root/requirements.txt" -c "$root/constraints.txt"
 for pkg in eyehand_common eyehand_sim eyehand_foveation eyehand_grasp; do
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e "$root/ros2_ws/src/$pkg"
