@@ -474,8 +474,9 @@ class SimNode:
 
     # ------------------------------------------------------------- physics
     def on_physics_step(self):
-        pan_tilt = step_towards(self.world.pan_tilt(), self.pan_tilt_target, self.pan_tilt_max_speed * self.dt)
-        self.world.set_pan_tilt(*pan_tilt)
+        current = self.world.pan_tilt()
+        if current[0] != self.pan_tilt_target[0] or current[1] != self.pan_tilt_target[1]:
+            self.world.set_pan_tilt(*step_towards(current, self.pan_tilt_target, self.pan_tilt_max_speed * self.dt))
         if self.path is not None:
             q, qd = self.path.sample(self.sim_time + self.dt - self.path_start)
             self.drive.command_arm(q, qd)
