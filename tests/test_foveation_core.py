@@ -124,3 +124,38 @@ def test_model_file_round_trip_and_clear_errors(tmp_path, small_model):
     (tmp_path / 'broken.npz').write_bytes(b'PK\x03\x04 truncated')
     with pytest.raises(ModelFileError, match='broken.npz'):
         FoveationController.load(tmp_path / 'broken.npz')
+
+
+def _gain(model, geom, sv, seed=0, n=400):
+    """Least-squares slope of the commanded pan/tilt change against the exact one (1 = no bias)."""
+    from eyehand_foveation.collection import _draw_starts
+    rng = np.random.default_rng(seed)
+    pan, tilt, verg, points = _draw_starts(rng, n, geom, sv)
+    _, _, coords, _ = target_view(geom, sv, points, pan, tilt, verg)
+    dp, dt, _ = model.saccade(pan, tilt, verg, *coords)
+    ip, it, _ = geom.gaze_at(points)
+    pred = np.concatenate([dp, dt])
+    ideal = np.concatenate([ip - pan, it - tilt])
+    return float(pred @ ideal / (ideal @ ideal))
+
+
+def test_refinement_removes_a_controller_bias(geometry):
+    """Refinement samples are noisy commands of the current controller filtered by the same criterion.
+    From a controller that undershoots by half, each round moves the gain towards 1: noise of 1.5 x the
+    command reaches 0..1.25 of the way to the target, whose mean 0.625 then becomes the new gain, ..."""
+    geom, sv = geometry
+    s = collect_geometric(40000, seed=11, progress=False)
+    model = FoveationController(n_hidden=30, epochs=600, random_state=0).fit(s['X'], s['Y'] * [0.5, 0.5, 1.0], sv)
+    gains = [_gain(model, geom, sv)]
+    assert abs(gains[0] - 0.5) < 0.08
+    biased = model
+    for r in range(3):
+        extra = collect_geometric(40000, seed=12 + r, controller=model, noise=1.5, stream='refine', progress=False)
+        model = FoveationController(n_hidden=30, epochs=600, random_state=0).fit(extra['X'], extra['Y'], sv)
+        gains.append(_gain(model, geom, sv))
+    assert gains[1] > gains[0] + 0.07 and gains[2] > gains[1] + 0.07, gains
+    assert abs(gains[-1] - 1.0) < 0.1, gains
+    # with noise too small to reach past the target the bias stays
+    timid = collect_geometric(40000, seed=12, controller=biased, noise=0.2, stream='refine', progress=False)
+    kept = FoveationController(n_hidden=30, epochs=600, random_state=0).fit(timid['X'], timid['Y'], sv)
+    assert _gain(kept, geom, sv) < 0.65

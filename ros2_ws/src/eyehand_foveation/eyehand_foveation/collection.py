@@ -110,7 +110,7 @@ def evaluate_movements(geom, sv, points, pan, tilt, verg, dpan, dtilt, dverg):
     return accepted, X, Y
 
 
-def collect_geometric(movements, seed=0, controller=None, noise=0.5, noise_floor=(0.01, 0.01, 0.004),
+def collect_geometric(movements, seed=0, controller=None, noise=1.5, noise_floor=(0.01, 0.01, 0.004),
                       movement_range=MOVEMENT_RANGE, batch=50000, stream='train', progress=True,
                       image_size=config.IMAGE_SIZE, input_size=INPUT_SIZE):
     """Collect accepted samples from ``movements`` random movements (geometric path).

@@ -21,7 +21,7 @@ from .collection import make_geometry
 
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
-          refine_noise=0.5, refine_epochs=None, variant='irprop+', progress=True, log=print):
+          refine_noise=1.5, refine_epochs=None, variant='irprop+', progress=True, log=print, init_model=None):
     """Collect, train and refine; returns (controller, report dict, initial samples)."""
     wall = time.perf_counter()
     _, sv = make_geometry()
@@ -30,10 +30,18 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     log(f'collected {len(X)} samples from {movements} random movements in {samples["seconds"]:.1f} s')
     if len(X) < 10:
         raise RuntimeError(f'only {len(X)} samples accepted from {movements} movements; use more movements')
-    model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant, random_state=generator(seed, 'init'),
-                                progress=progress).fit(X, Y, sv)
-    log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
-        f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
+    if init_model is not None:
+        # Continue from a model trained with the same settings (its samples are collected again, seeded).
+        model = FoveationController.load(init_model)
+        model.progress = progress
+        base_epochs = int(model.info_.get('epochs', 0))
+        log(f'starting from {init_model} ({base_epochs} epochs, training error {model.info_.get("training_error", float("nan")):.5f})')
+        model.info_['epochs'] = base_epochs
+    else:
+        model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant,
+                                    random_state=generator(seed, 'init'), progress=progress).fit(X, Y, sv)
+        log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
+            f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
     rounds = []
     total_epochs = model.info_['epochs']
     for r in range(int(refine_rounds)):
@@ -42,6 +50,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
         X = np.concatenate([X, extra['X']])
         Y = np.concatenate([Y, extra['Y']])
         model.epochs = refine_epochs or epochs
+        model.progress = progress
         model.fit(X, Y, sv, warm_start=True)
         total_epochs += model.info_['epochs']
         rounds.append({'round': r + 1, 'new_samples': len(extra['X']), 'samples': len(X),
@@ -69,11 +78,14 @@ def main(argv=None):
     p.add_argument('--seed', type=int, default=0, help='training seed (train/refine streams; default 0)')
     p.add_argument('--refine-rounds', type=int, default=0, help='refinement rounds (default 0)')
     p.add_argument('--refine-movements', type=int, default=None, help='movements per round (default: --movements)')
-    p.add_argument('--refine-noise', type=float, default=0.5,
-                   help='uniform noise half-width as a fraction of the command (default 0.5)')
+    p.add_argument('--refine-noise', type=float, default=1.5,
+                   help='uniform noise half-width as a fraction of the command (default 1.5: the noise box '
+                        'covers the whole disc of improving movements, so their mean is not pulled to the command)')
     p.add_argument('--refine-epochs', type=int, default=None, help='epochs per round (default: --epochs)')
     p.add_argument('--output', '--model', dest='output', default=None,
                    help=f'model file (default {default_model_path()}; $EYEHAND_DATA_DIR overrides the folder)')
+    p.add_argument('--refine-from', default=None,
+                   help='skip the initial training: refine this model (trained with the same --movements and --seed)')
     p.add_argument('--samples', default=None, help='also write the initial samples to this npz')
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
@@ -84,7 +96,8 @@ def main(argv=None):
         p.error('--seed, --refine-rounds and --refine-noise must be >= 0')
     out = a.output or default_model_path()
     model, report, samples = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
-                          a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress)
+                          a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress,
+                                   init_model=a.refine_from)
     if a.samples:
         save_samples(a.samples, samples, seed=a.seed)
     try:
