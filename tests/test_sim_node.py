@@ -345,3 +345,18 @@ def test_stops_cleanly_on_sigint(sim):
     sim.proc.send_signal(signal.SIGINT)
     assert sim.proc.wait(timeout=15) == 0
     assert not any('Traceback' in line for line in sim.stderr), ''.join(sim.stderr)
+
+
+@pytest.mark.parametrize('param, reason', [
+    ('image_rate_hz:=0.0', 'image_rate_hz=0.0 rejected: must be a finite number > 0'),
+    ('physics_rate_hz:=-5.0', 'physics_rate_hz=-5.0 rejected: must be a finite number > 0'),
+    ('image_width:=8', 'image_width=8 rejected: must be an integer in [16, 4096]'),
+    ('image_height:=tall', "image_height='tall' rejected: expected int, got str"),
+    ('use_sim_time:=true', 'use_sim_time=True rejected: sim_node is the clock'),
+])
+def test_bad_parameters_exit_with_code_2_and_one_line(param, reason):
+    proc = subprocess.run([str(SIM_NODE), '--ros-args', '-p', param], capture_output=True, text=True, timeout=60,
+                          env=dict(os.environ))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('error: sim_node: parameter ') and reason in lines[0], lines
