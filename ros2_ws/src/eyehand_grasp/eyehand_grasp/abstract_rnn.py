@@ -97,6 +97,11 @@ class AbstractRNN:
         self.input_precision_ = np.linalg.inv(c_ii)                       # C_II^-1, (K, m, m)
         self.regression_ = np.einsum('koi,kij->koj', c_oi, self.input_precision_)  # C_OI C_II^-1
         self.log_det_ = np.log(self.eigenvalues_).sum(1) + (d - q) * np.log(self.noise_variance_)
+        G, c = self.input_precision_, self.means_[:, I]
+        self._precision_flat = G.reshape(K, -1).T                     # (m*m, K)
+        gc = np.einsum('kij,kj->ki', G, c)
+        self._precision_centre = gc.T                                 # (m, K)
+        self._energy_offset = (gc * c).sum(1) + self.log_det_
 
     def _check_queries(self, query_inputs):
         if not hasattr(self, 'input_precision_'):
@@ -111,9 +116,16 @@ class AbstractRNN:
 
     def unit_distances(self, query_inputs):
         """(n, K) minimum of E_j on each query's constraint plane."""
-        Q = self._check_queries(query_inputs)
-        a = Q[:, None, :] - self.means_[None, :, self.input_columns_]
-        return np.einsum('nki,kij,nkj->nk', a, self.input_precision_, a) + self.log_det_[None]
+        return self._energies(self._check_queries(query_inputs))
+
+    def _energies(self, Q):
+        """(n, m) queries -> (n, K) minimum E_j.
+
+        a' G a with a = p - c is expanded into p'G p - 2 p'G c + c'G c so that
+        all units and queries are two matrix products.
+        """
+        outer = (Q[:, :, None] * Q[:, None, :]).reshape(len(Q), -1)
+        return outer @ self._precision_flat - 2.0 * Q @ self._precision_centre + self._energy_offset[None]
 
     def recall(self, query_inputs, chunk=1024):
         """Recall the free dimensions for clamped inputs.
@@ -130,11 +142,11 @@ class AbstractRNN:
         winner = np.empty(len(Q), dtype=int)
         for s in range(0, len(Q), chunk):
             q = Q[s:s + chunk]
-            a = q[:, None, :] - self.means_[None, :, I]
-            e = np.einsum('nki,kij,nkj->nk', a, self.input_precision_, a) + self.log_det_[None]
+            e = self._energies(q)
             w = e.argmin(1)
             rows = np.arange(len(q))
-            outputs[s:s + chunk] = self.means_[w][:, O] + np.einsum('noi,ni->no', self.regression_[w], a[rows, w])
+            a = q - self.means_[w][:, I]
+            outputs[s:s + chunk] = self.means_[w][:, O] + np.matmul(self.regression_[w], a[:, :, None])[:, :, 0]
             distance[s:s + chunk] = e[rows, w]
             winner[s:s + chunk] = w
         return outputs, distance, winner

@@ -212,7 +212,11 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
     """Load the patterns file, collecting (and saving) it first when missing."""
     path = path or default_patterns_path(split, seed, n_patterns, mode, camera)
     if os.path.exists(path):
-        return load_patterns(path), path
+        data = load_patterns(path)
+        if tuple(data['image_size']) != tuple(image_size):
+            raise ValueError(f'{path}: patterns of {tuple(int(v) for v in data["image_size"])} px images, asked for '
+                             f'{tuple(image_size)}; delete the file or name another one')
+        return data, path
     data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress)
     save_patterns(path, data)
     return data, path
