@@ -4,6 +4,9 @@
 For each image size (rgb8) and each transport, a receiver and a sender run as
 two OS processes on loopback:
 
+Each measurement runs ``--repeat`` times (transports interleaved) and the
+median run is reported; the JSON output keeps every run.
+
 - throughput: the sender streams ``--count`` images, reliable, never more than
   ``--window`` unacknowledged (the receiver acks each image on a back channel),
   so a reliable transport must be lossless; messages/s and MB/s at the receiver.
@@ -322,6 +325,19 @@ def run_pair(args, transport, size, mode, expect, env):
                 p.wait(timeout=10)
 
 
+def median_run(runs, mode):
+    """The run with the median rate (throughput) or median p50 (latency), with every run's figures."""
+    key = (lambda r: r.get('msg_per_s', 0.0)) if mode == 'throughput' else (lambda r: r.get('p50_ms', float('inf')))
+    chosen = dict(sorted(runs, key=key)[len(runs) // 2])
+    chosen['all_runs'] = [{k: r.get(k) for k in ('msg_per_s', 'p50_ms', 'p99_ms', 'received', 'sent')} for r in runs]
+    return chosen
+
+
+def lost(run):
+    """Images lost over every repeat of a measurement."""
+    return sum(r['sent'] - r['received'] for r in run.get('all_runs', [run]))
+
+
 def cpu_per_message(run):
     """CPU per image of each process in a throughput run (set-up excluded)."""
     send = run['sender_cpu_s'] / run['sent'] * 1e3
@@ -340,7 +356,7 @@ def table(results, sizes):
             rate = thr.get('msg_per_s', float('nan'))
             ratio = rate / raw if raw else float('nan')
             lines.append(f'{size:8} {transport:10} {rate:9.0f} {thr.get("mb_per_s", float("nan")):8.1f} '
-                         f'{thr["sent"] - thr["received"]:5d} {lat.get("p50_ms", float("nan")):8.2f} '
+                         f'{lost(thr):5d} {lat.get("p50_ms", float("nan")):8.2f} '
                          f'{lat.get("p99_ms", float("nan")):8.2f} {ratio:7.2f} '
                          f'{cpu_per_message(thr):>23}')
     return '\n'.join(lines)
@@ -365,6 +381,7 @@ def main(argv=None):
     parser.add_argument('--rate-hz', type=float, default=30.0)
     parser.add_argument('--latency-s', type=float, default=10.0)
     parser.add_argument('--warmup', type=int, default=0, help='latency run: images sent first and not counted')
+    parser.add_argument('--repeat', type=int, default=3, help='runs of each measurement; the median is reported')
     parser.add_argument('--timeout', type=float, default=60.0)
     parser.add_argument('--seed', type=int, default=0, help='seed of the image content')
     parser.add_argument('--out', help='write the results as JSON here (atomically)')
@@ -384,17 +401,21 @@ def main(argv=None):
     env = dict(os.environ, EYEHAND_TRANSPORT='dds')
     env.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 200))
     base_pixels = 320 * 240
-    jobs = [(s, t, m) for s in args.sizes for t in args.transports for m in ('throughput', 'latency')]
-    results = {s: {t: {} for t in args.transports} for s in args.sizes}
-    for size, transport, mode in tqdm(jobs, desc='bench_transport', unit='run'):
+    # transports interleaved within each repeat, so that a burst of load elsewhere hits all of them
+    jobs = [(r, s, m, t) for r in range(args.repeat) for s in args.sizes for m in ('throughput', 'latency')
+            for t in args.transports]
+    runs = {s: {t: {'throughput': [], 'latency': []} for t in args.transports} for s in args.sizes}
+    for _, size, mode, transport in tqdm(jobs, desc='bench_transport', unit='run'):
         h, w = SIZES[size]
         if mode == 'throughput':
             expect = max(100, args.count * base_pixels // (h * w))
         else:
             expect = max(10, int(args.latency_s * args.rate_hz)) + args.warmup
-        results[size][transport][mode] = run_pair(args, transport, size, mode, expect, env)
+        runs[size][transport][mode].append(run_pair(args, transport, size, mode, expect, env))
+    results = {s: {t: {m: median_run(r, m) for m, r in by_mode.items()} for t, by_mode in by_t.items()}
+               for s, by_t in runs.items()}
     meta = {'cpu_count': os.cpu_count(), 'python': sys.version.split()[0], 'argv': sys.argv[1:],
-            'machine': os.uname().nodename}
+            'machine': os.uname().nodename, 'load_average_after': os.getloadavg()}
     try:
         from eyehand_common.transport._cyclone import cyclonedds_version
         meta['cyclonedds'] = cyclonedds_version()
@@ -402,6 +423,8 @@ def main(argv=None):
         pass
     if set(args.transports) == set(TRANSPORTS):
         print(table(results, args.sizes))
+        print(f'median of {args.repeat} runs each; load average after: '
+              f'{" ".join(f"{x:.1f}" for x in os.getloadavg())} on {os.cpu_count()} CPUs')
     else:
         print(json.dumps(results, indent=2))
     if args.out:

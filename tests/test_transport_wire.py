@@ -230,3 +230,26 @@ def test_ros_discovery_info_maps_nodes_to_their_endpoints(node):
     finally:
         owner.destroy()
         del info_reader, data_reader, dp, dp2
+
+
+def test_reused_send_buffer_leaves_no_stale_bytes(node):
+    # the publisher serialises into one buffer; a shorter string after a longer one must not leave junk
+    typename = 'sensor_msgs/msg/JointState'
+    pub = node.create_publisher(typename, '/wire/reuse', COMMAND)
+    raw = _cyclone.RawReader('/wire/reuse', typename, COMMAND)
+    try:
+        assert wait_for(lambda: pub.get_subscription_count() > 0)
+        sent = [messages.new_message(typename, name=names, position=np.arange(len(names), dtype=float))
+                for names in (['shoulder_pan_joint', 'elbow_joint'], ['pan'], ['a', 'tilt_joint', 'b'], [])]
+        for msg in sent:
+            msg.header.frame_id = 'x' * len(msg.name)
+            pub.publish(msg)
+        samples = []
+        assert wait_for(lambda: samples.extend(raw.take()) or len(samples) >= len(sent))
+        store = independent_store()
+        for (data, _), msg in zip(samples, sent):
+            expected = bytes(store.serialize_cdr(msg, typename))
+            assert data == expected + b'\0' * (-len(expected) % 4)
+    finally:
+        raw.close()
+        pub.destroy()

@@ -279,7 +279,7 @@ def serialize_into(msg, typename=None, buffer=None, align=1):
             buffer = bytearray(padded)
         else:
             # rosbags' serialiser leaves string terminators and alignment gaps untouched: start from zeros
-            buffer[:padded] = bytes(padded)
+            np.frombuffer(buffer, np.uint8, padded).fill(0)
         view = memoryview(buffer)[:padded]
         view[:4] = b'\x00\x01\x00\x00'
         view[size:padded] = bytes(padded - size)
