@@ -126,7 +126,7 @@ class World:
         for j in self._finger_idx:
             self._pb(pb.changeDynamics, self.arm_id, j, lateralFriction=config.FINGER_FRICTION,
                      spinningFriction=0.002, frictionAnchor=True)
-        # Motors instead of PyBullet's default velocity motors on every joint.
+        # No joint damping: the position motors alone shape the motion.
         for j in range(self._pb(pb.getNumJoints, self.arm_id)):
             self._pb(pb.changeDynamics, self.arm_id, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0)
 
