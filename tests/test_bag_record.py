@@ -100,7 +100,7 @@ def test_main_duration_and_existing_output(tmp_path, capsys):
 def test_ctrl_c_leaves_a_complete_bag(tmp_path):
     out = tmp_path / 'interrupted'
     env = dict(os.environ, EYEHAND_TRANSPORT='dds')
-    proc = subprocess.Popen([str(VENV_BIN / 'eyehand_record'), '--topics', '/clock', '/scene/state',
+    proc = subprocess.Popen([str(VENV_BIN / 'eyehand_record'), '--topics', '/clock', '/scene/state:eyehand_msgs/msg/SceneState:command',
                              '--output', str(out), '--no-progress'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     talker = create_node('bag_test_clock', [])

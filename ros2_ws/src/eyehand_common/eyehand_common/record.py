@@ -28,12 +28,15 @@ KNOWN_TOPICS = {
     '/joint_states': ('sensor_msgs/msg/JointState', SENSOR_DATA),
     '/arm_controller/joint_trajectory': ('trajectory_msgs/msg/JointTrajectory', COMMAND),
     '/pan_tilt_controller/commands': ('std_msgs/msg/Float64MultiArray', COMMAND),
-    '/gaze_state': ('eyehand_msgs/msg/GazeState', COMMAND),
+    '/gripper_controller/commands': ('std_msgs/msg/Float64MultiArray', COMMAND),
+    '/arm_controller/status': ('std_msgs/msg/String', COMMAND),
+    '/foveation/goal': ('std_msgs/msg/String', COMMAND),
+    '/foveation/gaze': ('eyehand_msgs/msg/GazeState', COMMAND),
     '/foveation/result': ('eyehand_msgs/msg/FoveationResult', COMMAND),
     '/grasp/plan': ('eyehand_msgs/msg/GraspPlan', COMMAND),
     '/grasp/result': ('eyehand_msgs/msg/GraspResult', COMMAND),
-    '/scene/request': ('eyehand_msgs/msg/SceneRequest', COMMAND),
-    '/scene/state': ('eyehand_msgs/msg/SceneState', COMMAND),
+    '/sim/scene_request': ('eyehand_msgs/msg/SceneRequest', COMMAND),
+    '/sim/scene_state': ('eyehand_msgs/msg/SceneState', LATCHED),
 }
 
 
