@@ -16,7 +16,7 @@ from eyehand_common.images import from_image_msg, to_image_msg  # noqa: E402
 from eyehand_common.transport import (  # noqa: E402
     CLOCK, COMMAND, SENSOR_DATA, ParameterError, create_node, finite_positive,
 )
-from eyehand_common.transport._common import parse_ros_args, parse_value  # noqa: E402
+from eyehand_common.transport._common import parse_ros_args, parse_value, ros_args_of  # noqa: E402
 
 def POSITIVE(v):
     return None if v > 0 else 'must be > 0'
@@ -36,6 +36,9 @@ def test_ros_args_are_parsed_like_rcl():
     overrides, level = parse_ros_args(argv)
     assert overrides == {'a': 1, 'b': 2.5, 'c': True, 'd': [1.0, 2, 0.3], 'e': 'hello', 'f': '42', 'n:g': -3}
     assert level == 'debug'
+    assert ros_args_of(argv) == ['--ros-args', '-p', 'a:=1', '-p', 'b:=2.5', '--param', 'c:=true', '-r',
+                                 '__node:=other', '-p', 'd:=[1.0, 2, 3e-1]', '-p', 'e:=hello', '-p', "f:='42'",
+                                 '-p', 'n:g:=-3', '--log-level', 'debug']
     assert parse_value('False') is False and parse_value('[]') == [] and parse_value('.inf') == float('inf')
 
 

@@ -99,6 +99,20 @@ def parse_ros_args(argv):
     return overrides, log_level
 
 
+def ros_args_of(argv):
+    """The ``--ros-args ... [--]`` parts of a command line, as rclpy's ``cli_args`` takes them."""
+    out, inside = [], False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+            out.append(arg)
+        elif arg == '--' and inside:
+            inside = False
+        elif inside:
+            out.append(arg)
+    return out
+
+
 def parameter_kind(default):
     """The parameter type implied by a default value."""
     if isinstance(default, bool):

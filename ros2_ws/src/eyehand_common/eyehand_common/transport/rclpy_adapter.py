@@ -11,7 +11,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosidl_runtime_py.utilities import get_message
 
 from .. import messages
-from ._common import NodeBase, ParameterError, ParameterTable, TransportError, check_qos, parse_ros_args
+from ._common import (
+    NodeBase, ParameterError, ParameterTable, TransportError, check_qos, parse_ros_args, ros_args_of,
+)
 
 
 def rclpy_qos(profile):
@@ -119,10 +121,11 @@ class RclpyNode(NodeBase):
 
     def __init__(self, name, argv=None):
         if not rclpy.ok():
-            rclpy.init(args=argv)
+            rclpy.init(args=None if argv is None else ['eyehand', *argv])  # rcl skips a program name
         overrides, _ = parse_ros_args(argv)
         try:
-            self._node = _RclpyNode(name)
+            # this node's own --ros-args, for a second node created with other arguments in one process
+            self._node = _RclpyNode(name, cli_args=None if argv is None else ros_args_of(argv))
         except Exception as exc:
             raise TransportError(f'cannot create rclpy node {name!r}: {exc}') from None
         self._params = ParameterTable(name, overrides)
