@@ -159,3 +159,18 @@ def test_refinement_removes_a_controller_bias(geometry):
     timid = collect_geometric(40000, seed=12, controller=biased, noise=0.2, stream='refine', progress=False)
     kept = FoveationController(n_hidden=30, epochs=600, random_state=0).fit(timid['X'], timid['Y'], sv)
     assert _gain(kept, geom, sv) < 0.65
+
+
+def test_collect_and_train_commands_write_loadable_files(tmp_path, capsys):
+    from eyehand_foveation.collection import load_samples, main as collect_main
+    from eyehand_foveation.training import main as train_main
+    assert collect_main(['--movements', '5000', '--seed', '2', '--output', str(tmp_path / 's.npz'),
+                         '--no-progress']) == 0
+    d = load_samples(tmp_path / 's.npz')
+    np.testing.assert_array_equal(d['X'], collect_geometric(5000, seed=2, progress=False)['X'])
+    assert train_main(['--movements', '5000', '--epochs', '30', '--output', str(tmp_path / 'm.npz'),
+                       '--no-progress']) == 0
+    out = capsys.readouterr().out
+    assert 'final training error' in out and 'wall time' in out
+    m = FoveationController.load(tmp_path / 'm.npz')
+    assert m.info_['epochs'] == 30 and m.info_['samples'] == len(d['X'])

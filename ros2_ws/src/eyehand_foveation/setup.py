@@ -22,6 +22,7 @@ setup(
             'train_foveation = eyehand_foveation.training:main',
             'eval_foveation = eyehand_foveation.evaluation:main',
             'foveation_node = eyehand_foveation.node:main',
+            'collect_foveation = eyehand_foveation.collection:main',
         ],
     },
 )

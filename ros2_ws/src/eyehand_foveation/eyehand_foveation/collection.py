@@ -156,3 +156,38 @@ def save_samples(path, samples, **meta):
 
 def load_samples(path):
     return load_npz(path, KIND, VERSION, required=('X', 'Y', 'movements'))
+
+
+def main(argv=None):
+    """``collect_foveation``: collect training samples (geometric path, or --rendered) into an npz."""
+    import argparse
+    import os
+    import sys
+    p = argparse.ArgumentParser(prog='collect_foveation', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--movements', type=int, default=350000, help='random movements (default 350000)')
+    p.add_argument('--seed', type=int, default=0, help="seed of the 'train' stream (default 0)")
+    p.add_argument('--rendered', action='store_true',
+                   help='rendered images through the vision core (slow: about 10 movements/s)')
+    p.add_argument('--objects', type=int, default=config.NUM_OBJECTS, help='objects per scene (rendered path)')
+    p.add_argument('--output', required=True, help='npz file to write')
+    p.add_argument('--no-progress', action='store_true')
+    a = p.parse_args(argv)
+    if a.movements < 1 or a.seed < 0:
+        p.error('--movements must be >= 1 and --seed >= 0')
+    if a.rendered:
+        from .rendered import collect_rendered
+        s = collect_rendered(a.movements, seed=a.seed, num_objects=a.objects, progress=not a.no_progress)
+        keep = s['accepted']
+        samples = {'X': s['X'][keep], 'Y': s['Y'][keep], 'movements': a.movements}
+        extra = {'X_geometric': s['Xg'][keep], 'Y_geometric': s['Yg'][keep], 'lost_before': s['lost_before'],
+                 'lost_after': s['lost_after'], 'collection_path': 'rendered'}
+        agree = float(np.mean(s['accepted'] == s['accepted_geometric'])) if len(s['accepted']) else float('nan')
+        print(f'rendered path: {len(s["X"])} movements with the target re-identified, {int(keep.sum())} accepted; '
+              f'geometric criterion agrees on {agree:.1%}; lost before/after {s["lost_before"]}/{s["lost_after"]}')
+    else:
+        samples = collect_geometric(a.movements, seed=a.seed, progress=not a.no_progress)
+        extra = {'collection_path': 'geometric'}
+    save_samples(a.output, samples, seed=a.seed, **extra)
+    print(f'{len(samples["X"])} samples from {a.movements} movements -> {os.path.abspath(a.output)}')
+    return 0
