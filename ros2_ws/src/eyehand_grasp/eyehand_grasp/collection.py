@@ -107,21 +107,22 @@ class PatternCollector:
     def _joints(self, q):
         return dict(zip(config.ARM_JOINTS, (float(v) for v in q)))
 
-    def sequence_collides(self, pre, grasp):
+    def sequence_fails(self, pre, grasp):
+        """None when the sequence home -> pre-grasp -> grasp -> pre-grasp -> home is free, else why not."""
         moves = [(ARM_HOME, pre), (pre, grasp), (grasp, pre), (pre, ARM_HOME)]
         if self.mode == 'fast':
-            return any(self.world.path_collides(a, b) for a, b in moves)
+            return 'collision' if any(self.world.path_collides(a, b) for a, b in moves) else None
         self.world.set_joints(self._joints(ARM_HOME))
         self.world.gripper(open=True)
         start = np.asarray(self.world.brick_pose()[0], dtype=float)
         for i, (_, target) in enumerate(moves):
             if self.world.move_arm(target):
-                return True
+                return 'collision'
             if i == 1:
                 self.world.gripper(open=False)   # the brick is held ...
                 self.world.gripper(open=True)    # ... and released
         moved = np.linalg.norm(np.asarray(self.world.brick_pose()[0], dtype=float) - start)
-        return moved > 0.002
+        return 'brick disturbed' if moved > 0.002 else None
 
     def view(self, brick_xyz):
         """(pan, tilt) foveating the brick and the shape features of the left image."""
@@ -147,8 +148,9 @@ class PatternCollector:
         brick_xyz = np.array([x, y, BRICK_CENTRE_Z])
         self.world.place_brick(x, y, brick_yaw)
         pre, grasp = options[first]
-        if self.sequence_collides(pre, grasp):
-            return [], 'collision'
+        why = self.sequence_fails(pre, grasp)
+        if why is not None:
+            return [], why
         if self.mode == 'faithful':
             self.world.place_brick(x, y, brick_yaw)  # exactly where the labels say
         pan_tilt, shape = self.view(brick_xyz)
