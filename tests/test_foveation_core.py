@@ -168,7 +168,7 @@ def test_collect_and_train_commands_write_loadable_files(tmp_path, capsys):
                          '--no-progress']) == 0
     d = load_samples(tmp_path / 's.npz')
     np.testing.assert_array_equal(d['X'], collect_geometric(5000, seed=2, progress=False)['X'])
-    assert train_main(['--movements', '5000', '--epochs', '30', '--output', str(tmp_path / 'm.npz'),
+    assert train_main(['--movements', '5000', '--seed', '2', '--epochs', '30', '--output', str(tmp_path / 'm.npz'),
                        '--no-progress']) == 0
     out = capsys.readouterr().out
     assert 'final training error' in out and 'wall time' in out
