@@ -2,7 +2,8 @@
 """Stereo image rate of sim_node beside the raw render loop, in one run.
 
     .venv/bin/python scripts/bench_sim_node.py [--seed 0] [--size 320x240] [--renders 30]
-                                               [--seconds 10] [--out bench_sim_node.json]
+                                               [--seconds 10] [--steps 2400]
+                                               [--out bench_sim_node.json]
 
 Rows, measured one after the other on the same scene (seed, 30 objects):
 
@@ -12,7 +13,9 @@ Rows, measured one after the other on the same scene (seed, 30 objects):
   far above what rendering allows (one stereo pair per physics step),
   complete stereo pairs (both eyes, same stamp) received here over dds;
 - node, defaults: the node at its default rates (10 Hz images, real-time
-  physics), for the real-time factor it keeps.
+  physics), for the real-time factor it keeps;
+- physics: ``World.step()`` in a tight loop beside the node's physics
+  timer flat out with no image subscriber (so nothing is rendered).
 
 The real-time factor is sim seconds (/clock) per wall second. On a shared
 machine wall-clock rates swing with other processes' load, so each row also
@@ -62,26 +65,39 @@ def raw_rate(seed, size, renders, label):
     return {'pairs': renders, 'seconds': dt, 'pairs_per_s': renders / dt, 'cpu_ms_per_pair': 1000 * cpu / renders}
 
 
-def node_rate(seed, size, seconds, params, label):
+def raw_physics(seed, steps, label):
+    with World(seed=seed, num_objects=config.NUM_OBJECTS) as world:
+        world.step(10)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in tqdm(range(steps // 100), desc=label, unit='x100 steps', leave=False):
+            world.step(100)
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = steps // 100 * 100
+    return {'steps': n, 'seconds': dt, 'steps_per_s': n / dt, 'cpu_ms_per_step': 1000 * cpu / n}
+
+
+def node_rate(seed, size, seconds, params, label, images=True):
     args = [SIM_NODE, '--ros-args', '-p', f'seed:={seed}', '-p', f'image_width:={size[0]}',
             '-p', f'image_height:={size[1]}'] + [a for k, v in params.items() for a in ('-p', f'{k}:={v}')]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    log = tempfile.TemporaryFile(mode='w+')
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=log, text=True)
     node = create_node('bench_sim_node')
     stamps = {'left': [], 'right': []}
     clock = []
 
     def keep(eye):
         return lambda m: stamps[eye].append((time.perf_counter(), m.header.stamp.sec, m.header.stamp.nanosec))
-    for eye in stamps:
+    for eye in (stamps if images else ()):
         node.create_subscription('sensor_msgs/msg/Image', f'/stereo/{eye}/image_raw', keep(eye), SENSOR_DATA)
     node.create_subscription('rosgraph_msgs/msg/Clock', '/clock',
                              lambda m: clock.append((time.perf_counter(), m.clock.sec + 1e-9 * m.clock.nanosec)),
                              SENSOR_DATA)
     try:
         end = time.monotonic() + 60.0
-        while not (stamps['left'] and stamps['right']):
+        while not ((stamps['left'] and stamps['right']) if images else clock):
             if proc.poll() is not None or time.monotonic() > end:
-                raise SystemExit(f'sim_node gave no images ({label}): ' + proc.stderr.read()[-2000:])
+                log.seek(0)
+                raise SystemExit(f'sim_node gave no {"images" if images else "clock"} ({label}): ' + log.read()[-2000:])
             node.spin_once(0.05)
         warm = time.monotonic() + 2.0
         while time.monotonic() < warm:
@@ -101,6 +117,7 @@ def node_rate(seed, size, seconds, params, label):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=10)
+        log.close()
 
     def in_window(rows):
         return [r for r in rows if t0 <= r[0] <= t1]
@@ -109,7 +126,9 @@ def node_rate(seed, size, seconds, params, label):
     pairs = len(left & right)
     ticks = in_window(clock)
     rtf = (ticks[-1][1] - ticks[0][1]) / (ticks[-1][0] - ticks[0][0]) if len(ticks) > 1 else float('nan')
-    return {'params': params, 'seconds': t1 - t0, 'pairs': pairs, 'pairs_per_s': pairs / (t1 - t0),
+    sim_s = ticks[-1][1] - ticks[0][1] if len(ticks) > 1 else float('nan')
+    return {'steps_per_s': rtf / config.TIME_STEP, 'cpu_ms_per_step': 1000 * (c1 - c0) * config.TIME_STEP / sim_s,
+            'params': params, 'seconds': t1 - t0, 'pairs': pairs, 'pairs_per_s': pairs / (t1 - t0),
             'cpu_ms_per_pair': 1000 * (c1 - c0) / pairs if pairs else float('nan'),
             'node_cpu_fraction': (c1 - c0) / (t1 - t0),
             'left_only': len(left - right), 'right_only': len(right - left), 'real_time_factor': rtf}
@@ -120,6 +139,7 @@ def main(argv=None):
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--size', default='320x240', help='WIDTHxHEIGHT')
     ap.add_argument('--renders', type=int, default=30, help='stereo pairs per raw loop')
+    ap.add_argument('--steps', type=int, default=2400, help='physics steps of the raw physics loop')
     ap.add_argument('--seconds', type=float, default=10.0, help='measured window per node run')
     ap.add_argument('--out', default=None, help='write the results to this JSON file')
     args = ap.parse_args(argv)
@@ -136,6 +156,9 @@ def main(argv=None):
     results['node_flat_out'] = node_rate(args.seed, size, args.seconds, {'image_rate_hz': 1000.0}, 'node flat out')
     results['node_defaults'] = node_rate(args.seed, size, args.seconds, {}, 'node defaults')
     results['raw_after'] = raw_rate(args.seed, size, args.renders, 'raw render loop')
+    results['physics_raw'] = raw_physics(args.seed, args.steps, 'raw physics loop')
+    results['physics_node'] = node_rate(args.seed, size, args.seconds, {'physics_rate_hz': 100000.0},
+                                        'node physics flat out', images=False)
     results['load_after'] = os.getloadavg()[0]
     raw = 0.5 * (results['raw_before']['pairs_per_s'] + results['raw_after']['pairs_per_s'])
     raw_cpu = 0.5 * (results['raw_before']['cpu_ms_per_pair'] + results['raw_after']['cpu_ms_per_pair'])
@@ -157,6 +180,13 @@ def main(argv=None):
         print(f'{name:40s} {r["pairs_per_s"]:8.1f} {r["pairs_per_s"] / raw:5.2f} {r["cpu_ms_per_pair"]:11.1f} '
               f'{1000.0 / r["cpu_ms_per_pair"]:11.1f} {raw_cpu / r["cpu_ms_per_pair"]:5.2f} '
               f'{"" if rtf is None else f"{rtf:5.2f}":>5s}')
+    print(f'\nphysics steps ({config.NUM_OBJECTS} objects; the node without image subscribers, '
+          f'physics_rate_hz 100000)')
+    print(f'{"":40s} {"steps/s":>8s} {"/raw":>5s} {"CPU ms/step":>11s} {"/raw":>5s}')
+    pr, pn = results['physics_raw'], results['physics_node']
+    for name, r in (('raw World.step loop', pr), ('sim_node physics timer', pn)):
+        print(f'{name:40s} {r["steps_per_s"]:8.0f} {r["steps_per_s"] / pr["steps_per_s"]:5.2f} '
+              f'{r["cpu_ms_per_step"]:11.2f} {pr["cpu_ms_per_step"] / r["cpu_ms_per_step"]:5.2f}')
     ok = results['node_over_raw_cpu'] >= 0.85
     print(f'target: node flat out >= 0.85 of raw: {results["node_over_raw_cpu"]:.2f} by CPU time per pair, '
           f'{results["node_over_raw_wall"]:.2f} by wall-clock rate ({"met" if ok else "NOT met"} by CPU time)')

@@ -4,9 +4,10 @@ import math
 import numpy as np
 import pytest
 
+from eyehand_common import messages
 from eyehand_sim import config
 from eyehand_sim.sim_node import (
-    ARM_JOINTS, CommandRejected, JointPath, _next_due, parse_gripper, parse_pan_tilt, parse_trajectory,
+    ARM_JOINTS, CommandRejected, _next_due, clock_cdr, parse_gripper, parse_pan_tilt, parse_trajectory,
     step_towards,
 )
 
@@ -121,3 +122,11 @@ def test_next_due_keeps_the_grid_and_skips_missed_periods():
     assert _next_due(0.1, 0.1 + 1e-12, 0.1) == pytest.approx(0.2)
     assert _next_due(0.1, 0.37, 0.1) == pytest.approx(0.4)  # one render after a stall, not three
 
+
+
+@pytest.mark.parametrize('t', [0.0, 1.0 / 240.0, 12345.678901234, 2.0**31 - 1.5])
+def test_clock_bytes_are_what_ros2_writes(t):
+    sec, nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
+    msg = messages.new_message('rosgraph_msgs/msg/Clock',
+                               clock=messages.new_message('builtin_interfaces/msg/Time', sec=sec, nanosec=nanosec))
+    assert clock_cdr(t) == messages.serialize(msg)

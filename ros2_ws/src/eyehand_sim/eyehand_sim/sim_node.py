@@ -47,6 +47,7 @@ Subscribes:
 """
 import dataclasses
 import math
+import struct
 
 import numpy as np
 
@@ -239,6 +240,13 @@ def step_towards(current, target, max_step):
     """``current`` moved towards ``target`` by at most ``max_step`` per component."""
     current = np.asarray(current, dtype=float)
     return current + np.clip(np.asarray(target, dtype=float) - current, -max_step, max_step)
+
+
+def clock_cdr(t):
+    """rosgraph_msgs/Clock at ``t`` s as the CDR bytes ROS 2 writes (sent every physics step, so not
+    built as a message)."""
+    sec, nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
+    return b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec)
 
 
 def camera_info_fields(head, eye):
@@ -483,16 +491,15 @@ class SimNode:
         self.drive.before_step()
         self.world.step(1)
         self.sim_time += self.dt
-        stamp = self.node.time_msg(self.sim_time)
-        self.clock_pub.publish(self.node.new_message('rosgraph_msgs/msg/Clock', clock=stamp))
+        self.clock_pub.publish_raw(clock_cdr(self.sim_time))
         if self.path is not None:
             self.check_goal()
         if self.sim_time + 1e-9 >= self.next_joint_state:
             self.next_joint_state = _next_due(self.next_joint_state, self.sim_time, 1.0 / self.joint_state_rate_hz)
-            self.publish_joint_states(stamp)
+            self.publish_joint_states(self.node.time_msg(self.sim_time))
         if self.sim_time + 1e-9 >= self.next_image:
             self.next_image = _next_due(self.next_image, self.sim_time, 1.0 / self.image_rate_hz)
-            self.publish_images(stamp)
+            self.publish_images(self.node.time_msg(self.sim_time))
         if self.sim_time + 1e-9 >= self.next_scene_state:
             self.next_scene_state = _next_due(self.next_scene_state, self.sim_time, self._scene_state_period())
             self.publish_scene_state()
