@@ -98,3 +98,21 @@ def test_faithful_mode_executes_the_sequence(world):
     # same placements and labels; the image is taken of the brick re-placed at the labelled pose
     assert np.array_equal(d['grasp_postures'], fast['grasp_postures'])
     assert np.allclose(d['shape'], fast['shape'])
+
+
+def test_rendered_brick_orientations_give_distinct_shape_features(world):
+    from eyehand_grasp.collection import FIXED_GAZE_POINT
+    from eyehand_grasp.shape_features import shape_features
+    world.set_joints(dict(zip(config.ARM_JOINTS, config.ARM_HOME)))
+    world.set_pan_tilt(*StereoHead().gaze_at(FIXED_GAZE_POINT)[:2])
+    feats = []
+    for yaw_deg in (0, 45, 90, 135, 180):
+        world.place_brick(0.0, -0.22, math.radians(yaw_deg))
+        feats.append(shape_features(world.render('left', config.IMAGE_SIZE)))
+    feats = np.array(feats)
+    assert np.all(feats.sum(1) > 100)
+    # 0 and 180 deg look the same (the brick's symmetry), every 45 deg step differs clearly
+    assert np.allclose(feats[0], feats[4], rtol=0.05, atol=5)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            assert np.linalg.norm(feats[i] - feats[j]) > 0.1 * np.linalg.norm(feats[i]), (i, j)
