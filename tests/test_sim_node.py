@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 os.environ['EYEHAND_TRANSPORT'] = 'dds'
-os.environ['ROS_DOMAIN_ID'] = str(20 + os.getpid() % 80)
+os.environ.setdefault('ROS_DOMAIN_ID', str(20 + os.getpid() % 80))
 
 from eyehand_common.images import from_image_msg  # noqa: E402
 from eyehand_common.transport import COMMAND, LATCHED, SENSOR_DATA, create_node  # noqa: E402

@@ -262,7 +262,7 @@ class PhysicsDrive:
 
     World.move_arm and World.gripper step physics until the move is over;
     the node instead sets the motor targets once per step. This is the one
-    place that reaches into World's motor state (``_arm_target``,
+    place that reaches into World's motor state (``_arm_target``, ``_finger_idx``,
     ``_finger_targets``, ``_apply_motors``), so the gains stay World's.
     """
 
@@ -270,7 +270,9 @@ class PhysicsDrive:
     STOPPED_SPEED = 1e-3       # m/s
 
     def __init__(self, world):
+        import pybullet
         self.world = world
+        self._pb = pybullet
         self.sync()
 
     def sync(self):
@@ -286,8 +288,7 @@ class PhysicsDrive:
         return [joints[n] for n in config.GRIPPER_JOINTS]
 
     def finger_speeds(self):
-        import pybullet as pb
-        states = pb.getJointStates(self.world.arm_id, self.world._finger_idx, physicsClientId=self.world.client)
+        states = self._pb.getJointStates(self.world.arm_id, self.world._finger_idx, physicsClientId=self.world.client)
         return [abs(s[1]) for s in states]
 
     def command_fingers(self, left, right):
