@@ -7,7 +7,8 @@
 # combined.json); every process started here is stopped on exit, error or
 # Ctrl-C. Exits non-zero if a node died or no trial ran.
 #
-#   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3] [--no-bag]
+#   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3]
+#                             [--no-bag | --bag-without-images]
 #
 # Environment: EYEHAND_FOVEATION_MODEL, EYEHAND_GRASP_MODEL (model files;
 # default data/graph/*.npz), EYEHAND_PHYSICS_RATE_HZ (sim_node physics steps per
@@ -15,7 +16,7 @@
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-trials=3 seed=0 num_objects=0 storage=mcap bag=1
+trials=3 seed=0 num_objects=0 storage=mcap bag=1 images=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --trials) trials="$2"; shift 2 ;;
@@ -23,7 +24,8 @@ while [ $# -gt 0 ]; do
     --num-objects) num_objects="$2"; shift 2 ;;
     --storage) storage="$2"; shift 2 ;;
     --no-bag) bag=0; shift ;;
-    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --bag-without-images) images=0; shift ;;
+    -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_graph: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -86,9 +88,10 @@ start sim_node "$bin/sim_node" --ros-args -p "physics_rate_hz:=${EYEHAND_PHYSICS
 start foveation_node "$bin/foveation_node" "${common[@]}" -p "model_path:=$fov_model" -p centre_region:=0.0025
 start grasp_node "$bin/grasp_node" "${common[@]}" -p "model_path:=$grasp_model"
 if [ "$bag" = 1 ]; then
+  cameras=(/stereo/left/camera_info /stereo/right/camera_info)
+  [ "$images" = 1 ] && cameras+=(/stereo/left/image_raw /stereo/right/image_raw)
   start eyehand_record "$bin/eyehand_record" --output "$run_dir/bag" --storage "$storage" --use-sim-time --no-progress \
-    --topics /clock /joint_states /stereo/left/image_raw /stereo/right/image_raw \
-    /stereo/left/camera_info /stereo/right/camera_info \
+    --topics /clock /joint_states "${cameras[@]}" \
     /foveation/goal:std_msgs/msg/String /foveation/result /foveation/gaze:eyehand_msgs/msg/GazeState \
     /pan_tilt_controller/commands /arm_controller/joint_trajectory \
     /arm_controller/status:std_msgs/msg/String /gripper_controller/commands:std_msgs/msg/Float64MultiArray \

@@ -131,10 +131,11 @@ class World:
             self._pb(pb.changeDynamics, self.arm_id, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0)
 
     # ------------------------------------------------------------ the scene
-    def reset(self, seed, num_objects=None):
-        """New scene from ``seed``: brick in the grasp rectangle at a random yaw,
-        ``num_objects`` others over the whole table, none overlapping; arm at
-        home, gripper open, head gazing at the table centre."""
+    def reset(self, seed, num_objects=None, brick_pose=None):
+        """New scene from ``seed``: brick in the grasp rectangle at a random yaw
+        (or at ``brick_pose`` (x, y, yaw) when given), ``num_objects`` others over
+        the whole table, none overlapping; arm at home, gripper open, head
+        gazing at the table centre."""
         if num_objects is not None:
             self.num_objects = self._check_num_objects(num_objects)
         rng = generator(seed, 'scene')
@@ -152,6 +153,8 @@ class World:
         bx = rng.uniform(*config.REACHABLE_RECT_X)
         by = rng.uniform(*config.REACHABLE_RECT_Y)
         byaw = rng.uniform(-math.pi, math.pi)
+        if brick_pose is not None:   # the other objects keep clear of the brick where it really is
+            bx, by, byaw = (float(v) for v in brick_pose)
         sx, sy, sz = config.BRICK_SIZE
         self._add_box(config.BRICK_NAME, 'red', config.BRICK_RGBA, (sx, sy, sz), config.BRICK_MASS, config.BRICK_FRICTION,
                       bx, by, byaw)
