@@ -318,6 +318,19 @@ def test_a_grasp_holds_the_brick_by_friction_and_lifts_it(sim):
     assert j['finger_left_joint'] + j['finger_right_joint'] == pytest.approx(config.BRICK_SIZE[1], abs=0.004)
 
 
+def test_a_new_trajectory_replaces_a_running_one(sim):
+    pre, _ = _grasp_postures(*sim.brick())
+    above = pre.copy()
+    above[1] -= 10 * DEG
+    first = sim.send_trajectory(ARM_JOINTS, [(above, 4.0)])
+    sim.spin_until(lambda: f'accepted {first}' in sim.status, what='the first trajectory accepted')
+    sim.spin_for_sim(0.5)
+    second = sim.send_trajectory(ARM_JOINTS, [(pre, 1.0)])
+    assert sim.wait_status(first) == f'aborted {first}: replaced by trajectory {second}'
+    assert sim.wait_status(second) == f'done {second}'
+    np.testing.assert_allclose(sim.arm(), pre, atol=0.1 * DEG)
+
+
 def test_scene_request_resets_the_scene_and_aborts_a_running_trajectory(sim):
     pre, _ = _grasp_postures(*sim.brick())
     tid = sim.send_trajectory(ARM_JOINTS, [(np.array(config.ARM_HOME), 3.0), (pre, 6.0)])

@@ -380,6 +380,8 @@ class SimNode:
         self.log = node.get_logger()
         self.dt = config.TIME_STEP
         self.sim_time = 0.0
+        self.steps = 0
+        self._held, self._held_at_step = False, -1
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.path = None
         self.path_id = None
@@ -416,8 +418,7 @@ class SimNode:
         try:
             start = self.world.arm_joints()
             path = parse_trajectory(msg.joint_names, trajectory_points(msg), start, self.arm_max_velocity)
-            # asked once: World.brick_held() reads contact forces, which path_collides' collision queries clear
-            ignore = (config.BRICK_NAME,) if self.world.brick_held() else ()
+            ignore = (config.BRICK_NAME,) if self.brick_held() else ()
             for k, (a, b) in enumerate(path.segments()):
                 if self.world.path_collides(a, b, ignore=ignore):
                     where = 'the current posture' if k == 0 else f'point {k - 1}'
@@ -431,6 +432,13 @@ class SimNode:
             self.status(f'aborted {self.path_id}: replaced by trajectory {tid}')
         self.path, self.path_id, self.path_start = path, tid, self.sim_time
         self.status(f'accepted {tid}')
+
+    def brick_held(self):
+        # World.brick_held() reads the contact forces of the last physics step, which the collision
+        # queries of path_collides clear: ask once per step
+        if self._held_at_step != self.steps:
+            self._held, self._held_at_step = self.world.brick_held(), self.steps
+        return self._held
 
     def on_pan_tilt(self, msg):
         try:
@@ -465,17 +473,16 @@ class SimNode:
         num_objects = int(msg.num_objects) or self.num_objects
         previous = (self.world.seed, self.world.num_objects)
         try:
-            self.world.reset(int(msg.seed), num_objects)
+            self.world.reset(int(msg.seed), num_objects, brick if msg.place_brick else None)
         except (RuntimeError, ValueError) as exc:
             self.log.error(f'scene request rejected: {exc}; restoring scene seed {previous[0]}')
             self.world.reset(*previous)
             return
-        if msg.place_brick:
-            self.world.place_brick(*brick)
         if self.path is not None:
             self.status(f'aborted {self.path_id}: scene reset')
             self.path = None
         self.drive.sync()
+        self._held_at_step = -1
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
                       + (f', brick at {brick}' if msg.place_brick else ''))
@@ -491,7 +498,8 @@ class SimNode:
             self.drive.command_arm(q, qd)
         self.drive.before_step()
         self.world.step(1)
-        self.sim_time += self.dt
+        self.steps += 1
+        self.sim_time = self.steps * self.dt
         self.clock_pub.publish_raw(clock_cdr(self.sim_time))
         if self.path is not None:
             self.check_goal()
