@@ -14,6 +14,7 @@ imports, else dds. Callbacks run only in the thread that spins.
 import os
 import signal
 import sys
+import threading
 
 from ..messages import MalformedMessageError, MessageTypeError
 from ._common import (
@@ -88,8 +89,8 @@ def run_node(factory, argv=None):
     """
     obj = node = None
     shutdown = None
-    if threading_main():
-        signal.signal(signal.SIGTERM, _terminate)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)  # as Ctrl-C: clean up, exit 0 (launch tools send SIGTERM)
     try:
         try:
             if select_transport() == 'rclpy':
@@ -115,8 +116,3 @@ def run_node(factory, argv=None):
             node.destroy()
         if shutdown is not None:
             shutdown()
-
-
-def threading_main():
-    import threading
-    return threading.current_thread() is threading.main_thread()
