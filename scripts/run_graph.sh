@@ -11,7 +11,8 @@
 #                             [--no-bag | --bag-without-images]
 #
 # Environment: EYEHAND_FOVEATION_MODEL, EYEHAND_GRASP_MODEL (model files;
-# default data/graph/*.npz), EYEHAND_PHYSICS_RATE_HZ (sim_node physics steps per
+# default data/graph/*.npz; EYEHAND_DATA_DIR replaces data/, also for the
+# training data), EYEHAND_PHYSICS_RATE_HZ (sim_node physics steps per
 # wall-clock second, 240 = real time), EYEHAND_TRANSPORT, ROS_DOMAIN_ID.
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -25,7 +26,7 @@ while [ $# -gt 0 ]; do
     --storage) storage="$2"; shift 2 ;;
     --no-bag) bag=0; shift ;;
     --bag-without-images) images=0; shift ;;
-    -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_graph: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -38,7 +39,7 @@ if [ -z "${EYEHAND_TRANSPORT:-}" ] && ! "$bin/python" -c 'import rclpy' >/dev/nu
 fi
 export PYTHONUNBUFFERED=1
 
-models="$root/data/graph"
+models="${EYEHAND_DATA_DIR:-$root/data}/graph"
 fov_model="${EYEHAND_FOVEATION_MODEL:-$models/foveation_controller.npz}"
 grasp_model="${EYEHAND_GRASP_MODEL:-$models/eye_arm_model.npz}"
 run_dir="$root/runs/$(date -u +%Y%m%d-%H%M%S)"

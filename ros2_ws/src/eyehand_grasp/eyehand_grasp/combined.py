@@ -46,13 +46,15 @@ class GraphError(RuntimeError):
 
 
 def brick_poses(n, seed):
-    """(n, 3) brick (x, y, yaw) uniform in the reachable rectangle, and n scene seeds."""
+    """(n, 3) brick (x, y, yaw) uniform in the reachable rectangle, and n scene seeds; trial i is
+    the same whatever n."""
     rng = generator(seed, 'eval')
-    x = rng.uniform(*config.REACHABLE_RECT_X, n)
-    y = rng.uniform(*config.REACHABLE_RECT_Y, n)
-    yaw = rng.uniform(-math.pi, math.pi, n)
-    scene_seeds = rng.integers(0, 2**31 - 1, n)
-    return np.stack([x, y, yaw], axis=1), scene_seeds
+    poses, scene_seeds = np.empty((n, 3)), np.empty(n, dtype=np.int64)
+    for i in range(n):
+        poses[i] = (rng.uniform(*config.REACHABLE_RECT_X), rng.uniform(*config.REACHABLE_RECT_Y),
+                    rng.uniform(-math.pi, math.pi))
+        scene_seeds[i] = rng.integers(0, 2**31 - 1)
+    return poses, scene_seeds
 
 
 def _stamp_s(header):
