@@ -134,6 +134,11 @@ def test_timer_period_and_spin_once_timeout():
         while time.monotonic() - start < 0.5:
             node.spin_once(0.1)
         assert 20 <= len(ticks) <= 26
+        late = node.create_timer(0.01, lambda: ticks.append(None))
+        late.cancel()
+        assert late.is_canceled()
+        node.spin_once(0.05)
+        assert None not in ticks
         quiet = create_node('quiet_node')
         t0 = time.monotonic()
         assert quiet.spin_once(0.2) is False
@@ -242,5 +247,24 @@ def test_endpoints_generate_their_serialisers_up_front():
         node.create_publisher('trajectory_msgs/msg/JointTrajectory', '/node_test/traj', COMMAND)
         for name in names:
             assert name in cache, name
+    finally:
+        node.destroy()
+
+
+def test_destroyed_endpoints_stop_delivering():
+    node = create_node('endpoints_node')
+    try:
+        got = []
+        pub = node.create_publisher('std_msgs/msg/Float64MultiArray', '/node_test/cmd', COMMAND)
+        sub = node.create_subscription('std_msgs/msg/Float64MultiArray', '/node_test/cmd', got.append, COMMAND)
+        assert spin_until(node, lambda: pub.get_subscription_count() == 1)
+        pub.publish(node.new_message('std_msgs/msg/Float64MultiArray', data=[1.0]))
+        assert spin_until(node, lambda: got)
+        node.destroy_subscription(sub)
+        assert spin_until(node, lambda: pub.get_subscription_count() == 0)
+        pub.publish(node.new_message('std_msgs/msg/Float64MultiArray', data=[2.0]))
+        node.spin_once(0.1)
+        assert [list(m.data) for m in got] == [[1.0]]
+        node.destroy_publisher(pub)
     finally:
         node.destroy()

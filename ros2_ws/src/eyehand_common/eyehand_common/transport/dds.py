@@ -88,6 +88,9 @@ class Timer:
     def cancel(self):
         self.cancelled = True
 
+    def is_canceled(self):  # rclpy's spelling
+        return self.cancelled
+
     def reset(self):
         self.cancelled = False
         self.next_due = None
@@ -173,6 +176,19 @@ class DdsNode(NodeBase):
         timer.cancel()
         if timer in self._timers:
             self._timers.remove(timer)
+
+    def destroy_publisher(self, pub):
+        if pub in self._publishers:
+            self._publishers.remove(pub)
+            pub.destroy()
+            self._announce()
+
+    def destroy_subscription(self, sub):
+        if sub in self._subscriptions:
+            self._subscriptions.remove(sub)
+            self._waitset.detach(sub._reader.condition)
+            sub.destroy()
+            self._announce()
 
     def now(self):
         return self._sim_now if self._sim_clock is not None else time.time()

@@ -190,6 +190,12 @@ class RclpyNode(NodeBase):
     def destroy_timer(self, timer):
         self._node.destroy_timer(timer)
 
+    def destroy_publisher(self, pub):
+        pub.destroy()
+
+    def destroy_subscription(self, sub):
+        sub.destroy()
+
     def now(self):
         return self._node.get_clock().now().nanoseconds * 1e-9
 
