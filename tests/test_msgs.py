@@ -108,3 +108,16 @@ def test_msgs_dir_override_is_honoured(tmp_path, monkeypatch):
         messages.msg_dir()
     (tmp_path / 'GazeState.msg').write_text('float64 pan\n')
     assert messages.msg_dir() == tmp_path
+
+
+def test_msgs_found_in_an_installed_share_directory(tmp_path, monkeypatch):
+    share = tmp_path / 'install' / 'share' / 'eyehand_msgs' / 'msg'
+    share.mkdir(parents=True)
+    (share / 'GazeState.msg').write_text('float64 pan\n')
+    monkeypatch.delenv('EYEHAND_MSGS_DIR', raising=False)
+    monkeypatch.setattr(messages, '__file__', str(tmp_path / 'site' / 'eyehand_common' / 'messages.py'))
+    monkeypatch.setenv('AMENT_PREFIX_PATH', f'{tmp_path / "other"}:{tmp_path / "install"}')
+    assert messages.msg_dir() == share
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path / 'other'))
+    with pytest.raises(messages.MessageTypeError, match='AMENT_PREFIX_PATH'):
+        messages.msg_dir()
