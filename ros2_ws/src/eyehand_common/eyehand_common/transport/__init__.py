@@ -10,6 +10,21 @@
 
 ``EYEHAND_TRANSPORT=rclpy|dds`` forces an adapter; unset means rclpy when it
 imports, else dds. Callbacks run only in the thread that spins.
+
+Node: get_name, get_logger().debug/info/warning/error, declare_parameter(name,
+default, description, validate) / get_parameter / set_parameter (ParameterError
+when rejected), create_publisher / create_subscription (QoS SENSOR_DATA,
+COMMAND, LATCHED, CLOCK or a depth), create_timer(period_s, cb), destroy_*,
+new_message(type, **fields), now() (sim time from /clock with use_sim_time),
+time_msg(t=None), spin_once(timeout_s), spin(), destroy(). Publisher: publish,
+get_subscription_count. Subscription: get_publisher_count. Timer: cancel,
+is_canceled.
+
+dds adapter: Cyclone DDS with ROS 2's wire conventions (topic ``rt/<name>``,
+type ``<pkg>::msg::dds_::<Name>_``, rosbags CDR, typehash USER_DATA), domain
+from ROS_DOMAIN_ID, loopback configuration cyclonedds_local.xml unless
+CYCLONEDDS_URI is set or EYEHAND_DDS_LOCAL=0. Messages are rosbags dataclasses
+with numpy arrays (received arrays are read-only views on the sample).
 """
 import os
 import signal
