@@ -128,3 +128,59 @@ def test_a_node_process_starts_with_a_users_configuration(tmp_path):
     proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, timeout=30)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == config.as_uri()
+
+
+ROGUE = '''
+import time
+from eyehand_common import messages
+from eyehand_common.transport import COMMAND, _cyclone
+typename = 'sensor_msgs/msg/JointState'
+writer = _cyclone.RawWriter('/proc_test/joint_states', typename, COMMAND)
+end = time.monotonic() + 20
+while writer.matched_count() == 0 and time.monotonic() < end:
+    time.sleep(0.01)
+good = messages.new_message(typename, name=['pan'], position=[0.25])
+data = messages.serialize(good)
+writer.write(data.replace(b'pan', b'\\xff\\xfe\\xfd'))
+writer.write(data)
+time.sleep(1.0)
+'''
+
+LISTENER = '''
+import sys, time
+from eyehand_common.transport import create_node, COMMAND
+node = create_node('joint_listener')
+got = []
+node.create_subscription('sensor_msgs/msg/JointState', '/proc_test/joint_states', got.append, COMMAND)
+print('ready', flush=True)
+end = time.monotonic() + 20
+while not got and time.monotonic() < end:
+    node.spin_once(0.05)
+print('received', [list(m.name) for m in got], flush=True)
+node.destroy()
+'''
+
+
+def test_a_node_process_survives_a_malformed_sample_from_another_process():
+    env = child_env(215 + os.getpid() % 15)
+    procs = []
+    try:
+        listener = subprocess.Popen([sys.executable, '-c', LISTENER], env=env, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+        procs.append(listener)
+        assert listener.stdout.readline().strip() == 'ready', listener.stderr.read()
+        rogue = subprocess.Popen([sys.executable, '-c', ROGUE], env=env, stderr=subprocess.PIPE, text=True)
+        procs.append(rogue)
+        out, err = listener.communicate(timeout=40)
+        assert rogue.wait(timeout=30) == 0, rogue.stderr.read()
+        assert listener.returncode == 0, err
+        assert out.strip().splitlines()[-1] == "received [['pan']]"
+        errors = [line for line in err.splitlines() if '[ERROR]' in line]
+        assert len(errors) == 1, err
+        assert '[joint_listener]: dropped a sample on /proc_test/joint_states: malformed sensor_msgs/msg/JointState' \
+            in errors[0]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=10)
