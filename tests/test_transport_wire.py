@@ -253,3 +253,52 @@ def test_reused_send_buffer_leaves_no_stale_bytes(node):
     finally:
         raw.close()
         pub.destroy()
+
+
+def cyclone_struct(typename, cache={}):
+    """A cyclonedds dataclass for ``typename``: Cyclone's own Python serialiser, independent of rosbags."""
+    from cyclonedds.idl import make_idl_struct
+    import cyclonedds.idl.types as t
+
+    if typename in cache:
+        return cache[typename]
+
+    def field(desc):
+        if desc[0] == Nodetype.NAME:
+            return cyclone_struct(desc[1])
+        if desc[0] == Nodetype.BASE:
+            base = desc[1][0]
+            if base in ('string', 'bool'):
+                return {'string': str, 'bool': bool}[base]
+            return getattr(t, {'char': 'uint8', 'byte': 'uint8'}.get(base, base))
+        sub, length = desc[1]
+        return t.array[field(sub), length] if desc[0] == Nodetype.ARRAY else t.sequence[field(sub)]
+
+    dds_name = messages.dds_type_name(typename)
+    cache[typename] = make_idl_struct(dds_name.split('::')[-1], dds_name,
+                                      {name: field(desc) for name, desc in messages.fields_of(typename)})
+    return cache[typename]
+
+
+def to_cyclone(msg):
+    typename = messages.typename_of(msg)
+    values = {}
+    for name, desc in messages.fields_of(typename):
+        value = getattr(msg, name)
+        if desc[0] == Nodetype.NAME:
+            value = to_cyclone(value)
+        elif desc[0] != Nodetype.BASE and desc[1][0][0] == Nodetype.NAME:
+            value = [to_cyclone(v) for v in value]
+        elif desc[0] != Nodetype.BASE:
+            value = value.tolist() if isinstance(value, np.ndarray) else list(value)
+        values[name] = value
+    return cyclone_struct(typename)(**values)
+
+
+@pytest.mark.parametrize('typename', TYPES)
+def test_payload_matches_cyclonedds_own_xcdr1_serialiser(typename):
+    msg = populated(typename, np.random.default_rng(7 + len(typename)))
+    ours = messages.serialize(msg)
+    theirs = to_cyclone(msg).serialize(use_version_2=False)
+    assert theirs[:4] == b'\x00\x01\x00\x00'
+    assert ours == theirs
