@@ -256,75 +256,6 @@ def camera_info_fields(head, eye):
                 r=np.asarray(info['r'], dtype=float), p=np.asarray(info['p'], dtype=float))
 
 
-# ---------------------------------------------------------- physics drive
-class PhysicsDrive:
-    """Non-blocking motor commands for the node's physics timer.
-
-    World.move_arm and World.gripper step physics until the move is over;
-    the node instead sets the motor targets once per step. This is the one
-    place that reaches into World's motor state (``_arm_target``, ``_finger_idx``,
-    ``_finger_targets``, ``_apply_motors``), so the gains stay World's.
-    """
-
-    SETTLE_STEPS = 30          # as World.gripper: fingers counted as stopped only after this many steps
-    STOPPED_SPEED = 1e-3       # m/s
-
-    def __init__(self, world):
-        import pybullet
-        self.world = world
-        self._pb = pybullet
-        self.sync()
-
-    def sync(self):
-        """Hold what the world holds now (after a reset)."""
-        self.arm_target = np.array(self.world.arm_joints(), dtype=float)
-        self.finger_command = [float(v) for v in self.finger_positions()]
-        self.finger_targets = list(self.finger_command)
-        self.finger_steps = self.SETTLE_STEPS  # nothing to settle
-        self._apply(self.arm_target)
-
-    def finger_positions(self):
-        joints = self.world.get_joints()
-        return [joints[n] for n in config.GRIPPER_JOINTS]
-
-    def finger_speeds(self):
-        states = self._pb.getJointStates(self.world.arm_id, self.world._finger_idx, physicsClientId=self.world.client)
-        return [abs(s[1]) for s in states]
-
-    def command_fingers(self, left, right):
-        self.finger_command = [float(left), float(right)]
-        self.finger_targets = list(self.finger_command)
-        self.finger_steps = 0
-        self._apply(self.arm_target)
-
-    def command_arm(self, q, qd=None):
-        self.arm_target = np.asarray(q, dtype=float).copy()
-        self._apply(self.arm_target, qd)
-
-    def _apply(self, q, qd=None):
-        self.world._arm_target = np.asarray(q, dtype=float).copy()
-        self.world._finger_targets = list(self.finger_targets)
-        self.world._apply_motors(self.world._arm_target, qd)
-
-    def before_step(self):
-        """Squeeze fingers that an object stopped short of their command (World.gripper's grip)."""
-        if self.finger_steps >= self.SETTLE_STEPS:
-            return
-        self.finger_steps += 1
-        if self.finger_steps < self.SETTLE_STEPS:
-            return
-        if max(self.finger_speeds()) >= self.STOPPED_SPEED:
-            self.finger_steps -= 1   # still moving: look again next step
-            return
-        positions = self.finger_positions()
-        targets = []
-        for q, command in zip(positions, self.finger_command):
-            blocked = command < q - config.GRIPPER_SQUEEZE
-            targets.append(max(config.GRIPPER_CLOSED, q - config.GRIPPER_SQUEEZE) if blocked else command)
-        self.finger_targets = targets
-        self._apply(self.arm_target)
-
-
 # ------------------------------------------------------------------ node
 def _int_range(lo, hi):
     def check(v):
@@ -376,7 +307,6 @@ class SimNode:
         except RuntimeError as exc:
             raise ParameterError(f'sim_node: parameters seed={self.seed}, num_objects={self.num_objects} '
                                  f'rejected: {exc}') from None
-        self.drive = PhysicsDrive(self.world)
         self.log = node.get_logger()
         self.dt = config.TIME_STEP
         self.sim_time = 0.0
@@ -458,7 +388,7 @@ class SimNode:
             return
         if warning:
             self.log.warning(warning)
-        self.drive.command_fingers(left, right)
+        self.world.command_fingers(left, right)
 
     def on_scene_request(self, msg):
         brick = (float(msg.brick_x), float(msg.brick_y), float(msg.brick_yaw))
@@ -481,7 +411,6 @@ class SimNode:
         if self.path is not None:
             self.status(f'aborted {self.path_id}: scene reset')
             self.path = None
-        self.drive.sync()
         self._held_at_step = -1
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
@@ -495,8 +424,7 @@ class SimNode:
             self.world.set_pan_tilt(*step_towards(current, self.pan_tilt_target, self.pan_tilt_max_speed * self.dt))
         if self.path is not None:
             q, qd = self.path.sample(self.sim_time + self.dt - self.path_start)
-            self.drive.command_arm(q, qd)
-        self.drive.before_step()
+            self.world.command_arm(q, qd)
         self.world.step(1)
         self.steps += 1
         self.sim_time = self.steps * self.dt

@@ -21,6 +21,8 @@ from . import urdf_model
 from .camera_model import StereoHead
 
 _HELD_MIN_FORCE = 0.5   # N of normal force on each finger for the brick to count as held
+_GRIP_SETTLE_STEPS = 30     # physics steps after a finger command before the fingers can count as stopped
+_FINGER_STOPPED_SPEED = 1e-3   # m/s
 
 
 def _yaw_quaternion(yaw):
@@ -257,8 +259,9 @@ class World:
         for j in self._finger_idx:
             self._pb(pb.resetJointState, self.arm_id, j, float(finger), 0.0)
         self._arm_target = np.array(q, dtype=float)
-        self._finger_targets = [float(finger)] * 2
-        self._closing = None
+        self._finger_command = [float(finger)] * 2
+        self._finger_targets = list(self._finger_command)
+        self._grip_steps = None
         self._apply_motors(self._arm_target)
 
     def _apply_motors(self, q, qd=None):
@@ -299,29 +302,42 @@ class World:
         self._arm_target = q
         self._apply_motors(q, None if qd is None else np.asarray(qd, dtype=float).reshape(6))
 
-    def command_gripper(self, open=True):
-        """Set the finger motors' targets without stepping: open, or close.
+    def command_fingers(self, left, right):
+        """Set the finger motors' targets (m, each finger's joint position)
+        without stepping.
 
-        Closing drives both fingers in; once they have stopped (checked as
-        physics steps) each is held config.GRIPPER_SQUEEZE inside where it
-        stopped (see config for why)."""
-        if open:
-            self._finger_targets = [config.GRIPPER_OPEN] * 2
-            self._closing = None
-        else:
-            self._finger_targets = [config.GRIPPER_CLOSED] * 2
-            self._closing = 0
+        The grip rule: once both fingers have stopped (checked every physics
+        step from _GRIP_SETTLE_STEPS steps after the command on), a finger
+        that an object stopped more than config.GRIPPER_SQUEEZE short of its
+        target is held config.GRIPPER_SQUEEZE inside where it stopped (see
+        config for why)."""
+        command = [float(left), float(right)]
+        lo, hi = config.FINGER_TRAVEL
+        if not all(lo <= v <= hi for v in command):
+            raise ValueError(f'finger targets {command} m outside the finger travel [{lo:g}, {hi:g}] m')
+        self._finger_command = command
+        self._finger_targets = list(command)
+        self._grip_steps = 0
         self._apply_motors(self._arm_target)
 
-    def _update_closing(self):
-        self._closing += 1
-        if self._closing < 30 or self._closing % 10:
+    def command_gripper(self, open=True):
+        """Set both fingers' targets without stepping: open, or closed (see
+        :meth:`command_fingers` for how a stopped finger grips)."""
+        v = config.GRIPPER_OPEN if open else config.GRIPPER_CLOSED
+        self.command_fingers(v, v)
+
+    def _update_grip(self):
+        self._grip_steps += 1
+        if self._grip_steps < _GRIP_SETTLE_STEPS:
             return
         states = self._pb(pb.getJointStates, self.arm_id, self._finger_idx)
-        if all(abs(s[1]) < 1e-3 for s in states):
-            self._finger_targets = [max(config.GRIPPER_CLOSED, s[0] - config.GRIPPER_SQUEEZE) for s in states]
-            self._closing = None
-            self._apply_motors(self._arm_target)
+        if any(abs(s[1]) >= _FINGER_STOPPED_SPEED for s in states):
+            return
+        self._finger_targets = [max(config.GRIPPER_CLOSED, s[0] - config.GRIPPER_SQUEEZE)
+                                if command < s[0] - config.GRIPPER_SQUEEZE else command
+                                for s, command in zip(states, self._finger_command)]
+        self._grip_steps = None
+        self._apply_motors(self._arm_target)
 
     def set_joints(self, positions):
         """Teleport joints (name -> position) and hold them there; for tests and data collection."""
@@ -370,8 +386,8 @@ class World:
         for _ in range(int(n)):
             self._pb(pb.stepSimulation)
             self._steps += 1
-            if self._closing is not None:
-                self._update_closing()
+            if self._grip_steps is not None:
+                self._update_grip()
 
     # ------------------------------------------------------------ rendering
     def _head_at(self, size):
