@@ -268,3 +268,19 @@ def test_an_image_stamped_after_the_result_counts_even_when_it_arrives_first(sce
     assert d.feed(gn.LEFT_IMAGE, left_image(d.t + 0.01, scene['image'])) == []
     got = d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
     assert [t for t, _ in got] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+
+
+def test_commands_stay_inside_the_joint_limits(scene, monkeypatch):
+    step = gn.GraspSequence(scene['model'])
+    step._model()
+    at_limit = np.array([0.1, -0.5, 1.0, -math.pi, 0.2, math.pi])
+    monkeypatch.setattr(step.model, 'predict_postures', lambda pan, tilt, image: (at_limit, at_limit, 0.5, 3))
+    d = Driver(step)
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    got = dict(d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image'])))
+    sent = np.array([p.positions for p in got[gn.ARM_TRAJECTORY].points])
+    lo, hi = rm.JOINT_LIMITS[:, 0] + gn.LIMIT_MARGIN_RAD, rm.JOINT_LIMITS[:, 1] - gn.LIMIT_MARGIN_RAD
+    assert np.all(sent >= lo - 1e-12) and np.all(sent <= hi + 1e-12)
+    np.testing.assert_allclose(sent[:, 3], -math.pi + gn.LIMIT_MARGIN_RAD)
+    np.testing.assert_allclose(got[gn.GRASP_PLAN].grasp_posture, sent[1])

@@ -64,6 +64,7 @@ TOPIC_QOS = {
 # Both fingers pressing on the 24 mm brick leave about 24 mm between the pads;
 # an empty grip closes to GRIPPER_CLOSED.
 HELD_MIN_OPENING = 0.5 * config.BRICK_SIZE[1]
+LIMIT_MARGIN_RAD = 0.01
 
 
 def _stamp_s(header):
@@ -264,6 +265,11 @@ class GraspSequence:
             return self._finish(a, False, 'recall_failed', 'the abstract RNN recalled non-finite postures')
         if not (robot_model.within_limits(pre) and robot_model.within_limits(grasp)):
             return self._finish(a, False, 'recall_failed', 'recalled postures outside the joint limits')
+        # a posture right at a limit (the wrist rolls reach +-pi) leaves the controller's tracking
+        # error no room: keep commands LIMIT_MARGIN_RAD inside
+        inner = robot_model.JOINT_LIMITS + [LIMIT_MARGIN_RAD, -LIMIT_MARGIN_RAD]
+        pre, grasp = np.clip(pre, inner[:, 0], inner[:, 1]), np.clip(grasp, inner[:, 0], inner[:, 1])
+        a.update(pre_grasp=pre, grasp=grasp)
         self._log('info', f'recalled grasp posture {np.round(grasp, 3).tolist()} (unit {unit}, '
                           f'distance {distance:.3f})')
         self.phase = 'approach'
