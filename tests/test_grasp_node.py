@@ -284,3 +284,15 @@ def test_commands_stay_inside_the_joint_limits(scene, monkeypatch):
     assert np.all(sent >= lo - 1e-12) and np.all(sent <= hi + 1e-12)
     np.testing.assert_allclose(sent[:, 3], -math.pi + gn.LIMIT_MARGIN_RAD)
     np.testing.assert_allclose(got[gn.GRASP_PLAN].grasp_posture, sent[1])
+
+
+def test_a_message_that_breaks_the_sequence_ends_the_attempt_not_the_step(scene):
+    d, first, _, _ = run_sequence(scene)
+    broken = new('sensor_msgs/msg/JointState', header=_header(d.t + 0.1), name=list(config.ARM_JOINTS),
+                 position=np.zeros(6))
+    broken.position = 'not numbers'
+    (topic, result), = d.feed(gn.JOINT_STATES, broken)
+    assert result.outcome == 'error' and 'ValueError' in result.reason and d.step.phase == 'idle'
+    d.joints()
+    assert d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt'])) == []
+    assert d.step.phase == 'image'

@@ -138,13 +138,11 @@ class GraspSequence:
         if self.logger is not None:
             getattr(self.logger, level)(text)
 
-    def _header(self, stamp=None):
-        if stamp is None:
-            stamp = messages.new_message('builtin_interfaces/msg/Time')
-            if self.clock is not None:
-                ns = int(round(self.clock * 1e9))
-                stamp = messages.new_message('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000,
-                                             nanosec=ns % 1_000_000_000)
+    def _header(self):
+        """Stamped with the joint-state clock, never the wall clock: replays give the same stamps."""
+        ns = 0 if self.clock is None else int(round(self.clock * 1e9))
+        stamp = messages.new_message('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000,
+                                     nanosec=ns % 1_000_000_000)
         return messages.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
 
     def _plan_msg(self, a):
@@ -181,15 +179,18 @@ class GraspSequence:
 
     # -- the step -------------------------------------------------------------
     def __call__(self, topic, msg, t_ns):
-        if topic == JOINT_STATES:
-            return self._on_joint_states(msg)
-        if topic == FOVEATION_RESULT:
-            return self._on_foveation(msg)
-        if topic == LEFT_IMAGE:
-            return self._on_image(msg)
-        if topic == ARM_STATUS:
-            return self._on_status(msg)
-        return []
+        handler = {JOINT_STATES: self._on_joint_states, FOVEATION_RESULT: self._on_foveation,
+                   LEFT_IMAGE: self._on_image, ARM_STATUS: self._on_status}.get(topic)
+        if handler is None:
+            return []
+        try:
+            return handler(msg)
+        except Exception as exc:   # a message that breaks the sequence ends the attempt, not the node
+            reason = f'{topic} message could not be used: {type(exc).__name__}: {exc}'
+            if self.attempt is None:
+                self._log('error', reason)
+                return []
+            return self._finish(self.attempt, False, 'error', reason)
 
     def _on_joint_states(self, msg):
         names = list(msg.name)
