@@ -136,7 +136,8 @@ def main(argv=None):
     except ModelFileError as exc:
         print(f'eval_foveation: {exc}', file=sys.stderr)
         return 2
-    summary, _ = evaluate(model, a.trials, a.region, a.seed, a.objects, a.geometric, progress=not a.no_progress)
+    summary, results = evaluate(model, a.trials, a.region, a.seed, a.objects, a.geometric,
+                                progress=not a.no_progress)
     print(f'foveation test: region {a.region:g} of the input image '
           f'(square of {2 * model.vergence_geometry_.centre_region_half_side(a.region):.1f} px), '
           f'{a.objects} objects, seed {a.seed}, {summary["path"]} path, model {path}')
@@ -144,6 +145,9 @@ def main(argv=None):
     if 'ground_truth_successes' in summary:
         print(f'ground truth check (projected object centre inside the region at the end): '
               f'{summary["ground_truth_successes"]}/{a.trials}; target lost: {summary["lost"]}')
+    for i, r in enumerate(results):
+        if not r['success']:
+            print(f'  trial {i}: failed after {r["saccades"]} saccades{": " + r["reason"] if r.get("reason") else ""}')
     if a.json:
         tmp = a.json + '.tmp'
         with open(tmp, 'w') as f:

@@ -76,6 +76,7 @@ class FoveationNode:
         self.commanded = None
         self.active = False
         self.waiting_since = None
+        self._nan_logged = -math.inf
 
     # -- model ------------------------------------------------------------
     def _load_model(self):
@@ -152,7 +153,10 @@ class FoveationNode:
         except (ValueError, IndexError):
             return  # a joint state of other joints only (e.g. the arm)
         if not (math.isfinite(pan) and math.isfinite(tilt)):
-            self.log.error(f'joint state with non-finite pan/tilt ({pan}, {tilt}): ignored')
+            now = self.node.now()
+            if self.active or now - self._nan_logged > 1.0:   # at most once a second while idle
+                self.log.error(f'joint state with non-finite pan/tilt ({pan}, {tilt}): ignored')
+                self._nan_logged = now
             if self.active:
                 self._finish(False, 'non-finite joint state for pan/tilt')
             return

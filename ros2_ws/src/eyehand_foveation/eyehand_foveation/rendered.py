@@ -104,7 +104,8 @@ class RenderedFoveation:
         truth_ok = bool(s.sv.in_centre_region(gl, gr, loop.vergence, region))
         return {'success': step.success, 'saccades': step.result['saccade_count'], 'reason': step.reason,
                 'ground_truth_success': truth_ok and step.success, 'selected_target': bool(selected),
-                'lost': 'lost' in step.reason or 'no ' in step.reason, 'colour': colour}
+                'lost': 'lost' in step.reason or 'no ' in step.reason, 'colour': colour,
+                'history': loop.history, 'target_position': s.positions[target].tolist()}
 
 
 def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), movements_per_scene=10,

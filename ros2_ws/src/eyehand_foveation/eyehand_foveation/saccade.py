@@ -51,6 +51,7 @@ class SaccadeLoop:
         self.target = None
         self.previous = None
         self.predicted = None
+        self.history = []   # per stereo pair: (pan, tilt, vergence, x_left, x_right, y_left, y_right)
 
     def _result(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
         coords = (np.full(2, np.nan), np.full(2, np.nan))
@@ -89,6 +90,7 @@ class SaccadeLoop:
         except TargetNotFound as exc:
             return self._done(False, str(exc), left, pan, tilt)
         xl, xr, yl, yr = self.sv.to_input(self.target.left, self.target.right, self.vergence)
+        self.history.append((float(pan), float(tilt), self.vergence, float(xl), float(xr), float(yl), float(yr)))
         if self.sv.in_centre_region(self.target.left, self.target.right, self.vergence, self.region):
             return self._done(True, 'target in the centre region of both input images', left, pan, tilt)
         if self.saccades >= self.max_saccades:

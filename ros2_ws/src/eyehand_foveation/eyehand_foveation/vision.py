@@ -306,7 +306,7 @@ class TargetVision:
     """
 
     def __init__(self, gate=None, template_half_size=10, search_radius_px=(25, 25), min_blob_area=4,
-                 min_score=0.4, max_blob_distance_px=6.0, max_disparity_px=64):
+                 min_score=0.4, max_blob_distance_px=6.0, max_disparity_px=64, max_row_difference_px=2.0):
         self.gate = ColourGate() if gate is None else gate
         self.template_half_size = template_half_size
         self.search_radius_px = search_radius_px
@@ -314,6 +314,7 @@ class TargetVision:
         self.min_score = min_score
         self.max_blob_distance_px = max_blob_distance_px
         self.max_disparity_px = max_disparity_px
+        self.max_row_difference_px = max_row_difference_px
 
     def colour_blobs(self, image, colour):
         return blobs(self.gate.salience(image, colour), self.min_blob_area)[0]
@@ -380,5 +381,12 @@ class TargetVision:
             if score < self.min_score:
                 raise TargetNotFound(f'the {colour} target was lost in the {what} image (correlation {score:.2f})')
             out.append(self._snap(new, colour, (x, y), what))
+            score_min = min(score_min, score)
+        if abs(out[0][1] - out[1][1]) > self.max_row_difference_px:
+            # Parallel cameras see the target on one row: the right match went to a look-alike, so find
+            # the left target's partner again by stereo correlation.
+            out[1], score = self._stereo_partner(left, right, colour, out[0])
+            if abs(out[0][1] - out[1][1]) > self.max_row_difference_px:
+                raise TargetNotFound(f'the {colour} target has no partner on its row in the right image')
             score_min = min(score_min, score)
         return Target(out[0], out[1], score_min)
