@@ -61,10 +61,6 @@ def _stamp_s(header):
     return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
 
 
-def _yaw(q):
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
 class TrialDriver:
     """A node that runs combined-experiment trials on the graph's topics."""
 
@@ -120,17 +116,16 @@ class TrialDriver:
             return next((s for s in self.scenes[before:] if int(s.seed) == int(scene_seed)), None)
         return self.wait(fresh, timeout_s, f'scene {scene_seed} on {SCENE_STATE}')
 
-    def latest_brick(self):
-        state = self.scenes[-1]
-        p = state.brick_pose.position
-        return _stamp_s(state.header), np.array([p.x, p.y, p.z]), _yaw(state.brick_pose.orientation)
-
     def brick_heights(self, t0, t1, timeout_s):
         """[(stamp, brick z)] of the scene states stamped in [t0, t1], once one at or after t1 arrived."""
         self.wait(lambda: any(_stamp_s(s.header) >= t1 - 1e-9 for s in self.scenes), timeout_s,
                   f'brick ground truth at sim time {t1:.2f} s on {SCENE_STATE}')
-        return [(_stamp_s(s.header), float(s.brick_pose.position.z)) for s in self.scenes
-                if t0 - 1e-9 <= _stamp_s(s.header) <= t1 + 1e-9]
+        heights = [(_stamp_s(s.header), float(s.brick_pose.position.z)) for s in self.scenes
+                   if t0 - 1e-9 <= _stamp_s(s.header) <= t1 + 1e-9]
+        if not heights:
+            raise GraphError(f'no {SCENE_STATE} stamped between {t0:.2f} and {t1:.2f} s: run sim_node with '
+                             f'scene_state_rate_hz > 1')
+        return heights
 
     def trial(self, index, scene_seed, pose, num_objects=0, lift_min_m=0.05, hold_s=1.0, timeout_s=120.0):
         start = time.monotonic()
