@@ -205,6 +205,10 @@ def test_pick_and_place_lifts_the_brick_by_friction():
         # held by contact and friction: no constraint ties the brick to the gripper
         assert pb.getNumConstraints(physicsClientId=w.client) == 0
         assert w.brick_held()
+        # a collision query (a long one: pybullet drops the finger contacts' forces on it) leaves
+        # the brick held, so the next query carries the brick along too
+        assert not w.path_collides(q_pre, config.ARM_HOME)
+        assert w.brick_held()
         # the held brick is carried along in the path check: an object under its
         # end (well clear of the fingers) blocks the way down, the table does not
         assert not w.path_collides(q_pre, q_grasp)

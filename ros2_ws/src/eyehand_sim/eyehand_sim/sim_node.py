@@ -311,7 +311,6 @@ class SimNode:
         self.dt = config.TIME_STEP
         self.sim_time = 0.0
         self.steps = 0
-        self._held, self._held_at_step = False, -1
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.path = None
         self.path_id = None
@@ -348,7 +347,7 @@ class SimNode:
         try:
             start = self.world.arm_joints()
             path = parse_trajectory(msg.joint_names, trajectory_points(msg), start, self.arm_max_velocity)
-            ignore = (config.BRICK_NAME,) if self.brick_held() else ()
+            ignore = (config.BRICK_NAME,) if self.world.brick_held() else ()
             for k, (a, b) in enumerate(path.segments()):
                 if self.world.path_collides(a, b, ignore=ignore):
                     where = 'the current posture' if k == 0 else f'point {k - 1}'
@@ -362,13 +361,6 @@ class SimNode:
             self.status(f'aborted {self.path_id}: replaced by trajectory {tid}')
         self.path, self.path_id, self.path_start = path, tid, self.sim_time
         self.status(f'accepted {tid}')
-
-    def brick_held(self):
-        # World.brick_held() reads the contact forces of the last physics step, which the collision
-        # queries of path_collides clear: ask once per step
-        if self._held_at_step != self.steps:
-            self._held, self._held_at_step = self.world.brick_held(), self.steps
-        return self._held
 
     def on_pan_tilt(self, msg):
         try:
@@ -411,7 +403,6 @@ class SimNode:
         if self.path is not None:
             self.status(f'aborted {self.path_id}: scene reset')
             self.path = None
-        self._held_at_step = -1
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
                       + (f', brick at {brick}' if msg.place_brick else ''))

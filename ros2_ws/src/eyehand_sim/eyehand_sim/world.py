@@ -145,6 +145,7 @@ class World:
             self._pb(pb.removeBody, obj['id'])
         self._objects = {}
         self._steps = 0
+        self._held = False
         self.seed = int(seed)
 
         self._set_arm_state(config.ARM_HOME, config.GRIPPER_OPEN)
@@ -383,11 +384,14 @@ class World:
 
     def step(self, n=1):
         """Advance physics by n steps of config.TIME_STEP."""
-        for _ in range(int(n)):
+        n = int(n)
+        for _ in range(n):
             self._pb(pb.stepSimulation)
             self._steps += 1
             if self._grip_steps is not None:
                 self._update_grip()
+        if n >= 1:
+            self._held = self._fingers_press_on_brick()
 
     # ------------------------------------------------------------ rendering
     def _head_at(self, size):
@@ -435,7 +439,12 @@ class World:
         return out
 
     def brick_held(self):
-        """True when both fingers press on the brick."""
+        """True when both fingers pressed on the brick in the last physics step."""
+        return self._held
+
+    def _fingers_press_on_brick(self):
+        # Read right after a step: the contact forces are the solver's only then, as a
+        # collision query (path_collides) may drop them from the contact points
         brick = self._objects[config.BRICK_NAME]['id']
         for j in self._finger_idx:
             contacts = self._pb(pb.getContactPoints, self.arm_id, brick, j, -1)
