@@ -185,6 +185,7 @@ def test_publishes_stereo_images_camera_info_clock_joint_states_and_scene(sim):
     stamps = [c.clock.sec + 1e-9 * c.clock.nanosec for c in sim.clock]
     assert len(stamps) > 10 and np.all(np.diff(stamps) > 0), 'the sim clock does not advance'
     assert tuple(sim.joint_states[-1].name) == JOINT_STATE_NAMES
+    assert len(sim.joint_states[-1].velocity) == len(JOINT_STATE_NAMES)
     np.testing.assert_allclose(sim.arm(), config.ARM_HOME, atol=0.1 * DEG)
     scene = sim.scene[-1]
     assert scene.seed == 4 and len(scene.objects) == 9
@@ -204,6 +205,12 @@ def test_pan_tilt_converges_at_the_max_speed_and_bad_commands_are_ignored(sim):
     assert np.sum((pans > pan0 + 0.01) & (pans < target[0] - 0.01)) >= 3, 'the head jumped instead of moving'
     speeds = np.abs(np.diff(pans)) / np.diff(times)
     assert speeds.max() <= PAN_TILT_SPEED * 1.001
+    # the velocities are the head's: the max speed while it moves, zero once it is there
+    pan_index, tilt_index = JOINT_STATE_NAMES.index('pan_joint'), JOINT_STATE_NAMES.index('tilt_joint')
+    reported = np.array([m.velocity[pan_index] for m in moving])
+    np.testing.assert_allclose(reported[(pans > pan0 + 0.01) & (pans < target[0] - 0.01)], PAN_TILT_SPEED, rtol=1e-6)
+    sim.spin_for_sim(0.05)
+    assert [sim.joint_states[-1].velocity[i] for i in (pan_index, tilt_index)] == [0.0, 0.0]
 
     mark = len(sim.stderr)
     sim.send_pan_tilt([5.0, 0.5])
@@ -236,6 +243,11 @@ def test_trajectory_is_linear_in_joint_space_and_arrives_within_a_tenth_of_a_deg
     assert midway.sum() >= 5
     spread = progress[midway].max(axis=1) - progress[midway].min(axis=1)
     assert spread.max() < 0.03
+    # the arm's velocities are the physics': about the path's constant joint speed midway, zero at the end
+    velocities = np.array([m.velocity[:6] for m in sim.joint_states[start:]])
+    np.testing.assert_allclose(velocities[midway], np.tile((pre - home) / 2.0, (midway.sum(), 1)),
+                               atol=0.01 * np.abs(pre - home).max() / 2.0)
+    assert np.abs(velocities[-1]).max() < 1e-3
 
     # joint names in another order, two waypoints, all times zero (timed by the max velocity)
     names = list(reversed(ARM_JOINTS))

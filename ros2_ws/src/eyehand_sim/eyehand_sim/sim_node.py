@@ -10,7 +10,9 @@ Publishes (stamps are sim time):
 - ``/joint_states`` (sensor_msgs/JointState) at ``joint_state_rate_hz``:
   ``arm_joint_1`` .. ``arm_joint_6`` (rad), ``finger_left_joint``,
   ``finger_right_joint`` (m, each pad's distance from the gripper centre;
-  their sum is the opening), ``pan_joint``, ``tilt_joint`` (rad).
+  their sum is the opening), ``pan_joint``, ``tilt_joint`` (rad); positions
+  and velocities (rad/s, m/s: the physics' for the arm and fingers, the
+  commanded speed of the last physics step for pan and tilt), no efforts.
 - ``/clock`` (rosgraph_msgs/Clock) every physics step. Sim time starts at 0
   and never jumps back, also not on a scene reset.
 - ``/arm_controller/status`` (std_msgs/String): ``accepted <id>``,
@@ -312,6 +314,7 @@ class SimNode:
         self.sim_time = 0.0
         self.steps = 0
         self.pan_tilt_target = np.array(self.world.pan_tilt())
+        self.pan_tilt_velocity = np.zeros(2)
         self.path = None
         self.path_id = None
         self.path_start = 0.0
@@ -404,6 +407,7 @@ class SimNode:
             self.status(f'aborted {self.path_id}: scene reset')
             self.path = None
         self.pan_tilt_target = np.array(self.world.pan_tilt())
+        self.pan_tilt_velocity = np.zeros(2)
         self.log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
                       + (f', brick at {brick}' if msg.place_brick else ''))
         self.publish_scene_state()
@@ -412,7 +416,10 @@ class SimNode:
     def on_physics_step(self):
         current = self.world.pan_tilt()
         if current[0] != self.pan_tilt_target[0] or current[1] != self.pan_tilt_target[1]:
-            self.world.set_pan_tilt(*step_towards(current, self.pan_tilt_target, self.pan_tilt_max_speed * self.dt))
+            moved = self.world.set_pan_tilt(*step_towards(current, self.pan_tilt_target, self.pan_tilt_max_speed * self.dt))
+            self.pan_tilt_velocity = (np.array(moved) - current) / self.dt
+        else:
+            self.pan_tilt_velocity = np.zeros(2)
         if self.path is not None:
             q, qd = self.path.sample(self.sim_time + self.dt - self.path_start)
             self.world.command_arm(q, qd)
@@ -452,11 +459,14 @@ class SimNode:
             self.path = None
 
     def publish_joint_states(self, stamp):
-        joints = self.world.get_joints()
+        names, position, velocity, _ = self.world.joint_states()
+        velocity = np.array(velocity)
+        # the head is set, not driven, in physics (World.set_pan_tilt): its speed is this node's
+        velocity[-2:] = self.pan_tilt_velocity
         header = self.node.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
         self.joint_pub.publish(self.node.new_message(
-            'sensor_msgs/msg/JointState', header=header, name=list(JOINT_STATE_NAMES),
-            position=np.array([joints[n] for n in JOINT_STATE_NAMES])))
+            'sensor_msgs/msg/JointState', header=header, name=names,
+            position=np.array(position), velocity=velocity))
 
     def publish_images(self, stamp):
         for eye, frame in zip(EYES, OPTICAL_FRAMES):
