@@ -91,6 +91,21 @@ def test_joints_get_set_and_pan_tilt_clamping(world):
     assert world.time == 0.0
 
 
+def test_finger_commands_reach_their_targets_when_nothing_is_in_the_way(world):
+    world.reset(0, num_objects=0)
+    world.command_fingers(0.01, 0.02)
+    world.step(240)
+    fingers = [world.get_joints()[n] for n in config.GRIPPER_JOINTS]
+    np.testing.assert_allclose(fingers, [0.01, 0.02], atol=5e-4)   # not squeezed: nothing stopped them
+    world.command_gripper(open=False)
+    world.step(240)
+    assert world.gripper_opening() < 1e-3
+    assert not world.brick_held()
+    with pytest.raises(ValueError, match='outside the finger travel'):
+        world.command_fingers(0.04, 0.0)
+    world.reset(0)
+
+
 @pytest.mark.parametrize('size', [None, (640, 480)])
 def test_render_agrees_with_the_camera_model(world, size):
     world.reset(1, num_objects=0)
