@@ -7,9 +7,11 @@ import pytest
 from eyehand_common import messages
 from eyehand_common.images import to_image_msg
 from eyehand_common.replay import compare_streams, run_step
+from eyehand_foveation.vision import SoftwareVergence
 from eyehand_grasp import grasp_node as gn
 from eyehand_sim import config
 from eyehand_sim import robot_model as rm
+from eyehand_sim.camera_model import StereoHead
 
 new = messages.new_message
 
@@ -61,9 +63,30 @@ def joint_state(t, arm=config.ARM_HOME, opening=2 * config.GRIPPER_OPEN):
                position=list(arm) + [opening / 2, opening / 2, 0.0, 0.5])
 
 
-def foveation_result(t, pan, tilt, success=True, colour='red', saccades=3):
+INPUT_SIZE = (256, 192)
+HEAD = StereoHead()
+VERGENCE = SoftwareVergence(config.IMAGE_SIZE, HEAD.focal_px, HEAD.cx, HEAD.cy, INPUT_SIZE)
+
+
+def input_coordinates(point, pan, tilt, vergence):
+    """Where eyehand_foveation's software vergence puts a world point in the left and right input images."""
+    left = HEAD.project(np.asarray(point, dtype=float)[None], pan, tilt, 'left')[0][0]
+    right = HEAD.project(np.asarray(point, dtype=float)[None], pan, tilt, 'right')[0][0]
+    xl, xr, yl, yr = VERGENCE.to_input(left, right, vergence)
+    return [float(xl), float(yl)], [float(xr), float(yr)]
+
+
+def foveation_result(t, pan, tilt, success=True, colour='red', saccades=3, target=None, vergence=0.1):
+    """A result whose target coordinates are those of ``target`` (default: on the line of sight)."""
+    if target is None:
+        left = right = [INPUT_SIZE[0] / 2, INPUT_SIZE[1] / 2]
+    else:
+        left, right = input_coordinates(target, pan, tilt, vergence)
+    image = new('sensor_msgs/msg/Image', width=INPUT_SIZE[0], height=INPUT_SIZE[1], encoding='rgb8',
+                step=3 * INPUT_SIZE[0], data=np.zeros(3 * INPUT_SIZE[0] * INPUT_SIZE[1], np.uint8))
     return new('eyehand_msgs/msg/FoveationResult', header=_header(t), success=success, saccade_count=saccades,
-               goal_colour=colour, centre_region=0.0025, pan=float(pan), tilt=float(tilt), vergence=0.1)
+               goal_colour=colour, centre_region=0.0025, pan=float(pan), tilt=float(tilt), vergence=vergence,
+               target_left=left, target_right=right, foveated_image=image)
 
 
 def left_image(t, image):
@@ -296,3 +319,40 @@ def test_a_message_that_breaks_the_sequence_ends_the_attempt_not_the_step(scene)
     d.joints()
     assert d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt'])) == []
     assert d.step.phase == 'image'
+
+
+def test_foveated_gaze_puts_the_target_on_the_line_of_sight():
+    point = np.array([0.07, -0.23, 0.012])
+    exact_pan, exact_tilt, vergence = HEAD.gaze_at(point)
+    for d_pan, d_tilt in ((0.0, 0.0), (0.012, -0.008), (-0.02, 0.015)):
+        pan, tilt = exact_pan + d_pan, exact_tilt + d_tilt
+        left, right = input_coordinates(point, pan, tilt, vergence)
+        got = gn.foveated_gaze(HEAD, pan, tilt, vergence, left, right, INPUT_SIZE)
+        np.testing.assert_allclose(got, (exact_pan, exact_tilt), atol=1e-9)
+
+
+def test_the_recall_uses_the_corrected_gaze_unless_told_otherwise(scene):
+    point = np.array([0.05, -0.22, config.BRICK_SIZE[2] / 2])    # where the scene's brick lies
+    off_pan, off_tilt = scene['pan'] + 0.015, scene['tilt'] - 0.01
+    _, _, vergence = HEAD.gaze_at(point)
+    plans = {}
+    for correction in (True, False):
+        d = Driver(gn.GraspSequence(scene['model'], gaze_correction=correction))
+        d.joints()
+        d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, off_pan, off_tilt, target=point, vergence=vergence))
+        plans[correction] = dict(d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image'])))[gn.GRASP_PLAN]
+    exact = Driver(gn.GraspSequence(scene['model'], gaze_correction=False))
+    exact.joints()
+    exact.feed(gn.FOVEATION_RESULT, foveation_result(exact.t, scene['pan'], scene['tilt']))
+    plan = dict(exact.feed(gn.LEFT_IMAGE, left_image(exact.t, scene['image'])))[gn.GRASP_PLAN]
+    np.testing.assert_allclose(plans[True].grasp_posture, plan.grasp_posture, atol=1e-6)
+    assert not np.allclose(plans[False].grasp_posture, plan.grasp_posture, atol=1e-3)
+
+
+def test_a_target_far_off_the_line_of_sight_is_refused(scene):
+    d = Driver(gn.GraspSequence(scene['model']))
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'] + 0.2, scene['tilt'],
+                                                 target=[0.05, -0.22, 0.012], vergence=0.1))
+    result = failure_of(d)
+    assert result.outcome == 'rejected' and 'off the line of sight' in result.reason

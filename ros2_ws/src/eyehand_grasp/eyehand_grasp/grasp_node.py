@@ -1,9 +1,10 @@
 """``grasp_node``: foveated brick -> recalled postures -> grasp and lift in the arm controller.
 
 On a successful ``/foveation/result`` (eyehand_msgs/FoveationResult) for
-the brick's colour, the node takes the first left camera image stamped at
-or after the result (the head rests at the foveated gaze), recalls the
-pre-grasp and grasp postures with the abstract RNN
+the brick's colour, the node corrects the gaze by the target's remaining
+offset in the input images (:func:`foveated_gaze`), takes the first left
+camera image stamped at or after the result (the head rests at the
+foveated gaze), recalls the pre-grasp and grasp postures with the abstract RNN
 (:class:`eyehand_grasp.model.EyeArmModel`), publishes them on
 ``/grasp/plan`` and sends one trajectory_msgs/JointTrajectory home ->
 pre-grasp -> grasp (linear joint paths) on ``/arm_controller/joint_trajectory``.
@@ -33,6 +34,7 @@ from eyehand_common.io import ModelFileError
 from eyehand_common.transport import COMMAND, LATCHED, SENSOR_DATA, create_node, run_node
 from eyehand_sim import config
 from eyehand_sim import robot_model
+from eyehand_sim.camera_model import StereoHead
 
 from .model import EyeArmModel
 from .paths import default_model_path
@@ -65,6 +67,8 @@ TOPIC_QOS = {
 # an empty grip closes to GRIPPER_CLOSED.
 HELD_MIN_OPENING = 0.5 * config.BRICK_SIZE[1]
 LIMIT_MARGIN_RAD = 0.01
+# a foveated target lies a few pixels (a degree or so) off the line of sight; more means a bad result
+MAX_GAZE_CORRECTION_RAD = math.radians(5.0)
 
 
 def _stamp_s(header):
@@ -97,6 +101,35 @@ def joint_trajectory(postures, start, header, max_velocity=config.ARM_MAX_VELOCI
                                 joint_names=list(config.ARM_JOINTS), points=points)
 
 
+def foveated_gaze(head, pan, tilt, vergence, target_left, target_right, input_size):
+    """(pan, tilt) that put the foveated target exactly on the line of sight.
+
+    The foveation stops once the target is inside the centre region (0.25 % of
+    the input image: up to 5 px, about 2 cm on the table, off centre), but
+    the eye-arm model was trained on the gaze that fixates the brick exactly.
+    The target's input-image coordinates of the FoveationResult are turned
+    into camera pixels with eyehand_foveation's software-vergence convention
+    (input regions of ``input_size`` centred on the principal point, shifted
+    by +-fx tan(vergence / 2)), triangulated, and gazed at.
+    """
+    w, h = input_size
+    shift = head.focal_px * math.tan(vergence / 2.0)
+    left = np.array([[target_left[0] + head.cx + shift - w / 2.0, target_left[1] + head.cy - h / 2.0]])
+    right = np.array([[target_right[0] + head.cx - shift - w / 2.0, target_right[1] + head.cy - h / 2.0]])
+    o1, d1 = (v[0] for v in head.back_project(left, pan, tilt, 'left'))
+    o2, d2 = (v[0] for v in head.back_project(right, pan, tilt, 'right'))
+    # midpoint of the shortest segment between the two rays
+    b = float(d1 @ d2)
+    w0 = o1 - o2
+    denom = 1.0 - b * b
+    if denom < 1e-12:
+        raise ValueError('the two lines of sight are parallel: no depth for the target')
+    t1 = (b * float(d2 @ w0) - float(d1 @ w0)) / denom
+    t2 = (float(d2 @ w0) - b * float(d1 @ w0)) / denom
+    point = 0.5 * ((o1 + t1 * d1) + (o2 + t2 * d2))
+    return head.gaze_at(point)[:2]
+
+
 class GraspSequence:
     """The grasp node's work as a core step (see :mod:`eyehand_common.replay`).
 
@@ -115,7 +148,7 @@ class GraspSequence:
 
     def __init__(self, model_path=None, target_colour='red', gripper_close_s=config.GRIPPER_TIME_S,
                  image_timeout_s=2.0, motion_timeout_s=30.0, held_min_opening=HELD_MIN_OPENING,
-                 max_velocity=config.ARM_MAX_VELOCITY, logger=None):
+                 max_velocity=config.ARM_MAX_VELOCITY, gaze_correction=True, logger=None):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.target_colour = target_colour
         self.gripper_close_s = float(gripper_close_s)
@@ -123,6 +156,8 @@ class GraspSequence:
         self.motion_timeout_s = float(motion_timeout_s)
         self.held_min_opening = float(held_min_opening)
         self.max_velocity = float(max_velocity)
+        self.gaze_correction = bool(gaze_correction)
+        self.head = StereoHead()
         self.logger = logger
         self.model = None
         self.phase = 'idle'
@@ -229,12 +264,31 @@ class GraspSequence:
         if self.arm is None:
             return self._finish(a, False, 'rejected', f'no arm joint state on {JOINT_STATES} yet')
         a.update(pan=gaze[0], tilt=gaze[1], after=_stamp_s(msg.header), since=self.clock)
+        if self.gaze_correction:
+            try:
+                a['pan'], a['tilt'] = self._corrected_gaze(msg)
+            except ValueError as exc:
+                return self._finish(a, False, 'rejected', f'foveation result unusable for the gaze '
+                                                          f'correction: {exc}')
         self.attempt = a
         self.phase = 'image'
         for image in self.recent_images:
             if _stamp_s(image.header) >= a['after']:
                 return self._recall(image)
         return []
+
+    def _corrected_gaze(self, msg):
+        image = msg.foveated_image
+        target = np.concatenate([np.asarray(msg.target_left, dtype=float), np.asarray(msg.target_right, dtype=float)])
+        if not (np.all(np.isfinite(target)) and math.isfinite(msg.vergence) and image.width > 0 and image.height > 0):
+            raise ValueError(f'target {target.tolist()}, vergence {msg.vergence}, foveated image '
+                             f'{image.width} x {image.height}')
+        pan, tilt = foveated_gaze(self.head, float(msg.pan), float(msg.tilt), float(msg.vergence), target[:2],
+                                  target[2:], (int(image.width), int(image.height)))
+        if max(abs(pan - msg.pan), abs(tilt - msg.tilt)) > MAX_GAZE_CORRECTION_RAD:
+            raise ValueError(f'the target is {math.degrees(abs(pan - msg.pan)):.1f} deg (pan), '
+                             f'{math.degrees(abs(tilt - msg.tilt)):.1f} deg (tilt) off the line of sight')
+        return pan, tilt
 
     def _refuse(self, a, outcome, reason):
         # a refused request must not end the attempt in progress
@@ -336,9 +390,10 @@ class GraspSequence:
 
 
 def replay_step(model_path=None, target_colour='red', gripper_close_s=config.GRIPPER_TIME_S, image_timeout_s=2.0,
-                motion_timeout_s=30.0):
+                motion_timeout_s=30.0, gaze_correction=True):
     """The grasp node's core step, for ``eyehand_replay --step eyehand_grasp.grasp_node:replay_step``."""
-    return GraspSequence(model_path, target_colour, gripper_close_s, image_timeout_s, motion_timeout_s)
+    return GraspSequence(model_path, target_colour, gripper_close_s, image_timeout_s, motion_timeout_s,
+                         gaze_correction=gaze_correction)
 
 
 def _positive(v):
@@ -361,10 +416,13 @@ class GraspNode:
                                             'foveation result (s, joint-state clock)', validate=_positive)
         motion_s = p('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within this time (s)',
                      validate=_positive)
+        correction = p('gaze_correction', True, 'Correct the foveated gaze by the target\'s remaining offset from '
+                                               'the input-image centres before the recall (false: the paper\'s '
+                                               'plain pan/tilt)')
         bag_path = p('bag_path', '', 'Record the inputs and outputs in the order this node saw them to a new '
                                      'rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
         self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
-                                  logger=node.get_logger())
+                                  gaze_correction=correction, logger=node.get_logger())
         try:
             self.step._model()
         except ModelFileError as exc:
