@@ -118,6 +118,7 @@ PALM_SIZE = (0.090, 0.040, 0.020)
 HEAD_PIVOT_XYZ = (-0.60, 0.0, 0.70)
 PAN_JOINT = 'pan_joint'
 TILT_JOINT = 'tilt_joint'
+JOINT_NAMES = ARM_JOINTS + GRIPPER_JOINTS + (PAN_JOINT, TILT_JOINT)   # the order of /joint_states
 PAN_LIMITS = (_d(-90.0), _d(90.0))
 TILT_LIMITS = (_d(-20.0), _d(85.0))
 HEAD_POST_RADIUS = 0.03

@@ -63,7 +63,7 @@ from . import robot_model
 from .urdf_model import OPTICAL_FRAMES
 
 ARM_JOINTS = config.ARM_JOINTS
-JOINT_STATE_NAMES = ARM_JOINTS + config.GRIPPER_JOINTS + (config.PAN_JOINT, config.TILT_JOINT)
+JOINT_STATE_NAMES = config.JOINT_NAMES
 EYES = ('left', 'right')
 FINGER_LIMITS = config.FINGER_TRAVEL
 MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
@@ -365,25 +365,26 @@ class SimNode:
         self.path, self.path_id, self.path_start = path, tid, self.sim_time
         self.status(f'accepted {tid}')
 
-    def on_pan_tilt(self, msg):
+    def parsed_command(self, parse, data):
+        """``parse(data)`` without its warning (logged), or None when rejected (the reason logged)."""
         try:
-            pan, tilt, warning = parse_pan_tilt(msg.data)
+            *values, warning = parse(data)
         except CommandRejected as exc:
             self.log.error(str(exc))
-            return
+            return None
         if warning:
             self.log.warning(warning)
-        self.pan_tilt_target = np.array([pan, tilt])
+        return values
+
+    def on_pan_tilt(self, msg):
+        values = self.parsed_command(parse_pan_tilt, msg.data)
+        if values is not None:
+            self.pan_tilt_target = np.array(values)
 
     def on_gripper(self, msg):
-        try:
-            left, right, warning = parse_gripper(msg.data)
-        except CommandRejected as exc:
-            self.log.error(str(exc))
-            return
-        if warning:
-            self.log.warning(warning)
-        self.world.command_fingers(left, right)
+        values = self.parsed_command(parse_gripper, msg.data)
+        if values is not None:
+            self.world.command_fingers(*values)
 
     def on_scene_request(self, msg):
         brick = (float(msg.brick_x), float(msg.brick_y), float(msg.brick_yaw))

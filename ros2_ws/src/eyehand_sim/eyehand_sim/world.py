@@ -46,6 +46,20 @@ def _quaternion_of(R):
     return tuple(q)
 
 
+def _pose_matrix(position, quaternion):
+    T = np.eye(4)
+    T[:3, :3] = np.array(pb.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+    T[:3, 3] = position
+    return T
+
+
+def _checked_posture(q):
+    q = np.asarray(q, dtype=float).reshape(6)
+    if not robot_model.within_limits(q):
+        raise ValueError(f'target posture {np.round(q, 4).tolist()} is outside the joint limits')
+    return q
+
+
 def _yaw_of(quaternion):
     x, y, z, w = quaternion
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -279,17 +293,13 @@ class World:
 
     def get_joints(self):
         """name -> position for the arm, gripper, pan and tilt joints."""
-        names = config.ARM_JOINTS + config.GRIPPER_JOINTS
-        states = self._pb(pb.getJointStates, self.arm_id, self._arm_idx + self._finger_idx)
-        out = {n: float(s[0]) for n, s in zip(names, states)}
-        out[config.PAN_JOINT] = float(self._pb(pb.getJointState, self.head_id, self._pan_idx)[0])
-        out[config.TILT_JOINT] = float(self._pb(pb.getJointState, self.head_id, self._tilt_idx)[0])
-        return out
+        names, positions, _, _ = self.joint_states()
+        return dict(zip(names, positions))
 
     def joint_states(self):
         """(names, positions, velocities, efforts) of the arm, gripper, pan and
-        tilt joints, in the order of ``get_joints`` (for sensor_msgs/JointState)."""
-        names = config.ARM_JOINTS + config.GRIPPER_JOINTS + (config.PAN_JOINT, config.TILT_JOINT)
+        tilt joints, in the order of config.JOINT_NAMES (for sensor_msgs/JointState)."""
+        names = config.JOINT_NAMES
         states = list(self._pb(pb.getJointStates, self.arm_id, self._arm_idx + self._finger_idx))
         states += list(self._pb(pb.getJointStates, self.head_id, [self._pan_idx, self._tilt_idx]))
         return (list(names), [float(s[0]) for s in states], [float(s[1]) for s in states], [float(s[3]) for s in states])
@@ -297,9 +307,7 @@ class World:
     def command_arm(self, q, qd=None):
         """Set the arm motors' targets without stepping (for a node that steps
         physics itself and interpolates a trajectory); no collision check."""
-        q = np.asarray(q, dtype=float).reshape(6)
-        if not robot_model.within_limits(q):
-            raise ValueError(f'target posture {np.round(q, 4).tolist()} is outside the joint limits')
+        q = _checked_posture(q)
         self._arm_target = q
         self._apply_motors(q, None if qd is None else np.asarray(qd, dtype=float).reshape(6))
 
@@ -342,10 +350,9 @@ class World:
 
     def set_joints(self, positions):
         """Teleport joints (name -> position) and hold them there; for tests and data collection."""
-        known = config.ARM_JOINTS + config.GRIPPER_JOINTS + (config.PAN_JOINT, config.TILT_JOINT)
-        unknown = [n for n in positions if n not in known]
+        unknown = [n for n in positions if n not in config.JOINT_NAMES]
         if unknown:
-            raise KeyError(f'unknown joint(s) {", ".join(unknown)}; joints are {", ".join(known)}')
+            raise KeyError(f'unknown joint(s) {", ".join(unknown)}; joints are {", ".join(config.JOINT_NAMES)}')
         q = self.arm_joints()
         for i, n in enumerate(config.ARM_JOINTS):
             if n in positions:
@@ -377,10 +384,7 @@ class World:
     def grasp_pose(self):
         """world_from_grasp of the gripper as PyBullet has it (4, 4)."""
         s = self._pb(pb.getLinkState, self.arm_id, self._grasp_idx, computeForwardKinematics=True)
-        T = np.eye(4)
-        T[:3, :3] = np.array(pb.getMatrixFromQuaternion(s[5])).reshape(3, 3)
-        T[:3, 3] = s[4]
-        return T
+        return _pose_matrix(s[4], s[5])
 
     def step(self, n=1):
         """Advance physics by n steps of config.TIME_STEP."""
@@ -492,11 +496,7 @@ class World:
         if held:
             ignore_ids.add(brick)
             saved_brick = (self._pb(pb.getBasePositionAndOrientation, brick), self._pb(pb.getBaseVelocity, brick))
-            pos, quat = saved_brick[0]
-            world_from_brick = np.eye(4)
-            world_from_brick[:3, :3] = np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
-            world_from_brick[:3, 3] = pos
-            grasp_from_brick = np.linalg.inv(self.grasp_pose()) @ world_from_brick
+            grasp_from_brick = np.linalg.inv(self.grasp_pose()) @ _pose_matrix(*saved_brick[0])
         saved = self._pb(pb.getJointStates, self.arm_id, self._arm_idx)
         n = max(1, int(math.ceil(np.max(np.abs(q_to - q_from)) / config.PATH_CHECK_STEP)))
         try:
@@ -526,9 +526,7 @@ class World:
         path would collide (see :meth:`path_collides`) the arm does not move;
         otherwise True if the arm touched something not ignored on the way.
         """
-        q_target = np.asarray(q_target, dtype=float).reshape(6)
-        if not robot_model.within_limits(q_target):
-            raise ValueError(f'target posture {np.round(q_target, 4).tolist()} is outside the joint limits')
+        q_target = _checked_posture(q_target)
         q_from = self.arm_joints()
         if check_collision and self.path_collides(q_from, q_target, ignore):
             return True
