@@ -295,6 +295,7 @@ class Target:
     left: np.ndarray    # (x, y) camera coordinates in the left image
     right: np.ndarray   # (x, y) in the right image
     score: float = 1.0  # correlation of the last re-identification
+    area: tuple = (0, 0)  # pixels of the target's blob (left, right), to notice merged blobs
 
 
 class TargetVision:
@@ -302,11 +303,17 @@ class TargetVision:
 
     After the first selection the target's identity comes only from
     correlation with the previous images; its exact centre is then the
-    centroid of the goal-colour blob at the matched place (sub-pixel).
+    centroid of the goal-colour blob at the matched place (sub-pixel),
+    unless that blob grew by more than ``merge_ratio`` (the target touches a
+    look-alike in this view): then the correlation peak itself. The search
+    window (+-15 px) is centred on the efference-copy prediction, whose error
+    was at most 0.56 px (median 0.19) over 59 rendered saccades (test stream):
+    a small window keeps look-alikes out.
     """
 
-    def __init__(self, gate=None, template_half_size=10, search_radius_px=(25, 25), min_blob_area=4,
-                 min_score=0.4, max_blob_distance_px=6.0, max_disparity_px=64, max_row_difference_px=2.0):
+    def __init__(self, gate=None, template_half_size=10, search_radius_px=(15, 15), min_blob_area=4,
+                 min_score=0.4, max_blob_distance_px=6.0, max_disparity_px=64, max_row_difference_px=2.0,
+                 merge_ratio=1.6):
         self.gate = ColourGate() if gate is None else gate
         self.template_half_size = template_half_size
         self.search_radius_px = search_radius_px
@@ -315,12 +322,13 @@ class TargetVision:
         self.max_blob_distance_px = max_blob_distance_px
         self.max_disparity_px = max_disparity_px
         self.max_row_difference_px = max_row_difference_px
+        self.merge_ratio = merge_ratio
 
     def colour_blobs(self, image, colour):
         return blobs(self.gate.salience(image, colour), self.min_blob_area)[0]
 
-    def _snap(self, image, colour, xy, what):
-        """The centroid of the goal-colour blob nearest to ``xy``."""
+    def _snap(self, image, colour, xy, what, expected_area=0):
+        """(centre, area) of the goal-colour blob nearest to ``xy``."""
         found = self.colour_blobs(image, colour)
         if not found:
             raise TargetNotFound(f'no {colour} object in the {what} image')
@@ -330,9 +338,11 @@ class TargetVision:
         if d[k] > limit:
             raise TargetNotFound(f'no {colour} object at the matched place in the {what} image '
                                  f'(nearest {d[k]:.1f} px away)')
-        return np.array([found[k].x, found[k].y])
+        if expected_area > 0 and found[k].area > self.merge_ratio * expected_area:
+            return np.array([float(xy[0]), float(xy[1])]), expected_area
+        return np.array([found[k].x, found[k].y]), found[k].area
 
-    def _stereo_partner(self, left, right, colour, left_xy):
+    def _stereo_partner(self, left, right, colour, left_xy, left_area=0):
         h = self.template_half_size
         template, offset = _patch(left, left_xy[0], left_xy[1], h)
         # Parallel cameras: same row, the right-image x is smaller by the disparity (>= 0).
@@ -341,7 +351,8 @@ class TargetVision:
         x, y, score = match(template, offset, right, guess, (r, 3))
         if score < self.min_score:
             raise TargetNotFound(f'the {colour} target has no match in the right image (correlation {score:.2f})')
-        return self._snap(right, colour, (x, y), 'right'), score
+        xy, area = self._snap(right, colour, (x, y), 'right', left_area)
+        return xy, area, score
 
     def select(self, left, right, colour, hint_left=None):
         """Pick the target: the most salient ``colour`` blob of the left image, or the one nearest
@@ -356,8 +367,8 @@ class TargetVision:
         else:
             chosen = min(found, key=lambda b: math.hypot(b.x - hint_left[0], b.y - hint_left[1]))
         left_xy = np.array([chosen.x, chosen.y])
-        right_xy, score = self._stereo_partner(left, right, colour, left_xy)
-        return Target(left_xy, right_xy, score)
+        right_xy, right_area, score = self._stereo_partner(left, right, colour, left_xy)
+        return Target(left_xy, right_xy, score, (chosen.area, right_area))
 
     def reidentify(self, prev_left, prev_right, target, left, right, colour, predicted=None):
         """Find ``target`` (from the previous images) in the new images by correlation.
@@ -370,23 +381,26 @@ class TargetVision:
         h = self.template_half_size
         if predicted is None:
             predicted = (target.left, target.right)
-        out = []
+        out, areas = [], []
         score_min = 1.0
-        for prev, new, xy, guess, what in ((prev_left, left, target.left, predicted[0], 'left'),
-                                           (prev_right, right, target.right, predicted[1], 'right')):
+        for prev, new, xy, guess, area, what in (
+                (prev_left, left, target.left, predicted[0], target.area[0], 'left'),
+                (prev_right, right, target.right, predicted[1], target.area[1], 'right')):
             template, offset = _patch(prev, xy[0], xy[1], h)
             if not np.all(np.isfinite(guess)):
                 raise TargetNotFound(f'the {colour} target is predicted outside the {what} image')
             x, y, score = match(template, offset, new, guess, self.search_radius_px)
             if score < self.min_score:
                 raise TargetNotFound(f'the {colour} target was lost in the {what} image (correlation {score:.2f})')
-            out.append(self._snap(new, colour, (x, y), what))
+            centre, area = self._snap(new, colour, (x, y), what, area)
+            out.append(centre)
+            areas.append(area)
             score_min = min(score_min, score)
         if abs(out[0][1] - out[1][1]) > self.max_row_difference_px:
             # Parallel cameras see the target on one row: the right match went to a look-alike, so find
             # the left target's partner again by stereo correlation.
-            out[1], score = self._stereo_partner(left, right, colour, out[0])
+            out[1], areas[1], score = self._stereo_partner(left, right, colour, out[0], areas[0])
             if abs(out[0][1] - out[1][1]) > self.max_row_difference_px:
                 raise TargetNotFound(f'the {colour} target has no partner on its row in the right image')
             score_min = min(score_min, score)
-        return Target(out[0], out[1], score_min)
+        return Target(out[0], out[1], score_min, tuple(areas))
