@@ -16,12 +16,12 @@ import json
 import math
 import os
 import platform
-import tempfile
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from eyehand_common.io import save_json
 from eyehand_common.seeds import generator
 from eyehand_sim import config
 from eyehand_sim import robot_model as rm
@@ -112,11 +112,7 @@ def main(argv=None):
     results['load_after'] = os.getloadavg()[0]
     print(json.dumps(results, indent=2))
     if args.out:
-        directory = os.path.dirname(os.path.abspath(args.out))
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix='.tmp')
-        with os.fdopen(fd, 'w') as f:
-            json.dump(results, f, indent=2)
-        os.replace(tmp, args.out)
+        save_json(args.out, results)
 
 
 if __name__ == '__main__':

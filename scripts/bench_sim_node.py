@@ -26,7 +26,6 @@ of the raw rate. Results are printed as a table and, with --out, written
 atomically as JSON.
 """
 import argparse
-import json
 import os
 import platform
 import signal
@@ -35,12 +34,12 @@ import sys
 import tempfile
 import time
 
-import numpy as np
 from tqdm import tqdm
 
 os.environ.setdefault('EYEHAND_TRANSPORT', 'dds')
 os.environ.setdefault('ROS_DOMAIN_ID', str(30 + os.getpid() % 60))
 
+from eyehand_common.io import save_json
 from eyehand_common.transport import SENSOR_DATA, create_node  # noqa: E402
 from eyehand_sim import config  # noqa: E402
 from eyehand_sim.world import World  # noqa: E402
@@ -191,11 +190,7 @@ def main(argv=None):
     print(f'target: node flat out >= 0.85 of raw: {results["node_over_raw_cpu"]:.2f} by CPU time per pair, '
           f'{results["node_over_raw_wall"]:.2f} by wall-clock rate ({"met" if ok else "NOT met"} by CPU time)')
     if args.out:
-        directory = os.path.dirname(os.path.abspath(args.out))
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix='.tmp')
-        with os.fdopen(fd, 'w') as f:
-            json.dump(results, f, indent=2)
-        os.replace(tmp, args.out)
+        save_json(args.out, results)
     return 0 if ok else 1
 
 

@@ -30,10 +30,11 @@ import socket
 import struct
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
+
+from eyehand_common.io import save_json
 
 SIZES = {'320x240': (240, 320), '640x480': (480, 640)}
 TRANSPORTS = ('port', 'raw', 'tcp')
@@ -362,15 +363,6 @@ def table(results, sizes):
     return '\n'.join(lines)
 
 
-def write_atomic(path, data):
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix='.bench.', suffix='.tmp', dir=directory)
-    with os.fdopen(fd, 'w') as f:
-        json.dump(data, f, indent=2)
-    os.replace(tmp, path)
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--sizes', nargs='+', default=list(SIZES), choices=list(SIZES))
@@ -428,7 +420,7 @@ def main(argv=None):
     else:
         print(json.dumps(results, indent=2))
     if args.out:
-        write_atomic(args.out, {'meta': meta, 'results': results})
+        save_json(args.out, {'meta': meta, 'results': results})
 
 
 if __name__ == '__main__':

@@ -58,3 +58,14 @@ def test_seed_streams_are_distinct_and_reproducible():
     assert check_random_state(g) is g
     with pytest.raises(ValueError, match='random_state'):
         check_random_state('x')
+
+
+def test_save_json_is_atomic(tmp_path):
+    from eyehand_common.io import save_json
+    path = tmp_path / 'sub' / 'r.json'
+    save_json(path, {'a': 1})
+    assert path.read_text() == '{\n  "a": 1\n}\n'
+    with pytest.raises(TypeError):
+        save_json(path, {'b': object()})
+    assert path.read_text() == '{\n  "a": 1\n}\n'
+    assert sorted(p.name for p in path.parent.iterdir()) == ['r.json']

@@ -4,6 +4,7 @@ Every learned model and data set of the project goes through these two
 functions, so that an interrupted run never leaves a half-written file and a
 damaged or foreign file gives one clear error naming it.
 """
+import contextlib
 import json
 import os
 import tempfile
@@ -18,22 +19,37 @@ class ModelFileError(RuntimeError):
     """A model or data file is missing, damaged, or of another kind."""
 
 
-def save_npz(path, kind, version=1, **arrays):
-    """Write ``arrays`` to ``path`` atomically, tagged with ``kind`` and ``version``."""
+@contextlib.contextmanager
+def atomic_write(path, mode='wb'):
+    """Open a temporary file beside ``path``; it replaces ``path`` only if the block succeeds."""
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
-    tag = json.dumps({'kind': kind, 'version': int(version)})
     fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp', dir=directory)
     try:
-        with os.fdopen(fd, 'wb') as f:
-            np.savez_compressed(f, **{FORMAT_KEY: np.array(tag)}, **arrays)
+        with os.fdopen(fd, mode) as f:
+            yield f
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
+
+
+def save_json(path, obj, indent=2):
+    """Write ``obj`` as JSON to ``path`` atomically; return the path."""
+    with atomic_write(path, 'w') as f:
+        json.dump(obj, f, indent=indent)
+        f.write('\n')
+    return os.fspath(path)
+
+
+def save_npz(path, kind, version=1, **arrays):
+    """Write ``arrays`` to ``path`` atomically, tagged with ``kind`` and ``version``."""
+    tag = json.dumps({'kind': kind, 'version': int(version)})
+    with atomic_write(path) as f:
+        np.savez_compressed(f, **{FORMAT_KEY: np.array(tag)}, **arrays)
+    return os.fspath(path)
 
 
 def load_npz(path, kind, version=1, required=()):

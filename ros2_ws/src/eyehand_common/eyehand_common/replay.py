@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from eyehand_common.io import save_json
 from eyehand_common.bag import read_bag
 
 
@@ -428,24 +429,6 @@ def _jsonable(value):
     return repr(value)
 
 
-def _write_json(path, data):
-    import json
-    import tempfile
-
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp', dir=directory)
-    try:
-        with os.fdopen(fd, 'w') as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def main(argv=None):
     """eyehand_replay: replay a bag into core steps and compare with what was recorded."""
     import argparse
@@ -481,7 +464,7 @@ def main(argv=None):
         return 2
     print(report.summary(limit=args.show))
     if args.report:
-        _write_json(args.report, {
+        save_json(args.report, {
             'bag': os.path.abspath(args.bag), 'steps': args.step, 'ok': report.ok, 'inputs': report.inputs,
             'recorded': {t: len(v) for t, v in report.recorded.items()},
             'replayed': {t: len(v) for t, v in report.replayed.items()},

@@ -12,16 +12,13 @@ of trials the geometric model (:mod:`eyehand_grasp.graspability`) calls
 graspable.  Model fitting draws from ``generator(train_seed, 'init')``.
 """
 import argparse
-import json
-import math
-import os
 import sys
-import tempfile
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from eyehand_common.io import save_json
 from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
@@ -148,22 +145,6 @@ def format_table(report):
     return '\n'.join(lines)
 
 
-def write_json(path, obj):
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', suffix='.tmp', dir=directory)
-    try:
-        with os.fdopen(fd, 'w') as f:
-            json.dump(obj, f, indent=2)
-            f.write('\n')
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='eval_grasp', description=__doc__.split('\n\n')[0])
     parser.add_argument('--train-seed', type=int, default=0)
@@ -183,7 +164,7 @@ def main(argv=None):
                       args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models)
     print(format_table(report))
     if args.json:
-        write_json(args.json, report)
+        save_json(args.json, report)
         print(f'wrote {args.json}')
     return 0
 
