@@ -174,3 +174,21 @@ def test_collect_and_train_commands_write_loadable_files(tmp_path, capsys):
     assert 'final training error' in out and 'wall time' in out
     m = FoveationController.load(tmp_path / 'm.npz')
     assert m.info_['epochs'] == 30 and m.info_['samples'] == len(d['X'])
+
+
+def test_eval_command_names_a_damaged_model_and_writes_json(tmp_path, capsys, small_model):
+    import json
+    from eyehand_foveation.evaluation import main as eval_main
+    bad = tmp_path / 'bad.npz'
+    bad.write_bytes(b'\x00' * 64)
+    assert eval_main(['--model', str(bad), '--geometric', '--trials', '3', '--no-progress']) == 2
+    assert 'bad.npz' in capsys.readouterr().err
+    path = small_model.save(tmp_path / 'ok.npz')
+    out = tmp_path / 'r.json'
+    assert eval_main(['--model', str(path), '--geometric', '--trials', '10', '--region', '0.0025', '--seed', '4',
+                      '--json', str(out), '--no-progress']) == 0
+    printed = capsys.readouterr().out
+    assert 'paper' in printed and '69/100' in printed
+    d = json.loads(out.read_text())
+    assert d['trials'] == 10 and d['region'] == 0.0025 and d['seed'] == 4 and d['path'] == 'geometric'
+    assert d['objects'] == 30 and 0 <= d['successes'] <= 10

@@ -210,3 +210,10 @@ def test_node_and_sim_node_in_separate_processes(model_path):
                 p.kill()
                 out, _ = p.communicate()
             print(out[-3000:])
+
+
+def test_bad_parameters_are_rejected_loudly(model_path):
+    from eyehand_common.transport import ParameterError
+    for bad in ('centre_region:=1.5', 'max_saccades:=0', 'settle_timeout_s:=-1.0'):
+        with pytest.raises(ParameterError, match=bad.split(':=')[0]):
+            FoveationNode(['--ros-args', '-p', f'model_path:={model_path}', '-p', bad])

@@ -37,23 +37,27 @@ def _in_range(lo, hi):
 class FoveationNode:
     def __init__(self, argv=None):
         node = self.node = create_node('foveation_node', argv)
-        p = node.declare_parameter
-        self.model_path = p('model_path', '', 'Foveation controller file (empty: $EYEHAND_DATA_DIR/'
-                            'foveation_controller.npz, default ./data/)') or default_model_path()
-        self.region = p('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
-                        validate=_in_range(0.0, 1.0))
-        self.max_saccades = p('max_saccades', 10, 'Saccades before a goal fails',
-                              validate=lambda v: None if v >= 1 else 'must be >= 1')
-        self.settle_tolerance = p('settle_tolerance_rad', 0.002, 'Head settled: |joint - command| below this (rad)',
-                                  validate=lambda v: None if v > 0 else 'must be > 0')
-        self.settle_velocity = p('settle_velocity_rad_s', 0.02, 'Head settled: |joint velocity| below this (rad/s)',
-                                 validate=lambda v: None if v > 0 else 'must be > 0')
-        self.settle_timeout = p('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled and '
-                                'delivered fresh images within this time (s)',
-                                validate=lambda v: None if v > 0 else 'must be > 0')
-        self.stereo_tolerance = p('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps this '
-                                  'close form a stereo pair (s)', validate=lambda v: None if v >= 0 else 'must be >= 0')
-        goal_topic = p('goal_topic', '/foveation/goal', 'Goal colour topic (std_msgs/String)')
+        try:
+            p = node.declare_parameter
+            self.model_path = p('model_path', '', 'Foveation controller file (empty: $EYEHAND_DATA_DIR/'
+                                'foveation_controller.npz, default ./data/)') or default_model_path()
+            self.region = p('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
+                            validate=_in_range(0.0, 1.0))
+            self.max_saccades = p('max_saccades', 10, 'Saccades before a goal fails',
+                                  validate=lambda v: None if v >= 1 else 'must be >= 1')
+            self.settle_tolerance = p('settle_tolerance_rad', 0.002, 'Head settled: |joint - command| below this (rad)',
+                                      validate=lambda v: None if v > 0 else 'must be > 0')
+            self.settle_velocity = p('settle_velocity_rad_s', 0.02, 'Head settled: |joint velocity| below this (rad/s)',
+                                     validate=lambda v: None if v > 0 else 'must be > 0')
+            self.settle_timeout = p('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled and '
+                                    'delivered fresh images within this time (s)',
+                                    validate=lambda v: None if v > 0 else 'must be > 0')
+            self.stereo_tolerance = p('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps this '
+                                      'close form a stereo pair (s)', validate=lambda v: None if v >= 0 else 'must be >= 0')
+            goal_topic = p('goal_topic', '/foveation/goal', 'Goal colour topic (std_msgs/String)')
+        except Exception:
+            node.destroy()
+            raise
         self.log = node.get_logger()
         self.loop = None
         self._load_model()
