@@ -162,7 +162,6 @@ def main(argv=None):
     """``collect_foveation``: collect training samples (geometric path, or --rendered) into an npz."""
     import argparse
     import os
-    import sys
     p = argparse.ArgumentParser(prog='collect_foveation', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--movements', type=int, default=350000, help='random movements (default 350000)')

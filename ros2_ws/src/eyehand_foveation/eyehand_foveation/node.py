@@ -125,7 +125,7 @@ class FoveationNode:
     def _finish(self, success, reason, result=None):
         self.active = False
         if result is None:
-            result = self.loop._result(False, reason, None, *(self.gaze[:2] if self.gaze else (math.nan, math.nan)))
+            result = self.loop.result(False, reason, None, *(self.gaze[:2] if self.gaze else (math.nan, math.nan)))
         (self.log.info if success else self.log.error)(
             f'goal {self.loop.colour!r}: {"foveated" if success else "failed"} after {result["saccade_count"]} '
             f'saccades: {reason}')

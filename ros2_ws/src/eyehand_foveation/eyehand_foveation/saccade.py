@@ -53,7 +53,8 @@ class SaccadeLoop:
         self.predicted = None
         self.history = []   # per stereo pair: (pan, tilt, vergence, x_left, x_right, y_left, y_right)
 
-    def _result(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
+    def result(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
+        """The outcome as a dict (the fields of eyehand_msgs/FoveationResult plus the reason)."""
         coords = (np.full(2, np.nan), np.full(2, np.nan))
         if self.target is not None:
             xl, xr, yl, yr = self.sv.to_input(self.target.left, self.target.right, self.vergence)
@@ -67,7 +68,7 @@ class SaccadeLoop:
                 'foveated_image': foveated, 'reason': reason}
 
     def _done(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
-        return SaccadeStep(True, success, None, reason, self._result(success, reason, left, pan, tilt))
+        return SaccadeStep(True, success, None, reason, self.result(success, reason, left, pan, tilt))
 
     def step(self, left, right, pan, tilt):
         """One stereo pair taken at gaze (pan, tilt) after the head settled."""

@@ -15,9 +15,8 @@ import numpy as np
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .collection import collect_geometric, save_samples
+from .collection import collect_geometric, make_geometry, save_samples
 from .controller import FoveationController, default_model_path
-from .collection import make_geometry
 
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
