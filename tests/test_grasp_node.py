@@ -356,3 +356,16 @@ def test_a_target_far_off_the_line_of_sight_is_refused(scene):
                                                  target=[0.05, -0.22, 0.012], vergence=0.1))
     result = failure_of(d)
     assert result.outcome == 'rejected' and 'off the line of sight' in result.reason
+
+
+def test_the_descent_takes_the_short_way_round():
+    pre = np.array([1.221, 1.143, 2.313, -3.132, 0.302, 0.856])
+    grasp = np.array([1.221, 1.381, 2.151, 3.132, 0.38, 0.856])     # wrist roll wrapped to the other side
+    p, g = gn.nearest_postures(pre, grasp)
+    np.testing.assert_allclose(p, pre, atol=1e-3)
+    assert np.max(np.abs(g - p)) < 0.3                              # no full turn of the wrist
+    np.testing.assert_allclose(rm.forward_kinematics(g), rm.forward_kinematics(grasp), atol=5e-3)
+    # a joint whose short way would leave its limits keeps the long way: base yaw is limited to +-170 deg
+    pre[0], grasp[0] = 2.9, -2.9
+    p, g = gn.nearest_postures(pre, grasp)
+    assert g[0] == pytest.approx(-2.9)

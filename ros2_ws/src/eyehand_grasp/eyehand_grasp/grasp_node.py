@@ -66,6 +66,7 @@ TOPIC_QOS = {
 # Both fingers pressing on the 24 mm brick leave about 24 mm between the pads;
 # an empty grip closes to GRIPPER_CLOSED.
 HELD_MIN_OPENING = 0.5 * config.BRICK_SIZE[1]
+# a posture right at a limit (the wrist rolls reach +-pi) leaves the controller's tracking error no room
 LIMIT_MARGIN_RAD = 0.01
 # a foveated target lies a few pixels (a degree or so) off the line of sight; more means a bad result
 MAX_GAZE_CORRECTION_RAD = math.radians(5.0)
@@ -85,6 +86,23 @@ def move_duration(q_from, q_to, max_velocity=config.ARM_MAX_VELOCITY, minimum_s=
     """Seconds of a linear joint move at ``max_velocity`` on the joint that moves most."""
     delta = float(np.max(np.abs(np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))))
     return max(minimum_s, delta / max_velocity)
+
+
+def nearest_postures(pre_grasp, grasp):
+    """The pre-grasp and grasp postures as commanded: LIMIT_MARGIN_RAD inside the joint limits, and
+    each grasp joint the turn (modulo 2 pi) nearest its pre-grasp value where the limits allow.
+
+    The recall wraps angles into [-pi, pi): a wrist roll near +-pi can come out as -3.13 before
+    and +3.13 after the descent, and the linear joint path between them would spin the fingers a
+    full turn around the brick. The data collection pairs the postures the same way.
+    """
+    inner = robot_model.JOINT_LIMITS + [LIMIT_MARGIN_RAD, -LIMIT_MARGIN_RAD]
+    pre = np.clip(pre_grasp, inner[:, 0], inner[:, 1])
+    near = pre + robot_model.wrap_angle(np.asarray(grasp, dtype=float) - pre)
+    # a joint whose nearest turn leaves the limits (by more than a wrist roll at +-pi) keeps its value
+    fits = (near >= inner[:, 0] - 2 * LIMIT_MARGIN_RAD) & (near <= inner[:, 1] + 2 * LIMIT_MARGIN_RAD)
+    grasp = np.clip(np.where(fits, near, grasp), inner[:, 0], inner[:, 1])
+    return pre, grasp
 
 
 def joint_trajectory(postures, start, header, max_velocity=config.ARM_MAX_VELOCITY):
@@ -320,10 +338,7 @@ class GraspSequence:
             return self._finish(a, False, 'recall_failed', 'the abstract RNN recalled non-finite postures')
         if not (robot_model.within_limits(pre) and robot_model.within_limits(grasp)):
             return self._finish(a, False, 'recall_failed', 'recalled postures outside the joint limits')
-        # a posture right at a limit (the wrist rolls reach +-pi) leaves the controller's tracking
-        # error no room: keep commands LIMIT_MARGIN_RAD inside
-        inner = robot_model.JOINT_LIMITS + [LIMIT_MARGIN_RAD, -LIMIT_MARGIN_RAD]
-        pre, grasp = np.clip(pre, inner[:, 0], inner[:, 1]), np.clip(grasp, inner[:, 0], inner[:, 1])
+        pre, grasp = nearest_postures(pre, grasp)
         a.update(pre_grasp=pre, grasp=grasp)
         self._log('info', f'recalled grasp posture {np.round(grasp, 3).tolist()} (unit {unit}, '
                           f'distance {distance:.3f})')
