@@ -364,7 +364,9 @@ def test_the_descent_takes_the_short_way_round():
     p, g = gn.nearest_postures(pre, grasp)
     np.testing.assert_allclose(p, pre, atol=1e-3)
     assert np.max(np.abs(g - p)) < 0.3                              # no full turn of the wrist
-    np.testing.assert_allclose(rm.forward_kinematics(g), rm.forward_kinematics(grasp), atol=5e-3)
+    # the same gripper pose but for the margin kept from the roll limit at -pi
+    dp, dr = rm.pose_error(rm.forward_kinematics(g), rm.forward_kinematics(grasp))
+    assert dp < 0.005 and dr < 3 * gn.LIMIT_MARGIN_RAD
     # a joint whose short way would leave its limits keeps the long way: base yaw is limited to +-170 deg
     pre[0], grasp[0] = 2.9, -2.9
     p, g = gn.nearest_postures(pre, grasp)
