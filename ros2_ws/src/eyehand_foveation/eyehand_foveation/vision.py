@@ -343,15 +343,20 @@ class TargetVision:
         return np.array([found[k].x, found[k].y]), found[k].area
 
     def _stereo_partner(self, left, right, colour, left_xy, left_area=0):
+        """The right-image point of the left target: correlation along its row, then the blob centroid,
+        or the correlation peak itself when the blob's centroid is off the row (the object is partly
+        hidden or touches a look-alike in one image only)."""
         h = self.template_half_size
         template, offset = _patch(left, left_xy[0], left_xy[1], h)
         # Parallel cameras: same row, the right-image x is smaller by the disparity (>= 0).
         r = max(self.max_disparity_px // 2, 1)
         guess = (left_xy[0] - r, left_xy[1])
-        x, y, score = match(template, offset, right, guess, (r, 3))
+        x, y, score = match(template, offset, right, guess, (r, int(math.ceil(self.max_row_difference_px))))
         if score < self.min_score:
             raise TargetNotFound(f'the {colour} target has no match in the right image (correlation {score:.2f})')
         xy, area = self._snap(right, colour, (x, y), 'right', left_area)
+        if abs(xy[1] - left_xy[1]) > self.max_row_difference_px:
+            xy, area = np.array([x, y]), left_area or area
         return xy, area, score
 
     def select(self, left, right, colour, hint_left=None):
@@ -367,7 +372,7 @@ class TargetVision:
         else:
             chosen = min(found, key=lambda b: math.hypot(b.x - hint_left[0], b.y - hint_left[1]))
         left_xy = np.array([chosen.x, chosen.y])
-        right_xy, right_area, score = self._stereo_partner(left, right, colour, left_xy)
+        right_xy, right_area, score = self._stereo_partner(left, right, colour, left_xy, chosen.area)
         return Target(left_xy, right_xy, score, (chosen.area, right_area))
 
     def reidentify(self, prev_left, prev_right, target, left, right, colour, predicted=None):
