@@ -96,13 +96,14 @@ class TrialDriver:
                 raise GraphError(f'{what}: nothing within {timeout_s:g} s')
             self.node.spin_once(0.05)
 
-    def wait_for_graph(self, timeout_s):
-        """Until the simulator, foveation and grasp nodes are matched on the driver's topics."""
+    def wait_for_graph(self, timeout_s, subscribers=1):
+        """Until the graph is matched on the driver's topics: ``subscribers`` readers each on the scene
+        request and goal topics (2 when a bag recorder must see them too) and a running /clock."""
         def ready():
-            return (self.scene_pub.get_subscription_count() > 0 and self.goal_pub.get_subscription_count() > 0
-                    and self.sim_time is not None)
-        self.wait(ready, timeout_s, f'waiting for the graph ({SCENE_REQUEST}, {FOVEATION_GOAL} subscribers, '
-                                    f'{CLOCK})')
+            return (self.scene_pub.get_subscription_count() >= subscribers
+                    and self.goal_pub.get_subscription_count() >= subscribers and self.sim_time is not None)
+        self.wait(ready, timeout_s, f'waiting for the graph ({subscribers} subscriber(s) on {SCENE_REQUEST} and '
+                                    f'{FOVEATION_GOAL}, {CLOCK})')
 
     def reset_scene(self, scene_seed, pose, num_objects, timeout_s):
         before = len(self.scenes)
@@ -292,7 +293,7 @@ class GraphProcesses:
 
 
 def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_timeout_s=120.0, lift_min_m=0.05,
-        hold_s=1.0, liveness=None, progress=True, argv=None):
+        hold_s=1.0, liveness=None, progress=True, argv=None, subscribers=1):
     """Run ``trials`` trials on the graph; returns the summary dict (written to ``json_path`` after
     every trial). A graph that stops answering, or an interrupt, ends the run early: the summary
     then holds the trials done and ``error`` says why."""
@@ -302,7 +303,7 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
     driver = TrialDriver(argv, liveness=liveness)
     records, error = [], None
     try:
-        driver.wait_for_graph(graph_timeout_s)
+        driver.wait_for_graph(graph_timeout_s, subscribers)
         with tqdm(total=trials, desc='eval_combined', unit='trial', disable=not progress, file=sys.stderr) as bar:
             for i in range(trials):
                 records.append(driver.trial(i, scene_seeds[i], poses[i], num_objects, lift_min_m, hold_s, timeout_s))
@@ -341,6 +342,8 @@ def main(argv=None):
     parser.add_argument('--graph-timeout-s', type=float, default=120.0, help='for the graph to come up')
     parser.add_argument('--lift-min-m', type=float, default=0.05)
     parser.add_argument('--hold-s', type=float, default=1.0)
+    parser.add_argument('--recorded', action='store_true',
+                        help='a bag recorder subscribes the scene request and goal topics too: wait for it')
     parser.add_argument('--start-graph', action='store_true', help='start sim_node, foveation_node, grasp_node')
     parser.add_argument('--foveation-model', default=None, help='with --start-graph: foveation controller file')
     parser.add_argument('--grasp-model', default=None, help='with --start-graph: eye-arm model file')
@@ -360,7 +363,8 @@ def main(argv=None):
             liveness = graph.check
             print(f'eval_combined: started {", ".join(NODES)}; logs in {log_dir}', file=sys.stderr)
         summary = run(args.trials, args.seed, args.json, args.num_objects, args.timeout_s, args.graph_timeout_s,
-                      args.lift_min_m, args.hold_s, liveness, not args.no_progress)
+                      args.lift_min_m, args.hold_s, liveness, not args.no_progress,
+                      subscribers=2 if args.recorded else 1)
     except (GraphError, KeyboardInterrupt) as exc:
         print(f'eval_combined: {exc or "interrupted"}', file=sys.stderr)
         return 1
