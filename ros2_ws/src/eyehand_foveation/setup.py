@@ -24,5 +24,8 @@ setup(
             'foveation_node = eyehand_foveation.node:main',
             'collect_foveation = eyehand_foveation.collection:main',
         ],
+        'eyehand.replay_steps': [
+            'foveation = eyehand_foveation.node:replay_step',
+        ],
     },
 )

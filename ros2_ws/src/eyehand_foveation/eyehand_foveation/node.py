@@ -11,19 +11,34 @@ eyehand_msgs/FoveationResult per goal on ``/foveation/result``.
 After each command the node waits until the joint states show the head at
 the commanded angles and at rest, then for a stereo pair stamped after
 that joint state, before re-identifying the target: no fixed sleeps.
+
+The per-message work is :class:`FoveationStep`, a core step for
+:mod:`eyehand_common.replay`: deterministic given its input messages (its
+clock is the stamps of the joint states and images, never the wall
+clock), so ``eyehand_replay BAG --step foveation --param model_path=...``
+reproduces a run recorded with the ``bag_path`` parameter offline.
 """
 import math
 import os
 
 import numpy as np
 
+from eyehand_common import messages
 from eyehand_common.images import from_image_msg, to_image_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.transport import COMMAND, SENSOR_DATA, create_node, run_node
+from eyehand_common.transport import COMMAND, SENSOR_DATA, ParameterError, create_node, run_node
 
 from .controller import FoveationController, default_model_path
 from .saccade import SaccadeLoop
 from .vision import TargetVision
+
+LEFT_IMAGE = '/stereo/left/image_raw'
+RIGHT_IMAGE = '/stereo/right/image_raw'
+JOINT_STATES = '/joint_states'
+GOAL = '/foveation/goal'
+PAN_TILT_COMMANDS = '/pan_tilt_controller/commands'
+GAZE = '/foveation/gaze'
+RESULT = '/foveation/result'
 
 
 def _stamp(header):
@@ -34,119 +49,148 @@ def _in_range(lo, hi):
     return lambda v: None if lo < v <= hi else f'must be in ({lo}, {hi}]'
 
 
-class FoveationNode:
-    def __init__(self, argv=None):
-        node = self.node = create_node('foveation_node', argv)
-        try:
-            p = node.declare_parameter
-            self.model_path = p('model_path', '', 'Foveation controller file (empty: $EYEHAND_DATA_DIR/'
-                                'foveation_controller.npz, default ./data/)') or default_model_path()
-            self.region = p('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
-                            validate=_in_range(0.0, 1.0))
-            self.max_saccades = p('max_saccades', 10, 'Saccades before a goal fails',
-                                  validate=lambda v: None if v >= 1 else 'must be >= 1')
-            self.settle_tolerance = p('settle_tolerance_rad', 0.002, 'Head settled: |joint - command| below this (rad)',
-                                      validate=lambda v: None if v > 0 else 'must be > 0')
-            self.settle_velocity = p('settle_velocity_rad_s', 0.02, 'Head settled: |joint velocity| below this (rad/s)',
-                                     validate=lambda v: None if v > 0 else 'must be > 0')
-            self.settle_timeout = p('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled and '
-                                    'delivered fresh images within this time (s)',
-                                    validate=lambda v: None if v > 0 else 'must be > 0')
-            self.stereo_tolerance = p('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps this '
-                                      'close form a stereo pair (s)', validate=lambda v: None if v >= 0 else 'must be >= 0')
-            goal_topic = p('goal_topic', '/foveation/goal', 'Goal colour topic (std_msgs/String)')
-        except Exception:
-            node.destroy()
-            raise
-        self.log = node.get_logger()
+class FoveationStep:
+    """The foveation node's work as a core step (see :mod:`eyehand_common.replay`).
+
+    ``step(topic, msg, t_ns)`` returns the ``(topic, message)`` pairs to
+    publish. Timeouts and output stamps come from the stamps of the input
+    joint states and images (``t_ns``, the receive time, is not used), so
+    the same inputs in the same order give the same outputs.
+    """
+
+    name = 'foveation_node'
+    outputs = (PAN_TILT_COMMANDS, GAZE, RESULT)
+
+    def __init__(self, model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
+                 settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
+                 goal_topic=GOAL, logger=None):
+        self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
+        self.centre_region = float(centre_region)
+        self.max_saccades = int(max_saccades)
+        self.settle_tolerance = float(settle_tolerance_rad)
+        self.settle_velocity = float(settle_velocity_rad_s)
+        self.settle_timeout = float(settle_timeout_s)
+        self.stereo_tolerance = float(stereo_stamp_tolerance_s)
+        self.goal_topic = goal_topic
+        self.logger = logger
+        self.inputs = (LEFT_IMAGE, RIGHT_IMAGE, JOINT_STATES, goal_topic)
+        self.types = {LEFT_IMAGE: 'sensor_msgs/msg/Image', RIGHT_IMAGE: 'sensor_msgs/msg/Image',
+                      JOINT_STATES: 'sensor_msgs/msg/JointState', goal_topic: 'std_msgs/msg/String',
+                      PAN_TILT_COMMANDS: 'std_msgs/msg/Float64MultiArray', GAZE: 'eyehand_msgs/msg/GazeState',
+                      RESULT: 'eyehand_msgs/msg/FoveationResult'}
+        self.qos = {LEFT_IMAGE: SENSOR_DATA, RIGHT_IMAGE: SENSOR_DATA, JOINT_STATES: SENSOR_DATA,
+                    goal_topic: COMMAND, PAN_TILT_COMMANDS: COMMAND, GAZE: COMMAND, RESULT: COMMAND}
         self.loop = None
-        self._load_model()
-
-        node.create_subscription('sensor_msgs/msg/Image', '/stereo/left/image_raw',
-                                 lambda m: self._on_image('left', m), SENSOR_DATA)
-        node.create_subscription('sensor_msgs/msg/Image', '/stereo/right/image_raw',
-                                 lambda m: self._on_image('right', m), SENSOR_DATA)
-        node.create_subscription('sensor_msgs/msg/JointState', '/joint_states', self._on_joint_states, SENSOR_DATA)
-        node.create_subscription('std_msgs/msg/String', goal_topic, self._on_goal, COMMAND)
-        self.command_pub = node.create_publisher('std_msgs/msg/Float64MultiArray', '/pan_tilt_controller/commands',
-                                                 COMMAND)
-        self.gaze_pub = node.create_publisher('eyehand_msgs/msg/GazeState', '/foveation/gaze', COMMAND)
-        self.result_pub = node.create_publisher('eyehand_msgs/msg/FoveationResult', '/foveation/result', COMMAND)
-        node.create_timer(0.05, self._check_timeout)
-
         self.images = {'left': None, 'right': None}
         self.gaze = None            # (pan, tilt, stamp) of the last joint state
         self.settled_stamp = None   # stamp of the joint state that showed the head settled
         self.commanded = None
         self.active = False
+        self.clock = None           # stamp (s) of the latest joint state or image: the step's clock
         self.waiting_since = None
         self._nan_logged = -math.inf
 
+    def _log(self, level, text):
+        if self.logger is not None:
+            getattr(self.logger, level)(text)
+
     # -- model ------------------------------------------------------------
-    def _load_model(self):
+    def load_model(self):
+        """Load the controller; raises ModelFileError naming the file."""
+        model = FoveationController.load(self.model_path)
+        self.loop = SaccadeLoop(model, TargetVision(), self.centre_region, self.max_saccades)
+        self._log('info', f'foveation controller {os.path.abspath(self.model_path)} '
+                          f'({model.info_.get("samples", "?")} samples, {model.info_.get("epochs", "?")} epochs)')
+        return self
+
+    def _try_load_model(self):
         try:
-            model = FoveationController.load(self.model_path)
+            self.load_model()
         except ModelFileError as exc:
-            self.log.error(f'cannot load the foveation controller: {exc} '
-                           f'(train one with train_foveation --output {self.model_path})')
+            self._log('error', f'cannot load the foveation controller: {exc} '
+                               f'(train one with train_foveation --output {self.model_path})')
             self.loop = None
-            return False
-        self.loop = SaccadeLoop(model, TargetVision(), self.region, self.max_saccades)
-        self.log.info(f'foveation controller {os.path.abspath(self.model_path)} '
-                      f'({model.info_.get("samples", "?")} samples, {model.info_.get("epochs", "?")} epochs)')
-        return True
+        return self.loop is not None
+
+    # -- the step -----------------------------------------------------------
+    def __call__(self, topic, msg, t_ns):
+        if topic == self.goal_topic:
+            return self._on_goal(msg)
+        if topic not in (JOINT_STATES, LEFT_IMAGE, RIGHT_IMAGE):
+            return []
+        self.clock = _stamp(msg.header)
+        out = self._check_timeout()
+        if topic == JOINT_STATES:
+            return out + self._on_joint_states(msg)
+        return out + self._on_image('left' if topic == LEFT_IMAGE else 'right', msg)
+
+    def _header(self, frame_id=''):
+        """Stamped with the input clock, never the wall clock: replays give the same stamps."""
+        ns = 0 if self.clock is None else int(round(self.clock * 1e9))
+        stamp = messages.new_message('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000,
+                                     nanosec=ns % 1_000_000_000)
+        return messages.new_message('std_msgs/msg/Header', stamp=stamp, frame_id=frame_id)
 
     # -- goal and result --------------------------------------------------
     def _on_goal(self, msg):
         colour = str(msg.data).strip()
+        out = []
         if self.active:
-            self._finish(False, f'superseded by a new goal {colour!r}')
-        if self.loop is None and not self._load_model():
-            self._fail_now(colour, f'no foveation controller ({self.model_path})')
-            return
+            out = self._finish(False, f'superseded by a new goal {colour!r}')
+        if self.loop is None and not self._try_load_model():
+            return out + self._fail_now(colour, f'no foveation controller ({self.model_path})')
         try:
             self.loop.start(colour)
         except ValueError as exc:
-            self._fail_now(colour, str(exc))
-            return
+            return out + self._fail_now(colour, str(exc))
         self.active = True
         self.commanded = None
         self.settled_stamp = None
-        self.waiting_since = self.node.now()
-        self.log.info(f'goal: foveate the {colour} object')
+        self.waiting_since = None   # from the first stamped input after the goal
+        self._log('info', f'goal: foveate the {colour} object')
+        return out
 
     def _fail_now(self, colour, reason):
-        self.log.error(f'goal {colour!r} failed: {reason}')
-        self._publish_result({'success': False, 'saccade_count': 0, 'goal_colour': colour,
-                              'centre_region': self.region, 'target_left': [math.nan] * 2,
-                              'target_right': [math.nan] * 2, 'pan': math.nan, 'tilt': math.nan,
-                              'vergence': math.nan, 'foveated_image': None})
+        self._log('error', f'goal {colour!r} failed: {reason}')
+        return self._result({'success': False, 'saccade_count': 0, 'goal_colour': colour,
+                             'centre_region': self.centre_region, 'target_left': [math.nan] * 2,
+                             'target_right': [math.nan] * 2, 'pan': math.nan, 'tilt': math.nan,
+                             'vergence': math.nan, 'foveated_image': None})
 
     def _finish(self, success, reason, result=None):
         self.active = False
         if result is None:
             result = self.loop.result(False, reason, None, *(self.gaze[:2] if self.gaze else (math.nan, math.nan)))
-        (self.log.info if success else self.log.error)(
-            f'goal {self.loop.colour!r}: {"foveated" if success else "failed"} after {result["saccade_count"]} '
-            f'saccades: {reason}')
-        self._publish_result(result)
+        self._log('info' if success else 'error',
+                  f'goal {self.loop.colour!r}: {"foveated" if success else "failed"} after '
+                  f'{result["saccade_count"]} saccades: {reason}')
+        return self._result(result)
 
-    def _publish_result(self, r):
-        n = self.node
+    def _result(self, r):
         image = r.get('foveated_image')
         if image is not None:
-            image_msg = to_image_msg(n, np.ascontiguousarray(image), frame_id='foveated_left')
+            header = self._header('foveated_left')
+            image_msg = to_image_msg(messages, np.ascontiguousarray(image), stamp=header.stamp,
+                                     frame_id=header.frame_id)
         else:
-            image_msg = n.new_message('sensor_msgs/msg/Image', encoding='rgb8')
-        msg = n.new_message('eyehand_msgs/msg/FoveationResult',
-                            header=n.new_message('std_msgs/msg/Header', stamp=n.time_msg(), frame_id=''),
-                            success=bool(r['success']), saccade_count=int(r['saccade_count']),
-                            goal_colour=str(r['goal_colour']), centre_region=float(r['centre_region']),
-                            target_left=np.asarray(r['target_left'], dtype=float),
-                            target_right=np.asarray(r['target_right'], dtype=float),
-                            pan=float(r['pan']), tilt=float(r['tilt']), vergence=float(r['vergence']),
-                            foveated_image=image_msg)
-        self.result_pub.publish(msg)
+            image_msg = messages.new_message('sensor_msgs/msg/Image', encoding='rgb8')
+        msg = messages.new_message(
+            'eyehand_msgs/msg/FoveationResult', header=self._header(), success=bool(r['success']),
+            saccade_count=int(r['saccade_count']), goal_colour=str(r['goal_colour']),
+            centre_region=float(r['centre_region']), target_left=np.asarray(r['target_left'], dtype=float),
+            target_right=np.asarray(r['target_right'], dtype=float), pan=float(r['pan']), tilt=float(r['tilt']),
+            vergence=float(r['vergence']), foveated_image=image_msg)
+        return [(RESULT, msg)]
+
+    def _check_timeout(self):
+        if not self.active:
+            return []
+        if self.waiting_since is None:
+            self.waiting_since = self.clock
+        if self.clock - self.waiting_since > self.settle_timeout:
+            what = 'the head did not settle' if self.settled_stamp is None else 'no fresh stereo pair arrived'
+            return self._finish(False, f'{what} within {self.settle_timeout:g} s')
+        return []
 
     # -- inputs -----------------------------------------------------------
     def _on_joint_states(self, msg):
@@ -155,37 +199,36 @@ class FoveationNode:
             i, j = names.index('pan_joint'), names.index('tilt_joint')
             pan, tilt = float(msg.position[i]), float(msg.position[j])
         except (ValueError, IndexError):
-            return  # a joint state of other joints only (e.g. the arm)
+            return []   # a joint state of other joints only (e.g. the arm)
         if not (math.isfinite(pan) and math.isfinite(tilt)):
-            now = self.node.now()
-            if self.active or now - self._nan_logged > 1.0:   # at most once a second while idle
-                self.log.error(f'joint state with non-finite pan/tilt ({pan}, {tilt}): ignored')
-                self._nan_logged = now
-            if self.active:
-                self._finish(False, 'non-finite joint state for pan/tilt')
-            return
+            if self.active or self.clock - self._nan_logged > 1.0:   # at most once a second while idle
+                self._log('error', f'joint state with non-finite pan/tilt ({pan}, {tilt}): ignored')
+                self._nan_logged = self.clock
+            return self._finish(False, 'non-finite joint state for pan/tilt') if self.active else []
         stamp = _stamp(msg.header)
         velocity = msg.velocity if len(msg.velocity) == len(names) else None
         moving = velocity is not None and max(abs(float(velocity[i])), abs(float(velocity[j]))) > self.settle_velocity
         previous = self.gaze
         self.gaze = (pan, tilt, stamp)
+        out = []
         if self.loop is not None:
-            self.gaze_pub.publish(self.node.new_message(
-                'eyehand_msgs/msg/GazeState', header=msg.header, pan=pan, tilt=tilt, vergence=self.loop.vergence))
+            out.append((GAZE, messages.new_message('eyehand_msgs/msg/GazeState', header=msg.header, pan=pan,
+                                                   tilt=tilt, vergence=self.loop.vergence)))
         if not self.active or self.settled_stamp is not None:
-            return
+            return out
         at_command = self.commanded is None or (abs(pan - self.commanded[0]) <= self.settle_tolerance
                                                 and abs(tilt - self.commanded[1]) <= self.settle_tolerance)
         still = previous is not None and abs(pan - previous[0]) <= self.settle_tolerance / 4 \
             and abs(tilt - previous[1]) <= self.settle_tolerance / 4
         if at_command and still and not moving:
             self.settled_stamp = stamp
-            self._try_step()
+            out += self._try_step()
+        return out
 
     def _on_image(self, eye, msg):
         if not self.active:
             self.images[eye] = msg
-            return
+            return []
         try:
             image = from_image_msg(msg)
             if msg.encoding != 'rgb8':
@@ -194,37 +237,92 @@ class FoveationNode:
             if image.shape[:2] != (H, W):
                 raise ValueError(f'{image.shape[1]} x {image.shape[0]} pixels, expected {W} x {H}')
         except ValueError as exc:
-            self.log.error(f'{eye} image rejected: {exc}')
-            self._finish(False, f'bad {eye} image: {exc}')
-            return
+            self._log('error', f'{eye} image rejected: {exc}')
+            return self._finish(False, f'bad {eye} image: {exc}')
         self.images[eye] = msg
-        self._try_step()
+        return self._try_step()
 
     # -- the loop ---------------------------------------------------------
     def _try_step(self):
         if not self.active or self.settled_stamp is None:
-            return
+            return []
         left, right = self.images['left'], self.images['right']
         if left is None or right is None:
-            return
+            return []
         tl, tr = _stamp(left.header), _stamp(right.header)
         if abs(tl - tr) > self.stereo_tolerance or min(tl, tr) < self.settled_stamp:
-            return
+            return []
         pan, tilt, _ = self.gaze
         step = self.loop.step(from_image_msg(left).copy(), from_image_msg(right).copy(), pan, tilt)
         if step.done:
-            self._finish(step.success, step.reason, step.result)
-            return
+            return self._finish(step.success, step.reason, step.result)
         self.commanded = step.command
         self.settled_stamp = None
-        self.waiting_since = self.node.now()
-        self.command_pub.publish(self.node.new_message('std_msgs/msg/Float64MultiArray',
-                                                       data=np.asarray(step.command, dtype=float)))
+        self.waiting_since = self.clock
+        return [(PAN_TILT_COMMANDS, messages.new_message('std_msgs/msg/Float64MultiArray',
+                                                         data=np.asarray(step.command, dtype=float)))]
 
-    def _check_timeout(self):
-        if self.active and self.node.now() - self.waiting_since > self.settle_timeout:
-            what = 'the head did not settle' if self.settled_stamp is None else 'no fresh stereo pair arrived'
-            self._finish(False, f'{what} within {self.settle_timeout:g} s')
+
+def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
+                settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL):
+    """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
+    the keywords are the node's parameters."""
+    from eyehand_common.replay import ReplayError
+
+    step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
+                         settle_timeout_s, stereo_stamp_tolerance_s, goal_topic)
+    try:
+        return step.load_model()
+    except ModelFileError as exc:
+        raise ReplayError(f'foveation: {exc}') from None
+
+
+class FoveationNode:
+    def __init__(self, argv=None):
+        from eyehand_common.replay import attach_step
+
+        node = self.node = create_node('foveation_node', argv)
+        self.recorder = None
+        try:
+            p = node.declare_parameter
+            model_path = p('model_path', '', 'Foveation controller file (empty: $EYEHAND_DATA_DIR/'
+                           'foveation_controller.npz, default ./data/)') or default_model_path()
+            region = p('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
+                       validate=_in_range(0.0, 1.0))
+            max_saccades = p('max_saccades', 10, 'Saccades before a goal fails',
+                             validate=lambda v: None if v >= 1 else 'must be >= 1')
+            settle_tolerance = p('settle_tolerance_rad', 0.002, 'Head settled: |joint - command| below this (rad)',
+                                 validate=lambda v: None if v > 0 else 'must be > 0')
+            settle_velocity = p('settle_velocity_rad_s', 0.02, 'Head settled: |joint velocity| below this (rad/s)',
+                                validate=lambda v: None if v > 0 else 'must be > 0')
+            settle_timeout = p('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled and '
+                               'delivered fresh images within this time (s, stamps of the joint states and images)',
+                               validate=lambda v: None if v > 0 else 'must be > 0')
+            stereo_tolerance = p('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps this '
+                                 'close form a stereo pair (s)', validate=lambda v: None if v >= 0 else 'must be >= 0')
+            goal_topic = p('goal_topic', GOAL, 'Goal colour topic (std_msgs/String)')
+            bag_path = p('bag_path', '', 'Record the inputs and outputs in the order this node saw them to a new '
+                                         'rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
+            self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,
+                                      settle_timeout, stereo_tolerance, goal_topic, logger=node.get_logger())
+            self.step._try_load_model()
+            if bag_path:
+                from eyehand_common.bag import BagError, BagRecorder
+                try:
+                    self.recorder = BagRecorder(bag_path)
+                except BagError as exc:
+                    raise ParameterError(f'bag_path: {exc}') from None
+            attach_step(node, self.step, recorder=self.recorder)
+        except Exception:
+            self.destroy()
+            node.destroy()
+            raise
+        if bag_path:
+            node.get_logger().info(f'recording inputs and outputs to {bag_path}')
+
+    def destroy(self):
+        if self.recorder is not None:
+            self.recorder.close()
 
 
 def main(argv=None):
