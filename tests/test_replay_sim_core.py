@@ -50,3 +50,12 @@ def test_replay_step_loads_the_controller_or_names_the_file(model_path, tmp_path
     assert step.inputs[-1] == '/my/goal' and step.types['/my/goal'] == 'std_msgs/msg/String'
     with pytest.raises(ReplayError, match='missing.npz'):
         replay_step(tmp_path / 'missing.npz')
+
+
+def test_node_refuses_to_overwrite_a_bag(model_path, tmp_path):  # noqa: F811
+    from eyehand_common.transport import ParameterError
+    from eyehand_foveation.node import FoveationNode
+
+    (tmp_path / 'bag').mkdir()
+    with pytest.raises(ParameterError, match='bag_path: .*exists already'):
+        FoveationNode(['--ros-args', '-p', f'model_path:={model_path}', '-p', f'bag_path:={tmp_path / "bag"}'])
