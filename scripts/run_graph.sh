@@ -112,7 +112,9 @@ node_died() {
   return 1
 }
 
-"$bin/eval_combined" --trials "$trials" --seed "$seed" --num-objects "$num_objects" \
+recorded=()
+[ "$bag" = 1 ] && recorded=(--recorded)
+"$bin/eval_combined" --trials "$trials" --seed "$seed" --num-objects "$num_objects" "${recorded[@]}" \
   --json "$run_dir/combined.json" >"$run_dir/eval_combined.out" &
 eval_pid=$!
 died=0
