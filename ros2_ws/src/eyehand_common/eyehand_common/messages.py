@@ -7,6 +7,7 @@ are rosbags dataclasses; CDR is rosbags' serialiser (what ROS 2 writes).
 import difflib
 import functools
 import os
+import struct
 import sys
 from pathlib import Path
 
@@ -270,6 +271,10 @@ def serialize_into(msg, typename=None, buffer=None, align=1):
     name = check_type(typename) if typename else got
     if got is None or got != name:
         raise MessageTypeError(f'cannot serialise a {got or type(msg).__name__} as {name}')
+    if name == IMAGE:
+        view = _serialize_image(msg, buffer, align)
+        if view is not None:
+            return view
     store = typestore()
     msgdef = store.get_msgdef(name)
     try:
@@ -297,6 +302,10 @@ def deserialize(data, typename):
     Numeric arrays of the message are views on ``data`` (no copy).
     """
     name = check_type(typename)
+    if name == IMAGE:
+        msg = _deserialize_image(data)
+        if msg is not None:
+            return msg
     store = typestore()
     try:
         msg = store.deserialize_cdr(memoryview(data), name)
@@ -307,6 +316,90 @@ def deserialize(data, typename):
     if size > len(data):
         raise MalformedMessageError(f'malformed {name} sample: {len(data)} bytes, its fields need {size}')
     return msg
+
+
+# sensor_msgs/Image is most of the bytes a graph moves: one hand-written codec for it, byte-identical to
+# rosbags' generated one, writes every byte (gaps and padding included) so a reused buffer needs no clearing
+IMAGE = 'sensor_msgs/msg/Image'
+_IMAGE_HEAD = struct.Struct('<4siII')  # encapsulation, stamp.sec, stamp.nanosec, len(frame_id)
+_IMAGE_SIZE = struct.Struct('<III')  # height, width, len(encoding)
+_IMAGE_STEP = struct.Struct('<II')  # step, len(data)
+_U32 = struct.Struct('<I')
+_XCDR1_LE = b'\x00\x01\x00\x00'
+_ZEROS = bytes(8)
+
+
+def _serialize_image(msg, buffer, align):
+    """CDR of an Image in ``buffer``; None when a field is not what new_message makes (rosbags' path decides)."""
+    header = msg.header
+    data = msg.data
+    if (type(data) is not np.ndarray or data.dtype != np.uint8 or data.ndim != 1 or not data.flags.c_contiguous
+            or type(header.frame_id) is not str or type(msg.encoding) is not str):
+        return None
+    frame = header.frame_id.encode()
+    encoding = msg.encoding.encode()
+    stamp = header.stamp
+    body = 12 + len(frame) + 1  # CDR offsets count from the end of the 4-byte encapsulation
+    gap_size = -body % 4
+    body += gap_size + 12 + len(encoding) + 1 + 1
+    gap_step = -body % 4
+    try:
+        prefix = b''.join((
+            _IMAGE_HEAD.pack(_XCDR1_LE, stamp.sec, stamp.nanosec, len(frame) + 1), frame, _ZEROS[:1 + gap_size],
+            _IMAGE_SIZE.pack(msg.height, msg.width, len(encoding) + 1), encoding,
+            b'\x00', bytes((msg.is_bigendian,)), _ZEROS[:gap_step], _IMAGE_STEP.pack(msg.step, data.size)))
+    except (struct.error, TypeError, ValueError) as exc:
+        raise MessageTypeError(f'cannot serialise {IMAGE}: {type(exc).__name__}: {exc}') from None
+    start = len(prefix)
+    size = start + data.size
+    padded = size + (-size % align)
+    if buffer is None or len(buffer) < padded:
+        buffer = bytearray(padded)
+    view = memoryview(buffer)[:padded]
+    view[:start] = prefix
+    view[start:size] = data
+    view[size:padded] = _ZEROS[:padded - size]
+    return view
+
+
+def _deserialize_image(data):
+    """The Image in little-endian CDR ``data`` as views on it; None when anything is off (rosbags' path decides)."""
+    try:
+        raw = memoryview(data)
+        if raw[:2] != b'\x00\x01':
+            return None
+        total = len(raw)
+        sec, nanosec, n = _IMAGE_HEAD.unpack_from(raw, 0)[1:]
+        pos = 16 + n
+        if n < 1 or pos > total or raw[pos - 1] != 0:
+            return None
+        frame_id = bytes(raw[16:pos - 1]).decode()
+        pos += -pos % 4  # the encapsulation is 4 bytes: CDR alignment is the same counted from 0
+        height, width, n = _IMAGE_SIZE.unpack_from(raw, pos)
+        pos += 12 + n
+        if n < 1 or pos + 1 > total or raw[pos - 1] != 0:
+            return None
+        encoding = bytes(raw[pos - n:pos - 1]).decode()
+        is_bigendian = raw[pos]
+        pos += 1
+        pos += -pos % 4
+        step, n = _IMAGE_STEP.unpack_from(raw, pos)
+        pos += 8
+        if pos + n > total or total - (pos + n) > 3:
+            return None
+        pixels = np.frombuffer(raw, np.uint8, n, pos)
+    except (struct.error, UnicodeDecodeError, ValueError, TypeError):
+        return None
+    time_cls, header_cls, image_cls = _image_classes()
+    return image_cls(header=header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id=frame_id),
+                     height=height, width=width, encoding=encoding, is_bigendian=is_bigendian, step=step,
+                     data=pixels)
+
+
+@functools.lru_cache(maxsize=1)
+def _image_classes():
+    types = typestore().types
+    return types['builtin_interfaces/msg/Time'], types['std_msgs/msg/Header'], types[IMAGE]
 
 
 def message_definition(typename):
