@@ -185,6 +185,8 @@ def _converter(where, desc):
         low, high = int(info.min), int(info.max)
 
         def integer(v):
+            if type(v) is int and low <= v <= high:
+                return v
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
                 _fail(where, f'an integer ({base})', v)
             v = int(v)
@@ -205,6 +207,9 @@ def _converter(where, desc):
         dtype = _dtype(sub[1][0])
 
         def numeric(value):
+            if type(value) is np.ndarray and value.dtype == dtype and value.ndim == 1 and value.flags.c_contiguous:
+                check_length(value.size)
+                return value
             if isinstance(value, (bytes, bytearray, memoryview)) and dtype == np.uint8:
                 array = np.frombuffer(value, dtype=np.uint8)
             else:
@@ -248,13 +253,18 @@ def new_message(typename, **fields):
     Numeric arrays are numpy arrays (a uint8 image buffer is kept without copy
     when it is already contiguous uint8).
     """
-    name = check_type(typename)
-    cls, converters, defaults = _plan(name)
+    cls, converters, defaults = _plan(check_type(typename))
     if not converters.keys() >= fields.keys():
+        name = check_type(typename)
         unknown = sorted(set(fields) - set(converters))
         raise MessageTypeError(f'{name} has no field {", ".join(map(repr, unknown))}; '
                                f'fields: {", ".join(converters)}')
-    return cls(**{f: converters[f](fields[f]) if f in fields else make() for f, make in defaults.items()})
+    values = {f: converters[f](v) for f, v in fields.items()}
+    if len(values) < len(defaults):
+        for f, make in defaults.items():
+            if f not in values:
+                values[f] = make()
+    return cls(**values)
 
 
 def serialize(msg, typename=None):
