@@ -13,7 +13,8 @@
 # Environment: EYEHAND_FOVEATION_MODEL, EYEHAND_GRASP_MODEL (model files;
 # default data/graph/*.npz; EYEHAND_DATA_DIR replaces data/, also for the
 # training data), EYEHAND_PHYSICS_RATE_HZ (sim_node physics steps per
-# wall-clock second, 240 = real time), EYEHAND_TRANSPORT, ROS_DOMAIN_ID.
+# wall-clock second, 240 = real time), EYEHAND_RUNS_DIR (instead of runs/),
+# EYEHAND_TRANSPORT, ROS_DOMAIN_ID (on a shared machine pick a free domain).
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -26,7 +27,7 @@ while [ $# -gt 0 ]; do
     --storage) storage="$2"; shift 2 ;;
     --no-bag) bag=0; shift ;;
     --bag-without-images) images=0; shift ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_graph: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -42,7 +43,7 @@ export PYTHONUNBUFFERED=1
 models="${EYEHAND_DATA_DIR:-$root/data}/graph"
 fov_model="${EYEHAND_FOVEATION_MODEL:-$models/foveation_controller.npz}"
 grasp_model="${EYEHAND_GRASP_MODEL:-$models/eye_arm_model.npz}"
-run_dir="$root/runs/$(date -u +%Y%m%d-%H%M%S)"
+run_dir="${EYEHAND_RUNS_DIR:-$root/runs}/$(date -u +%Y%m%d-%H%M%S)"
 mkdir -p "$run_dir" "$(dirname "$fov_model")" "$(dirname "$grasp_model")"
 echo "run_graph: transport ${EYEHAND_TRANSPORT:-rclpy}, domain ${ROS_DOMAIN_ID:-0}, run folder $run_dir" >&2
 
@@ -74,7 +75,14 @@ cleanup() {
   wait 2>/dev/null
 }
 trap cleanup EXIT
-trap 'echo "run_graph: interrupted" >&2; exit 130' INT TERM
+interrupted() {
+  echo "run_graph: interrupted" >&2
+  cleanup
+  cat "$run_dir/eval_combined.out" 2>/dev/null
+  echo "run_graph: partial results $run_dir/combined.json, node logs in $run_dir"
+  exit 130
+}
+trap interrupted INT TERM
 
 start() {  # name, then its command line; own process group, log in the run folder
   local name="$1"; shift
