@@ -227,25 +227,33 @@ class DdsNode(NodeBase):
         end = time.monotonic() + max(0.0, timeout_s)
         while True:
             self._update_clock()
-            due, timer_wait = self._due_timers()
-            ran = False
-            if not due:
+            due, timer_wait = self._due_timers() if self._timers else ((), math.inf)
+            # samples already waiting are taken without a wait-set round trip (the usual case under load)
+            ran = self._take_all()
+            if not due and not ran:
                 wait = min(timer_wait, max(0.0, end - time.monotonic()))
                 if wait > 0:
                     self._waitset.wait(int(wait * 1e9))
-                self._update_clock()
-                due, _ = self._due_timers()
-            for sub in list(self._subscriptions):
-                for msg in sub.take_messages():
-                    ran = True
-                    sub.callback(msg)
-            now = self.now()
-            for timer in due:
-                if not timer.cancelled:
-                    ran = True
-                    timer.fire(now)
+                    self._update_clock()
+                    if self._timers:
+                        due, _ = self._due_timers()
+                    ran = self._take_all()
+            if due:
+                now = self.now()
+                for timer in due:
+                    if not timer.cancelled:
+                        ran = True
+                        timer.fire(now)
             if ran or time.monotonic() >= end:
                 return ran
+
+    def _take_all(self):
+        ran = False
+        for sub in list(self._subscriptions):
+            for msg in sub.take_messages():
+                ran = True
+                sub.callback(msg)
+        return ran
 
     def spin(self):
         while not self._destroyed:
