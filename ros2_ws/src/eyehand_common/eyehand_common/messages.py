@@ -247,19 +247,29 @@ def _plan(name):
     return typestore().types[name], converters, defaults
 
 
+_PLANS = {}  # the name as given -> _plan(name): one dict look-up per message
+
+
 def new_message(typename, **fields):
     """A message of ``typename``; fields not given get their defaults.
 
     Numeric arrays are numpy arrays (a uint8 image buffer is kept without copy
     when it is already contiguous uint8).
     """
-    cls, converters, defaults = _plan(check_type(typename))
-    if not converters.keys() >= fields.keys():
-        name = check_type(typename)
+    plan = _PLANS.get(typename) if type(typename) is str else None
+    if plan is None:
+        plan = _PLANS[typename] = _plan(check_type(typename))
+    cls, converters, defaults = plan
+    values = {}
+    try:
+        for f, v in fields.items():
+            values[f] = converters[f](v)
+    except KeyError:
+        if converters.keys() >= fields.keys():
+            raise
         unknown = sorted(set(fields) - set(converters))
-        raise MessageTypeError(f'{name} has no field {", ".join(map(repr, unknown))}; '
-                               f'fields: {", ".join(converters)}')
-    values = {f: converters[f](v) for f, v in fields.items()}
+        raise MessageTypeError(f'{check_type(typename)} has no field {", ".join(map(repr, unknown))}; '
+                               f'fields: {", ".join(converters)}') from None
     if len(values) < len(defaults):
         for f, make in defaults.items():
             if f not in values:
