@@ -371,3 +371,40 @@ def test_the_descent_takes_the_short_way_round():
     pre[0], grasp[0] = 2.9, -2.9
     p, g = gn.nearest_postures(pre, grasp)
     assert g[0] == pytest.approx(-2.9)
+
+
+def test_the_lift_starts_when_the_fingers_have_closed_and_stopped(scene):
+    d, first, _, _ = run_sequence(scene)
+    grasp = first[0][1].grasp_posture
+    d.feed(gn.ARM_STATUS, status('done', d))
+    closing = [0.060, 0.060, 0.050, 0.038, 0.027, 0.02400, 0.02401]
+    sent = [d.joints(dt=0.02, arm=grasp, opening=o) for o in closing]
+    assert [bool(s) for s in sent] == [False] * 6 + [True]      # moving in, then still: lift
+    # fingers that never come to rest are given gripper_close_s
+    d, first, _, _ = run_sequence(scene)
+    d.feed(gn.ARM_STATUS, status('done', d))
+    got = [bool(d.joints(dt=0.1, arm=grasp, opening=0.05 - 0.001 * i)) for i in range(25)]
+    assert got.index(True) + 1 == round(d.step.gripper_close_s / 0.1)     # the sample 2 s after "done"
+
+
+def test_outputs_do_not_depend_on_how_status_and_joint_states_interleave(scene):
+    def episode(status_first):
+        d, first, closed, lifted = run_sequence(scene)
+        grasp, pre = first[0][1].grasp_posture, first[0][1].pre_grasp_posture
+        d.joints(steps=3, arm=grasp)
+        if status_first:
+            d.feed(gn.ARM_STATUS, status('done', d))
+            d.joints(arm=grasp)
+        else:
+            d.joints(arm=grasp)
+            d.feed(gn.ARM_STATUS, status('done', d))
+        d.joints(steps=4, arm=grasp, opening=closed)
+        d.joints(steps=3, arm=pre, opening=closed)
+        d.feed(gn.ARM_STATUS, status('done', d))
+        streams = {}
+        for t, m in d.out:
+            streams.setdefault(t, []).append(m)
+        return streams
+    a, b = episode(True), episode(False)
+    assert [m.outcome for m in a[gn.GRASP_RESULT]] == ['grasped']
+    assert compare_streams(a, b) == []

@@ -68,6 +68,9 @@ TOPIC_QOS = {
 HELD_MIN_OPENING = 0.5 * config.BRICK_SIZE[1]
 # a posture right at a limit (the wrist rolls reach +-pi) leaves the controller's tracking error no room
 LIMIT_MARGIN_RAD = 0.01
+# fingers that moved in by this much and then by less than FINGERS_STILL_M between two joint states
+FINGERS_MOVED_M = 0.002
+FINGERS_STILL_M = 2e-5
 # a foveated target lies a few pixels (a degree or so) off the line of sight; more means a bad result
 MAX_GAZE_CORRECTION_RAD = math.radians(5.0)
 
@@ -164,7 +167,7 @@ class GraspSequence:
     types = TOPIC_TYPES
     qos = TOPIC_QOS
 
-    def __init__(self, model_path=None, target_colour='red', gripper_close_s=config.GRIPPER_TIME_S,
+    def __init__(self, model_path=None, target_colour='red', gripper_close_s=2.0,
                  image_timeout_s=2.0, motion_timeout_s=30.0, held_min_opening=HELD_MIN_OPENING,
                  max_velocity=config.ARM_MAX_VELOCITY, gaze_correction=True, logger=None):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
@@ -191,9 +194,10 @@ class GraspSequence:
         if self.logger is not None:
             getattr(self.logger, level)(text)
 
-    def _header(self):
-        """Stamped with the joint-state clock, never the wall clock: replays give the same stamps."""
-        ns = 0 if self.clock is None else int(round(self.clock * 1e9))
+    def _header(self, t=None):
+        """Stamped at ``t`` s or at the joint-state clock, never the wall clock: replays give the same stamps."""
+        t = self.clock if t is None else t
+        ns = 0 if t is None else int(round(t * 1e9))
         stamp = messages.new_message('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000,
                                      nanosec=ns % 1_000_000_000)
         return messages.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
@@ -201,16 +205,16 @@ class GraspSequence:
     def _plan_msg(self, a):
         nan6 = np.full(6, math.nan)
         return messages.new_message(
-            'eyehand_msgs/msg/GraspPlan', header=self._header(),
+            'eyehand_msgs/msg/GraspPlan', header=self._header(a.get('recalled_at')),
             pre_grasp_posture=a.get('pre_grasp', nan6), grasp_posture=a.get('grasp', nan6),
             recall_distance=float(a.get('recall_distance', math.nan)), winning_unit=int(a.get('winning_unit', -1)))
 
-    def _finish(self, a, success, outcome, reason='', lift_height=0.0):
+    def _finish(self, a, success, outcome, reason='', lift_height=0.0, t=None):
         self.phase = 'idle'
         self.attempt = None
         text = f'grasp {outcome}' + (f': {reason}' if reason else '')
         self._log('info' if success else 'error', text)
-        msg = messages.new_message('eyehand_msgs/msg/GraspResult', header=self._header(), success=bool(success),
+        msg = messages.new_message('eyehand_msgs/msg/GraspResult', header=self._header(t), success=bool(success),
                                    outcome=outcome, reason=reason, plan=self._plan_msg(a),
                                    lift_height=float(lift_height))
         return [(GRASP_RESULT, msg)]
@@ -344,13 +348,20 @@ class GraspSequence:
                           f'distance {distance:.3f})')
         self.phase = 'approach'
         a['since'] = self.clock
-        return [(GRASP_PLAN, self._plan_msg(a)), (ARM_TRAJECTORY, self._trajectory(a, [pre, grasp]))]
+        # stamps from the inputs' stamps, not from when they arrived: a replay of a bag recorded
+        # elsewhere (other arrival order) sends the same trajectories
+        a['recalled_at'] = _stamp_s(msg.header)
+        trajectory = self._trajectory(a, [pre, grasp], self.arm, a['recalled_at'])
+        return [(GRASP_PLAN, self._plan_msg(a)), (ARM_TRAJECTORY, trajectory)]
 
-    def _trajectory(self, a, postures):
-        header = self._header()
+    def _trajectory(self, a, postures, start, t):
+        header = self._header(t)
         # the controller names a trajectory in its status by the header stamp
         a['trajectory_id'] = f'{header.stamp.sec}.{header.stamp.nanosec:09d}'
-        return joint_trajectory(postures, self.arm, header, self.max_velocity)
+        trajectory = joint_trajectory(postures, start, header, self.max_velocity)
+        end = trajectory.points[-1].time_from_start
+        a['trajectory_end'] = t + end.sec + 1e-9 * end.nanosec
+        return trajectory
 
     def _on_status(self, msg):
         if self.phase not in ('approach', 'lift'):
@@ -368,6 +379,7 @@ class GraspSequence:
         if self.phase == 'approach':
             self.phase = 'close'
             a['since'] = self.clock
+            a['previous_opening'] = None
             return [(GRIPPER_COMMANDS, messages.new_message(
                 'std_msgs/msg/Float64MultiArray', data=np.full(len(config.GRIPPER_JOINTS), config.GRIPPER_CLOSED)))]
         a['opening_after_lift'] = self.opening
@@ -375,7 +387,8 @@ class GraspSequence:
         if held:
             lift = float(robot_model.forward_kinematics(a['pre_grasp'])[2, 3]
                          - robot_model.forward_kinematics(a['grasp'])[2, 3])
-            return self._finish(a, True, 'grasped', '', lift)
+            # stamped with the planned end of the lift (the arm is up by then), not the arrival of 'done'
+            return self._finish(a, True, 'grasped', '', lift, t=a['trajectory_end'])
         if a.get('closed_on_brick'):
             return self._finish(a, False, 'dropped', f'finger opening {self.opening:.4f} m after the lift')
         return self._finish(a, False, 'missed', f'the fingers closed to {a.get("opening_closed", math.nan):.4f} m: '
@@ -395,16 +408,22 @@ class GraspSequence:
         if self.phase in ('approach', 'lift') and waited > self.motion_timeout_s:
             return self._finish(a, False, 'timeout', f'the arm controller reported nothing within '
                                                      f'{self.motion_timeout_s:g} s of the {self.phase} trajectory')
-        if self.phase == 'close' and waited >= self.gripper_close_s:
-            a['opening_closed'] = self.opening
-            a['closed_on_brick'] = self.opening is not None and self.opening >= self.held_min_opening
-            self.phase = 'lift'
-            a['since'] = self.clock
-            return [(ARM_TRAJECTORY, self._trajectory(a, [a['pre_grasp']]))]
+        if self.phase == 'close' and self.opening is not None:
+            previous, a['previous_opening'] = a.get('previous_opening'), self.opening
+            # the fingers have closed when they moved in and stopped (on the brick or on each other);
+            # judged on the joint states alone, so the lift starts on the same sample in a replay
+            closed = (self.opening <= 2 * config.GRIPPER_OPEN - FINGERS_MOVED_M and previous is not None
+                      and abs(self.opening - previous) <= FINGERS_STILL_M)
+            if closed or waited >= self.gripper_close_s:
+                a['opening_closed'] = self.opening
+                a['closed_on_brick'] = self.opening >= self.held_min_opening
+                self.phase = 'lift'
+                a['since'] = self.clock
+                return [(ARM_TRAJECTORY, self._trajectory(a, [a['pre_grasp']], a['grasp'], self.clock))]
         return []
 
 
-def replay_step(model_path=None, target_colour='red', gripper_close_s=config.GRIPPER_TIME_S, image_timeout_s=2.0,
+def replay_step(model_path=None, target_colour='red', gripper_close_s=2.0, image_timeout_s=2.0,
                 motion_timeout_s=30.0, gaze_correction=True):
     """The grasp node's core step, for ``eyehand_replay --step eyehand_grasp.grasp_node:replay_step``."""
     return GraspSequence(model_path, target_colour, gripper_close_s, image_timeout_s, motion_timeout_s,
@@ -425,7 +444,7 @@ class GraspNode:
                                          f'$EYEHAND_DATA_DIR overrides the folder)')
         colour = p('target_colour', 'red', 'Goal colour of the brick: foveation results for it are grasped',
                    validate=lambda v: None if v.strip() else 'must not be empty')
-        close_s = p('gripper_close_s', float(config.GRIPPER_TIME_S), 'Time given to the closing fingers (s)',
+        close_s = p('gripper_close_s', 2.0, 'Longest wait for the closing fingers to stop before the lift (s)',
                     validate=_positive)
         image_s = p('image_timeout_s', 2.0, 'Fail when no left image comes within this time after the '
                                             'foveation result (s, joint-state clock)', validate=_positive)
