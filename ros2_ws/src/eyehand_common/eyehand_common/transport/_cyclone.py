@@ -5,7 +5,9 @@ This is the one module that touches cyclonedds' non-public C layer
 serialise every element of a ``sequence<uint8>`` in Python (~80 images/s).
 The payload is rosbags' CDR, byte-identical to what rmw_cyclonedds writes.
 """
+import ctypes
 import os
+import platform
 import sys
 import threading
 from importlib import metadata
@@ -73,6 +75,34 @@ def domain_id(environ=os.environ):
     return value
 
 
+# glibc hands each buffer over 128 kB (one 320x240 image) fresh pages from mmap, or trims the heap once two
+# are freed: every sample then page-faults through its whole size, in Cyclone's writer copy and in each
+# sample ddspy_take returns (about a third of a receive). Heap buffers of up to 32 MB make them reusable.
+MMAP_THRESHOLD_BYTES = 32 << 20
+TRIM_THRESHOLD_BYTES = 64 << 20
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def tune_allocator(environ=os.environ):
+    """Keep large sample buffers on glibc's heap; True when applied.
+
+    Skipped off glibc, with EYEHAND_DDS_TUNE_MALLOC=0, and when the user tunes malloc already
+    (GLIBC_TUNABLES or the MALLOC_*_ variables).
+    """
+    if environ.get('EYEHAND_DDS_TUNE_MALLOC', '1').strip().lower() in ('0', 'false', 'no', 'off'):
+        return False
+    if 'malloc' in environ.get('GLIBC_TUNABLES', '') or any(k.startswith('MALLOC_') for k in environ):
+        return False
+    if platform.libc_ver()[0] != 'glibc':
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) & bool(mallopt(_M_TRIM_THRESHOLD,
+                                                                                    TRIM_THRESHOLD_BYTES))
+
+
 _lock = threading.Lock()
 _participant = None
 _topics = {}
@@ -86,6 +116,7 @@ def participant():
     with _lock:
         if _participant is None:
             apply_local_config()
+            tune_allocator()
             did = domain_id()
             if cyclonedds_version() != TESTED_CYCLONEDDS:
                 sys.stderr.write(f'[WARN] eyehand dds transport: cyclonedds {cyclonedds_version()} installed, '
