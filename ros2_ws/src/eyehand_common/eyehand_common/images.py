@@ -9,7 +9,8 @@ def to_image_msg(node, image, stamp=None, frame_id=''):
 
     ``stamp`` is seconds, a builtin_interfaces/Time message, or None for the node's now.
     """
-    image = np.asarray(image)
+    if type(image) is not np.ndarray:
+        image = np.asarray(image)
     if image.dtype != np.uint8:
         raise ValueError(f'image must be uint8, got {image.dtype}')
     if image.ndim == 3 and image.shape[2] == 3:
@@ -18,7 +19,8 @@ def to_image_msg(node, image, stamp=None, frame_id=''):
         encoding = 'mono8'
     else:
         raise ValueError(f'image must be HxWx3 (rgb8) or HxW (mono8), got shape {image.shape}')
-    image = np.ascontiguousarray(image)
+    if not image.flags.c_contiguous:
+        image = np.ascontiguousarray(image)
     height, width = image.shape[:2]
     if stamp is None or isinstance(stamp, (int, float)):
         stamp = node.time_msg(stamp)

@@ -207,8 +207,9 @@ def _converter(where, desc):
         dtype = _dtype(sub[1][0])
 
         def numeric(value):
-            if type(value) is np.ndarray and value.dtype == dtype and value.ndim == 1 and value.flags.c_contiguous:
-                check_length(value.size)
+            if type(value) is np.ndarray and value.ndim == 1 and value.dtype == dtype and value.flags.c_contiguous:
+                if fixed or length:
+                    check_length(value.size)
                 return value
             if isinstance(value, (bytes, bytearray, memoryview)) and dtype == np.uint8:
                 array = np.frombuffer(value, dtype=np.uint8)
