@@ -9,3 +9,6 @@ VENV_BIN = pathlib.Path(sys.executable).parent
 
 # Tests run on the embedded DDS transport unless the caller chose otherwise.
 os.environ.setdefault('EYEHAND_TRANSPORT', 'dds')
+# One DDS domain per test session, away from the default domain 0 where a
+# user's own graph (or a second test run) may be talking.
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 200))
