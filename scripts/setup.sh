@@ -18,11 +18,21 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python"
 fi
 
 echo "eyehand: setting up $venv (pinned versions from requirements.txt, constraints.txt)" >&2
+log="$(mktemp)"
+trap 'rm -f "$log"' EXIT
+quiet() {  # run pip quietly; on failure show what it said
+  if ! "$@" >"$log" 2>&1; then
+    grep -v '^WARNING: Location' "$log" >&2
+    echo "eyehand: setup failed: $*" >&2
+    exit 1
+  fi
+}
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade 'pip>=24' 'setuptools==79.0.1' 'wheel==0.48.0'
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$root/requirements.txt" -c "$root/constraints.txt"
+pip=("$venv/bin/python" -m pip install --quiet --disable-pip-version-check)
+quiet "${pip[@]}" --upgrade 'pip>=24' 'setuptools==79.0.1' 'wheel==0.48.0'
+quiet "${pip[@]}" -r "$root/requirements.txt" -c "$root/constraints.txt"
 for pkg in eyehand_common eyehand_sim eyehand_foveation eyehand_grasp; do
-  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e "$root/ros2_ws/src/$pkg"
+  quiet "${pip[@]}" --no-deps --no-build-isolation -e "$root/ros2_ws/src/$pkg"
 done
 echo "$want" > "$stamp"
 echo "eyehand: environment ready; console scripts are in $venv/bin" >&2
