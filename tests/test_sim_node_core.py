@@ -130,3 +130,11 @@ def test_clock_bytes_are_what_ros2_writes(t):
     msg = messages.new_message('rosgraph_msgs/msg/Clock',
                                clock=messages.new_message('builtin_interfaces/msg/Time', sec=sec, nanosec=nanosec))
     assert clock_cdr(t) == messages.serialize(msg)
+
+
+def test_a_start_a_hair_past_a_limit_gives_a_path_inside_the_limits():
+    from eyehand_sim import robot_model
+    start = np.array([0.0, 0.5, 1.0, -math.pi - 1e-6, 0.3, math.pi + 1e-6])
+    path = parse_trajectory(ARM_JOINTS, [(A, 1.0)], start)
+    for t in np.linspace(0.0, 1.0, 11):
+        assert robot_model.within_limits(path.sample(t)[0])

@@ -145,7 +145,8 @@ def parse_trajectory(joint_names, points, start, max_velocity=config.ARM_MAX_VEL
     if len(points) == 0:
         raise CommandRejected('the trajectory has no points')
     order = [names.index(n) for n in ARM_JOINTS]
-    start = np.asarray(start, dtype=float).reshape(6)
+    # physics may leave a joint a hair past its limit; the path starts at the limit
+    start = np.clip(np.asarray(start, dtype=float).reshape(6), limits[:, 0], limits[:, 1])
     postures, times = [], []
     for i, (positions, t) in enumerate(points):
         positions = np.asarray(positions, dtype=float).reshape(-1)
