@@ -15,8 +15,9 @@ median run is reported; the JSON output keeps every run.
   ``--warmup`` images that are not counted.
 
 Transports: ``port`` (two eyehand nodes: to_image_msg + rosbags CDR + our DDS
-writer, callback with from_image_msg), ``raw`` (cyclonedds with pre-serialised
-bytes, no message objects), ``tcp`` (one TCP connection carrying the same bytes;
+writer, callback with from_image_msg), ``raw`` (cyclonedds-python's own C calls
+for CDR bytes, ``ddspy_write`` of pre-serialised bytes and ``ddspy_take``, no
+message objects), ``tcp`` (one TCP connection carrying the same bytes;
 TCP's own flow control keeps it lossless, so it streams without the ack window).
 The CPU column is each process's CPU time per image during the throughput run.
 
@@ -131,7 +132,9 @@ def receive_raw(args, expected):
     end = time.monotonic() + args.timeout
     while n < args.expect and time.monotonic() < end:
         waitset.wait(50_000_000)
-        for data, _ in reader.take():
+        for data, info in _cyclone.ddspy_take(reader.reader._ref, _cyclone.ANY_STATE, 64):
+            if not info.valid_data:
+                continue
             now = time.time()
             ok &= len(data) >= size
             if args.mode == 'latency':

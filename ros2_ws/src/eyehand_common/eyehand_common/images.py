@@ -1,6 +1,9 @@
 """numpy images <-> sensor_msgs/Image (rgb8, mono8), without copying where the layout allows."""
 import numpy as np
 
+from . import messages
+from .transport._common import seconds_to_sec_nanosec
+
 CHANNELS = {'rgb8': 3, 'bgr8': 3, 'mono8': 1, 'rgba8': 4, 'bgra8': 4}
 
 
@@ -22,6 +25,11 @@ def to_image_msg(node, image, stamp=None, frame_id=''):
     if not image.flags.c_contiguous:
         image = np.ascontiguousarray(image)
     height, width = image.shape[:2]
+    if node.new_message is messages.new_message and (stamp is None or type(stamp) in (int, float)):
+        # the dds adapter's messages, from fields checked here: built directly (a third of the time)
+        sec, nanosec = seconds_to_sec_nanosec(node.now() if stamp is None else stamp)
+        return messages.new_image(sec, nanosec, frame_id, height, width, encoding, image.strides[0],
+                                  image.reshape(-1))
     if stamp is None or isinstance(stamp, (int, float)):
         stamp = node.time_msg(stamp)
     header = node.new_message('std_msgs/msg/Header', stamp=stamp, frame_id=frame_id)

@@ -417,6 +417,18 @@ def _deserialize_image(data):
                      data=pixels)
 
 
+def new_image(sec, nanosec, frame_id, height, width, encoding, step, data):
+    """new_message('sensor_msgs/msg/Image', ...) for fields already known good (images.to_image_msg's):
+    ints, str, a flat C-contiguous uint8 array. Builds the three messages directly, without the converters."""
+    if type(frame_id) is not str:
+        raise MessageTypeError(f'std_msgs/msg/Header.frame_id: expected str, got {type(frame_id).__name__}')
+    if not (0 <= sec + 2**31 < 2**32 and 0 <= nanosec < 2**32):
+        raise MessageTypeError(f'builtin_interfaces/msg/Time: sec {sec}, nanosec {nanosec} out of range')
+    time_cls, header_cls, image_cls = _image_classes()
+    return image_cls(header=header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id=frame_id),
+                     height=height, width=width, encoding=encoding, is_bigendian=0, step=step, data=data)
+
+
 @functools.lru_cache(maxsize=1)
 def _image_classes():
     types = typestore().types

@@ -4,12 +4,18 @@ This is the one module that touches cyclonedds' non-public C layer
 (``ddspy_write`` / ``ddspy_take``): cyclonedds-python would otherwise
 serialise every element of a ``sequence<uint8>`` in Python (~80 images/s).
 The payload is rosbags' CDR, byte-identical to what rmw_cyclonedds writes.
+
+A large sample (an image) is taken without a copy, as rmw_cyclonedds takes a
+serialised message: ``dds_takecdr`` hands over Cyclone's sample, and its
+bytes are read in place, read-only, until the last view of them is gone.
+``ddspy_take`` would copy each sample twice (into a C buffer, then into bytes).
 """
 import ctypes
 import os
 import platform
 import sys
 import threading
+import weakref
 from importlib import metadata
 from pathlib import Path
 
@@ -229,21 +235,114 @@ class RawWriter:
         _delete(self.writer)
 
 
+class _Iovec(ctypes.Structure):
+    _fields_ = [('iov_base', ctypes.c_void_p), ('iov_len', ctypes.c_size_t)]  # POSIX struct iovec
+
+
+class SampleInfo(ctypes.Structure):
+    """dds_sample_info_t (dds.h); cyclonedds' SampleInfo has the same fields in the same order."""
+    _fields_ = [('sample_state', ctypes.c_int), ('view_state', ctypes.c_int), ('instance_state', ctypes.c_int),
+                ('valid_data', ctypes.c_bool), ('source_timestamp', ctypes.c_int64),
+                ('instance_handle', ctypes.c_uint64), ('publication_handle', ctypes.c_uint64),
+                ('disposed_generation_count', ctypes.c_uint32), ('no_writers_generation_count', ctypes.c_uint32),
+                ('sample_rank', ctypes.c_uint32), ('generation_rank', ctypes.c_uint32),
+                ('absolute_generation_rank', ctypes.c_uint32)]
+
+
+def _c_function(lib, name, restype, *argtypes):
+    function = getattr(lib, name)
+    function.restype = restype
+    function.argtypes = list(argtypes)
+    return function
+
+
+_cdr_api = []
+
+
+def cdr_api():
+    """libddsc's serialised-sample calls as ctypes functions, or None where they are not used.
+
+    None off POSIX (Windows lays out its iovec the other way round), without the
+    library, or with EYEHAND_DDS_ZERO_COPY=0 (every sample then copied by ddspy_take).
+    """
+    if not _cdr_api:
+        api = None
+        off = os.environ.get('EYEHAND_DDS_ZERO_COPY', '1').strip().lower() in ('0', 'false', 'no', 'off')
+        if IMPORT_ERROR is None and os.name == 'posix' and not off:
+            try:
+                from cyclonedds.internal import DDS
+                lib, vp, size_t = DDS._dll_handle, ctypes.c_void_p, ctypes.c_size_t
+                api = {
+                    'takecdr': _c_function(lib, 'dds_takecdr', ctypes.c_int32, ctypes.c_int32, vp, ctypes.c_uint32,
+                                           vp, ctypes.c_uint32),
+                    'size': _c_function(lib, 'ddsi_serdata_size', ctypes.c_uint32, vp),
+                    'to_ser': _c_function(lib, 'ddsi_serdata_to_ser', None, vp, size_t, size_t, vp),
+                    'to_ser_ref': _c_function(lib, 'ddsi_serdata_to_ser_ref', vp, vp, size_t, size_t, vp),
+                    'to_ser_unref': _c_function(lib, 'ddsi_serdata_to_ser_unref', None, vp, vp),
+                    'unref': _c_function(lib, 'ddsi_serdata_unref', None, vp),
+                }
+            except (ImportError, AttributeError):
+                api = None
+        _cdr_api.append(api)
+    return _cdr_api[0]
+
+
 class RawReader:
-    """A DataReader whose samples come out as CDR bytes."""
+    """A DataReader whose samples come out as CDR bytes (a read-only memoryview for large ones)."""
+
+    BATCH = 64  # samples per take
+    ZERO_COPY_BYTES = 16 << 10  # smaller samples are copied into bytes: cheaper than keeping Cyclone's
 
     def __init__(self, name, typename, profile):
         self.typename = messages.check_type(typename)
         self.reader = DataReader(participant(), topic(name, self.typename), _qos(profile, self.typename, False))
         self.gid = self.reader.guid.bytes
         self.condition = ReadCondition(self.reader, ANY_STATE)
+        self._api = cdr_api()
+        if self._api is not None:
+            self._samples = (ctypes.c_void_p * self.BATCH)()
+            self._infos = (SampleInfo * self.BATCH)()
 
-    def take(self, n=64):
-        """Up to ``n`` valid samples as (bytes, SampleInfo), oldest first."""
-        ret = ddspy_take(self.reader._ref, ANY_STATE, n)
-        if isinstance(ret, int):
-            raise TransportError(f'DDS take failed on {self.reader.topic.get_name()} (return code {ret})')
-        return [(data, info) for data, info in ret if info.valid_data]
+    def take(self, n=BATCH):
+        """Up to ``n`` valid samples as (CDR bytes or read-only memoryview, SampleInfo), oldest first.
+
+        Not thread-safe: one thread takes from a reader at a time (the node's spin does).
+        """
+        if self._api is None:
+            ret = ddspy_take(self.reader._ref, ANY_STATE, n)
+            if isinstance(ret, int):
+                raise TransportError(f'DDS take failed on {self.reader.topic.get_name()} (return code {ret})')
+            return [(data, info) for data, info in ret if info.valid_data]
+        api, samples, infos = self._api, self._samples, self._infos
+        count = api['takecdr'](self.reader._ref, samples, min(n, self.BATCH), infos, ANY_STATE)
+        if count < 0:
+            raise TransportError(f'DDS take failed on {self.reader.topic.get_name()} (return code {count})')
+        out = []
+        for i in range(count):
+            serdata = samples[i]
+            if infos[i].valid_data:
+                out.append((self._bytes_of(serdata), SampleInfo.from_buffer_copy(infos[i])))
+            api['unref'](serdata)
+        return out
+
+    def _bytes_of(self, serdata):
+        api = self._api
+        size = api['size'](serdata)
+        iov = _Iovec()
+        ref = api['to_ser_ref'](serdata, 0, size, ctypes.byref(iov))
+        if size < self.ZERO_COPY_BYTES or iov.iov_len != size:  # small, or not in one piece: copied
+            data = ctypes.string_at(iov.iov_base, size) if iov.iov_len == size else None
+            api['to_ser_unref'](ref, ctypes.byref(iov))
+            if data is None:
+                buffer = ctypes.create_string_buffer(size)
+                api['to_ser'](serdata, 0, size, buffer)
+                data = buffer.raw
+            return data
+        view = (ctypes.c_char * size).from_address(iov.iov_base)
+        # Cyclone's reference to the bytes goes when the last view of them does (numpy arrays included)
+        release = weakref.finalize(view, api['to_ser_unref'], ref, ctypes.byref(iov))
+        release.atexit = False  # at exit Cyclone may be gone already: the memory goes with the process
+        return memoryview(view).cast('B').toreadonly()
 
     def matched_count(self):
         return len(self.reader.get_matched_publications())

@@ -147,8 +147,7 @@ class DdsNode(NodeBase):
     def set_parameter(self, name, value):
         return self._params.set(name, value)
 
-    def new_message(self, typename, **fields):
-        return messages.new_message(typename, **fields)
+    new_message = staticmethod(messages.new_message)  # images.to_image_msg knows it by identity
 
     def create_publisher(self, typename, topic, qos):
         self._check_alive()
