@@ -15,19 +15,9 @@ from eyehand_common import messages
 from eyehand_common.bag import BagError, BagRecorder, read_bag
 from eyehand_common.record import KNOWN_TOPICS, Recording, main, parse_topic
 from eyehand_common.transport import COMMAND, SENSOR_DATA, create_node
+from helpers import wait_for  # noqa: E402
 
 new = messages.new_message
-
-
-def wait_for(condition, timeout_s=10.0, spin=None):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        if spin is not None:
-            spin()
-        time.sleep(0.02)
-    return condition()
 
 
 def test_topic_specs():

@@ -1,6 +1,5 @@
 """The same core step live on the transport and in the offline replay: record a live run, replay it."""
 import threading
-import time
 
 from eyehand_common import messages
 from eyehand_common.bag import BagRecorder, read_bag
@@ -8,6 +7,7 @@ from eyehand_common.record import Recording, parse_topic
 from eyehand_common.replay import attach_step, replay
 from eyehand_common.transport import COMMAND, SENSOR_DATA, create_node
 from test_replay import COMMAND as COMMAND_TOPIC, JOINTS, RESULT, TARGET, SaccadeStep
+from helpers import wait_for  # noqa: E402
 
 new = messages.new_message
 
@@ -23,15 +23,6 @@ class CountingStep(SaccadeStep):
         out = super().__call__(topic, msg, t_ns)
         self.calls += 1
         return out
-
-
-def wait_for(condition, timeout_s=10.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.005)
-    return condition()
 
 
 def spin_until(node, stop):

@@ -14,6 +14,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E
 from eyehand_common import messages  # noqa: E402
 from eyehand_common.transport import COMMAND, LATCHED, SENSOR_DATA, create_node  # noqa: E402
 from eyehand_common.transport import _cyclone  # noqa: E402
+from helpers import wait_for  # noqa: E402
 
 STANDARD = ['sensor_msgs/msg/Image', 'sensor_msgs/msg/CameraInfo', 'sensor_msgs/msg/JointState',
             'trajectory_msgs/msg/JointTrajectory', 'std_msgs/msg/Float64MultiArray', 'rosgraph_msgs/msg/Clock']
@@ -56,15 +57,6 @@ def independent_store():
         types.update(get_types_from_msg(path.read_text(), f'eyehand_msgs/msg/{path.stem}'))
     store.register(types)
     return store
-
-
-def wait_for(predicate, timeout_s=5.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 @pytest.fixture(scope='module')

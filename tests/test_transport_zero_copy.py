@@ -10,18 +10,10 @@ import pytest
 from eyehand_common import messages
 from eyehand_common.images import from_image_msg, to_image_msg
 from eyehand_common.transport import COMMAND, _cyclone, create_node
+from helpers import wait_for  # noqa: E402
 
 IMAGE = 'sensor_msgs/msg/Image'
 pytestmark = pytest.mark.skipif(_cyclone.cdr_api() is None, reason='zero-copy take is POSIX only')
-
-
-def wait_for(predicate, timeout_s=5.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def image_cdr(seed, shape=(240, 320, 3)):
