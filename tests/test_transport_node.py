@@ -125,6 +125,43 @@ def test_run_node_spins_and_shuts_down_cleanly(sig):
             proc.wait(timeout=10)
 
 
+SLOW_CALLBACK = r'''
+import sys, time
+from eyehand_common.transport import create_node, run_node
+
+class Slow:
+    def __init__(self, argv):
+        self.node = create_node('slow', argv)
+        self.node.create_timer(0.05, self.tick)
+
+    def tick(self):
+        print('callback started', flush=True)
+        time.sleep(0.5)
+        print('callback finished', flush=True)
+
+run_node(Slow, sys.argv)
+print('clean exit', flush=True)
+'''
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_signal_during_a_callback_lets_it_finish(sig):
+    # a callback cut short leaves half its work done (an input recorded without its outputs)
+    proc = subprocess.Popen([sys.executable, '-c', SLOW_CALLBACK], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=dict(os.environ))
+    try:
+        assert proc.stdout.readline().strip() == 'callback started'
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=15)
+        assert proc.returncode == 0, err
+        assert out.strip().splitlines() == ['callback finished', 'clean exit'], out
+        assert 'Traceback' not in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 def test_timer_period_and_spin_once_timeout():
     node = create_node('timer_node')
     try:

@@ -16,7 +16,8 @@ default, description, validate) / get_parameter / set_parameter (ParameterError
 when rejected), create_publisher / create_subscription (QoS SENSOR_DATA,
 COMMAND, LATCHED, CLOCK or a depth), create_timer(period_s, cb), destroy_*,
 new_message(type, **fields), now() (sim time from /clock with use_sim_time),
-time_msg(t=None), spin_once(timeout_s), spin(), destroy(). Publisher: publish,
+time_msg(t=None), spin_once(timeout_s), spin(), destroy(); run_node(factory) is the
+ros2/demos main() (SIGINT/SIGTERM stop it between callbacks on dds). Publisher: publish,
 get_subscription_count. Subscription: get_publisher_count. Timer: cancel,
 is_canceled.
 
@@ -96,19 +97,40 @@ def _terminate(signum, frame):
     raise KeyboardInterrupt
 
 
+class _StopRequest:
+    """SIGINT/SIGTERM on the dds adapter: the node stops between callbacks, never inside one.
+
+    A callback cut short would leave half its work done (an input recorded
+    without its outputs); a second signal while the first waits stops at once.
+    """
+
+    def __init__(self):
+        self.requested = False
+
+    def __call__(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+
 def run_node(factory, argv=None):
     """The ros2/demos main(): ``factory(argv)`` -> a Node (or an object with ``.node``), spin, clean up.
 
     Parameter errors print one line on stderr and exit with code 2; a
     transport that cannot start, or an unknown message type, with code 1.
+    SIGINT and SIGTERM (what launch tools send) end it cleanly with code 0:
+    rclpy's own handlers do it on rclpy, on dds the spin stops between callbacks.
     """
     obj = node = None
     shutdown = None
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminate)  # as Ctrl-C: clean up, exit 0 (launch tools send SIGTERM)
+    stop = None
+    main_thread = threading.current_thread() is threading.main_thread()
+    if main_thread:
+        signal.signal(signal.SIGTERM, _terminate)  # until the node spins: abort its construction
     try:
         try:
-            if select_transport() == 'rclpy':
+            transport = select_transport()
+            if transport == 'rclpy':
                 from .rclpy_adapter import shutdown
             obj = factory(argv)
             node = _node_of(obj)
@@ -118,13 +140,21 @@ def run_node(factory, argv=None):
         except (TransportError, MessageTypeError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             raise SystemExit(1) from None
-        node.spin()
+        if transport == 'dds' and main_thread:
+            stop = _StopRequest()
+            signal.signal(signal.SIGINT, stop)
+            signal.signal(signal.SIGTERM, stop)
+            node.spin(until=lambda: stop.requested)
+        else:
+            node.spin()
     except KeyboardInterrupt:
         pass
     except Exception as exc:
         if type(exc).__name__ != 'ExternalShutdownException':
             raise
     finally:
+        if stop is not None:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         if obj is not None and obj is not node and callable(getattr(obj, 'destroy', None)):
             obj.destroy()
         if node is not None:

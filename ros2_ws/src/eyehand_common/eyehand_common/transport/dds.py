@@ -254,8 +254,9 @@ class DdsNode(NodeBase):
                 sub.callback(msg)
         return ran
 
-    def spin(self):
-        while not self._destroyed:
+    def spin(self, until=None):
+        """Spin until the node is destroyed, or until ``until()`` is true (checked between callbacks)."""
+        while not self._destroyed and not (until is not None and until()):
             self.spin_once(0.1)
 
     def destroy(self):
