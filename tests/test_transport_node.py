@@ -108,23 +108,6 @@ def test_run_node_rejects_a_bad_parameter_with_one_line_and_code_2():
     assert proc.stderr.strip() == 'error: talker: parameter rate_hz=-5.0 rejected: must be > 0'
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_run_node_spins_and_shuts_down_cleanly(sig):
-    proc = subprocess.Popen([sys.executable, '-c', RUN_NODE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=dict(os.environ))
-    try:
-        assert proc.stdout.readline().strip() == 'ticking'
-        proc.send_signal(sig)
-        out, err = proc.communicate(timeout=15)
-        assert proc.returncode == 0, err
-        assert out.strip() == 'clean exit'
-        assert 'Traceback' not in err
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-
-
 SLOW_CALLBACK = r'''
 import sys, time
 from eyehand_common.transport import create_node, run_node
@@ -144,22 +127,35 @@ print('clean exit', flush=True)
 '''
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_a_signal_during_a_callback_lets_it_finish(sig):
-    # a callback cut short leaves half its work done (an input recorded without its outputs)
-    proc = subprocess.Popen([sys.executable, '-c', SLOW_CALLBACK], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+
+def signalled(script, first_line, sig):
+    """Run ``script`` until it prints ``first_line``, send ``sig``; its return code, later stdout lines, stderr."""
+    proc = subprocess.Popen([sys.executable, '-c', script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=dict(os.environ))
     try:
-        assert proc.stdout.readline().strip() == 'callback started'
+        assert proc.stdout.readline().strip() == first_line
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=15)
-        assert proc.returncode == 0, err
-        assert out.strip().splitlines() == ['callback finished', 'clean exit'], out
-        assert 'Traceback' not in err
+        return proc.returncode, out.strip().splitlines(), err
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=10)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_run_node_spins_and_shuts_down_cleanly(sig):
+    code, out, err = signalled(RUN_NODE, 'ticking', sig)
+    assert code == 0 and 'Traceback' not in err, err
+    assert out == ['clean exit']
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_signal_during_a_callback_lets_it_finish(sig):
+    # a callback cut short leaves half its work done (an input recorded without its outputs)
+    code, out, err = signalled(SLOW_CALLBACK, 'callback started', sig)
+    assert code == 0 and 'Traceback' not in err, err
+    assert out == ['callback finished', 'clean exit']
 
 
 def test_timer_period_and_spin_once_timeout():
