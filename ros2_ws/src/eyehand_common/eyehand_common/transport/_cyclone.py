@@ -318,31 +318,32 @@ class RawReader:
         if count < 0:
             raise TransportError(f'DDS take failed on {self.reader.topic.get_name()} (return code {count})')
         out = []
-        for i in range(count):
-            serdata = samples[i]
-            if infos[i].valid_data:
-                out.append((self._bytes_of(serdata), SampleInfo.from_buffer_copy(infos[i])))
-            api['unref'](serdata)
+        try:
+            for i in range(count):
+                if infos[i].valid_data:
+                    out.append((self._bytes_of(samples[i]), SampleInfo.from_buffer_copy(infos[i])))
+        finally:
+            for i in range(count):
+                api['unref'](samples[i])
         return out
 
     def _bytes_of(self, serdata):
         api = self._api
         size = api['size'](serdata)
-        iov = _Iovec()
-        ref = api['to_ser_ref'](serdata, 0, size, ctypes.byref(iov))
-        if size < self.ZERO_COPY_BYTES or iov.iov_len != size:  # small, or not in one piece: copied
-            data = ctypes.string_at(iov.iov_base, size) if iov.iov_len == size else None
-            api['to_ser_unref'](ref, ctypes.byref(iov))
-            if data is None:
-                buffer = ctypes.create_string_buffer(size)
-                api['to_ser'](serdata, 0, size, buffer)
-                data = buffer.raw
-            return data
-        view = (ctypes.c_char * size).from_address(iov.iov_base)
-        # Cyclone's reference to the bytes goes when the last view of them does (numpy arrays included)
-        release = weakref.finalize(view, api['to_ser_unref'], ref, ctypes.byref(iov))
-        release.atexit = False  # at exit Cyclone may be gone already: the memory goes with the process
-        return memoryview(view).cast('B').toreadonly()
+        if size >= self.ZERO_COPY_BYTES:
+            iov = _Iovec()
+            ref = api['to_ser_ref'](serdata, 0, size, ctypes.byref(iov))
+            if ref and iov.iov_len == size:
+                view = (ctypes.c_char * size).from_address(iov.iov_base)
+                # Cyclone's reference to the bytes goes when the last view of them does (numpy arrays included)
+                release = weakref.finalize(view, api['to_ser_unref'], ref, ctypes.byref(iov))
+                release.atexit = False  # at exit Cyclone may be gone already: the memory goes with the process
+                return memoryview(view).cast('B').toreadonly()
+            if ref:  # not in one piece: copied like a small sample
+                api['to_ser_unref'](ref, ctypes.byref(iov))
+        buffer = ctypes.create_string_buffer(size)
+        api['to_ser'](serdata, 0, size, buffer)
+        return buffer.raw
 
     def matched_count(self):
         return len(self.reader.get_matched_publications())
