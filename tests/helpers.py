@@ -1,4 +1,7 @@
 """What several test modules share (tests/ is on sys.path: pytest puts a test file's folder there)."""
+import os
+import signal
+import subprocess
 import time
 
 
@@ -12,3 +15,28 @@ def wait_for(condition, timeout_s=10.0, spin=None, interval_s=0.01):
             spin()
         time.sleep(interval_s)
     return condition()
+
+
+def drive_graph(graph, command, env, timeout_s, nodes, log_dir, when_started=None):
+    """Start ``graph`` (eyehand_grasp.combined.GraphProcesses), run the driver ``command`` against it, stop it.
+
+    ``when_started()`` runs between the two. The graph is stopped and each node's log tail printed whatever
+    happens. Returns (driver return code, driver output, {node: exit code}).
+    """
+    driver = None
+    try:
+        graph.start()
+        if when_started is not None:
+            when_started()
+        driver = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  start_new_session=True)
+        out, _ = driver.communicate(timeout=timeout_s)
+        graph.check()
+    finally:
+        if driver is not None and driver.poll() is None:
+            os.killpg(driver.pid, signal.SIGKILL)
+            driver.wait(10)
+        codes = graph.stop()
+        for name in nodes:
+            print(f'--- {name}.log ---\n' + (log_dir / f'{name}.log').read_text()[-2000:])
+    return driver.returncode, out, codes

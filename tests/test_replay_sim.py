@@ -2,8 +2,6 @@
 the dds transport (one combined-experiment trial, goal red), the two controller nodes record their own
 inputs and outputs (``bag_path``), and each bag is replayed into the same core without the simulator."""
 import os
-import signal
-import subprocess
 import time
 
 import numpy as np
@@ -16,6 +14,7 @@ from eyehand_foveation.controller import FoveationController
 from eyehand_foveation.node import PAN_TILT_COMMANDS, RESULT as FOVEATION_RESULT
 from eyehand_foveation.node import replay_step as foveation_step
 from eyehand_grasp.combined import NODES, GraphProcesses
+from helpers import drive_graph
 from eyehand_grasp.grasp_node import ARM_TRAJECTORY, GRASP_PLAN, GRASP_RESULT, GRIPPER_COMMANDS
 from eyehand_grasp.grasp_node import replay_step as grasp_step
 from test_foveation_node import model_path  # noqa: F401  (the small foveation controller, trained in seconds)
@@ -60,26 +59,17 @@ def episode(model_path, grasp_data, tmp_path_factory):  # noqa: F811
     env = dict(os.environ, EYEHAND_TRANSPORT='dds', ROS_DOMAIN_ID=DOMAIN, PYTHONUNBUFFERED='1')
     graph = GraphProcesses(folder / 'logs', model_path, grasp_path, centre_region=CENTRE_REGION, env=env,
                            extra_args={name: ['-p', f'bag_path:={bag}'] for name, bag in bags.items()})
-    driver = None
-    try:
-        graph.start()
+
+    def nodes_ready():
         # the trial's goal goes out as soon as the goal topic is matched: the grasp node must be listening by then
         _wait_for_log(graph, 'grasp_node', 'grasp node ready', 40)
         _wait_for_log(graph, 'foveation_node', 'recording inputs and outputs', 40)
-        driver = subprocess.Popen([str(VENV_BIN / 'eval_combined'), '--trials', '1', '--seed', '0', '--timeout-s',
-                                   '40', '--graph-timeout-s', '40', '--hold-s', '0.2', '--no-progress'], env=env,
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                  start_new_session=True)
-        out, _ = driver.communicate(timeout=90)
-        graph.check()
-        assert driver.returncode == 0, out
-    finally:
-        if driver is not None and driver.poll() is None:
-            os.killpg(driver.pid, signal.SIGKILL)
-            driver.wait(10)
-        codes = graph.stop()
-        for name in NODES:
-            print(f'--- {name}.log ---\n' + (folder / 'logs' / f'{name}.log').read_text()[-2000:])
+
+    code, out, codes = drive_graph(
+        graph, [str(VENV_BIN / 'eval_combined'), '--trials', '1', '--seed', '0', '--timeout-s', '40',
+                '--graph-timeout-s', '40', '--hold-s', '0.2', '--no-progress'],
+        env, 90, NODES, folder / 'logs', when_started=nodes_ready)
+    assert code == 0, out
     # a clean SIGTERM exit closes the bags (index and metadata written)
     assert codes == {name: 0 for name in NODES}, codes
     return {'bags': bags, 'foveation_model': model_path, 'grasp_model': grasp_path, 'folder': folder}

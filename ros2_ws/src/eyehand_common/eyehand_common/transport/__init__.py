@@ -123,9 +123,9 @@ def run_node(factory, argv=None):
     """
     obj = node = None
     shutdown = None
-    stop = None
     main_thread = threading.current_thread() is threading.main_thread()
     if main_thread:
+        previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
         signal.signal(signal.SIGTERM, _terminate)  # until the node spins: abort its construction
     try:
         try:
@@ -153,11 +153,14 @@ def run_node(factory, argv=None):
         if type(exc).__name__ != 'ExternalShutdownException':
             raise
     finally:
-        if stop is not None:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-        if obj is not None and obj is not node and callable(getattr(obj, 'destroy', None)):
-            obj.destroy()
-        if node is not None:
-            node.destroy()
-        if shutdown is not None:
-            shutdown()
+        try:
+            if obj is not None and obj is not node and callable(getattr(obj, 'destroy', None)):
+                obj.destroy()
+            if node is not None:
+                node.destroy()
+            if shutdown is not None:
+                shutdown()
+        finally:
+            if main_thread:  # after the clean-up, which a signal must not cut short either
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
