@@ -40,3 +40,15 @@ def drive_graph(graph, command, env, timeout_s, nodes, log_dir, when_started=Non
         for name in nodes:
             print(f'--- {name}.log ---\n' + (log_dir / f'{name}.log').read_text()[-2000:])
     return driver.returncode, out, codes
+
+
+def spin_until(node, condition, timeout_s=10.0):
+    """Spin ``node`` (an rclpy node) until ``condition()`` holds; its value at ``timeout_s`` otherwise."""
+    import rclpy
+
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if condition():
+            return True
+        rclpy.spin_once(node, timeout_sec=0.01)
+    return condition()

@@ -7,11 +7,13 @@ endif()
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/ArmControllerStatus.msg"
   "msg/GazeState.msg"
   "msg/FoveationResult.msg"
   "msg/GraspPlan.msg"
@@ -19,7 +21,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectState.msg"
   "msg/SceneRequest.msg"
   "msg/SceneState.msg"
-  DEPENDENCIES std_msgs geometry_msgs sensor_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

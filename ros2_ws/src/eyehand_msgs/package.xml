@@ -3,13 +3,14 @@
 <package format="3">
   <name>eyehand_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the eyehand graph: gaze, foveation result, grasp plan and result, experiment scene.</description>
+  <description>Messages of the eyehand graph: arm controller status, gaze, foveation result, grasp plan and result, experiment scene.</description>
   <maintainer email="eyehand@example.org">eyehand developers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
+  <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>

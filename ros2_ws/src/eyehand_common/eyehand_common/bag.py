@@ -5,6 +5,7 @@ or ``.db3`` file) with every message definition embedded, our eyehand_msgs
 types included, so ``ros2 bag info/play`` and independent readers (``mcap`` +
 ``mcap-ros2-support``) open them without our code.
 """
+import functools
 import threading
 from pathlib import Path
 from typing import NamedTuple
@@ -42,21 +43,14 @@ def rosbag_qos(qos=None):
     """The offered QoS profile stored in the bag for a topic.
 
     ``qos`` is ``None`` (ROS 2's default: reliable, volatile, keep-last 10),
-    a history depth, one of the transport port's profiles (SENSOR_DATA,
-    COMMAND, LATCHED), an rclpy-style profile (``reliability``,
-    ``durability``, ``history``, ``depth`` naming the policies), or a
-    ``rosbags`` :class:`Qos`.
+    a history depth, an rclpy ``QoSProfile`` (those of
+    :mod:`eyehand_common.interfaces`), or a ``rosbags`` :class:`Qos`.
     """
     if isinstance(qos, Qos):
         return qos
     if qos is None or (isinstance(qos, int) and not isinstance(qos, bool)):
         depth = 10 if qos is None else qos
         reliability, durability, history = QosReliability.RELIABLE, QosDurability.VOLATILE, QosHistory.KEEP_LAST
-    elif hasattr(qos, 'reliable'):
-        depth = qos.depth
-        reliability = QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT
-        durability = QosDurability.TRANSIENT_LOCAL if getattr(qos, 'transient_local', False) else QosDurability.VOLATILE
-        history = QosHistory.KEEP_LAST
     else:
         def policy(enum, name, default):
             value = getattr(qos, name, None)
@@ -132,10 +126,9 @@ class BagRecorder:
         if isinstance(msg, (bytes, bytearray, memoryview)):
             data = bytes(msg)
         else:
-            try:
-                data = messages.serialize(msg, self._typenames[topic])
-            except messages.MessageTypeError as exc:
-                raise BagError(f'{topic}: {exc}') from None
+            if messages.typename_of(msg) != self._typenames[topic]:
+                raise BagError(f'{topic}: recorded as {self._typenames[topic]}, got a {messages.typename_of(msg)}')
+            data = messages.serialize(msg)
         with self._lock:
             self._check_open()
             self._writer.write(self._connections[topic], t_ns, data)
@@ -190,6 +183,14 @@ def _embedded_types(connections):
     return types
 
 
+def _importable(typename):
+    try:
+        messages.message_class(typename)
+    except messages.MessageTypeError:
+        return False
+    return True
+
+
 def _open_reader(path):
     path = Path(path)
     if not path.exists():
@@ -214,9 +215,10 @@ def bag_topics(path):
 def read_bag(path, topics=None, raw=False):
     """Iterate ``(topic, typename, t_ns, msg)`` over a bag in recorded order.
 
-    Messages are decoded with the project's type store when it knows a type
-    with the same definition hash, so they are the same classes the nodes
-    use; other types are decoded from the definitions embedded in the bag.
+    Messages of the types this environment has (ROS 2 Jazzy's and
+    eyehand_msgs, with the same definition hash) are decoded into their
+    generated classes, the ones the nodes use; other types into rosbags
+    dataclasses from the definitions embedded in the bag.
     ``raw=True`` yields the CDR bytes instead. ``topics`` restricts the
     iteration to those topics.
     """
@@ -229,7 +231,8 @@ def read_bag(path, topics=None, raw=False):
         if not raw and connections:
             store = messages.typestore()
             foreign = {c.id for c in connections
-                       if c.msgtype not in store.types or (c.digest and store.hash_rihs01(c.msgtype) != c.digest)}
+                       if c.msgtype not in store.types or (c.digest and store.hash_rihs01(c.msgtype) != c.digest)
+                       or not _importable(c.msgtype)}
             embedded = None
             if foreign:
                 embedded = get_typestore(Stores.EMPTY)
@@ -238,13 +241,14 @@ def read_bag(path, topics=None, raw=False):
                 except Exception as exc:
                     raise BagError(f'{path}: cannot use the message definitions embedded in the bag ({exc})') from None
             for c in connections:
-                decoders[c.id] = embedded if c.id in foreign else store
+                decoders[c.id] = (functools.partial(embedded.deserialize_cdr, typename=c.msgtype) if c.id in foreign
+                                  else functools.partial(messages.deserialize, typename=c.msgtype))
         for connection, t_ns, data in reader.messages(connections=connections):
             if raw:
                 msg = data
             else:
                 try:
-                    msg = decoders[connection.id].deserialize_cdr(data, connection.msgtype)
+                    msg = decoders[connection.id](data)
                 except Exception as exc:
                     raise BagError(f'{path}: {connection.topic} message at {t_ns} ns does not decode as '
                                    f'{connection.msgtype} ({exc})') from None

@@ -18,6 +18,7 @@ the node: a step that combines topics should pair them by stamp
 (:class:`ExactTimeStep`), or the node records its own inputs
 (``attach_step(..., recorder=...)``).
 """
+import array
 import dataclasses
 import math
 import os
@@ -138,62 +139,64 @@ def _check_steps(steps):
     return steps
 
 
-def attach_step(node, step, types=None, qos=None, recorder=None):
-    """Run ``step`` live on a transport node: subscribe its inputs, publish its outputs.
+def attach_step(node, step, recorder=None):
+    """Run ``step`` live on an rclpy node: subscribe its inputs, publish its outputs.
 
-    Inputs arrive as CDR bytes and are decoded with the project's type store,
-    outputs are serialised the same way, so the step sees the very message
-    classes :func:`replay` gives it, whatever the adapter (rclpy or dds).
-    ``types``/``qos`` map topics to type names and QoS profiles; they default
-    to ``step.types``/``step.qos`` when present, then to the graph's
-    :data:`eyehand_common.record.KNOWN_TOPICS`. With a ``recorder``
-    (:class:`eyehand_common.bag.BagRecorder`) the node records its own inputs
-    and outputs in the order the step saw them, the surest bag for a replay.
-    Returns the publishers.
+    Topic types and QoS come from :data:`eyehand_common.interfaces.TOPICS`,
+    or from ``step.types`` ({topic: generated class}) and ``step.qos`` for
+    topics outside the contract (a renamed goal topic). The step sees the
+    generated message classes, the same ones :func:`replay` gives it. With a
+    ``recorder`` (:class:`eyehand_common.bag.BagRecorder`) the node records
+    its own inputs (as the CDR bytes that arrived) and outputs in the order
+    the step saw them, the surest bag for a replay. Returns the publishers.
     """
     from eyehand_common import messages
-    from eyehand_common.record import KNOWN_TOPICS
-    from eyehand_common.transport import COMMAND
+    from eyehand_common.interfaces import DEFAULT, TOPICS
 
     _check_steps([step])
-    types = {**getattr(step, 'types', {}), **(types or {})}
-    qos = {**getattr(step, 'qos', {}), **(qos or {})}
+    types = dict(getattr(step, 'types', {}))
+    qos = dict(getattr(step, 'qos', {}))
 
-    def typename(topic):
-        name = types.get(topic) or KNOWN_TOPICS.get(topic, (None,))[0]
-        if name is None:
-            raise ReplayError(f'{step_name(step)}: no message type known for {topic}; give it in types')
-        return messages.check_type(name)
+    def contract(topic):
+        if topic in TOPICS:
+            return types.get(topic, TOPICS[topic].type), qos.get(topic, TOPICS[topic].qos)
+        if topic not in types:
+            raise ReplayError(f'{step_name(step)}: {topic} is not in the interface contract; give its type in '
+                              f'step.types')
+        return types[topic], qos.get(topic, DEFAULT)
 
-    def profile(topic):
-        return qos.get(topic) or KNOWN_TOPICS.get(topic, (None, COMMAND))[1]
+    publishers = {}
+    for topic in step.outputs:
+        cls, profile = contract(topic)
+        publishers[topic] = node.create_publisher(cls, topic, profile)
+        if recorder is not None:
+            recorder.add_topic(topic, messages.typename_of(cls), profile)
 
-    publishers = {t: node.create_publisher(typename(t), t, profile(t)) for t in step.outputs}
-    if recorder is not None:
-        for topic in tuple(step.inputs) + tuple(step.outputs):
-            if topic not in recorder.topics:
-                recorder.add_topic(topic, typename(topic), profile(topic))
-
-    def on_input(topic, input_type, data):
-        try:
-            msg = messages.deserialize(data, input_type)
-        except messages.MalformedMessageError as exc:
-            node.get_logger().error(f'{step_name(step)}: dropped a sample on {topic}: {exc}')
-            return
-        t_ns = round(node.now() * 1e9)
+    def handle(topic, msg, data):
+        t_ns = node.get_clock().now().nanoseconds
         if recorder is not None:
             recorder.write(topic, data, t_ns)
         for out_topic, out_msg in run_step(step, topic, msg, t_ns):
-            out = messages.serialize(out_msg, publishers[out_topic].typename)
+            publishers[out_topic].publish(out_msg)
             if recorder is not None:
-                recorder.write(out_topic, out, t_ns)
-            publishers[out_topic].publish_raw(out)
+                recorder.write(out_topic, out_msg, t_ns)
+
+    def on_raw(topic, cls, data):
+        try:
+            msg = messages.deserialize(data, messages.typename_of(cls))
+        except messages.MalformedMessageError as exc:
+            node.get_logger().error(f'{step_name(step)}: dropped a sample on {topic}: {exc}')
+            return
+        handle(topic, msg, data)
 
     for topic in step.inputs:
-        input_type = typename(topic)
-        node.create_subscription(input_type, topic,
-                                 lambda data, topic=topic, input_type=input_type: on_input(topic, input_type, data),
-                                 profile(topic), raw=True)
+        cls, profile = contract(topic)
+        if recorder is None:
+            node.create_subscription(cls, topic, lambda msg, topic=topic: handle(topic, msg, None), profile)
+        else:
+            recorder.add_topic(topic, messages.typename_of(cls), profile)
+            node.create_subscription(cls, topic, lambda data, topic=topic, cls=cls: on_raw(topic, cls, data),
+                                     profile, raw=True)
     return publishers
 
 
@@ -210,11 +213,19 @@ class Mismatch(NamedTuple):
 
 
 def _is_message(value):
-    return dataclasses.is_dataclass(value) and not isinstance(value, type)
+    if isinstance(value, type):
+        return False
+    return hasattr(type(value), 'get_fields_and_field_types') or dataclasses.is_dataclass(value)
 
 
 def _message_fields(msg):
+    if hasattr(type(msg), 'get_fields_and_field_types'):
+        return list(type(msg).get_fields_and_field_types())
     return [f.name for f in dataclasses.fields(msg) if not f.name.startswith('__')]
+
+
+def _message_type(msg):
+    return getattr(msg, '__msgtype__', None) or f'{type(msg).__module__.split(".")[0]}/msg/{type(msg).__name__}'
 
 
 def _ignored(path, ignore):
@@ -244,8 +255,7 @@ def compare_messages(recorded, replayed, rtol=0.0, atol=0.0, ignore=(), path='')
     if _is_message(recorded) or _is_message(replayed):
         if not (_is_message(recorded) and _is_message(replayed)):
             return [(here, type(recorded).__name__, type(replayed).__name__)]
-        rec_type = getattr(recorded, '__msgtype__', type(recorded).__name__)
-        rep_type = getattr(replayed, '__msgtype__', type(replayed).__name__)
+        rec_type, rep_type = _message_type(recorded), _message_type(replayed)
         if rec_type != rep_type:
             return [(here + '.<type>' if path else '<type>', rec_type, rep_type)]
         out = []
@@ -253,7 +263,7 @@ def compare_messages(recorded, replayed, rtol=0.0, atol=0.0, ignore=(), path='')
             sub = f'{path}.{name}' if path else name
             out.extend(compare_messages(getattr(recorded, name), getattr(replayed, name), rtol, atol, ignore, sub))
         return out
-    if isinstance(recorded, np.ndarray) or isinstance(replayed, np.ndarray):
+    if isinstance(recorded, (np.ndarray, array.array)) or isinstance(replayed, (np.ndarray, array.array)):
         a, b = np.asarray(recorded), np.asarray(replayed)
         if a.shape != b.shape:
             return [(f'{here}.shape', a.shape, b.shape)]

@@ -1,0 +1,147 @@
+"""What every eyehand node shares on top of rclpy: checked parameters and the ros2/demos ``main()``.
+
+    class SimNode(EyehandNode):
+        def __init__(self):
+            super().__init__('sim_node')
+            self.rate = self.declare('image_rate_hz', 10.0, 'Stereo image rate (Hz)', check=positive)
+
+    def main(args=None):
+        run(SimNode, args)
+
+``declare`` makes a ``ParameterDescriptor`` (description, range,
+``read_only`` unless the node applies changes) and registers the value's
+check with the node's one ``add_on_set_parameters_callback``, so a bad
+``-p name:=value`` stops the node with one line and a bad ``ros2 param
+set`` is refused with the reason, never accepted and then ignored.
+"""
+import math
+import sys
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import (
+    InvalidParameterTypeException, InvalidParameterValueException, ParameterAlreadyDeclaredException,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+class ParameterError(ValueError):
+    """A parameter value of the wrong type or failing its check."""
+
+
+def positive(value):
+    return None if math.isfinite(value) and value > 0 else 'must be a finite number > 0'
+
+
+def non_negative(value):
+    return None if math.isfinite(value) and value >= 0 else 'must be a finite number >= 0'
+
+
+def in_range(lo, hi):
+    """A check for lo <= value <= hi (numbers, both ends included)."""
+    def check(value):
+        return None if lo <= value <= hi else f'must be in [{lo:g}, {hi:g}]'
+    return check
+
+
+def _kind(default):
+    for kind in (bool, int, float, str):
+        if type(default) is kind:
+            return kind
+    raise ParameterError(f'unsupported parameter default {default!r}: use bool, int, float or str')
+
+
+def _coerce(kind, value):
+    """(value as ``kind``, None) or (None, reason); an int is a valid float (``-p rate:=10``)."""
+    if kind is float and type(value) in (int, float):
+        return float(value), None
+    if type(value) is kind:
+        return value, None
+    return None, f'expected {kind.__name__}, got {type(value).__name__}'
+
+
+def _short(value, limit=80):
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 5] + '...' + text[-2:]
+
+
+class EyehandNode(Node):
+    """An rclpy node whose parameters are declared with a description, a type, a range and a check."""
+
+    def __init__(self, node_name, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._checks = {}
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def declare(self, name, default, description, check=None, read_only=True, range=None):
+        """Declare ``name`` and return its value (``float`` parameters accept integers).
+
+        ``check(value)`` returns None or the reason a value is refused;
+        ``range`` = (lo, hi) goes into the descriptor (for ``ros2 param
+        describe``) and is enforced too. ``read_only=False`` only for
+        parameters whose new value the node applies.
+        """
+        kind = _kind(default)
+        descriptor = ParameterDescriptor(description=description, read_only=read_only,
+                                         dynamic_typing=kind is float)
+        if range is not None:
+            lo, hi = range
+            if kind is int:
+                descriptor.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+            else:
+                descriptor.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
+                                                                      step=0.0)]
+            bounded = in_range(lo, hi)
+            own = check
+            check = bounded if own is None else (lambda v: bounded(v) or own(v))
+        self._checks[name] = (kind, check)
+        try:
+            value = self.declare_parameter(name, default, descriptor).value
+        except (InvalidParameterValueException, InvalidParameterTypeException,
+                ParameterAlreadyDeclaredException) as exc:
+            reason = getattr(exc, 'reason', None) or str(exc)
+            raise ParameterError(f'{self.get_name()}: parameter {name} rejected: {reason}') from None
+        return _coerce(kind, value)[0]
+
+    def param(self, name):
+        """The current value of a parameter declared with :meth:`declare`."""
+        kind, _ = self._checks[name]
+        return _coerce(kind, self.get_parameter(name).value)[0]
+
+    def _on_set_parameters(self, parameters):
+        for p in parameters:
+            if p.name not in self._checks:
+                continue
+            kind, check = self._checks[p.name]
+            value, why = _coerce(kind, p.value)
+            if why is None and check is not None:
+                why = check(value)
+            if why:
+                return SetParametersResult(successful=False, reason=f'{p.name}={_short(p.value)}: {why}')
+        return SetParametersResult(successful=True)
+
+
+def run(node_class, args=None):
+    """The ros2/demos ``main()``: init, make the node, spin, destroy, shut down.
+
+    A refused parameter prints one line on stderr and exits with code 2;
+    Ctrl-C and SIGTERM (rclpy's signal handlers) end it with code 0.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if code:
+        raise SystemExit(code)
