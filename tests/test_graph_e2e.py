@@ -13,32 +13,6 @@ from helpers import drive_graph
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(300)]
 
 DOMAIN = str(160 + os.getpid() % 60)
-# enough for the eye-arm model to grasp most placements (about 96% graspable on test patterns), small
-# enough to collect and fit in about a minute
-GRASP_PATTERNS = 1200
-GRASP_UNITS = 80
-
-
-@pytest.fixture(scope='module')
-def models(tmp_path_factory):
-    """A foveation controller and an eye-arm model small enough to train in the test (tens of seconds)."""
-    from eyehand_foveation.collection import collect_geometric, make_geometry
-    from eyehand_foveation.controller import FoveationController
-    from eyehand_grasp.collection import collect_patterns
-    from eyehand_grasp.training import train
-
-    folder = tmp_path_factory.mktemp('graph_models')
-    _, sv = make_geometry()
-    s = collect_geometric(150000, seed=5, progress=False)
-    fov = FoveationController(n_hidden=30, epochs=1000, random_state=0).fit(s['X'], s['Y'], sv)
-    fov_path = fov.save(folder / 'foveation_controller.npz')
-    data = collect_patterns(GRASP_PATTERNS, seed=5, camera='foveated', progress=False)
-    grasp_path = train(data, units=GRASP_UNITS, components=3, seed=5, ng_steps_per_sample=20,
-                       em_max_iter=100).save(folder / 'eye_arm_model.npz')
-    return str(fov_path), str(grasp_path)
-
-
-
 def test_one_trial_fixates_grasps_and_lifts_the_brick_and_every_process_ends(models, tmp_path):
     fov_path, grasp_path = models
     env = dict(os.environ, EYEHAND_TRANSPORT='dds', ROS_DOMAIN_ID=DOMAIN, PYTHONUNBUFFERED='1')
