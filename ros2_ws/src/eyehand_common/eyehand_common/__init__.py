@@ -1,1 +1,1 @@
-"""Transport port (rclpy and Cyclone DDS adapters), message types, shared I/O and seeds."""
+"""Shared parts of the eyehand graph: the interface contract, node base, images, messages, bags and replay, I/O, seeds."""

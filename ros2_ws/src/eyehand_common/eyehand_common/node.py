@@ -100,9 +100,20 @@ class EyehandNode(Node):
             value = self.declare_parameter(name, default, descriptor).value
         except (InvalidParameterValueException, InvalidParameterTypeException,
                 ParameterAlreadyDeclaredException) as exc:
-            reason = getattr(exc, 'reason', None) or str(exc)
-            raise ParameterError(f'{self.get_name()}: parameter {name} rejected: {reason}') from None
+            reason = self._refusal(name, getattr(self._parameter_overrides.get(name), 'value', None)) or str(exc)
+            # a refused start value ends the node: leave nothing (rosout publisher, services) behind
+            node_name = self.get_name()
+            self.destroy_node()
+            raise ParameterError(f'{node_name}: parameter {name} rejected: {reason}') from None
         return _coerce(kind, value)[0]
+
+    def _refusal(self, name, value):
+        """Why ``value`` is refused for ``name`` ('name=value: reason'), or None."""
+        kind, check = self._checks[name]
+        coerced, why = _coerce(kind, value)
+        if why is None and check is not None:
+            why = check(coerced)
+        return f'{name}={_short(value)}: {why}' if why else None
 
     def param(self, name):
         """The current value of a parameter declared with :meth:`declare`."""
@@ -111,14 +122,9 @@ class EyehandNode(Node):
 
     def _on_set_parameters(self, parameters):
         for p in parameters:
-            if p.name not in self._checks:
-                continue
-            kind, check = self._checks[p.name]
-            value, why = _coerce(kind, p.value)
-            if why is None and check is not None:
-                why = check(value)
+            why = self._refusal(p.name, p.value) if p.name in self._checks else None
             if why:
-                return SetParametersResult(successful=False, reason=f'{p.name}={_short(p.value)}: {why}')
+                return SetParametersResult(successful=False, reason=why)
         return SetParametersResult(successful=True)
 
 
