@@ -135,10 +135,17 @@ def exact_cdr(data, typename):
 
 
 def serialize(msg):
-    """The exact CDR bytes of a generated message (what a raw subscription receives)."""
+    """The CDR bytes of a generated message as rosbags writes them: exact length, zeroed padding.
+
+    serialize_message leaves its padding bytes uninitialised too, so the
+    same message would not always give the same bytes; re-encoding makes
+    them canonical (and byte-identical to what other ROS 2 tools write).
+    """
     from rclpy.serialization import serialize_message
 
-    return exact_cdr(serialize_message(msg), typename_of(msg))
+    name = typename_of(msg)
+    store = typestore()
+    return bytes(store.serialize_cdr(store.deserialize_cdr(exact_cdr(serialize_message(msg), name), name), name))
 
 
 def deserialize(data, typename):
