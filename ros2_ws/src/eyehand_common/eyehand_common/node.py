@@ -15,15 +15,18 @@ check with the node's one ``add_on_set_parameters_callback``, so a bad
 set`` is refused with the reason, never accepted and then ignored.
 """
 import math
+import signal
 import sys
+import threading
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import (
     InvalidParameterTypeException, InvalidParameterValueException, ParameterAlreadyDeclaredException,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 class ParameterError(ValueError):
@@ -38,10 +41,14 @@ def non_negative(value):
     return None if math.isfinite(value) and value >= 0 else 'must be a finite number >= 0'
 
 
+def _number(v):
+    return str(v) if type(v) is int else f'{v:g}'
+
+
 def in_range(lo, hi):
     """A check for lo <= value <= hi (numbers, both ends included)."""
     def check(value):
-        return None if lo <= value <= hi else f'must be in [{lo:g}, {hi:g}]'
+        return None if lo <= value <= hi else f'must be in [{_number(lo)}, {_number(hi)}]'
     return check
 
 
@@ -128,26 +135,61 @@ class EyehandNode(Node):
         return SetParametersResult(successful=True)
 
 
+class _StopRequest:
+    """SIGINT/SIGTERM: the spin stops between callbacks, never inside one.
+
+    rclpy's own handlers shut the context down at once, so a callback busy
+    publishing (a burst of physics steps) died with "publisher's context is
+    invalid" and the node exited 1 on about half of its SIGTERMs. A second
+    signal while the first waits for a callback to end stops at once.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self.wake = None
+
+    def __call__(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        if self.wake is not None:
+            self.wake.trigger()
+
+
 def run(node_class, args=None):
     """The ros2/demos ``main()``: init, make the node, spin, destroy, shut down.
 
     A refused parameter prints one line on stderr and exits with code 2;
-    Ctrl-C and SIGTERM (rclpy's signal handlers) end it with code 0.
+    Ctrl-C and SIGTERM (what launch tools and ``kill`` send) end the spin
+    between two callbacks, and the node exits with code 0.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
+    stop = _StopRequest()
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = {}
     try:
         node = node_class()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        stop.wake = node.create_guard_condition(lambda: None)
+        if main_thread:
+            previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        while not stop.requested and rclpy.ok():
+            executor.spin_once()
     except ParameterError as exc:
         print(f'error: {exc}', file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     if code:
         raise SystemExit(code)
