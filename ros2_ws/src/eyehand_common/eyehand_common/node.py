@@ -146,14 +146,11 @@ class _StopRequest:
 
     def __init__(self):
         self.requested = False
-        self.wake = None
 
     def __call__(self, signum, frame):
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        if self.wake is not None:
-            self.wake.trigger()
 
 
 def run(node_class, args=None):
@@ -173,11 +170,11 @@ def run(node_class, args=None):
         node = node_class()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        stop.wake = node.create_guard_condition(lambda: None)
         if main_thread:
             previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
         while not stop.requested and rclpy.ok():
-            executor.spin_once()
+            # bounded: a Python signal handler only runs once rcl_wait returns, so an idle node would not stop
+            executor.spin_once(timeout_sec=0.1)
     except ParameterError as exc:
         print(f'error: {exc}', file=sys.stderr)
         code = 2
