@@ -11,9 +11,14 @@ Rows, measured one after the other on the same scene (seed, 30 objects):
   after the node runs (the ratio uses their mean, so load drift shows);
 - node, flat out: ``sim_node`` in its own process with ``image_rate_hz``
   far above what rendering allows (one stereo pair per physics step),
-  complete stereo pairs (both eyes, same stamp) received here over dds;
-- node, defaults: the node at its default rates (10 Hz images, real-time
-  physics), for the real-time factor it keeps;
+  complete stereo pairs (both eyes, same stamp) received here by an rclpy
+  node (the contract's topics and QoS; rmw_fastrtps_cpp);
+- node, defaults: the node at its default rates (10 Hz stereo 320x240,
+  50 Hz joint states, 240 physics steps per wall second), for the
+  real-time factor it keeps;
+- plain timer, defaults: the same node with one physics step per timer
+  callback instead of the steps wall time says are due (what a bare rclpy
+  timer gives: it skips the periods a render overruns);
 - physics: ``World.step()`` in a tight loop beside the node's physics
   timer flat out with no image subscriber (so nothing is rendered).
 
@@ -36,15 +41,21 @@ import time
 
 from tqdm import tqdm
 
-os.environ.setdefault('EYEHAND_TRANSPORT', 'dds')
 os.environ.setdefault('ROS_DOMAIN_ID', str(30 + os.getpid() % 60))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from eyehand_common.io import save_json
-from eyehand_common.transport import SENSOR_DATA, create_node  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from eyehand_common.interfaces import TOPICS, stamp_seconds  # noqa: E402
+from eyehand_common.io import save_json  # noqa: E402
 from eyehand_sim import config  # noqa: E402
 from eyehand_sim.world import World  # noqa: E402
 
-SIM_NODE = os.path.join(os.path.dirname(sys.executable), 'sim_node')
+SIM_NODE = [os.path.join(os.path.dirname(sys.executable), 'sim_node')]
+# the node with one physics step per timer callback, for comparison
+PLAIN_TIMER_NODE = [sys.executable, '-c', 'import sys; from eyehand_sim import sim_node; '
+                    'sim_node.SimNode.on_physics_timer = sim_node.SimNode.physics_step; sim_node.main(sys.argv)']
 
 
 def process_cpu_s(pid):
@@ -75,41 +86,46 @@ def raw_physics(seed, steps, label):
     return {'steps': n, 'seconds': dt, 'steps_per_s': n / dt, 'cpu_ms_per_step': 1000 * cpu / n}
 
 
-def node_rate(seed, size, seconds, params, label, images=True):
-    args = [SIM_NODE, '--ros-args', '-p', f'seed:={seed}', '-p', f'image_width:={size[0]}',
-            '-p', f'image_height:={size[1]}'] + [a for k, v in params.items() for a in ('-p', f'{k}:={v}')]
+def node_rate(seed, size, seconds, params, label, images=True, command=SIM_NODE):
+    args = command + ['--ros-args', '-p', f'seed:={seed}', '-p', f'image_width:={size[0]}',
+                      '-p', f'image_height:={size[1]}'] + [a for k, v in params.items() for a in ('-p', f'{k}:={v}')]
     log = tempfile.TemporaryFile(mode='w+')
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=log, text=True)
-    node = create_node('bench_sim_node')
+    node = rclpy.create_node('bench_sim_node')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     stamps = {'left': [], 'right': []}
     clock = []
 
     def keep(eye):
         return lambda m: stamps[eye].append((time.perf_counter(), m.header.stamp.sec, m.header.stamp.nanosec))
     for eye in (stamps if images else ()):
-        node.create_subscription('sensor_msgs/msg/Image', f'/stereo/{eye}/image_raw', keep(eye), SENSOR_DATA)
-    node.create_subscription('rosgraph_msgs/msg/Clock', '/clock',
-                             lambda m: clock.append((time.perf_counter(), m.clock.sec + 1e-9 * m.clock.nanosec)),
-                             SENSOR_DATA)
+        t = TOPICS[f'/stereo/{eye}/image_raw']
+        node.create_subscription(t.type, t.name, keep(eye), t.qos)
+    t = TOPICS['/clock']
+    node.create_subscription(t.type, t.name, lambda m: clock.append((time.perf_counter(), stamp_seconds(m.clock))),
+                             t.qos)
     try:
         end = time.monotonic() + 60.0
         while not ((stamps['left'] and stamps['right']) if images else clock):
             if proc.poll() is not None or time.monotonic() > end:
                 log.seek(0)
                 raise SystemExit(f'sim_node gave no {"images" if images else "clock"} ({label}): ' + log.read()[-2000:])
-            node.spin_once(0.05)
+            executor.spin_once(timeout_sec=0.05)
         warm = time.monotonic() + 2.0
         while time.monotonic() < warm:
-            node.spin_once(0.05)
+            executor.spin_once(timeout_sec=0.05)
         t0, c0 = time.perf_counter(), process_cpu_s(proc.pid)
         with tqdm(total=int(seconds), desc=label, unit='s', leave=False) as bar:
             while (now := time.perf_counter()) < t0 + seconds:
-                node.spin_once(0.05)
+                executor.spin_once(timeout_sec=0.05)
                 if int(now - t0) > bar.n:
                     bar.update(int(now - t0) - bar.n)
         t1, c1 = time.perf_counter(), process_cpu_s(proc.pid)
     finally:
-        node.destroy()
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()
         proc.send_signal(signal.SIGINT)
         try:
             proc.wait(timeout=15)
@@ -148,17 +164,21 @@ def main(argv=None):
     except (ValueError, AssertionError):
         ap.error(f'--size must be WIDTHxHEIGHT, got {args.size!r}')
 
-    results = {'seed': args.seed, 'size': list(size), 'transport': os.environ['EYEHAND_TRANSPORT'],
+    rclpy.init()
+    results = {'seed': args.seed, 'size': list(size), 'rmw': rclpy.get_rmw_implementation_identifier(),
                'machine': f'{platform.node()} {platform.machine()}, {os.cpu_count()} cpus',
                'load_before': os.getloadavg()[0]}
     results['raw_before'] = raw_rate(args.seed, size, args.renders, 'raw render loop')
     results['node_flat_out'] = node_rate(args.seed, size, args.seconds, {'image_rate_hz': 1000.0}, 'node flat out')
     results['node_defaults'] = node_rate(args.seed, size, args.seconds, {}, 'node defaults')
+    results['plain_timer_defaults'] = node_rate(args.seed, size, args.seconds, {}, 'plain timer defaults',
+                                                command=PLAIN_TIMER_NODE)
     results['raw_after'] = raw_rate(args.seed, size, args.renders, 'raw render loop')
     results['physics_raw'] = raw_physics(args.seed, args.steps, 'raw physics loop')
     results['physics_node'] = node_rate(args.seed, size, args.seconds, {'physics_rate_hz': 100000.0},
                                         'node physics flat out', images=False)
     results['load_after'] = os.getloadavg()[0]
+    rclpy.try_shutdown()
     raw = 0.5 * (results['raw_before']['pairs_per_s'] + results['raw_after']['pairs_per_s'])
     raw_cpu = 0.5 * (results['raw_before']['cpu_ms_per_pair'] + results['raw_after']['cpu_ms_per_pair'])
     flat = results['node_flat_out']
@@ -171,6 +191,8 @@ def main(argv=None):
             ('sim_node flat out (image_rate_hz 1000)', flat, flat['real_time_factor']),
             ('sim_node defaults (10 Hz, 240 steps/s)', results['node_defaults'],
              results['node_defaults']['real_time_factor']),
+            ('plain timer defaults (1 step/callback)', results['plain_timer_defaults'],
+             results['plain_timer_defaults']['real_time_factor']),
             ('raw render loop (after)', results['raw_after'], None)]
     print(f'\nstereo pairs {size[0]}x{size[1]}, seed {args.seed}, {config.NUM_OBJECTS} objects, '
           f'load {results["load_before"]:.1f} -> {results["load_after"]:.1f}')

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Main job: the whole graph headless. sim_node, foveation_node and grasp_node
-# run as separate processes (embedded DDS transport, or rclpy where ROS 2 is
-# sourced); N trials of goal "red" -> foveate -> grasp -> lift are driven by
-# eval_combined; the run is recorded to a rosbag2 bag. Trains the models first
-# when they are missing. Everything goes to runs/<time>/ (node logs, bag,
-# combined.json); every process started here is stopped on exit, error or
-# Ctrl-C. Exits non-zero if a node died or no trial ran.
+# run as separate rclpy processes (ROS 2 Jazzy, Jazzy's default middleware);
+# N trials of goal "red" -> foveate -> grasp -> lift are driven by
+# eval_combined; the run is recorded to a rosbag2 bag (eyehand_record). Trains
+# the models first when they are missing. Everything goes to runs/<time>/ (node
+# logs, bag, combined.json); every process started here is stopped on exit,
+# error or Ctrl-C. Exits non-zero if a node died or no trial ran.
 #
 #   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3]
 #                             [--no-bag | --bag-without-images]
@@ -14,7 +14,7 @@
 # default data/graph/*.npz; EYEHAND_DATA_DIR replaces data/, also for the
 # training data), EYEHAND_PHYSICS_RATE_HZ (sim_node physics steps per
 # wall-clock second, 240 = real time), EYEHAND_RUNS_DIR (instead of runs/),
-# EYEHAND_TRANSPORT, ROS_DOMAIN_ID (on a shared machine pick a free domain).
+# ROS_DOMAIN_ID (on a shared machine pick a free domain), ROS_AUTOMATIC_DISCOVERY_RANGE.
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -35,9 +35,6 @@ case "$trials" in ''|*[!0-9]*|0) echo "run_graph: --trials must be a number >= 1
 
 bash "$root/scripts/setup.sh" || exit 1
 bin="$root/.venv/bin"
-if [ -z "${EYEHAND_TRANSPORT:-}" ] && ! "$bin/python" -c 'import rclpy' >/dev/null 2>&1; then
-  export EYEHAND_TRANSPORT=dds
-fi
 export PYTHONUNBUFFERED=1
 
 models="${EYEHAND_DATA_DIR:-$root/data}/graph"
@@ -45,7 +42,7 @@ fov_model="${EYEHAND_FOVEATION_MODEL:-$models/foveation_controller.npz}"
 grasp_model="${EYEHAND_GRASP_MODEL:-$models/eye_arm_model.npz}"
 run_dir="${EYEHAND_RUNS_DIR:-$root/runs}/$(date -u +%Y%m%d-%H%M%S)"
 mkdir -p "$run_dir" "$(dirname "$fov_model")" "$(dirname "$grasp_model")"
-echo "run_graph: transport ${EYEHAND_TRANSPORT:-rclpy}, domain ${ROS_DOMAIN_ID:-0}, run folder $run_dir" >&2
+echo "run_graph: rclpy on $("$bin/python" -c 'import rclpy; print(rclpy.get_rmw_implementation_identifier())' 2>/dev/null || echo '?'), domain ${ROS_DOMAIN_ID:-0}, run folder $run_dir" >&2
 
 # Reduced-but-adequate training (the paper's scale is train_foveation and
 # train_grasp with their defaults): both finish in a few minutes on 2 cores.
@@ -101,11 +98,9 @@ if [ "$bag" = 1 ]; then
   [ "$images" = 1 ] && cameras+=(/stereo/left/image_raw /stereo/right/image_raw)
   start eyehand_record "$bin/eyehand_record" --output "$run_dir/bag" --storage "$storage" --use-sim-time --no-progress \
     --topics /clock /joint_states "${cameras[@]}" \
-    /foveation/goal:std_msgs/msg/String /foveation/result /foveation/gaze:eyehand_msgs/msg/GazeState \
-    /pan_tilt_controller/commands /arm_controller/joint_trajectory \
-    /arm_controller/status:std_msgs/msg/String /gripper_controller/commands:std_msgs/msg/Float64MultiArray \
-    /grasp/plan /grasp/result \
-    /sim/scene_request:eyehand_msgs/msg/SceneRequest /sim/scene_state:eyehand_msgs/msg/SceneState:latched
+    /foveation/goal /foveation/result /foveation/gaze /pan_tilt_controller/commands \
+    /arm_controller/joint_trajectory /arm_controller/status /gripper_controller/commands \
+    /grasp/plan /grasp/result /sim/scene_request /sim/scene_state
 fi
 
 node_died() {
@@ -138,7 +133,9 @@ ran=$("$bin/python" -c 'import json, sys; print(json.load(open(sys.argv[1]))["tr
 [ "$died" = 0 ] && node_died && died=1
 cleanup
 if [ "$bag" = 1 ]; then
+  recorded_line=$(grep -a 'eyehand_record: [0-9]* messages' "$run_dir/eyehand_record.log" 2>/dev/null | tail -n 1)
   echo "run_graph: bag $run_dir/bag ($storage; open with ros2 bag info, or mcap + mcap-ros2-support)"
+  [ -n "$recorded_line" ] && echo "run_graph: recorded ${recorded_line#eyehand_record: }"
 fi
 echo "run_graph: results $run_dir/combined.json, node logs in $run_dir"
 if [ "$died" = 1 ]; then echo "run_graph: failed: a node died" >&2; exit 1; fi

@@ -1,47 +1,63 @@
-"""rosbag2 recording: bags that independent readers (mcap + mcap-ros2-support) decode."""
+"""rosbag2 recording: bags that independent readers (mcap + mcap-ros2-support) decode, written from the
+generated message classes or from the exact CDR bytes rclpy puts on the wire."""
+import array
 import dataclasses
 import threading
 
 import numpy as np
 import pytest
 import yaml
+from builtin_interfaces.msg import Duration, Time
+from eyehand_msgs.msg import ArmControllerStatus, FoveationResult, ObjectState, SceneState
+from geometry_msgs.msg import Point, Pose
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Header, Int32, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from eyehand_common import messages
 from eyehand_common.bag import BagError, BagRecorder, bag_topics, read_bag, rosbag_qos
-
-new = messages.new_message
+from eyehand_common.interfaces import LATCHED, SENSOR_DATA, time_msg
 
 
 def stamp(t_ns):
-    return new('builtin_interfaces/msg/Time', sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+    return time_msg(int(t_ns))
 
 
 def image(t_ns, seed):
     pixels = np.random.default_rng(seed).integers(0, 256, (4, 5, 3), dtype=np.uint8)
-    return new('sensor_msgs/msg/Image', header=new('std_msgs/msg/Header', stamp=stamp(t_ns), frame_id='left_camera'),
-               height=4, width=5, encoding='rgb8', is_bigendian=0, step=15, data=pixels.reshape(-1))
+    return Image(header=Header(stamp=stamp(t_ns), frame_id='left_camera'), height=4, width=5, encoding='rgb8',
+                 is_bigendian=0, step=15, data=pixels.tobytes())
+
+
+def trajectory():
+    point = JointTrajectoryPoint(positions=[0.0, 0.5, -1.0, 0.2, 0.3, 0.4], time_from_start=Duration(sec=2, nanosec=500))
+    return JointTrajectory(joint_names=[f'joint_{k}' for k in range(1, 7)], points=[point])
 
 
 def episode():
-    """(topic, typename, t_ns, msg) of a short synthetic episode, all four kinds of message."""
+    """(topic, typename, t_ns, msg) of a short synthetic episode: images, joint states, eyehand_msgs types
+    (nested, with fixed arrays, sequences of messages and constants) and a trajectory."""
     items = []
     for i in range(3):
         t = 1_000_000_000 + i * 50_000_000
         items.append(('/stereo/left/image_raw', 'sensor_msgs/msg/Image', t, image(t, i)))
-        items.append(('/joint_states', 'sensor_msgs/msg/JointState', t + 1, new(
-            'sensor_msgs/msg/JointState', header=new('std_msgs/msg/Header', stamp=stamp(t)),
-            name=['pan', 'tilt'], position=[0.1 * i, -0.2 * i], velocity=[], effort=[])))
-        items.append(('/foveation/result', 'eyehand_msgs/msg/FoveationResult', t + 2, new(
-            'eyehand_msgs/msg/FoveationResult', header=new('std_msgs/msg/Header', stamp=stamp(t)),
-            success=i == 2, saccade_count=i + 1, goal_colour='red', centre_region=0.01,
+        items.append(('/joint_states', 'sensor_msgs/msg/JointState', t + 1, JointState(
+            header=Header(stamp=stamp(t)), name=['pan', 'tilt'], position=[0.1 * i, -0.2 * i])))
+        items.append(('/foveation/result', 'eyehand_msgs/msg/FoveationResult', t + 2, FoveationResult(
+            header=Header(stamp=stamp(t)), success=i == 2, saccade_count=i + 1, goal_colour='red', centre_region=0.01,
             target_left=[160.5 + i, 120.25], target_right=[158.0, 119.0 - i], pan=0.3, tilt=-0.4,
             vergence=0.05, foveated_image=image(t, 10 + i))))
-    point = new('trajectory_msgs/msg/JointTrajectoryPoint', positions=[0.0, 0.5, -1.0, 0.2, 0.3, 0.4],
-                time_from_start=new('builtin_interfaces/msg/Duration', sec=2, nanosec=500))
-    items.append(('/arm_controller/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', 1_200_000_000, new(
-        'trajectory_msgs/msg/JointTrajectory', joint_names=[f'joint_{k}' for k in range(1, 7)], points=[point])))
+    items.append(('/arm_controller/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', 1_200_000_000,
+                  trajectory()))
+    items.append(('/arm_controller/status', 'eyehand_msgs/msg/ArmControllerStatus', 1_200_000_001, ArmControllerStatus(
+        header=Header(stamp=stamp(1_200_000_000)), trajectory_stamp=stamp(1_100_000_000),
+        status=ArmControllerStatus.REJECTED, reason='joint_3 beyond its limit')))
+    items.append(('/sim/scene_state', 'eyehand_msgs/msg/SceneState', 1_200_000_002, SceneState(
+        header=Header(stamp=stamp(1_200_000_000)), seed=7, brick_pose=Pose(position=Point(x=0.1, y=-0.2, z=0.012)),
+        objects=[ObjectState(name=f'o{k}', colour='red', shape='box', size=[0.05, 0.05, 0.1 * k]) for k in range(2)])))
     return items
 
 
@@ -55,15 +71,20 @@ def record(path, items, storage='mcap', as_bytes=False):
 
 
 def plain(msg):
-    """A ROS message of any reader as nested Python values, for comparison across libraries."""
+    """A ROS message of any reader (rclpy's generated classes, mcap_ros2's, rosbags' dataclasses) as nested
+    Python values, for comparison across libraries."""
+    if hasattr(type(msg), 'get_fields_and_field_types'):
+        return {name: plain(getattr(msg, name)) for name in msg.get_fields_and_field_types()}
     if dataclasses.is_dataclass(msg):
         return {f.name: plain(getattr(msg, f.name)) for f in dataclasses.fields(msg) if not f.name.startswith('__')}
-    if hasattr(msg, '__slots__'):
-        return {name: plain(getattr(msg, name)) for name in msg.__slots__}
-    if isinstance(msg, (bytes, bytearray, memoryview, np.ndarray)):
-        return np.asarray(bytearray(msg) if isinstance(msg, (bytes, bytearray, memoryview)) else msg).tolist()
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        return list(bytearray(msg))
+    if isinstance(msg, (np.ndarray, array.array)):
+        return np.asarray(msg).tolist()
     if isinstance(msg, (list, tuple)):
         return [plain(v) for v in msg]
+    if hasattr(msg, '__slots__'):
+        return {name: plain(getattr(msg, name)) for name in msg.__slots__}
     return msg
 
 
@@ -79,8 +100,7 @@ def test_mcap_bag_is_decoded_by_the_independent_mcap_readers(tmp_path, as_bytes)
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == 'ros2'
         assert {s.name: s.encoding for s in reader.get_summary().schemas.values()} == {
-            'sensor_msgs/msg/Image': 'ros2msg', 'sensor_msgs/msg/JointState': 'ros2msg',
-            'eyehand_msgs/msg/FoveationResult': 'ros2msg', 'trajectory_msgs/msg/JointTrajectory': 'ros2msg'}
+            n: 'ros2msg' for _, n, _, _ in items}
         decoded = list(reader.iter_decoded_messages(log_time_order=True))
     assert [(c.topic, s.name, m.log_time) for s, c, m, _ in decoded] == [(t, n, s) for t, n, s, _ in items]
     for (_, _, _, ros_msg), (_, _, _, original) in zip(decoded, items):
@@ -93,7 +113,7 @@ def test_metadata_is_rosbag2_jazzy(tmp_path):
     record(tmp_path / 'run', episode())
     info = yaml.safe_load((tmp_path / 'run' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
-    assert info['message_count'] == 10 and info['relative_file_paths'] == ['run.mcap']
+    assert info['message_count'] == 12 and info['relative_file_paths'] == ['run.mcap']
     topics = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
     fov = topics['/foveation/result']
     assert fov['message_count'] == 3
@@ -122,7 +142,7 @@ def test_equal_timestamps_keep_write_order(tmp_path):
         bag.add_topic('/a', 'std_msgs/msg/Int32')
         bag.add_topic('/b', 'std_msgs/msg/Int32')
         for i in range(20):
-            bag.write('/b' if i % 3 else '/a', new('std_msgs/msg/Int32', data=i), 5)
+            bag.write('/b' if i % 3 else '/a', Int32(data=i), 5)
     assert [m.msg.data for m in read_bag(tmp_path / 'run')] == list(range(20))
 
 
@@ -145,8 +165,6 @@ def test_sensor_data_qos_is_stored(tmp_path):
     qos = info['topics_with_message_count'][0]['topic_metadata']['offered_qos_profiles'][0]
     assert (qos['reliability'], qos['durability'], qos['history'], qos['depth']) == ('best_effort', 'volatile', 'keep_last', 5)
     assert info['topics_with_message_count'][0]['topic_metadata']['type'] == 'sensor_msgs/msg/Image'
-    from eyehand_common.transport import LATCHED, SENSOR_DATA
-
     assert rosbag_qos(SENSOR_DATA)[:4] == rosbag_qos(Profile())[:4]
     latched = rosbag_qos(LATCHED)
     assert (latched.reliability.name, latched.durability.name, latched.depth) == ('RELIABLE', 'TRANSIENT_LOCAL', 1)
@@ -169,11 +187,13 @@ def test_clear_errors(tmp_path):
         with pytest.raises(BagError, match='/a: already recorded'):
             bag.add_topic('/a', 'std_msgs/msg/Int32')
         with pytest.raises(BagError, match='/b: not a recorded topic'):
-            bag.write('/b', new('std_msgs/msg/Int32'), 1)
-        with pytest.raises(BagError, match='/a: cannot serialise a std_msgs/msg/String'):
-            bag.write('/a', new('std_msgs/msg/String'), 1)
+            bag.write('/b', Int32(), 1)
+        with pytest.raises(BagError, match='/a: recorded as std_msgs/msg/Int32, got a std_msgs/msg/String'):
+            bag.write('/a', String(), 1)
+        with pytest.raises(BagError, match='/a: timestamp must be >= 0 ns'):
+            bag.write('/a', Int32(), -1)
     with pytest.raises(BagError, match='recorder is closed'):
-        bag.write('/a', new('std_msgs/msg/Int32'), 1)
+        bag.write('/a', Int32(), 1)
     bag.close()
     with pytest.raises(BagError, match='absent: no such bag'):
         list(read_bag(tmp_path / 'absent'))
@@ -187,7 +207,7 @@ def test_an_exception_inside_the_context_still_leaves_a_complete_bag(tmp_path):
         with BagRecorder(tmp_path / 'run') as bag:
             bag.add_topic('/a', 'std_msgs/msg/Int32')
             for i in range(5):
-                bag.write('/a', new('std_msgs/msg/Int32', data=i), i)
+                bag.write('/a', Int32(data=i), i)
             raise KeyboardInterrupt
     assert [m.msg.data for m in read_bag(tmp_path / 'run')] == [0, 1, 2, 3, 4]
 
@@ -198,7 +218,7 @@ def test_concurrent_writers_lose_nothing(tmp_path):
 
         def writer(offset):
             for i in range(200):
-                bag.write('/a', new('std_msgs/msg/Int32', data=offset + i), offset + i)
+                bag.write('/a', Int32(data=offset + i), offset + i)
 
         threads = [threading.Thread(target=writer, args=(k * 1000,)) for k in range(4)]
         for t in threads:
@@ -207,3 +227,26 @@ def test_concurrent_writers_lose_nothing(tmp_path):
             t.join()
     values = sorted(m.msg.data for m in read_bag(tmp_path / 'run'))
     assert values == sorted(k * 1000 + i for k in range(4) for i in range(200))
+
+
+def test_rclpy_serialised_messages_go_to_the_bag_exact(tmp_path):
+    # serialize_message leaves bytes at its end and in its padding uninitialised (these wheels): never record
+    # its output as it is; messages.serialize gives the exact, canonical CDR that rosbags itself writes
+    store = messages.typestore()
+    for _, typename, _, msg in episode():
+        exact = messages.serialize(msg)
+        assert exact == bytes(store.serialize_cdr(store.deserialize_cdr(exact, typename), typename))
+        assert plain(messages.deserialize(exact, typename)) == plain(msg)
+    traj = trajectory()
+    assert len(serialize_message(traj)) > len(messages.serialize(traj))   # the padding this guards against
+    with BagRecorder(tmp_path / 'run') as bag:
+        bag.add_topic('/arm_controller/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory')
+        bag.write('/arm_controller/joint_trajectory', traj, 1)
+        bag.write('/arm_controller/joint_trajectory', messages.serialize(traj), 2)
+    raw = [m.msg for m in read_bag(tmp_path / 'run', raw=True)]
+    assert raw == [messages.serialize(traj)] * 2
+    with open(tmp_path / 'run' / 'run.mcap', 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        stored = [(m.data, decoded) for _, _, m, decoded in reader.iter_decoded_messages()]
+    assert [data for data, _ in stored] == raw
+    assert [plain(decoded) for _, decoded in stored] == [plain(traj)] * 2

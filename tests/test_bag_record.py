@@ -1,4 +1,4 @@
-"""eyehand_record: raw subscriptions through the transport port into a rosbag2 bag."""
+"""eyehand_record: rclpy raw subscriptions of the contract's topics into a rosbag2 bag."""
 import os
 import signal
 import subprocess
@@ -7,71 +7,95 @@ import time
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
+from eyehand_msgs.msg import ArmControllerStatus, FoveationResult, ObjectState, SceneState
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image
 
 from conftest import VENV_BIN
 from eyehand_common import messages
 from eyehand_common.bag import BagError, BagRecorder, read_bag
-from eyehand_common.record import KNOWN_TOPICS, Recording, main, parse_topic
-from eyehand_common.transport import COMMAND, SENSOR_DATA, create_node
-from helpers import wait_for  # noqa: E402
-
-new = messages.new_message
+from eyehand_common.interfaces import DEFAULT, LATCHED, SENSOR_DATA, TOPICS
+from eyehand_common.record import RecorderNode, all_topics, main, parse_topic
+from helpers import wait_for
 
 
 def test_topic_specs():
     assert parse_topic('/stereo/left/image_raw') == ('/stereo/left/image_raw', 'sensor_msgs/msg/Image', SENSOR_DATA)
-    assert parse_topic('/x:std_msgs/Int32') == ('/x', 'std_msgs/msg/Int32', COMMAND)
+    assert parse_topic('/sim/scene_state') == ('/sim/scene_state', 'eyehand_msgs/msg/SceneState', LATCHED)
+    assert parse_topic('/arm_controller/status')[1] == 'eyehand_msgs/msg/ArmControllerStatus'
+    assert parse_topic('/x:std_msgs/Int32') == ('/x', 'std_msgs/msg/Int32', DEFAULT)
     assert parse_topic('/x:std_msgs/msg/Int32:sensor_data')[2] == SENSOR_DATA
-    with pytest.raises(BagError, match='/x: not a known topic, give its type as /x:pkg/msg/Type'):
+    # a known topic with its own type keeps the contract's QoS
+    assert parse_topic('/joint_states:sensor_msgs/msg/JointState') == parse_topic('/joint_states')
+    with pytest.raises(BagError, match='/x: not a topic of the eyehand graph, give its type as /x:pkg/msg/Type'):
         parse_topic('/x')
     with pytest.raises(BagError, match='/x: unknown message type'):
         parse_topic('/x:std_msgs/msg/Nope')
     with pytest.raises(BagError, match="QoS 'fast' is not one of"):
         parse_topic('/x:std_msgs/msg/Int32:fast')
-    for topic, (typename, _) in KNOWN_TOPICS.items():
-        messages.check_type(typename)
+    with pytest.raises(BagError, match='/arm_controller/status: the graph publishes it as '
+                                       'eyehand_msgs/msg/ArmControllerStatus, not std_msgs/msg/String'):
+        parse_topic('/arm_controller/status:std_msgs/msg/String')
+    assert [t for t, _, _ in all_topics()] == list(TOPICS)
+    for topic, typename, qos in all_topics():
+        assert messages.message_class(typename) is TOPICS[topic].type and qos is TOPICS[topic].qos
 
 
-def test_recording_stores_what_was_published(tmp_path):
-    image = new('sensor_msgs/msg/Image', height=2, width=2, encoding='rgb8', step=6,
-                data=np.arange(12, dtype=np.uint8))
-    talker = create_node('bag_test_talker', [])
-    listener = create_node('bag_test_recorder', [])
+def _spin_in_thread(executor, stop):
+    def loop():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_recording_stores_what_was_published(ros, tmp_path):
+    image = Image(height=2, width=2, encoding='rgb8', step=6, data=bytes(range(12)))
+    names = ('/stereo/left/image_raw', '/foveation/result', '/arm_controller/status')
+    talker = Node('bag_test_talker')
+    pubs = {n: talker.create_publisher(TOPICS[n].type, n, TOPICS[n].qos) for n in names}
     stop = threading.Event()
-    try:
-        pubs = {
-            '/stereo/left/image_raw': talker.create_publisher('sensor_msgs/msg/Image', '/stereo/left/image_raw',
-                                                              SENSOR_DATA),
-            '/foveation/result': talker.create_publisher('eyehand_msgs/msg/FoveationResult', '/foveation/result',
-                                                         COMMAND),
-        }
-        with BagRecorder(tmp_path / 'run') as bag:
-            recording = Recording(listener, bag, [parse_topic(t) for t in pubs])
-            spinner = threading.Thread(target=recording.spin, kwargs={'stop': stop})
-            spinner.start()
-            assert wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()))
+    executor = SingleThreadedExecutor()
+    with BagRecorder(tmp_path / 'run') as bag:
+        recorder = RecorderNode(bag, [parse_topic(n) for n in names], node_name='bag_test_recorder')
+        executor.add_node(recorder)
+        thread = _spin_in_thread(executor, stop)
+        try:
+            assert wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()), 20)
             for i in range(5):
                 pubs['/stereo/left/image_raw'].publish(image)
-                pubs['/foveation/result'].publish(new('eyehand_msgs/msg/FoveationResult', saccade_count=i,
-                                                      foveated_image=image))
-                time.sleep(0.01)
-            assert wait_for(lambda: sum(bag.message_counts.values()) == 10), bag.message_counts
+                pubs['/foveation/result'].publish(FoveationResult(saccade_count=i, foveated_image=image))
+                pubs['/arm_controller/status'].publish(ArmControllerStatus(
+                    trajectory_stamp=Time(sec=i), status=ArmControllerStatus.DONE, reason=f'r{i}'))
+            assert wait_for(lambda: sum(bag.message_counts.values()) == 15, 20), bag.message_counts
+        finally:
             stop.set()
-            spinner.join(5)
-    finally:
-        stop.set()
-        talker.destroy()
-        listener.destroy()
+            thread.join(5)
+            executor.shutdown()
+            recorder.destroy_node()
+            talker.destroy_node()
     back = list(read_bag(tmp_path / 'run'))
     assert [m.msg.saccade_count for m in back if m.topic == '/foveation/result'] == [0, 1, 2, 3, 4]
     assert all(bytes(m.msg.data) == bytes(range(12)) for m in back if m.topic == '/stereo/left/image_raw')
+    statuses = [m.msg for m in back if m.topic == '/arm_controller/status']
+    assert [(s.trajectory_stamp.sec, s.status, s.reason) for s in statuses] == [(i, 1, f'r{i}') for i in range(5)]
     stamps = [m.t_ns for m in back]
     assert stamps == sorted(stamps) and abs(stamps[0] / 1e9 - time.time()) < 60
+    # the bag holds the wire's CDR: the independent mcap readers decode it, eyehand_msgs types included
     with open(tmp_path / 'run' / 'run.mcap', 'rb') as f:
-        decoded = [m for _, _, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
-    assert sorted(getattr(m, 'saccade_count', -1) for m in decoded) == [-1] * 5 + [0, 1, 2, 3, 4]
+        decoded = [(c.topic, m) for _, c, _, m in make_reader(f, decoder_factories=[DecoderFactory()])
+                   .iter_decoded_messages()]
+    assert sorted(m.saccade_count for t, m in decoded if t == '/foveation/result') == [0, 1, 2, 3, 4]
+    assert [m.reason for t, m in decoded if t == '/arm_controller/status'] == [f'r{i}' for i in range(5)]
+    assert all(bytes(m.data) == bytes(range(12)) for t, m in decoded if t == '/stereo/left/image_raw')
 
 
 def test_main_duration_and_existing_output(tmp_path, capsys):
@@ -86,33 +110,51 @@ def test_main_duration_and_existing_output(tmp_path, capsys):
     assert 'exists already' in capsys.readouterr().err
 
 
+def test_bad_ros_arguments_are_one_line(tmp_path, capsys):
+    assert main(['--topics', '/joint_states', '--output', str(tmp_path / 'b'), '--no-progress',
+                 '--ros-args', '-p', 'not a rule']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('eyehand_record: ') and 'parameter override' in err[0], err
+    assert not (tmp_path / 'b').exists()
+
+
 @pytest.mark.processes
-def test_ctrl_c_leaves_a_complete_bag(tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_leaves_a_complete_bag(ros, tmp_path, signum):
     out = tmp_path / 'interrupted'
-    env = dict(os.environ, EYEHAND_TRANSPORT='dds')
-    proc = subprocess.Popen([str(VENV_BIN / 'eyehand_record'), '--topics', '/clock', '/scene/state:eyehand_msgs/msg/SceneState:command',
-                             '--output', str(out), '--no-progress'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    talker = create_node('bag_test_clock', [])
+    proc = subprocess.Popen([str(VENV_BIN / 'eyehand_record'), '--topics', '/clock',
+                             '/scene/state:eyehand_msgs/msg/SceneState:latched', '--output', str(out),
+                             '--no-progress'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    talker = Node('bag_test_clock')
     try:
-        clock = talker.create_publisher('rosgraph_msgs/msg/Clock', '/clock', SENSOR_DATA)
-        state = talker.create_publisher('eyehand_msgs/msg/SceneState', '/scene/state', COMMAND)
+        clock = talker.create_publisher(Clock, '/clock', TOPICS['/clock'].qos)
+        # transient local with the whole stream in its history: a reader that matches this writer after the
+        # first samples were sent still gets them (a volatile one would not), so "nothing lost" is well defined
+        state = talker.create_publisher(SceneState, '/scene/state', QoSProfile(
+            depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         assert wait_for(lambda: clock.get_subscription_count() and state.get_subscription_count(), 20)
         for i in range(20):
-            clock.publish(new('rosgraph_msgs/msg/Clock', clock=new('builtin_interfaces/msg/Time', sec=i)))
-            state.publish(new('eyehand_msgs/msg/SceneState', seed=i,
-                              objects=[new('eyehand_msgs/msg/ObjectState', name=f'o{k}') for k in range(i % 3)]))
-            time.sleep(0.01)
-        time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
+            state.publish(SceneState(seed=i, objects=[ObjectState(name=f'o{k}') for k in range(i % 3)]))
+        # reliable: every sample acknowledged by the recorder's reader, so the recorder has discovered this
+        # node (its /clock writer too, announced with it) and must write them all before it stops
+        assert state.wait_for_all_acked(Duration(seconds=10))
+        for i in range(20):
+            clock.publish(Clock(clock=Time(sec=i)))
+            time.sleep(0.01)   # paced, as the sim's stream: best effort samples are not flooded out
+        state.publish(SceneState(seed=20))
+        assert state.wait_for_all_acked(Duration(seconds=10))
+        proc.send_signal(signum)
         stdout, stderr = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
             proc.kill()
-        talker.destroy()
+            proc.wait()
+        talker.destroy_node()
     assert proc.returncode == 0, stderr
     assert stdout.strip() == str(out)
+    assert 'Traceback' not in stderr
     states = [m.msg for m in read_bag(out, topics={'/scene/state'})]
-    assert [s.seed for s in states] == list(range(20))  # reliable: nothing lost
+    assert [s.seed for s in states] == list(range(21))  # reliable: nothing lost
     assert [len(s.objects) for s in states[:3]] == [0, 1, 2]
     assert len(list(read_bag(out, topics={'/clock'}))) >= 15  # best effort, same host

@@ -1,14 +1,21 @@
-"""eval_combined: brick poses, the lift-and-hold judgement on ground truth, the summary and its table."""
+"""eval_combined: brick poses, the wait for the graph, the lift-and-hold judgement on ground truth (against an
+rclpy stand-in for the graph), the summary and its table, the graph's command lines."""
+import contextlib
 import math
+import threading
 
 import numpy as np
 import pytest
+from eyehand_msgs.msg import FoveationResult, GraspPlan, GraspResult, SceneRequest, SceneState
+from geometry_msgs.msg import Point, Pose
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header, String
 
-from eyehand_common import messages
+from eyehand_common.interfaces import TOPICS, time_msg
 from eyehand_grasp import combined
 from eyehand_sim import config
-
-new = messages.new_message
 
 
 def test_brick_poses_are_seeded_in_the_reachable_region_and_do_not_depend_on_the_trial_count():
@@ -25,85 +32,84 @@ def test_brick_poses_are_seeded_in_the_reachable_region_and_do_not_depend_on_the
     assert not np.allclose(combined.brick_poses(3, seed=5)[0], first)
 
 
-def _time(t):
-    ns = int(round(t * 1e9))
-    return new('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+class FakeGraph(Node):
+    """An rclpy node standing in for the graph behind the driver's topics (contract types and QoS): answers a
+    scene request with a scene state, a goal with a foveation result and a grasp result, runs sim time
+    (0.1 s per 10 ms tick on /clock) and publishes the brick's ground truth every tick with height
+    ``brick_z(t, t_lift)``."""
 
-
-class FakeGraph:
-    """Stands in for the node graph behind the driver's topics: answers a scene request with a
-    scene state, a goal with a foveation result and a grasp result, and publishes the brick's
-    ground truth every 0.1 s of sim time with height ``brick_z(t)``."""
-
-    def __init__(self, fixated=True, grasped=True, brick_z=lambda t, t_lift: 0.012):
-        self.fixated, self.grasped, self.brick_z = fixated, grasped, brick_z
-        self.t = 10.0
-        self.seed = 0
-        self.t_lift = None
-        self.pending = []
+    def __init__(self, fixated=True, grasped=True, brick_z=lambda t, t_lift: 0.012, answer=True):
+        super().__init__('fake_graph')
+        self.fixated, self.grasped, self.brick_z, self.answer = fixated, grasped, brick_z, answer
+        self.t, self.seed, self.t_lift = 10.0, 0, None
+        self.requests = []
+        pub = {n: self.create_publisher(TOPICS[n].type, n, TOPICS[n].qos)
+               for n in ('/clock', combined.SCENE_STATE, combined.FOVEATION_RESULT, combined.GRASP_RESULT)}
+        self.pub = pub
+        self.create_subscription(SceneRequest, combined.SCENE_REQUEST, self.on_scene_request,
+                                 TOPICS[combined.SCENE_REQUEST].qos)
+        self.create_subscription(String, combined.FOVEATION_GOAL, self.on_goal, TOPICS[combined.FOVEATION_GOAL].qos)
+        self.create_timer(0.01, self.tick)
 
     def scene_state(self):
-        z = self.brick_z(self.t, self.t_lift)
-        pose = new('geometry_msgs/msg/Pose', position=new('geometry_msgs/msg/Point', x=0.1, y=-0.2, z=z))
-        return new('eyehand_msgs/msg/SceneState', header=new('std_msgs/msg/Header', stamp=_time(self.t)),
-                   seed=self.seed, brick_pose=pose)
+        pose = Pose(position=Point(x=0.1, y=-0.2, z=self.brick_z(self.t, self.t_lift)))
+        return SceneState(header=Header(stamp=time_msg(self.t)), seed=self.seed, brick_pose=pose)
 
-    def on_publish(self, driver, topic, msg):
-        if topic == combined.SCENE_REQUEST:
-            self.seed = msg.seed
-            self.t_lift = None
-            self.pending.append((driver.scenes, self.scene_state()))
-        elif topic == combined.FOVEATION_GOAL:
-            self.pending.append((driver.foveations, new(
-                'eyehand_msgs/msg/FoveationResult', success=self.fixated, saccade_count=3 if self.fixated else 10,
-                goal_colour=msg.data, centre_region=0.0025, pan=0.1, tilt=0.6)))
-            self.t_lift = self.t + 4.0
-            plan = new('eyehand_msgs/msg/GraspPlan', pre_grasp_posture=np.full(6, 0.1), grasp_posture=np.full(6, 0.2),
-                       recall_distance=1.5, winning_unit=7)
-            ok = self.fixated and self.grasped
-            self.pending.append((driver.grasps, new(
-                'eyehand_msgs/msg/GraspResult', header=new('std_msgs/msg/Header', stamp=_time(self.t_lift)),
-                success=ok, outcome='grasped' if ok else 'foveation_failed' if not self.fixated else 'missed',
-                plan=plan, lift_height=0.06 if ok else 0.0)))
+    def on_scene_request(self, msg):
+        self.requests.append(msg)
+        if self.answer:
+            self.seed, self.t_lift = msg.seed, None
 
-    def spin_once(self, driver):
-        for box, msg in self.pending:
-            box.append(msg)
-        self.pending = []
+    def on_goal(self, msg):
+        if not self.answer:
+            return
+        self.pub[combined.FOVEATION_RESULT].publish(FoveationResult(
+            success=self.fixated, saccade_count=3 if self.fixated else 10, goal_colour=msg.data,
+            centre_region=0.0025, pan=0.1, tilt=0.6))
+        self.t_lift = self.t + 4.0
+        plan = GraspPlan(pre_grasp_posture=np.full(6, 0.1), grasp_posture=np.full(6, 0.2), recall_distance=1.5,
+                         winning_unit=7)
+        ok = self.fixated and self.grasped
+        self.pub[combined.GRASP_RESULT].publish(GraspResult(
+            header=Header(stamp=time_msg(self.t_lift)), success=ok,
+            outcome='grasped' if ok else 'foveation_failed' if not self.fixated else 'missed', plan=plan,
+            lift_height=0.06 if ok else 0.0))
+
+    def tick(self):
         self.t += 0.1
-        driver.scenes.append(self.scene_state())
+        self.pub['/clock'].publish(Clock(clock=time_msg(self.t)))
+        if self.answer:
+            self.pub[combined.SCENE_STATE].publish(self.scene_state())
 
 
-class FakePublisher:
-    def __init__(self, graph, driver, topic):
-        self.graph, self.driver, self.topic = graph, driver, topic
+@contextlib.contextmanager
+def running(graph):
+    """``graph`` spun in its own thread (the driver spins its own executor in the test's thread)."""
+    executor = SingleThreadedExecutor()
+    executor.add_node(graph)
+    stop = threading.Event()
 
-    def publish(self, msg):
-        self.graph.on_publish(self.driver, self.topic, msg)
-
-    def get_subscription_count(self):
-        return 1
-
-
-class FakeNode:
-    def __init__(self, graph, driver):
-        self.graph, self.driver = graph, driver
-
-    def spin_once(self, timeout_s):
-        self.graph.spin_once(self.driver)
-
-    def new_message(self, typename, **fields):
-        return new(typename, **fields)
+    def loop():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.02)
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield graph
+    finally:
+        stop.set()
+        thread.join(5)
+        executor.shutdown()
+        graph.destroy_node()
 
 
-def driver_on(graph):
-    driver = combined.TrialDriver.__new__(combined.TrialDriver)
-    driver.goal_colour, driver.liveness = 'red', None
-    driver.scenes, driver.foveations, driver.grasps = [], [], []
-    driver.node = FakeNode(graph, driver)
-    driver.scene_pub = FakePublisher(graph, driver, combined.SCENE_REQUEST)
-    driver.goal_pub = FakePublisher(graph, driver, combined.FOVEATION_GOAL)
-    return driver
+@contextlib.contextmanager
+def driver(**kwargs):
+    d = combined.TrialDriver(nodes=('fake_graph',), **kwargs)
+    try:
+        yield d
+    finally:
+        d.destroy()
 
 
 def lifted_by(height, drop_after=None):
@@ -116,29 +122,74 @@ def lifted_by(height, drop_after=None):
     return z
 
 
-@pytest.mark.parametrize('graph, outcome, grasped', [
-    (FakeGraph(brick_z=lifted_by(0.06)), 'grasped', True),
-    (FakeGraph(brick_z=lifted_by(0.06, drop_after=0.5)), 'dropped', False),   # lifted, lost within the second
-    (FakeGraph(brick_z=lifted_by(0.03)), 'not_lifted', False),              # the node said grasped: 3 cm only
-    (FakeGraph(grasped=False), 'missed', False),
-    (FakeGraph(fixated=False), 'foveation_failed', False),
+@pytest.mark.parametrize('options, outcome, grasped', [
+    (dict(brick_z=lifted_by(0.06)), 'grasped', True),
+    (dict(brick_z=lifted_by(0.06, drop_after=0.5)), 'dropped', False),   # lifted, lost within the second
+    (dict(brick_z=lifted_by(0.03)), 'not_lifted', False),              # the node said grasped: 3 cm only
+    (dict(grasped=False), 'missed', False),
+    (dict(fixated=False), 'foveation_failed', False),
 ])
-def test_a_trial_is_judged_on_the_ground_truth_through_the_hold(graph, outcome, grasped):
-    record = driver_on(graph).trial(0, 123, (0.1, -0.2, 0.3), timeout_s=5.0)
+def test_a_trial_is_judged_on_the_ground_truth_through_the_hold(ros, options, outcome, grasped):
+    with running(FakeGraph(**options)) as graph, driver() as d:
+        d.wait_for_graph(20)
+        assert d.sim_time() is not None and d.get_parameter('use_sim_time').value is True
+        record = d.trial(0, 123, (0.1, -0.2, 0.3), timeout_s=10.0)
     assert record['outcome'] == outcome and record['grasped'] is grasped
     assert record['fixated'] is graph.fixated and record['scene_seed'] == 123
     assert record['brick_pose'] == {'x': 0.1, 'y': -0.2, 'yaw': 0.3, 'z': 0.012}
+    request, = graph.requests
+    assert (request.seed, request.place_brick, request.brick_x, request.brick_yaw) == (123, True, 0.1, 0.3)
     if graph.fixated and graph.grasped:
         assert record['hold_samples'] >= 10   # 1 s of ground truth at 10 Hz
         assert record['grasp_posture'] == [0.2] * 6 and record['winning_unit'] == 7
 
 
-def test_a_silent_graph_is_an_error_naming_the_topic():
-    graph = FakeGraph()
-    driver = driver_on(graph)
-    graph.on_publish = lambda *a: None
-    with pytest.raises(combined.GraphError, match='/sim/scene_state'):
-        driver.trial(0, 5, (0.1, -0.2, 0.3), timeout_s=0.3)
+def test_waiting_for_the_graph_names_what_is_missing(ros):
+    with driver() as d:
+        with pytest.raises(combined.GraphError) as err:
+            d.wait_for_graph(0.3)
+    message = str(err.value)
+    assert message.startswith('the graph did not come up within 0.3 s: missing node fake_graph')
+    for part in ('subscribers of /sim/scene_request (0 of 1 matched)', 'subscribers of /foveation/goal',
+                 'a publisher of /foveation/result', 'a publisher of /grasp/result', 'a publisher of /clock'):
+        assert part in message
+    with running(FakeGraph()), driver() as d:
+        d.wait_for_graph(20)
+        with pytest.raises(combined.GraphError, match=r'subscribers of /sim/scene_request \(1 of 2 matched\)'):
+            d.wait_for_graph(0.3, subscribers=2)   # a bag recorder that is not there
+
+
+def test_a_node_that_died_ends_the_wait(ros):
+    def dead():
+        raise combined.GraphError('node died: sim_node (exit code 2)')
+    with driver(liveness=dead) as d, pytest.raises(combined.GraphError, match='sim_node'):
+        d.wait_for_graph(20)
+
+
+def test_a_silent_graph_is_an_error_naming_the_topic(ros):
+    with running(FakeGraph(answer=False)) as graph, driver() as d:
+        d.wait_for_graph(20)
+        with pytest.raises(combined.GraphError, match='scene 5 on /sim/scene_state: nothing within 0.5 s'):
+            d.trial(0, 5, (0.1, -0.2, 0.3), timeout_s=0.5)
+    assert [r.seed for r in graph.requests] == [5]
+
+
+def test_graph_processes_command_lines(tmp_path):
+    graph = combined.GraphProcesses(tmp_path, 'fov.npz', 'grasp.npz', bin_dir=tmp_path / 'bin', env={},
+                                    command_prefix={'sim_node': ['ip', 'netns', 'exec', 'eh_sim']},
+                                    extra_args={'grasp_node': ['-p', 'x:=1']})
+    assert graph.command('sim_node') == ['ip', 'netns', 'exec', 'eh_sim', str(tmp_path / 'bin' / 'sim_node'),
+                                         '--ros-args', '-p', 'scene_state_rate_hz:=10.0']
+    assert graph.command('foveation_node')[:4] == [str(tmp_path / 'bin' / 'foveation_node'), '--ros-args', '-p',
+                                                   'use_sim_time:=true']
+    assert 'model_path:=fov.npz' in graph.command('foveation_node')
+    assert graph.command('grasp_node')[-2:] == ['-p', 'x:=1']
+    assert 'EYEHAND_TRANSPORT' not in graph.env and graph.env['PYTHONUNBUFFERED'] == '1'
+    with pytest.raises(combined.GraphError, match='not a node of the graph: sim'):
+        combined.GraphProcesses(tmp_path, command_prefix={'sim': ['x']})
+    with pytest.raises(combined.GraphError, match='bin/sim_node not found'):
+        graph.start()
+    assert graph.procs == {}
 
 
 def test_summary_counts_and_the_table():

@@ -1,22 +1,33 @@
-"""foveation_node over the real (dds) transport: closed loop with a rendered head, and bad input."""
+"""foveation_node on rclpy: closed loop with a rendered head in the test process, bad input, parameters."""
 import math
 import os
 import time
 
 import numpy as np
 import pytest
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(100 + (os.getpid() + 37) % 100))
-os.environ['EYEHAND_TRANSPORT'] = 'dds'
-
-from eyehand_common.images import from_image_msg, to_image_msg  # noqa: E402
-from eyehand_common.transport import COMMAND, SENSOR_DATA, create_node  # noqa: E402
-from eyehand_foveation.collection import collect_geometric, make_geometry  # noqa: E402
-from eyehand_foveation.controller import FoveationController  # noqa: E402
-from eyehand_foveation.node import FoveationNode  # noqa: E402
-from eyehand_sim.world import World  # noqa: E402
+from eyehand_common.images import from_image_msg, to_image_msg
+from eyehand_common.interfaces import TOPICS, time_msg
+from eyehand_common.node import ParameterError
+from eyehand_foveation.collection import collect_geometric, make_geometry
+from eyehand_foveation.controller import FoveationController
+from eyehand_foveation.node import FoveationNode
+from eyehand_sim.world import World
 
 pytestmark = pytest.mark.slow
+
+
+def _pub(node, name):
+    t = TOPICS[name]
+    return node.create_publisher(t.type, t.name, t.qos)
+
+
+def _sub(node, name, callback):
+    t = TOPICS[name]
+    return node.create_subscription(t.type, t.name, callback, t.qos)
 
 
 @pytest.fixture(scope='module')
@@ -28,21 +39,21 @@ def model_path(tmp_path_factory):
 
 
 class Head:
-    """A test head on the transport: renders the World, publishes joint states and images, obeys commands."""
+    """A test head on rclpy: renders the World, publishes joint states and images, obeys commands."""
 
     def __init__(self, world, encoding='rgb8'):
+        import rclpy
+
         self.world = world
-        self.node = create_node('test_head')
-        self.js = self.node.create_publisher('sensor_msgs/msg/JointState', '/joint_states', SENSOR_DATA)
-        self.left = self.node.create_publisher('sensor_msgs/msg/Image', '/stereo/left/image_raw', SENSOR_DATA)
-        self.right = self.node.create_publisher('sensor_msgs/msg/Image', '/stereo/right/image_raw', SENSOR_DATA)
-        self.goal = self.node.create_publisher('std_msgs/msg/String', '/foveation/goal', COMMAND)
+        self.node = rclpy.create_node('test_head')
+        self.js = _pub(self.node, '/joint_states')
+        self.left = _pub(self.node, '/stereo/left/image_raw')
+        self.right = _pub(self.node, '/stereo/right/image_raw')
+        self.goal = _pub(self.node, '/foveation/goal')
         self.results, self.gazes, self.commands = [], [], []
-        self.node.create_subscription('eyehand_msgs/msg/FoveationResult', '/foveation/result', self.results.append,
-                                      COMMAND)
-        self.node.create_subscription('eyehand_msgs/msg/GazeState', '/foveation/gaze', self.gazes.append, COMMAND)
-        self.node.create_subscription('std_msgs/msg/Float64MultiArray', '/pan_tilt_controller/commands',
-                                      self.on_command, COMMAND)
+        _sub(self.node, '/foveation/result', self.results.append)
+        _sub(self.node, '/foveation/gaze', self.gazes.append)
+        _sub(self.node, '/pan_tilt_controller/commands', self.on_command)
         self.t = 1.0
         self.encoding = encoding
         self.nan = False
@@ -53,32 +64,61 @@ class Head:
 
     def tick(self, images=True):
         self.t += 0.05
-        stamp = self.node.time_msg(self.t)
+        stamp = time_msg(self.t)
         pan, tilt = self.world.pan_tilt()
         if self.nan:
             pan = math.nan
-        header = self.node.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
-        self.js.publish(self.node.new_message('sensor_msgs/msg/JointState', header=header,
-                                              name=['pan_joint', 'tilt_joint'], position=np.array([pan, tilt]),
-                                              velocity=np.zeros(2), effort=np.zeros(0)))
+        self.js.publish(JointState(header=Header(stamp=stamp), name=['pan_joint', 'tilt_joint'],
+                                   position=[float(pan), float(tilt)], velocity=[0.0, 0.0]))
         if images:
             left, right = self.world.render_stereo()
             if self.encoding == 'mono8':
                 left, right = left[:, :, 0].copy(), right[:, :, 0].copy()
-            self.left.publish(to_image_msg(self.node, left, stamp=stamp, frame_id='left'))
-            self.right.publish(to_image_msg(self.node, right, stamp=stamp, frame_id='right'))
+            self.left.publish(to_image_msg(left, stamp=stamp, frame_id='left'))
+            self.right.publish(to_image_msg(right, stamp=stamp, frame_id='right'))
+
+    def destroy(self):
+        self.node.destroy_node()
 
 
-def run(head, fov, until, timeout_s=30.0):
-    end = time.monotonic() + timeout_s
-    n = 0
-    while not until() and time.monotonic() < end:
-        head.tick(images=n % 2 == 1)
-        n += 1
-        for _ in range(3):
-            fov.node.spin_once(0.005)
-            head.node.spin_once(0.005)
-    return until()
+class Graph:
+    """The node under test and the head, spun by one executor in the test thread."""
+
+    def __init__(self, fov, head):
+        self.fov, self.head = fov, head
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(fov)
+        self.executor.add_node(head.node)
+
+    def spin(self, n=6, timeout_s=0.005):
+        for _ in range(n):
+            self.executor.spin_once(timeout_sec=timeout_s)
+
+    def wait_matched(self, timeout_s=10.0):
+        """The head's publishers and subscriptions matched with the node's (DDS discovery)."""
+        pubs = [self.head.js, self.head.left, self.head.right, self.head.goal]
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if all(p.get_subscription_count() > 0 for p in pubs) and all(
+                    self.fov.count_subscribers(t) > 0 for t in ('/foveation/result', '/foveation/gaze',
+                                                                '/pan_tilt_controller/commands')):
+                return
+            self.spin(1, 0.02)
+        raise AssertionError('the test head and foveation_node did not match within 10 s')
+
+    def run(self, until, timeout_s=30.0):
+        end = time.monotonic() + timeout_s
+        n = 0
+        while not until() and time.monotonic() < end:
+            self.head.tick(images=n % 2 == 1)
+            n += 1
+            self.spin()
+        return until()
+
+    def close(self):
+        self.executor.shutdown()
+        self.fov.destroy_node()
+        self.head.destroy()
 
 
 @pytest.fixture()
@@ -88,23 +128,21 @@ def world():
     w.close()
 
 
-def _wait_matched(head):
-    end = time.monotonic() + 10
-    while head.goal.get_subscription_count() == 0 and time.monotonic() < end:
-        time.sleep(0.02)
+def fov_node(*params):
+    return FoveationNode(cli_args=['--ros-args'] + [a for p in params for a in ('-p', p)])
 
 
-def test_node_foveates_the_goal_colour_in_closed_loop(model_path, world):
-    fov = FoveationNode(['--ros-args', '-p', f'model_path:={model_path}', '-p', 'centre_region:=0.01'])
-    head = Head(world)
+def test_node_foveates_the_goal_colour_in_closed_loop(ros, model_path, world):
+    graph = Graph(fov_node(f'model_path:={model_path}', 'centre_region:=0.01'), Head(world))
+    head = graph.head
     try:
-        _wait_matched(head)
+        graph.wait_matched()
         # gaze near the brick so that the red brick is in both input images
         pan, tilt, _ = make_geometry()[0].gaze_at(world.brick_pose()[0] + np.array([0.08, 0.06, 0.0]))
         world.set_pan_tilt(pan, tilt)
-        run(head, fov, lambda: len(head.gazes) > 2, 10)
-        head.goal.publish(head.node.new_message('std_msgs/msg/String', data='red'))
-        assert run(head, fov, lambda: head.results, 60), 'no foveation result'
+        assert graph.run(lambda: len(head.gazes) > 2, 10), 'no gaze state'
+        head.goal.publish(String(data='red'))
+        assert graph.run(lambda: head.results, 60), 'no foveation result'
         r = head.results[0]
         assert r.success, r
         assert 1 <= r.saccade_count <= 10 and len(head.commands) == r.saccade_count
@@ -118,21 +156,20 @@ def test_node_foveates_the_goal_colour_in_closed_loop(model_path, world):
         assert r.pan == pytest.approx(world.pan_tilt()[0], abs=1e-6)
         assert head.gazes[-1].vergence == pytest.approx(r.vergence)
     finally:
-        fov.node.destroy()
-        head.node.destroy()
+        graph.close()
 
 
-def test_bad_input_gives_failure_results_and_the_node_keeps_running(model_path, world, tmp_path):
-    fov = FoveationNode(['--ros-args', '-p', f'model_path:={model_path}', '-p', 'centre_region:=0.01'])
-    head = Head(world)
+def test_bad_input_gives_failure_results_and_the_node_keeps_running(ros, model_path, world, tmp_path):
+    graph = Graph(fov_node(f'model_path:={model_path}', 'centre_region:=0.01'), Head(world))
+    head = graph.head
     try:
-        _wait_matched(head)
-        run(head, fov, lambda: len(head.gazes) > 2, 10)
+        graph.wait_matched()
+        assert graph.run(lambda: len(head.gazes) > 2, 10), 'no gaze state'
 
         def goal(colour):
             n = len(head.results)
-            head.goal.publish(head.node.new_message('std_msgs/msg/String', data=colour))
-            assert run(head, fov, lambda: len(head.results) > n, 30), f'no result for {colour!r}'
+            head.goal.publish(String(data=colour))
+            assert graph.run(lambda: len(head.results) > n, 30), f'no result for {colour!r}'
             return head.results[-1]
 
         r = goal('chartreuse')
@@ -150,48 +187,44 @@ def test_bad_input_gives_failure_results_and_the_node_keeps_running(model_path, 
         world.set_pan_tilt(pan + 0.05, tilt)
         assert goal('red').success   # still running and working after all that
     finally:
-        fov.node.destroy()
-        head.node.destroy()
-    missing = FoveationNode(['--ros-args', '-p', f'model_path:={tmp_path / "none.npz"}'])
-    head = Head(world)
+        graph.close()
+    graph = Graph(fov_node(f'model_path:={tmp_path / "none.npz"}'), Head(world))
+    head = graph.head
     try:
-        _wait_matched(head)
-        head.goal.publish(head.node.new_message('std_msgs/msg/String', data='red'))
-        assert run(head, missing, lambda: head.results, 20)
+        graph.wait_matched()
+        head.goal.publish(String(data='red'))
+        assert graph.run(lambda: head.results, 20)
         assert not head.results[0].success
     finally:
-        missing.node.destroy()
-        head.node.destroy()
+        graph.close()
 
 
 @pytest.mark.processes
-def test_node_and_sim_node_in_separate_processes(model_path):
+def test_node_and_sim_node_in_separate_processes(ros, model_path):
     import subprocess
     import sys
-    env = dict(os.environ, EYEHAND_TRANSPORT='dds', ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'])
+    env = dict(os.environ, PYTHONUNBUFFERED='1')   # ROS_DOMAIN_ID: this session's (conftest)
     bin_dir = os.path.dirname(sys.executable)
     procs = [subprocess.Popen([os.path.join(bin_dir, 'sim_node'), '--ros-args', '-p', 'seed:=5'], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True),
              subprocess.Popen([os.path.join(bin_dir, 'foveation_node'), '--ros-args', '-p',
                                f'model_path:={model_path}', '-p', 'centre_region:=0.0025'], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)]
-    node = create_node('test_goal')
-    results, commands = [], []
-    node.create_subscription('eyehand_msgs/msg/FoveationResult', '/foveation/result', results.append, COMMAND)
-    node.create_subscription('std_msgs/msg/Float64MultiArray', '/pan_tilt_controller/commands',
-                             lambda m: commands.append(list(m.data)), COMMAND)
-    goal = node.create_publisher('std_msgs/msg/String', '/foveation/goal', COMMAND)
-    gazes = []
-    node.create_subscription('eyehand_msgs/msg/GazeState', '/foveation/gaze', gazes.append, COMMAND)
+    node = ros.create_node('test_goal')
+    results, commands, gazes = [], [], []
+    _sub(node, '/foveation/result', results.append)
+    _sub(node, '/pan_tilt_controller/commands', lambda m: commands.append(list(m.data)))
+    _sub(node, '/foveation/gaze', gazes.append)
+    goal = _pub(node, '/foveation/goal')
     try:
         end = time.monotonic() + 60
         while (not gazes or goal.get_subscription_count() == 0) and time.monotonic() < end:
-            node.spin_once(0.05)
+            ros.spin_once(node, timeout_sec=0.05)
         assert gazes, 'no gaze state: sim_node and foveation_node did not connect'
-        goal.publish(node.new_message('std_msgs/msg/String', data='red'))
+        goal.publish(String(data='red'))
         end = time.monotonic() + 60
         while not results and time.monotonic() < end:
-            node.spin_once(0.05)
+            ros.spin_once(node, timeout_sec=0.05)
         assert results, 'no foveation result'
         r = results[0]
         assert r.success and r.goal_colour == 'red', r
@@ -200,7 +233,7 @@ def test_node_and_sim_node_in_separate_processes(model_path):
         assert np.all(np.abs(np.asarray(r.target_left) - [128, 96]) <= half)
         assert abs(r.pan - commands[-1][0]) < 0.01 and abs(r.tilt - commands[-1][1]) < 0.01
     finally:
-        node.destroy()
+        node.destroy_node()
         for p in procs:
             p.terminate()
         for p in procs:
@@ -212,8 +245,59 @@ def test_node_and_sim_node_in_separate_processes(model_path):
             print(out[-3000:])
 
 
-def test_bad_parameters_are_rejected_loudly(model_path):
-    from eyehand_common.transport import ParameterError
-    for bad in ('centre_region:=1.5', 'max_saccades:=0', 'settle_timeout_s:=-1.0'):
+def test_bad_parameters_are_rejected_loudly(ros, model_path):
+    for bad in ('centre_region:=1.5', 'centre_region:=0.0', 'max_saccades:=0', 'settle_timeout_s:=-1.0',
+                'goal_topic:=relative'):
         with pytest.raises(ParameterError, match=bad.split(':=')[0]):
-            FoveationNode(['--ros-args', '-p', f'model_path:={model_path}', '-p', bad])
+            fov_node(f'model_path:={model_path}', bad)
+
+
+def test_parameters_are_described_read_only_and_refuse_changes(ros, model_path):
+    from rclpy.parameter import Parameter
+
+    fov = fov_node(f'model_path:={model_path}')
+    try:
+        descriptor = fov.describe_parameter('centre_region')
+        assert descriptor.read_only and 'centre region' in descriptor.description.lower()
+        assert descriptor.floating_point_range[0].to_value == 1.0
+        result, = fov.set_parameters([Parameter('centre_region', value=0.01)])
+        assert not result.successful and fov.param('centre_region') == pytest.approx(0.0025)
+    finally:
+        fov.destroy_node()
+
+
+def test_use_sim_time_the_node_runs_on_clock_and_records_sim_time(ros, model_path, tmp_path):
+    from rosgraph_msgs.msg import Clock
+
+    from eyehand_common.bag import read_bag
+
+    fov = fov_node(f'model_path:={model_path}', 'use_sim_time:=true', f'bag_path:={tmp_path / "bag"}')
+    client = ros.create_node('test_clock')
+    clock, joints = _pub(client, '/clock'), _pub(client, '/joint_states')
+    gazes = []
+    _sub(client, '/foveation/gaze', gazes.append)
+    graph = None
+    try:
+        graph = SingleThreadedExecutor()
+        graph.add_node(fov)
+        graph.add_node(client)
+        sim_ns = 1234_500_000_000
+        end = time.monotonic() + 10
+        while fov.get_clock().now().nanoseconds != sim_ns and time.monotonic() < end:
+            clock.publish(Clock(clock=time_msg(sim_ns)))
+            graph.spin_once(timeout_sec=0.02)
+        assert fov.get_clock().now().nanoseconds == sim_ns, 'foveation_node did not take /clock'
+        end = time.monotonic() + 10
+        while not gazes and time.monotonic() < end:
+            if joints.get_subscription_count():
+                joints.publish(JointState(header=Header(stamp=time_msg(7.0)), name=['pan_joint', 'tilt_joint'],
+                                          position=[0.1, -0.5], velocity=[0.0, 0.0]))
+            graph.spin_once(timeout_sec=0.05)
+        assert gazes and gazes[0].header.stamp.sec == 7      # the gaze keeps the joint state's stamp
+    finally:
+        if graph is not None:
+            graph.shutdown()
+        fov.destroy_node()                                    # closes the bag
+        client.destroy_node()
+    received = [m.t_ns for m in read_bag(tmp_path / 'bag', topics={'/joint_states', '/foveation/gaze'})]
+    assert received and set(received) == {sim_ns}             # stamped with the sim clock, not the wall clock

@@ -1,5 +1,5 @@
-"""End to end over real processes: sim_node, foveation_node and grasp_node on the dds transport,
-eval_combined driving one trial (goal red -> foveate -> grasp -> lift), with small models trained here."""
+"""End to end over real processes: sim_node, foveation_node and grasp_node as rclpy nodes on Fast DDS,
+eval_combined driving one trial (goal red -> foveate -> grasp -> lift), with the session's small models."""
 import json
 import os
 
@@ -12,10 +12,10 @@ from helpers import drive_graph
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(300)]
 
-DOMAIN = str(160 + os.getpid() % 60)
+
 def test_one_trial_fixates_grasps_and_lifts_the_brick_and_every_process_ends(models, tmp_path):
     fov_path, grasp_path = models
-    env = dict(os.environ, EYEHAND_TRANSPORT='dds', ROS_DOMAIN_ID=DOMAIN, PYTHONUNBUFFERED='1')
+    env = dict(os.environ, PYTHONUNBUFFERED='1')   # the session's ROS_DOMAIN_ID (conftest)
     graph = GraphProcesses(tmp_path / 'logs', fov_path, grasp_path, env=env)
     code, out, codes = drive_graph(
         graph, [str(VENV_BIN / 'eval_combined'), '--trials', '1', '--seed', '0', '--json',
@@ -33,5 +33,7 @@ def test_one_trial_fixates_grasps_and_lifts_the_brick_and_every_process_ends(mod
     assert summary['fixated'] == summary['grasped'] == 1
     assert 'trial' in out and 'fixated 1/1' in out
     assert all(p.poll() is not None for p in graph.procs.values())
-    # each node shut down cleanly on SIGTERM (run_node's exit), none was killed
+    # each node shut down cleanly on SIGTERM (the ros2/demos main()), none was killed
     assert codes == {name: 0 for name in NODES}, codes
+    for name in NODES:
+        assert 'Traceback' not in (tmp_path / 'logs' / f'{name}.log').read_text(), name

@@ -1,8 +1,12 @@
-"""scripts/run_graph.sh: a node that dies fails the run, every process it started is gone, bad options are refused."""
+"""scripts/run_graph.sh (the main job): a full run records a bag that independent readers decode, a node that
+dies fails the run, every process it started is gone, bad options are refused."""
+import json
 import os
 import subprocess
 
 import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 from conftest import ROOT
 
@@ -25,14 +29,43 @@ def our_processes(marker):
     return found
 
 
-def run_graph(tmp_path, *args, **env):
+def run_graph(tmp_path, *args, timeout_s=150, **env):
     marker = f'EYEHAND_TEST_MARKER={os.getpid()}-{tmp_path.name}'
-    full_env = dict(os.environ, EYEHAND_RUNS_DIR=str(tmp_path / 'runs'), ROS_DOMAIN_ID=str(200 + os.getpid() % 30),
-                    EYEHAND_TRANSPORT='dds', **env)
+    # the session's ROS_DOMAIN_ID (conftest)
+    full_env = dict(os.environ, EYEHAND_RUNS_DIR=str(tmp_path / 'runs'), **env)
     full_env.update([marker.split('=', 1)])
     done = subprocess.run(['bash', str(ROOT / 'scripts' / 'run_graph.sh'), *args], env=full_env,
-                          capture_output=True, text=True, timeout=150)
+                          capture_output=True, text=True, timeout=timeout_s)
     return done, marker
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_a_run_grasps_records_a_bag_and_says_where_everything_went(models, tmp_path):
+    fov, grasp = models
+    done, marker = run_graph(tmp_path, '--trials', '1', '--bag-without-images', timeout_s=380,
+                             EYEHAND_FOVEATION_MODEL=fov, EYEHAND_GRASP_MODEL=grasp)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert our_processes(marker) == []
+    run_dir, = (tmp_path / 'runs').iterdir()
+    summary = json.loads((run_dir / 'combined.json').read_text())
+    assert summary['trials'] == 1 and 'error' not in summary
+    assert 'fixated 1/1' in done.stdout
+    assert f'run_graph: bag {run_dir / "bag"} (mcap' in done.stdout
+    assert f'run_graph: results {run_dir / "combined.json"}, node logs in {run_dir}' in done.stdout
+    assert 'run_graph: recorded ' in done.stdout and 'rmw_fastrtps_cpp' in done.stderr
+    with open(run_dir / 'bag' / 'bag.mcap', 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        counts = {}
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == '/foveation/result':
+                assert msg.goal_colour == 'red'
+    # the driver's request and goal, the nodes' answers, the arm's typed status: all in the bag
+    for topic in ('/sim/scene_request', '/foveation/goal', '/foveation/result', '/grasp/result',
+                  '/arm_controller/joint_trajectory', '/arm_controller/status', '/joint_states', '/clock'):
+        assert counts.get(topic, 0) >= 1, (topic, counts)
+    assert '/stereo/left/image_raw' not in counts
 
 
 def test_a_node_that_dies_fails_the_run_and_nothing_is_left_running(tmp_path):

@@ -4,8 +4,12 @@ import math
 import numpy as np
 import pytest
 
-from eyehand_common import messages
+from eyehand_msgs.msg import ArmControllerStatus, FoveationResult
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
 from eyehand_common.images import to_image_msg
+from eyehand_common.interfaces import time_msg
 from eyehand_common.replay import compare_streams, run_step
 from eyehand_foveation.vision import SoftwareVergence
 from eyehand_grasp import grasp_node as gn
@@ -13,29 +17,12 @@ from eyehand_sim import config
 from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
 
-new = messages.new_message
-
-
-class StampNode:
-    """What images.to_image_msg needs from a node."""
-
-    def __init__(self):
-        self.t = 0.0
-
-    def time_msg(self, t=None):
-        return _time(self.t if t is None else t)
-
-    def new_message(self, typename, **fields):
-        return new(typename, **fields)
-
-
-def _time(t):
-    ns = int(round(t * 1e9))
-    return new('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+STATUS = {'accepted': ArmControllerStatus.ACCEPTED, 'done': ArmControllerStatus.DONE,
+          'rejected': ArmControllerStatus.REJECTED, 'aborted': ArmControllerStatus.ABORTED}
 
 
 def _header(t):
-    return new('std_msgs/msg/Header', stamp=_time(t))
+    return Header(stamp=time_msg(t))
 
 
 @pytest.fixture(scope='module')
@@ -59,8 +46,8 @@ def scene(tmp_path_factory):
 
 def joint_state(t, arm=config.ARM_HOME, opening=2 * config.GRIPPER_OPEN):
     names = list(config.ARM_JOINTS) + list(config.GRIPPER_JOINTS) + [config.PAN_JOINT, config.TILT_JOINT]
-    return new('sensor_msgs/msg/JointState', header=_header(t), name=names,
-               position=list(arm) + [opening / 2, opening / 2, 0.0, 0.5])
+    return JointState(header=_header(t), name=names,
+                      position=[float(v) for v in arm] + [opening / 2, opening / 2, 0.0, 0.5])
 
 
 INPUT_SIZE = (256, 192)
@@ -82,23 +69,21 @@ def foveation_result(t, pan, tilt, success=True, colour='red', saccades=3, targe
         left = right = [INPUT_SIZE[0] / 2, INPUT_SIZE[1] / 2]
     else:
         left, right = input_coordinates(target, pan, tilt, vergence)
-    image = new('sensor_msgs/msg/Image', width=INPUT_SIZE[0], height=INPUT_SIZE[1], encoding='rgb8',
-                step=3 * INPUT_SIZE[0], data=np.zeros(3 * INPUT_SIZE[0] * INPUT_SIZE[1], np.uint8))
-    return new('eyehand_msgs/msg/FoveationResult', header=_header(t), success=success, saccade_count=saccades,
-               goal_colour=colour, centre_region=0.0025, pan=float(pan), tilt=float(tilt), vergence=vergence,
-               target_left=left, target_right=right, foveated_image=image)
+    image = to_image_msg(np.zeros((INPUT_SIZE[1], INPUT_SIZE[0], 3), np.uint8), time_msg(t), 'foveated_left')
+    return FoveationResult(header=_header(t), success=success, saccade_count=saccades, goal_colour=colour,
+                           centre_region=0.0025, pan=float(pan), tilt=float(tilt), vergence=vergence,
+                           target_left=left, target_right=right, foveated_image=image)
 
 
 def left_image(t, image):
-    node = StampNode()
-    return to_image_msg(node, np.ascontiguousarray(image), stamp=t, frame_id='left_camera')
+    return to_image_msg(np.ascontiguousarray(image), stamp=time_msg(t), frame_id='left_camera')
 
 
 def status(word, d, reason=''):
     """The controller's status for the last trajectory the step sent."""
     trajectory = [m for t, m in d.out if t == gn.ARM_TRAJECTORY][-1]
-    stamp = trajectory.header.stamp
-    return new('std_msgs/msg/String', data=f'{word} {stamp.sec}.{stamp.nanosec:09d}' + (f': {reason}' if reason else ''))
+    return ArmControllerStatus(header=_header(d.t), trajectory_stamp=trajectory.header.stamp, status=STATUS[word],
+                               reason=reason)
 
 
 class Driver:
@@ -157,7 +142,8 @@ def test_successful_grasp_sends_one_trajectory_closes_lifts_and_reports(scene):
 
     assert d.joints(steps=5, arm=plan.grasp_posture) == []          # moving: nothing until the controller is done
     assert d.feed(gn.ARM_STATUS, status('accepted', d)) == []
-    assert d.feed(gn.ARM_STATUS, new('std_msgs/msg/String', data='done 999.000000000')) == []   # not ours
+    assert d.feed(gn.ARM_STATUS, ArmControllerStatus(trajectory_stamp=time_msg(999.0),
+                                                     status=ArmControllerStatus.DONE)) == []   # not ours
     got = d.feed(gn.ARM_STATUS, status('done', d))
     assert [t for t, _ in got] == [gn.GRIPPER_COMMANDS]
     np.testing.assert_allclose(got[0][1].data, [config.GRIPPER_CLOSED] * 2)
@@ -309,13 +295,22 @@ def test_commands_stay_inside_the_joint_limits(scene, monkeypatch):
     np.testing.assert_allclose(got[gn.GRASP_PLAN].grasp_posture, sent[1])
 
 
-def test_a_message_that_breaks_the_sequence_ends_the_attempt_not_the_step(scene):
-    d, first, _, _ = run_sequence(scene)
-    broken = new('sensor_msgs/msg/JointState', header=_header(d.t + 0.1), name=list(config.ARM_JOINTS),
-                 position=np.zeros(6))
-    broken.position = 'not numbers'
-    (topic, result), = d.feed(gn.JOINT_STATES, broken)
-    assert result.outcome == 'error' and 'ValueError' in result.reason and d.step.phase == 'idle'
+def test_a_message_that_breaks_the_sequence_ends_the_attempt_not_the_step(scene, monkeypatch):
+    step = gn.GraspSequence(scene['model'])
+    step._model()
+
+    def broken(pan, tilt, image):
+        raise RuntimeError('singular covariance')
+
+    monkeypatch.setattr(step.model, 'predict_postures', broken)
+    d = Driver(step)
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    d.joints()
+    (topic, result), = d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image']))
+    assert topic == gn.GRASP_RESULT and result.outcome == 'error' and 'RuntimeError' in result.reason
+    assert gn.LEFT_IMAGE in result.reason and d.step.phase == 'idle'
+    monkeypatch.undo()
     d.joints()
     assert d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt'])) == []
     assert d.step.phase == 'image'

@@ -1,4 +1,4 @@
-"""grasp_node as an OS process on the dds transport: bad input gives failure results, the node keeps running."""
+"""grasp_node as an OS process on rclpy: bad input gives failure results, the node keeps running."""
 import json
 import os
 import signal
@@ -14,38 +14,46 @@ pytestmark = [pytest.mark.processes, pytest.mark.timeout(120)]
 
 TALKER = textwrap.dedent('''
     import json, math, sys, time
-    from eyehand_common.transport import COMMAND, LATCHED, SENSOR_DATA, create_node
-    node = create_node('grasp_node_talker', [])
+    import rclpy
+    from eyehand_msgs.msg import FoveationResult
+    from sensor_msgs.msg import JointState
+    from eyehand_common.interfaces import TOPICS
+    rclpy.init()
+    node = rclpy.create_node('grasp_node_talker')
     results = []
-    node.create_subscription('eyehand_msgs/msg/GraspResult', '/grasp/result', results.append, LATCHED)
-    fov = node.create_publisher('eyehand_msgs/msg/FoveationResult', '/foveation/result', COMMAND)
-    joints = node.create_publisher('sensor_msgs/msg/JointState', '/joint_states', SENSOR_DATA)
+    t = TOPICS['/grasp/result']
+    node.create_subscription(t.type, t.name, results.append, t.qos)
+    t = TOPICS['/foveation/result']
+    fov = node.create_publisher(t.type, t.name, t.qos)
+    t = TOPICS['/joint_states']
+    joints = node.create_publisher(t.type, t.name, t.qos)
     end = time.monotonic() + 40
-    while fov.get_subscription_count() == 0 and time.monotonic() < end:
-        node.spin_once(0.05)
+    while (fov.get_subscription_count() == 0 or joints.get_subscription_count() == 0
+           or node.count_publishers('/grasp/result') == 0) and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
     if fov.get_subscription_count() == 0:
         sys.exit('grasp_node did not subscribe /foveation/result')
     names = ['arm_joint_%d' % i for i in range(1, 7)] + ['finger_left_joint', 'finger_right_joint']
-    joints.publish(node.new_message('sensor_msgs/msg/JointState', name=names, position=[0.0] * 8))
+    joints.publish(JointState(name=names, position=[0.0] * 8))
     cases = [dict(success=False, goal_colour='red', pan=0.1, tilt=0.5),
              dict(success=True, goal_colour='red', pan=math.nan, tilt=0.5),
              dict(success=True, goal_colour='red', pan=0.1, tilt=0.5)]
     out = []
     for fields in cases:
         before = len(results)
-        fov.publish(node.new_message('eyehand_msgs/msg/FoveationResult', **fields))
+        fov.publish(FoveationResult(**fields))
         end = time.monotonic() + 20
         while len(results) == before and time.monotonic() < end:
-            node.spin_once(0.05)
+            rclpy.spin_once(node, timeout_sec=0.05)
         out.append([[r.success, r.outcome, r.reason] for r in results[before:]])
     print(json.dumps(out), flush=True)
-    node.destroy()
+    node.destroy_node()
+    rclpy.shutdown()
 ''')
 
 
 def test_bad_input_gives_failure_results_and_the_node_keeps_running(tmp_path):
-    env = dict(os.environ, EYEHAND_TRANSPORT='dds', ROS_DOMAIN_ID=str(100 + os.getpid() % 50),
-               PYTHONUNBUFFERED='1')
+    env = dict(os.environ, PYTHONUNBUFFERED='1')   # ROS_DOMAIN_ID: this session's (conftest)
     missing = tmp_path / 'no_model.npz'
     log = open(tmp_path / 'grasp_node.log', 'wb')
     node = subprocess.Popen([str(VENV_BIN / 'grasp_node'), '--ros-args', '-p', f'model_path:={missing}'],
@@ -67,3 +75,13 @@ def test_bad_input_gives_failure_results_and_the_node_keeps_running(tmp_path):
         log.close()
     text = (tmp_path / 'grasp_node.log').read_text()
     assert '[ERROR]' in text and 'foveation did not succeed' in text and 'Traceback' not in text
+
+
+def test_a_bad_parameter_is_one_line_and_exit_code_2(tmp_path):
+    for bad in ('gripper_close_s:=-1.0', 'target_colour:= ', f'bag_path:={tmp_path}'):
+        done = subprocess.run([str(VENV_BIN / 'grasp_node'), '--ros-args', '-p', bad], capture_output=True,
+                              text=True, timeout=60, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+        assert done.returncode == 2, (bad, done.stdout, done.stderr)
+        errors = [line for line in done.stderr.splitlines() if line.startswith('error: ')]
+        assert len(errors) == 1 and bad.split(':=')[0] in errors[0], done.stderr
+        assert 'Traceback' not in done.stderr

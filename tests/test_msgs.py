@@ -1,50 +1,27 @@
-"""eyehand_msgs: every .msg passes ROS 2's own parser, and the package declares what it uses."""
-import json
+"""eyehand_msgs: every .msg passes ROS 2's own parser, the colcon-built classes, rosbags' type store (bags)
+and the .msg files agree, and the package declares what it uses."""
 import re
-import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
+from rosidl_adapter.parser import parse_message_file
 
 from eyehand_common import messages
 
 MSGS = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'src' / 'eyehand_msgs'
-SYSTEM_PYTHON = '/usr/bin/python3'
-
-# run by Debian's python (the venv cannot import python3-rosidl)
-PARSE = r'''
-import json, sys
-from rosidl_adapter.parser import parse_message_file
-out = {}
-for path in sys.argv[1:]:
-    try:
-        spec = parse_message_file('eyehand_msgs', path)
-        out[path] = {'ok': True, 'fields': [[str(f.type), f.name] for f in spec.fields]}
-    except Exception as exc:
-        out[path] = {'ok': False, 'error': f'{type(exc).__name__}: {exc}'}
-print(json.dumps(out))
-'''
-
-
-def _rosidl_python():
-    for python in (SYSTEM_PYTHON, shutil.which('python3')):
-        if python and Path(python).exists():
-            ok = subprocess.run([python, '-c', 'import rosidl_adapter.parser'], capture_output=True).returncode == 0
-            if ok:
-                return python
-    apt = shutil.which('apt-cache')
-    if apt and subprocess.run([apt, 'show', 'python3-rosidl'], capture_output=True).returncode == 0:
-        pytest.fail('ROS 2 .msg parser missing: apt can provide it, run `apt-get install python3-rosidl` '
-                    '(scripts/test.sh does this when run as root)')
-    pytest.skip('ROS 2 .msg parser (rosidl_adapter) not importable and apt has no python3-rosidl on this system')
 
 
 def parse_with_rosidl(paths):
-    python = _rosidl_python()
-    proc = subprocess.run([python, '-c', PARSE, *map(str, paths)], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
+    """{path: {'ok', 'fields': [[type, name]], 'constants': [[name, value]]} or {'ok': False, 'error'}}."""
+    out = {}
+    for path in map(str, paths):
+        try:
+            spec = parse_message_file('eyehand_msgs', path)
+            out[path] = {'ok': True, 'fields': [[str(f.type), f.name] for f in spec.fields],
+                         'constants': [[c.name, c.value] for c in spec.constants]}
+        except Exception as exc:
+            out[path] = {'ok': False, 'error': f'{type(exc).__name__}: {exc}'}
+    return out
 
 
 def msg_files():
@@ -70,12 +47,30 @@ def test_the_parser_check_catches_a_broken_definition(tmp_path):
     assert not results[str(broken)]['ok'] and results[str(broken)]['error']
 
 
-def test_rosidl_and_rosbags_read_the_same_fields():
+def test_rosidl_the_generated_classes_and_rosbags_read_the_same_fields():
     results = parse_with_rosidl(msg_files())
+    store = messages.typestore()
     for path in msg_files():
-        rosidl_names = [name for _, name in results[str(path)]['fields']]
-        rosbags_names = [name for name, _ in messages.fields_of(f'eyehand_msgs/msg/{path.stem}')]
-        assert rosidl_names == rosbags_names, path.name
+        name = f'eyehand_msgs/msg/{path.stem}'
+        spec = results[str(path)]
+        rosidl_names = [n for _, n in spec['fields']]
+        consts, fields = store.fielddefs[name]
+        assert rosidl_names == [n for n, _ in fields], path.name
+        assert spec['constants'] == [[c, v] for c, _, v in consts], path.name
+        cls = messages.message_class(name)
+        assert list(cls.get_fields_and_field_types()) == rosidl_names, path.name
+        for constant, value in spec['constants']:
+            assert getattr(cls, constant) == value, f'{path.name}: {constant}'
+
+
+def test_arm_controller_status_is_typed():
+    from eyehand_msgs.msg import ArmControllerStatus
+
+    assert [ArmControllerStatus.ACCEPTED, ArmControllerStatus.DONE, ArmControllerStatus.REJECTED,
+            ArmControllerStatus.ABORTED] == [0, 1, 2, 3]
+    msg = ArmControllerStatus(status=ArmControllerStatus.ABORTED, reason='stalled')
+    back = messages.deserialize(messages.serialize(msg), 'eyehand_msgs/msg/ArmControllerStatus')
+    assert (back.status, back.reason) == (3, 'stalled')
 
 
 def test_cmake_lists_every_msg_and_declares_dependencies():
@@ -98,8 +93,9 @@ def test_every_own_type_resolves_in_the_type_store():
     names = messages.own_message_types()
     assert names == sorted(f'eyehand_msgs/msg/{p.stem}' for p in msg_files())
     for name in names:
-        data = messages.serialize(messages.new_message(name))
+        data = messages.serialize(messages.message_class(name)())
         assert messages.serialize(messages.deserialize(data, name)) == data
+        assert messages.type_hash(name).startswith('RIHS01_')
 
 
 def test_msgs_dir_override_is_honoured(tmp_path, monkeypatch):
@@ -118,6 +114,12 @@ def test_msgs_found_in_an_installed_share_directory(tmp_path, monkeypatch):
     monkeypatch.setattr(messages, '__file__', str(tmp_path / 'site' / 'eyehand_common' / 'messages.py'))
     monkeypatch.setenv('AMENT_PREFIX_PATH', f'{tmp_path / "other"}:{tmp_path / "install"}')
     assert messages.msg_dir() == share
+    # the environment's own prefix (the venv, where setup.sh's colcon build installed eyehand_msgs) comes last
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path / 'other'))
-    with pytest.raises(messages.MessageTypeError, match='AMENT_PREFIX_PATH'):
+    monkeypatch.setattr(messages.sys, 'prefix', str(tmp_path / 'venv'))
+    with pytest.raises(messages.MessageTypeError, match='AMENT_PREFIX_PATH.*sys.prefix'):
         messages.msg_dir()
+    venv_share = tmp_path / 'venv' / 'share' / 'eyehand_msgs' / 'msg'
+    venv_share.mkdir(parents=True)
+    (venv_share / 'GazeState.msg').write_text('float64 pan\n')
+    assert messages.msg_dir() == venv_share

@@ -1,7 +1,9 @@
-"""The ament_python packages look like `ros2 pkg create` made them and build with colcon."""
+"""The ament_python packages look like `ros2 pkg create` made them, declare what they import and build with colcon."""
+import ast
 import configparser
 import shutil
 import subprocess
+import re
 import xml.etree.ElementTree as ET
 from importlib import metadata
 
@@ -27,6 +29,55 @@ def test_ament_python_layout(package):
     cfg.read(root / 'setup.cfg')
     assert cfg['develop']['script_dir'] == f'$base/lib/{package}'
     assert cfg['install']['install_scripts'] == f'$base/lib/{package}'
+
+
+CONSOLE_SCRIPTS = {
+    'eyehand_common': ['eyehand_record', 'eyehand_replay'],
+    'eyehand_sim': ['sim_node'],
+    'eyehand_foveation': ['collect_foveation', 'eval_foveation', 'foveation_node', 'train_foveation'],
+    'eyehand_grasp': ['collect_grasp', 'eval_combined', 'eval_grasp', 'grasp_node', 'train_grasp'],
+}
+REPLAY_STEPS = {'foveation': 'eyehand_foveation.node:replay_step', 'grasp': 'eyehand_grasp.grasp_node:replay_step'}
+
+
+def ros_imports(package):
+    """The ROS packages (rclpy, message and interface packages, our own) that ``package``'s modules import."""
+    found = set()
+    for path in (SRC / package / package).rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                top = name.split('.')[0]
+                if top in ('rclpy', 'builtin_interfaces', 'rcl_interfaces') or top.endswith('_msgs') or (
+                        top.startswith('eyehand_') and top != package):
+                    found.add(top)
+    return found
+
+
+@pytest.mark.parametrize('package', AMENT_PYTHON_PACKAGES)
+def test_manifest_declares_every_ros_package_the_code_imports(package):
+    manifest = ET.parse(SRC / package / 'package.xml').getroot()
+    declared = {e.text for e in manifest.findall('exec_depend')}
+    missing = ros_imports(package) - declared
+    assert not missing, f'{package}/package.xml lacks <exec_depend> on {", ".join(sorted(missing))}'
+    assert 'rclpy' in declared
+    description = manifest.findtext('description')
+    assert not re.search(r'transport port|cyclone|\bdds\b', description, re.I), description
+    assert description == metadata.metadata(package)['Summary'] or metadata.metadata(package)['Summary'] in (
+        None, 'UNKNOWN'), 'setup.py and package.xml describe the package differently'
+
+
+@pytest.mark.parametrize('package', AMENT_PYTHON_PACKAGES)
+def test_console_scripts_and_replay_steps_keep_their_names(package):
+    assert console_scripts(package) == CONSOLE_SCRIPTS[package]
+    steps = {ep.name: ep.value for ep in metadata.distribution(package).entry_points
+             if ep.group == 'eyehand.replay_steps'}
+    assert steps == {k: v for k, v in REPLAY_STEPS.items() if v.startswith(package + '.')}
 
 
 def test_msgs_package_is_an_interface_package():

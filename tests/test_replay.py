@@ -1,17 +1,21 @@
 """Offline replay of a recorded synthetic episode into a small deterministic core step."""
+import array
 import json
 import math
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
+from eyehand_msgs.msg import FoveationResult, ObjectState, SceneState
+from geometry_msgs.msg import Point
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Float64MultiArray, Header, Int32
 
-from eyehand_common import messages
 from eyehand_common.bag import BagRecorder, read_bag
 from eyehand_common.replay import (
     CoreStep, Mismatch, ReplayError, compare_messages, compare_streams, main, replay, run_step,
 )
 
-new = messages.new_message
 TARGET, JOINTS = '/target/pixel', '/joint_states'
 COMMAND, RESULT = '/pan_tilt_controller/commands', '/foveation/result'
 
@@ -38,11 +42,11 @@ class SaccadeStep:
         dx, dy = msg.x - 160.0, msg.y - 120.0
         self.saccades += 1
         gain = self.gain * (1.5 if self.saccades == self.bug_at else 1.0)
-        command = new('std_msgs/msg/Float64MultiArray', data=[self.pan - gain * dx, self.tilt - gain * dy])
-        result = new('eyehand_msgs/msg/FoveationResult', header=new('std_msgs/msg/Header', frame_id='left'),
-                     success=math.hypot(dx, dy) < self.centre_px, saccade_count=self.saccades, goal_colour='red',
-                     centre_region=0.01, target_left=[msg.x, msg.y], target_right=[msg.x - 3.0, msg.y],
-                     pan=self.pan, tilt=self.tilt, vergence=0.05)
+        command = Float64MultiArray(data=[self.pan - gain * dx, self.tilt - gain * dy])
+        result = FoveationResult(header=Header(frame_id='left'), success=math.hypot(dx, dy) < self.centre_px,
+                                 saccade_count=self.saccades, goal_colour='red', centre_region=0.01,
+                                 target_left=[msg.x, msg.y], target_right=[msg.x - 3.0, msg.y], pan=self.pan,
+                                 tilt=self.tilt, vergence=0.05)
         return [(COMMAND, command), (RESULT, result)]
 
 
@@ -58,8 +62,8 @@ def live_episode(path, step, saccades=6, seed=3):
                                 (RESULT, 'eyehand_msgs/msg/FoveationResult')):
             bag.add_topic(topic, typename)
         for _ in range(saccades):
-            joints = new('sensor_msgs/msg/JointState', name=['pan', 'tilt'], position=[pan, tilt])
-            pixel = new('geometry_msgs/msg/Point', x=float(target[0]), y=float(target[1]))
+            joints = JointState(name=['pan', 'tilt'], position=[pan, tilt])
+            pixel = Point(x=float(target[0]), y=float(target[1]))
             outputs = {}
             for topic, msg in ((JOINTS, joints), (TARGET, pixel)):
                 bag.write(topic, msg, t)
@@ -149,10 +153,10 @@ def test_replay_takes_an_iterable_of_messages_too(recorded):
 
 
 def test_compare_messages_fields_tolerance_and_ignore():
-    a = new('eyehand_msgs/msg/FoveationResult', saccade_count=2, pan=0.5, target_left=[1.0, float('nan')],
-            foveated_image=new('sensor_msgs/msg/Image', data=np.arange(10, dtype=np.uint8)))
-    b = new('eyehand_msgs/msg/FoveationResult', saccade_count=2, pan=0.5 + 1e-12, target_left=[1.0, float('nan')],
-            foveated_image=new('sensor_msgs/msg/Image', data=np.arange(10, dtype=np.uint8)))
+    a = FoveationResult(saccade_count=2, pan=0.5, target_left=[1.0, float('nan')],
+                        foveated_image=Image(data=array.array('B', range(10))))
+    b = FoveationResult(saccade_count=2, pan=0.5 + 1e-12, target_left=[1.0, float('nan')],
+                        foveated_image=Image(data=array.array('B', range(10))))
     assert compare_messages(a, b) == [('pan', 0.5, 0.5 + 1e-12)]
     assert compare_messages(a, b, atol=1e-9) == []
     b.foveated_image.data[7] = 0
@@ -162,19 +166,19 @@ def test_compare_messages_fields_tolerance_and_ignore():
         ('goal_colour', '', 'blue'), ('foveated_image.header.stamp.sec', 0, 3), ('foveated_image.data[7]', 7, 0)]
     assert compare_messages(a, b, atol=1e-9, ignore=('foveated_image.header', 'goal_colour')) == [
         ('foveated_image.data[7]', 7, 0)]
-    b.foveated_image.data[:] = 0
+    b.foveated_image.data = array.array('B', bytes(10))
     assert compare_messages(a, b, ignore=('foveated_image.header', 'goal_colour', 'pan')) == [
         ('foveated_image.data[1]', 1, 0), ('foveated_image.data[2]', 2, 0), ('foveated_image.data[3]', 3, 0),
         ('foveated_image.data[...]', '6 more of 10 elements differ', '')]
-    b.foveated_image.data = np.arange(11, dtype=np.uint8)
+    b.foveated_image.data = array.array('B', range(11))
     assert ('foveated_image.data.shape', (10,), (11,)) in compare_messages(a, b)
-    assert compare_messages(a, new('std_msgs/msg/Int32')) == [
+    assert compare_messages(a, Int32()) == [
         ('<type>', 'eyehand_msgs/msg/FoveationResult', 'std_msgs/msg/Int32')]
 
 
 def test_compare_nested_message_lists():
     def scene(*names):
-        return new('eyehand_msgs/msg/SceneState', objects=[new('eyehand_msgs/msg/ObjectState', name=n) for n in names])
+        return SceneState(objects=[ObjectState(name=n) for n in names])
 
     assert compare_messages(scene('a', 'b'), scene('a', 'c')) == [('objects[1].name', 'b', 'c')]
     assert compare_messages(scene('a', 'b'), scene('a')) == [('objects.<length>', 2, 1)]
@@ -223,18 +227,18 @@ def stereo_messages(stamps, skip=()):
     """Left/right images and joint states of each stamp; ``skip`` holds (topic, stamp) left out."""
     out = []
     for k in stamps:
-        header = new('std_msgs/msg/Header', stamp=new('builtin_interfaces/msg/Time', sec=k))
-        for topic, msg in (('/left', new('sensor_msgs/msg/Image', header=header, data=np.full(4, k, np.uint8))),
-                           ('/right', new('sensor_msgs/msg/Image', header=header, data=np.full(4, 2 * k, np.uint8))),
-                           ('/joints', new('sensor_msgs/msg/JointState', header=header, position=[0.1 * k]))):
+        header = Header(stamp=Time(sec=k))
+        for topic, msg in (('/left', Image(header=header, data=array.array('B', [k] * 4))),
+                           ('/right', Image(header=header, data=array.array('B', [2 * k] * 4))),
+                           ('/joints', JointState(header=header, position=[0.1 * k]))):
             if (topic, k) not in skip:
                 out.append((topic, msg))
     return out
 
 
 def disparity(inputs, t_ns):
-    value = float(inputs['/right'].data.sum()) - float(inputs['/left'].data.sum()) + inputs['/joints'].position[0]
-    return [('/out', new('std_msgs/msg/Float64MultiArray', data=[inputs['/left'].header.stamp.sec, value]))]
+    value = float(sum(inputs['/right'].data)) - float(sum(inputs['/left'].data)) + inputs['/joints'].position[0]
+    return [('/out', Float64MultiArray(data=[float(inputs['/left'].header.stamp.sec), value]))]
 
 
 def synced():
@@ -278,6 +282,6 @@ def test_exact_time_step_in_replay_of_a_reordered_recording(tmp_path):
                 bag.write(out_topic, out, t * 1000)
     assert replay(tmp_path / 'live', [synced()]).ok
     with pytest.raises(ReplayError, match='disparity: /left messages have no header'):
-        synced()('/left', new('std_msgs/msg/Int32'), 0)
+        synced()('/left', Int32(), 0)
     with pytest.raises(ReplayError, match='disparity: /x is not one of its inputs /left, /right, /joints'):
         synced()('/x', items[0][1], 0)

@@ -1,5 +1,5 @@
-"""Offline replay of a simulator episode: sim_node, foveation_node and grasp_node run as processes on
-the dds transport (one combined-experiment trial, goal red), the two controller nodes record their own
+"""Offline replay of a simulator episode: sim_node, foveation_node and grasp_node run as rclpy processes
+(one combined-experiment trial, goal red, the controller nodes on sim time), the two controller nodes record their own
 inputs and outputs (``bag_path``), and each bag is replayed into the same core without the simulator."""
 import os
 import time
@@ -21,7 +21,6 @@ from test_foveation_node import model_path  # noqa: F401  (the small foveation c
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(120)]
 
-DOMAIN = str(200 + os.getpid() % 30)
 CENTRE_REGION = 0.0025
 # a poor eye-arm model, but one that recalls postures inside the joint limits: enough for a plan,
 # a trajectory, a grip and a lift to replay (about 10 s to collect)
@@ -56,7 +55,7 @@ def episode(model_path, grasp_data, tmp_path_factory):  # noqa: F811
     folder = tmp_path_factory.mktemp('replay_sim')
     grasp_path = _grasp_model(grasp_data, folder / 'eye_arm_model.npz', seed=7)
     bags = {'foveation_node': folder / 'foveation_bag', 'grasp_node': folder / 'grasp_bag'}
-    env = dict(os.environ, EYEHAND_TRANSPORT='dds', ROS_DOMAIN_ID=DOMAIN, PYTHONUNBUFFERED='1')
+    env = dict(os.environ, PYTHONUNBUFFERED='1')   # ROS_DOMAIN_ID: this session's (conftest)
     graph = GraphProcesses(folder / 'logs', model_path, grasp_path, centre_region=CENTRE_REGION, env=env,
                            extra_args={name: ['-p', f'bag_path:={bag}'] for name, bag in bags.items()})
 
@@ -101,7 +100,7 @@ def test_recorded_episode_replays_identically_without_the_simulator(episode):
     grasp_result, = [m for _, m in report.recorded[GRASP_RESULT]]
     assert grasp_result.outcome in ('grasped', 'missed', 'dropped'), grasp_result
 
-    # the result the foveation node published is the one the grasp node received over dds
+    # the result the foveation node published is the one the grasp node received over DDS
     received, = _messages(grasp_bag, FOVEATION_RESULT)
     assert compare_messages(result, received) == []
 

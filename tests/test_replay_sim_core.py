@@ -1,26 +1,22 @@
 """FoveationStep, the foveation node's core step, on synthetic messages: its clock is the input stamps."""
-import numpy as np
 import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
 
-from eyehand_common import messages
+from eyehand_common.interfaces import time_msg
 from eyehand_common.replay import ReplayError, compare_streams, run_step
 from eyehand_foveation.node import GAZE, GOAL, JOINT_STATES, PAN_TILT_COMMANDS, RESULT, FoveationStep, replay_step
 from test_foveation_node import model_path  # noqa: F401  (the small foveation controller, trained in seconds)
 
-new = messages.new_message
-
 
 def joint_state(t, pan, tilt, velocity=0.0):
-    ns = int(round(t * 1e9))
-    header = new('std_msgs/msg/Header', stamp=new('builtin_interfaces/msg/Time', sec=ns // 10**9,
-                                                  nanosec=ns % 10**9))
-    return new('sensor_msgs/msg/JointState', header=header, name=['pan_joint', 'tilt_joint'],
-               position=np.array([pan, tilt]), velocity=np.array([velocity, velocity]))
+    return JointState(header=Header(stamp=time_msg(t)), name=['pan_joint', 'tilt_joint'], position=[pan, tilt],
+                      velocity=[velocity, velocity])
 
 
 def moving_head_run(step, t_ns_offset=0):
     """A goal, then 12 s of joint states (50 Hz) of a head that never comes to rest."""
-    inputs = [(GOAL, new('std_msgs/msg/String', data='red'), 0)]
+    inputs = [(GOAL, String(data='red'), 0)]
     inputs += [(JOINT_STATES, joint_state(100.0 + 0.02 * k, 0.1 + 0.001 * k, -0.5, velocity=0.05), k)
                for k in range(600)]
     out = {}
@@ -47,15 +43,16 @@ def test_settle_timeout_runs_on_the_stamps_and_not_the_receive_time(model_path):
 def test_replay_step_loads_the_controller_or_names_the_file(model_path, tmp_path):  # noqa: F811
     step = replay_step(model_path, centre_region=0.01, goal_topic='/my/goal')
     assert step.loop is not None and step.loop.region == 0.01
-    assert step.inputs[-1] == '/my/goal' and step.types['/my/goal'] == 'std_msgs/msg/String'
+    assert step.inputs[-1] == '/my/goal' and step.types['/my/goal'] is String
     with pytest.raises(ReplayError, match='missing.npz'):
         replay_step(tmp_path / 'missing.npz')
 
 
-def test_node_refuses_to_overwrite_a_bag(model_path, tmp_path):  # noqa: F811
-    from eyehand_common.transport import ParameterError
+def test_node_refuses_to_overwrite_a_bag(ros, model_path, tmp_path):  # noqa: F811
+    from eyehand_common.node import ParameterError
     from eyehand_foveation.node import FoveationNode
 
     (tmp_path / 'bag').mkdir()
     with pytest.raises(ParameterError, match='bag_path: .*exists already'):
-        FoveationNode(['--ros-args', '-p', f'model_path:={model_path}', '-p', f'bag_path:={tmp_path / "bag"}'])
+        FoveationNode(cli_args=['--ros-args', '-p', f'model_path:={model_path}', '-p',
+                                f'bag_path:={tmp_path / "bag"}'])

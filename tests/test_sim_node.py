@@ -1,4 +1,4 @@
-"""sim_node in its own process, driven over the real (dds) transport from this one."""
+"""sim_node in its own process, driven from this one by an rclpy client node (contract types and QoS)."""
 import math
 import os
 import pathlib
@@ -10,15 +10,19 @@ import time
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Duration, Time
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-os.environ['EYEHAND_TRANSPORT'] = 'dds'
-os.environ.setdefault('ROS_DOMAIN_ID', str(20 + os.getpid() % 80))
-
-from eyehand_common.images import from_image_msg  # noqa: E402
-from eyehand_common.transport import COMMAND, LATCHED, SENSOR_DATA, create_node  # noqa: E402
-from eyehand_sim import config, robot_model  # noqa: E402
-from eyehand_sim.camera_model import StereoHead  # noqa: E402
-from eyehand_sim.sim_node import ARM_JOINTS, JOINT_STATE_NAMES  # noqa: E402
+from eyehand_common.images import from_image_msg
+from eyehand_common.interfaces import TOPICS, stamp_seconds
+from eyehand_msgs.msg import ArmControllerStatus, SceneRequest
+from eyehand_sim import config, robot_model
+from eyehand_sim.camera_model import StereoHead
+from eyehand_sim.sim_node import ARM_JOINTS, JOINT_STATE_NAMES
 
 pytestmark = pytest.mark.processes
 
@@ -26,35 +30,53 @@ SIM_NODE = pathlib.Path(sys.executable).parent / 'sim_node'
 PAN_TILT_SPEED = 2.0
 DEG = math.radians(1.0)
 WAIT_S = 60.0   # wall-clock bound on any one wait (the node runs faster than real time when it can)
+ACCEPTED, DONE, REJECTED, ABORTED = (ArmControllerStatus.ACCEPTED, ArmControllerStatus.DONE,
+                                     ArmControllerStatus.REJECTED, ArmControllerStatus.ABORTED)
+FINISHED = (DONE, REJECTED, ABORTED)
 
 
 class Client:
-    """This process's side: subscriptions that keep what arrives, publishers for commands."""
+    """This process's side: subscriptions that keep what arrives, publishers for commands, parameter clients."""
 
     def __init__(self, proc, stderr_lines):
+        import rclpy
+
         self.proc, self.stderr = proc, stderr_lines
-        self.node = n = create_node('sim_node_test')
+        self.node = n = rclpy.create_node('sim_node_test')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(n)
         self.joint_states, self.status, self.clock, self.scene = [], [], [], []
         self.images = {'left': [], 'right': []}
         self.info = {'left': [], 'right': []}
-        n.create_subscription('sensor_msgs/msg/JointState', '/joint_states', self.joint_states.append, SENSOR_DATA)
-        n.create_subscription('std_msgs/msg/String', '/arm_controller/status', lambda m: self.status.append(m.data),
-                              COMMAND)
-        n.create_subscription('rosgraph_msgs/msg/Clock', '/clock', self.clock.append, SENSOR_DATA)
-        n.create_subscription('eyehand_msgs/msg/SceneState', '/sim/scene_state', self.scene.append, LATCHED)
+
+        def subscribe(name, keep):
+            t = TOPICS[name]
+            n.create_subscription(t.type, t.name, keep.append, t.qos)
+
+        def publisher(name):
+            t = TOPICS[name]
+            return n.create_publisher(t.type, t.name, t.qos)
+
+        subscribe('/joint_states', self.joint_states)
+        subscribe('/arm_controller/status', self.status)
+        subscribe('/clock', self.clock)
+        subscribe('/sim/scene_state', self.scene)
         for eye in ('left', 'right'):
-            n.create_subscription('sensor_msgs/msg/Image', f'/stereo/{eye}/image_raw', self.images[eye].append,
-                                  SENSOR_DATA)
-            n.create_subscription('sensor_msgs/msg/CameraInfo', f'/stereo/{eye}/camera_info', self.info[eye].append,
-                                  SENSOR_DATA)
-        self.trajectory_pub = n.create_publisher('trajectory_msgs/msg/JointTrajectory',
-                                                 '/arm_controller/joint_trajectory', COMMAND)
-        self.pan_tilt_pub = n.create_publisher('std_msgs/msg/Float64MultiArray', '/pan_tilt_controller/commands',
-                                               COMMAND)
-        self.gripper_pub = n.create_publisher('std_msgs/msg/Float64MultiArray', '/gripper_controller/commands',
-                                              COMMAND)
-        self.scene_pub = n.create_publisher('eyehand_msgs/msg/SceneRequest', '/sim/scene_request', COMMAND)
+            subscribe(f'/stereo/{eye}/image_raw', self.images[eye])
+            subscribe(f'/stereo/{eye}/camera_info', self.info[eye])
+        self.trajectory_pub = publisher('/arm_controller/joint_trajectory')
+        self.pan_tilt_pub = publisher('/pan_tilt_controller/commands')
+        self.gripper_pub = publisher('/gripper_controller/commands')
+        self.scene_pub = publisher('/sim/scene_request')
+        self.set_parameters = n.create_client(SetParameters, '/sim_node/set_parameters')
+        self.get_parameters = n.create_client(GetParameters, '/sim_node/get_parameters')
+        self.describe_parameters = n.create_client(DescribeParameters, '/sim_node/describe_parameters')
         self.next_id = 1
+
+    def destroy(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
 
     def spin_until(self, predicate, timeout_s=WAIT_S, what='condition'):
         end = time.monotonic() + timeout_s
@@ -64,7 +86,7 @@ class Client:
             if time.monotonic() > end:
                 raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}; sim_node stderr:\n'
                                      + ''.join(self.stderr[-30:]))
-            self.node.spin_once(0.02)
+            self.executor.spin_once(timeout_sec=0.02)
 
     def spin_for_sim(self, seconds):
         """Spin until ``seconds`` of sim time have passed on /joint_states."""
@@ -72,10 +94,21 @@ class Client:
         self.spin_until(lambda: self.sim_now() >= t0 + seconds, what=f'{seconds} s of sim time')
 
     def sim_now(self):
-        if not self.joint_states:
-            return -1.0
-        s = self.joint_states[-1].header.stamp
-        return s.sec + 1e-9 * s.nanosec
+        return stamp_seconds(self.joint_states[-1].header.stamp) if self.joint_states else -1.0
+
+    def call(self, client, request):
+        assert client.wait_for_service(timeout_sec=WAIT_S), f'no service {client.srv_name}'
+        future = client.call_async(request)
+        self.spin_until(future.done, what=f'an answer from {client.srv_name}')
+        return future.result()
+
+    def set_parameter(self, name, value):
+        """The SetParametersResult of one parameter set through /sim_node/set_parameters."""
+        request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        return self.call(self.set_parameters, request).results[0]
+
+    def parameter(self, name):
+        return parameter_value_to_python(self.call(self.get_parameters, GetParameters.Request(names=[name])).values[0])
 
     def joints(self, msg=None):
         msg = msg or self.joint_states[-1]
@@ -86,41 +119,42 @@ class Client:
         return np.array([j[n] for n in ARM_JOINTS])
 
     def send_pan_tilt(self, data):
-        self.pan_tilt_pub.publish(self.node.new_message('std_msgs/msg/Float64MultiArray', data=np.asarray(data, float)))
+        self.pan_tilt_pub.publish(Float64MultiArray(data=[float(v) for v in data]))
 
     def send_gripper(self, data):
-        self.gripper_pub.publish(self.node.new_message('std_msgs/msg/Float64MultiArray', data=np.asarray(data, float)))
+        self.gripper_pub.publish(Float64MultiArray(data=[float(v) for v in data]))
 
     def send_trajectory(self, names, points):
-        """points: [(positions, time_from_start_s)]; returns the status id."""
+        """points: [(positions, time_from_start_s)]; returns the trajectory's header.stamp.sec (its id)."""
         sec = self.next_id
         self.next_id += 1
-        n = self.node
-        msgs = []
+        msg = JointTrajectory(joint_names=list(names))
+        msg.header.stamp = Time(sec=sec)
         for q, t in points:
             ns = int(round(t * 1e9))
-            msgs.append(n.new_message('trajectory_msgs/msg/JointTrajectoryPoint', positions=np.asarray(q, float),
-                                      time_from_start=n.new_message('builtin_interfaces/msg/Duration',
-                                                                    sec=ns // 10**9, nanosec=ns % 10**9)))
-        header = n.new_message('std_msgs/msg/Header', stamp=n.new_message('builtin_interfaces/msg/Time', sec=sec),
-                               frame_id='')
-        self.trajectory_pub.publish(n.new_message('trajectory_msgs/msg/JointTrajectory', header=header,
-                                                  joint_names=list(names), points=msgs))
-        return f'{sec}.000000000'
+            msg.points.append(JointTrajectoryPoint(positions=[float(v) for v in q],
+                                                   time_from_start=Duration(sec=ns // 10**9, nanosec=ns % 10**9)))
+        self.trajectory_pub.publish(msg)
+        return sec
 
-    def wait_status(self, tid, kinds=('done', 'rejected', 'aborted')):
-        def found():
-            return [s for s in self.status if s.split(':')[0].split() [1:] == [tid] and s.split()[0] in kinds]
-        self.spin_until(lambda: found(), what=f'status of trajectory {tid}')
-        self.spin_for_sim(0.05)  # a joint state published after the status
-        return found()[0]
+    def statuses(self, tid, kinds=(ACCEPTED,) + FINISHED):
+        return [s for s in self.status if (s.trajectory_stamp.sec, s.trajectory_stamp.nanosec) == (tid, 0)
+                and s.status in kinds]
+
+    def wait_status(self, tid, kinds=FINISHED):
+        """The first status of trajectory ``tid`` among ``kinds`` (by default: how it finished)."""
+        self.spin_until(lambda: self.statuses(tid, kinds), what=f'status of trajectory {tid}')
+        status = self.statuses(tid, kinds)[0]
+        after = stamp_seconds(status.header.stamp) + 0.05
+        self.spin_until(lambda: self.sim_now() >= after, what='a joint state published after the status')
+        return status
 
     def wait_log(self, text, start):
         self.spin_until(lambda: any(text in line for line in self.stderr[start:]), what=f'log line with {text!r}')
         return [line for line in self.stderr[start:] if text in line][0]
 
-    def brick(self):
-        pose = self.scene[-1].brick_pose
+    def brick(self, scene=None):
+        pose = (scene or self.scene[-1]).brick_pose
         x, y, z, w = pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w
         yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         return np.array([pose.position.x, pose.position.y, pose.position.z]), yaw
@@ -140,7 +174,7 @@ def _grasp_postures(position, yaw):
 
 
 @pytest.fixture(scope='module')
-def sim():
+def sim(ros):
     args = [str(SIM_NODE), '--ros-args', '-p', 'physics_rate_hz:=720.0', '-p', 'image_rate_hz:=5.0',
             '-p', 'num_objects:=8', '-p', 'seed:=4', '-p', f'pan_tilt_max_speed:={PAN_TILT_SPEED}',
             '-p', 'scene_state_rate_hz:=2.0']
@@ -156,7 +190,7 @@ def sim():
         yield client
     finally:
         if client is not None:
-            client.node.destroy()
+            client.destroy()
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
             try:
@@ -182,8 +216,15 @@ def test_publishes_stereo_images_camera_info_clock_joint_states_and_scene(sim):
         np.testing.assert_allclose(np.asarray(info.p).reshape(3, 4)[:, 3], [tx, 0.0, 0.0])
     left, right = from_image_msg(sim.images['left'][-1]), from_image_msg(sim.images['right'][-1])
     assert not np.array_equal(left, right), 'left and right images are the same'
-    stamps = [c.clock.sec + 1e-9 * c.clock.nanosec for c in sim.clock]
-    assert len(stamps) > 10 and np.all(np.diff(stamps) > 0), 'the sim clock does not advance'
+    # images at image_rate_hz (5) of sim time, stamped on the physics grid
+    stamps = np.array([stamp_seconds(m.header.stamp) for m in sim.images['left']])
+    np.testing.assert_allclose(np.diff(stamps)[np.diff(stamps) < 0.25], 0.2, atol=config.TIME_STEP + 1e-9)
+    seen = len(sim.clock)
+    sim.spin_until(lambda: len(sim.clock) > seen + 10, what='ten more /clock messages')
+    clock = [stamp_seconds(c.clock) for c in sim.clock]
+    assert np.all(np.diff(clock) > 0), 'the sim clock does not advance'
+    steps = np.diff(clock) / config.TIME_STEP
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)   # /clock moves in whole physics steps
     assert tuple(sim.joint_states[-1].name) == JOINT_STATE_NAMES
     assert len(sim.joint_states[-1].velocity) == len(JOINT_STATE_NAMES)
     np.testing.assert_allclose(sim.arm(), config.ARM_HOME, atol=0.1 * DEG)
@@ -201,7 +242,7 @@ def test_pan_tilt_converges_at_the_max_speed_and_bad_commands_are_ignored(sim):
                    and abs(sim.joints()['tilt_joint'] - target[1]) < 1e-9, what='pan/tilt at the target')
     moving = sim.joint_states[start:]
     pans = np.array([sim.joints(m)['pan_joint'] for m in moving])
-    times = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in moving])
+    times = np.array([stamp_seconds(m.header.stamp) for m in moving])
     assert np.sum((pans > pan0 + 0.01) & (pans < target[0] - 0.01)) >= 3, 'the head jumped instead of moving'
     speeds = np.abs(np.diff(pans)) / np.diff(times)
     assert speeds.max() <= PAN_TILT_SPEED * 1.001
@@ -214,7 +255,7 @@ def test_pan_tilt_converges_at_the_max_speed_and_bad_commands_are_ignored(sim):
 
     mark = len(sim.stderr)
     sim.send_pan_tilt([5.0, 0.5])
-    assert 'clamped' in sim.wait_log('pan/tilt command (5.0000, 0.5000) rad clamped', mark)
+    assert '[WARN]' in sim.wait_log('pan/tilt command (5.0000, 0.5000) rad clamped', mark)
     sim.spin_until(lambda: abs(sim.joints()['pan_joint'] - config.PAN_LIMITS[1]) < 1e-9, what='pan at its limit')
 
     for bad, text in (([0.1], '1 values, expected 2'), ([0.1, 0.2, 0.3], '3 values, expected 2'),
@@ -232,8 +273,13 @@ def test_trajectory_is_linear_in_joint_space_and_arrives_within_a_tenth_of_a_deg
     home = np.array(config.ARM_HOME)
     start = len(sim.joint_states)
     tid = sim.send_trajectory(ARM_JOINTS, [(pre, 2.0)])
-    assert sim.wait_status(tid) == f'done {tid}'
-    assert f'accepted {tid}' in sim.status
+    done = sim.wait_status(tid)
+    assert (done.status, done.reason) == (DONE, '')
+    accepted = sim.statuses(tid, (ACCEPTED,))
+    assert len(accepted) == 1 and accepted[0].reason == ''
+    # status stamps are sim time: done once the 2 s path has run, not before
+    took = stamp_seconds(done.header.stamp) - stamp_seconds(accepted[0].header.stamp)
+    assert 2.0 - config.TIME_STEP <= took < 2.5, took
     np.testing.assert_allclose(sim.arm(), pre, atol=0.1 * DEG)
     moving = np.array([sim.arm(m) for m in sim.joint_states[start:]])
     big = np.abs(pre - home) > 20 * DEG
@@ -252,7 +298,7 @@ def test_trajectory_is_linear_in_joint_space_and_arrives_within_a_tenth_of_a_deg
     # joint names in another order, two waypoints, all times zero (timed by the max velocity)
     names = list(reversed(ARM_JOINTS))
     tid = sim.send_trajectory(names, [(grasp[::-1], 0.0), (pre[::-1], 0.0)])
-    assert sim.wait_status(tid) == f'done {tid}'
+    assert sim.wait_status(tid).status == DONE
     np.testing.assert_allclose(sim.arm(), pre, atol=0.1 * DEG)
 
 
@@ -280,10 +326,10 @@ def test_bad_trajectories_are_rejected_without_motion_while_the_node_keeps_publi
         mark = len(sim.stderr)
         tid = sim.send_trajectory(names, points)
         status = sim.wait_status(tid)
-        assert status.startswith(f'rejected {tid}: ') and reason in status, (kind, status)
-        log = sim.wait_log(f'trajectory {tid} rejected', mark)
+        assert status.status == REJECTED and reason in status.reason, (kind, status)
+        log = sim.wait_log(f'trajectory {tid}.000000000 rejected', mark)
         assert '[ERROR]' in log and reason in log
-        assert f'accepted {tid}' not in sim.status
+        assert not sim.statuses(tid, (ACCEPTED,))
     sim.spin_for_sim(0.3)
     np.testing.assert_allclose(sim.arm(), before, atol=0.01 * DEG)
 
@@ -315,13 +361,13 @@ def test_a_grasp_holds_the_brick_by_friction_and_lifts_it(sim):
     pre, grasp = _grasp_postures(position, yaw)
     sim.send_gripper([2 * config.GRIPPER_OPEN])
     tid = sim.send_trajectory(ARM_JOINTS, [(pre, 1.5), (grasp, 2.5)])
-    assert sim.wait_status(tid) == f'done {tid}'
+    assert sim.wait_status(tid).status == DONE
     sim.send_gripper([0.0])
     sim.spin_for_sim(config.GRIPPER_TIME_S)
     j = sim.joints()
     assert j['finger_left_joint'] + j['finger_right_joint'] == pytest.approx(config.BRICK_SIZE[1], abs=0.004)
     tid = sim.send_trajectory(ARM_JOINTS, [(pre, 1.0)])
-    assert sim.wait_status(tid) == f'done {tid}'
+    assert sim.wait_status(tid).status == DONE
     seen = len(sim.scene)
     sim.spin_until(lambda: len(sim.scene) > seen, what='a scene state after the lift')
     lifted, _ = sim.brick()
@@ -335,35 +381,81 @@ def test_a_new_trajectory_replaces_a_running_one(sim):
     above = pre.copy()
     above[1] -= 10 * DEG
     first = sim.send_trajectory(ARM_JOINTS, [(above, 4.0)])
-    sim.spin_until(lambda: f'accepted {first}' in sim.status, what='the first trajectory accepted')
+    sim.wait_status(first, (ACCEPTED,))
     sim.spin_for_sim(0.5)
     second = sim.send_trajectory(ARM_JOINTS, [(pre, 1.0)])
-    assert sim.wait_status(first) == f'aborted {first}: replaced by trajectory {second}'
-    assert sim.wait_status(second) == f'done {second}'
+    aborted = sim.wait_status(first)
+    assert (aborted.status, aborted.reason) == (ABORTED, f'replaced by trajectory {second}.000000000')
+    assert sim.wait_status(second).status == DONE
     np.testing.assert_allclose(sim.arm(), pre, atol=0.1 * DEG)
 
 
 def test_scene_request_resets_the_scene_and_aborts_a_running_trajectory(sim):
     pre, _ = _grasp_postures(*sim.brick())
     tid = sim.send_trajectory(ARM_JOINTS, [(np.array(config.ARM_HOME), 3.0), (pre, 6.0)])
-    sim.spin_until(lambda: f'accepted {tid}' in sim.status, what='the trajectory accepted')
+    sim.wait_status(tid, (ACCEPTED,))
     seen = len(sim.scene)
-    n = sim.node
-    sim.scene_pub.publish(n.new_message('eyehand_msgs/msg/SceneRequest', seed=11, num_objects=3, place_brick=True,
-                                        brick_x=0.05, brick_y=-0.2, brick_yaw=0.3))
-    assert sim.wait_status(tid) == f'aborted {tid}: scene reset'
+    sim.scene_pub.publish(SceneRequest(seed=11, num_objects=3, place_brick=True, brick_x=0.05, brick_y=-0.2,
+                                       brick_yaw=0.3))
+    aborted = sim.wait_status(tid)
+    assert (aborted.status, aborted.reason) == (ABORTED, 'scene reset')
     sim.spin_until(lambda: len(sim.scene) > seen and sim.scene[-1].seed == 11, what='the new scene state')
-    assert len(sim.scene[-1].objects) == 4
-    position, yaw = sim.brick()
+    reset = [s for s in sim.scene[seen:] if s.seed == 11][0]   # published at the reset, before the brick settles
+    assert len(reset.objects) == 4
+    position, yaw = sim.brick(reset)
     np.testing.assert_allclose([position[0], position[1], yaw], [0.05, -0.2, 0.3], atol=1e-6)
     sim.spin_for_sim(0.2)
     np.testing.assert_allclose(sim.arm(), config.ARM_HOME, atol=0.1 * DEG)
 
     mark = len(sim.stderr)
-    sim.scene_pub.publish(n.new_message('eyehand_msgs/msg/SceneRequest', seed=12, place_brick=True,
-                                        brick_x=math.nan, brick_y=0.0, brick_yaw=0.0))
+    sim.scene_pub.publish(SceneRequest(seed=12, place_brick=True, brick_x=math.nan, brick_y=0.0, brick_yaw=0.0))
     assert '[ERROR]' in sim.wait_log('scene request rejected', mark)
     assert sim.scene[-1].seed == 11
+
+
+def test_parameters_are_described_and_set_at_run_time_or_refused_with_the_reason(sim):
+    described = sim.call(sim.describe_parameters,
+                         DescribeParameters.Request(names=['image_width', 'pan_tilt_max_speed']))
+    width, speed = described.descriptors
+    assert width.read_only and width.description == 'Rendered image width (px)'
+    assert (width.integer_range[0].from_value, width.integer_range[0].to_value) == (16, 4096)
+    assert not speed.read_only and 'rad/s' in speed.description
+
+    refused = sim.set_parameter('pan_tilt_max_speed', -1.0)
+    assert not refused.successful and 'pan_tilt_max_speed=-1.0: must be a finite number > 0' in refused.reason
+    refused = sim.set_parameter('image_width', 640)
+    assert not refused.successful and 'read-only' in refused.reason
+    refused = sim.set_parameter('use_sim_time', True)
+    assert not refused.successful and 'sim_node is the clock' in refused.reason
+    assert sim.parameter('pan_tilt_max_speed') == PAN_TILT_SPEED
+    assert sim.parameter('image_width') == 320 and sim.parameter('use_sim_time') is False
+
+    # a good value takes effect: the head now turns at 1 rad/s, joint states come at 10 Hz
+    pan_index = JOINT_STATE_NAMES.index('pan_joint')
+    try:
+        assert sim.set_parameter('pan_tilt_max_speed', 1.0).successful
+        assert sim.set_parameter('joint_state_rate_hz', 10.0).successful
+        assert sim.parameter('pan_tilt_max_speed') == 1.0
+        sim.spin_for_sim(0.2)
+        pan0 = sim.joints()['pan_joint']
+        target = pan0 - 0.5 if pan0 > 0 else pan0 + 0.5
+        start = len(sim.joint_states)
+        sim.send_pan_tilt([target, 0.0])
+        sim.spin_until(lambda: abs(sim.joints()['pan_joint'] - target) < 1e-9, what='pan at the target')
+        moving = sim.joint_states[start:]
+        reported = np.array([m.velocity[pan_index] for m in moving])
+        assert np.sum(np.abs(reported) > 0) >= 3
+        np.testing.assert_allclose(np.abs(reported[np.abs(reported) > 0]), 1.0, rtol=1e-6)
+        sim.spin_for_sim(0.5)
+        # joint states published before the change may still arrive after the answer: 50 Hz, then 10 Hz
+        gaps = np.diff([stamp_seconds(m.header.stamp) for m in sim.joint_states[start:]])
+        slow = np.flatnonzero(gaps > 0.05)
+        assert slow.size >= 8, gaps
+        np.testing.assert_allclose(gaps[slow[0]:], 0.1, atol=config.TIME_STEP + 1e-9)
+        np.testing.assert_allclose(gaps[:slow[0]], 0.02, atol=config.TIME_STEP)
+    finally:
+        assert sim.set_parameter('pan_tilt_max_speed', PAN_TILT_SPEED).successful
+        assert sim.set_parameter('joint_state_rate_hz', 50.0).successful
 
 
 def test_stops_cleanly_on_sigint(sim):
@@ -373,10 +465,11 @@ def test_stops_cleanly_on_sigint(sim):
 
 
 @pytest.mark.parametrize('param, reason', [
-    ('image_rate_hz:=0.0', 'image_rate_hz=0.0 rejected: must be a finite number > 0'),
-    ('physics_rate_hz:=-5.0', 'physics_rate_hz=-5.0 rejected: must be a finite number > 0'),
-    ('image_width:=8', 'image_width=8 rejected: must be an integer in [16, 4096]'),
-    ('image_height:=tall', "image_height='tall' rejected: expected int, got str"),
+    ('image_rate_hz:=0.0', 'image_rate_hz rejected: image_rate_hz=0.0: must be a finite number > 0'),
+    ('physics_rate_hz:=-5.0', 'physics_rate_hz rejected: physics_rate_hz=-5.0: must be a finite number > 0'),
+    ('image_width:=8', 'image_width rejected: image_width=8: must be in [16, 4096]'),
+    ('image_height:=tall', "image_height rejected: image_height='tall': expected int, got str"),
+    ('seed:=-1', 'seed rejected: seed=-1: must be in [0, 4294967295]'),
     ('use_sim_time:=true', 'use_sim_time=True rejected: sim_node is the clock'),
 ])
 def test_bad_parameters_exit_with_code_2_and_one_line(param, reason):

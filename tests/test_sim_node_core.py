@@ -1,14 +1,17 @@
-"""sim_node's pure parts: trajectory parsing and validation, pan/tilt and gripper commands, timing."""
+"""sim_node's pure parts: trajectory parsing and validation, pan/tilt and gripper commands, timing, pacing;
+and, with the node made in this process (not spun), which eyes it renders and that it closes its world."""
 import math
+import time
 
 import numpy as np
 import pytest
 
-from eyehand_common import messages
+from builtin_interfaces.msg import Time
+
 from eyehand_sim import config
 from eyehand_sim.sim_node import (
-    ARM_JOINTS, CommandRejected, _next_due, clock_cdr, parse_gripper, parse_pan_tilt, parse_trajectory,
-    step_towards,
+    ARM_JOINTS, CommandRejected, RateSchedule, RealTimePacer, _next_due, camera_info_msg, parse_gripper,
+    parse_pan_tilt, parse_trajectory, stamp_text, step_towards,
 )
 
 HOME = np.array(config.ARM_HOME)
@@ -124,12 +127,65 @@ def test_next_due_keeps_the_grid_and_skips_missed_periods():
 
 
 
-@pytest.mark.parametrize('t', [0.0, 1.0 / 240.0, 12345.678901234, 2.0**31 - 1.5])
-def test_clock_bytes_are_what_ros2_writes(t):
-    sec, nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
-    msg = messages.new_message('rosgraph_msgs/msg/Clock',
-                               clock=messages.new_message('builtin_interfaces/msg/Time', sec=sec, nanosec=nanosec))
-    assert clock_cdr(t) == messages.serialize(msg)
+def _published(schedule, times, rates):
+    return [t for t, r in zip(times, rates) if schedule.is_due(t, r)]
+
+
+def test_rate_schedule_keeps_the_rate_on_the_physics_grid():
+    dt = config.TIME_STEP
+    times = dt * np.arange(1, 2401)             # 10 s of physics steps
+    published = _published(RateSchedule(50.0, 0.0), times, [50.0] * len(times))
+    # the grid 0, 0.02, .., 10 s (501 points; the one at 0 comes at the first step): 50 Hz although 1/50 s
+    # is 4.8 steps
+    assert len(published) == 501 and published[0] == dt and published[-1] == pytest.approx(10.0)
+    assert set(np.round(np.diff(published) / dt).astype(int)) == {4, 5}
+
+
+def test_rate_schedule_applies_a_new_rate_from_the_last_publication():
+    dt = config.TIME_STEP
+    times = dt * np.arange(1, 2401)
+    rates = np.where(times < 5.0, 1.0, 10.0)     # 1 Hz, then 10 Hz from t = 5 s
+    published = _published(RateSchedule(1.0, 1.0), times, rates)
+    assert published[:4] == pytest.approx([1.0, 2.0, 3.0, 4.0], abs=dt)
+    assert published[4] == pytest.approx(5.0, abs=dt)            # 4 s (last) + 0.1 s is overdue: at once
+    np.testing.assert_allclose(np.diff(published[4:]), 0.1, atol=dt + 1e-9)
+    off = RateSchedule(0.0, math.inf)            # 0 Hz: never; 0 -> 2 Hz starts half a second later
+    assert _published(off, times[:240], [0.0] * 240) == []
+    later = _published(off, times[240:720], [2.0] * 480)     # 2 Hz from the step after t = 1 s
+    assert later == pytest.approx([1.5 + dt, 2.0 + dt, 2.5 + dt], abs=1e-9)
+    assert _published(off, times[720:], [0.0] * len(times[720:])) == []
+
+
+def test_real_time_pacer_owes_the_steps_of_elapsed_wall_time():
+    pacer = RealTimePacer(240.0, now_s=100.0)
+    assert pacer.due(100.0) == 0
+    assert pacer.due(100.1) == 24
+    pacer.done(24)
+    assert pacer.due(100.1) == 0
+    assert pacer.due(100.15) == 12              # a slow step is caught up, not lost
+    pacer.done(12)
+    assert pacer.dropped == 0
+
+
+def test_real_time_pacer_drops_a_backlog_beyond_its_bound():
+    pacer = RealTimePacer(240.0, now_s=0.0, max_backlog_s=0.25)
+    assert pacer.due(10.0) == 60                 # a 10 s stall owes 2400 steps; 0.25 s of them are kept
+    assert pacer.dropped == 2340
+    pacer.done(60)
+    assert pacer.due(10.0) == 0
+    assert pacer.due(10.2) == 48 and pacer.dropped == 2340   # and it keeps real time from there
+    fast = RealTimePacer(1e5, now_s=0.0, max_backlog_s=0.25)
+    assert fast.due(0.001) == 100 and fast.due(1.0) == 25000
+
+
+def test_stamp_text_and_camera_info():
+    assert stamp_text(Time(sec=3, nanosec=5)) == '3.000000005'
+    from eyehand_sim.camera_model import StereoHead
+    head = StereoHead()
+    info = camera_info_msg(head, 'right', 'right_camera_optical_frame')
+    assert (info.width, info.height, info.header.frame_id) == (head.width, head.height, 'right_camera_optical_frame')
+    np.testing.assert_allclose(np.asarray(info.k).reshape(3, 3), head.K_pixel_centre)
+    assert info.p[3] == pytest.approx(-head.focal_px * head.baseline)
 
 
 def test_a_start_a_hair_past_a_limit_gives_a_path_inside_the_limits():
@@ -138,3 +194,50 @@ def test_a_start_a_hair_past_a_limit_gives_a_path_inside_the_limits():
     path = parse_trajectory(ARM_JOINTS, [(A, 1.0)], start)
     for t in np.linspace(0.0, 1.0, 11):
         assert robot_model.within_limits(path.sample(t)[0])
+
+
+def test_an_eye_nobody_subscribes_to_is_not_rendered(ros):
+    from rclpy.executors import SingleThreadedExecutor
+
+    from eyehand_common.images import from_image_msg
+    from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
+    from eyehand_sim.sim_node import SimNode
+
+    node = SimNode()
+    client = ros.create_node('render_probe')
+    executor = SingleThreadedExecutor()
+    executor.add_node(client)
+    rendered, received = [], {'left': [], 'right': []}
+    render = node.world.render
+    node.world.render = lambda eye='left', **kw: rendered.append(eye) or render(eye, **kw)
+    world = node.world
+
+    def subscribe(eye):
+        t = TOPICS[f'/stereo/{eye}/image_raw']
+        client.create_subscription(t.type, t.name, received[eye].append, t.qos)
+        end = time.monotonic() + 10.0
+        while node.image_pubs[eye].get_subscription_count() < 1 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+
+    def publish_and_receive(t, eyes):
+        node.publish_images(time_msg(t))
+        end = time.monotonic() + 10.0
+        while not all(received[e] and stamp_seconds(received[e][-1].header.stamp) == t for e in eyes) \
+                and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+    try:
+        node.publish_images(time_msg(0.5))
+        assert rendered == []
+        subscribe('left')
+        publish_and_receive(1.0, ['left'])
+        assert rendered == ['left'] and received['right'] == []
+        assert from_image_msg(received['left'][-1]).shape == (240, 320, 3)
+        subscribe('right')
+        publish_and_receive(2.0, ['left', 'right'])
+        assert rendered == ['left', 'left', 'right']
+    finally:
+        executor.remove_node(client)
+        client.destroy_node()
+        executor.shutdown()
+        node.destroy_node()
+    assert node.world is None and world.client is None   # PyBullet disconnected

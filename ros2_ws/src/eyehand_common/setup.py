@@ -15,8 +15,9 @@ setup(
     zip_safe=True,
     maintainer='eyehand developers',
     maintainer_email='eyehand@example.org',
-    description='Transport port (rclpy and Cyclone DDS adapters), message types, shared I/O and seeds.',
+    description='What the eyehand nodes share: the interface contract (every topic with its message type and QoS), the rclpy node base with checked parameters, images to numpy, rosbag2 recording (eyehand_record) and offline replay (eyehand_replay), model files and seeds.',
     license='Apache-2.0',
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'eyehand_record = eyehand_common.record:main',

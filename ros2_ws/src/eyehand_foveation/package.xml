@@ -3,15 +3,17 @@
 <package format="3">
   <name>eyehand_foveation</name>
   <version>0.1.0</version>
-  <description>Teacher-free foveation controller: vision, RProp MLP, data collection, training, evaluation, foveation node.</description>
+  <description>Teacher-free foveation controller: vision, RProp MLP, data collection, training, evaluation, foveation_node (rclpy).</description>
   <maintainer email="eyehand@example.org">eyehand developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>eyehand_common</exec_depend>
   <exec_depend>eyehand_sim</exec_depend>
   <exec_depend>eyehand_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

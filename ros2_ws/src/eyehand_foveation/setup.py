@@ -15,8 +15,9 @@ setup(
     zip_safe=True,
     maintainer='eyehand developers',
     maintainer_email='eyehand@example.org',
-    description='Teacher-free foveation controller: vision, RProp MLP, data collection, training, evaluation, foveation node.',
+    description='Teacher-free foveation controller: vision, RProp MLP, data collection, training, evaluation, foveation_node (rclpy).',
     license='Apache-2.0',
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'train_foveation = eyehand_foveation.training:main',

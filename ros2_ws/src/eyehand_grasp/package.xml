@@ -3,17 +3,24 @@
 <package format="3">
   <name>eyehand_grasp</name>
   <version>0.1.0</version>
-  <description>Eye-arm model: abstract recurrent neural network (Neural Gas + mixture of PPCA), baselines, evaluation, grasp node.</description>
+  <description>Eye-arm model: abstract recurrent neural network (Neural Gas + mixture of PPCA), baselines, evaluation, grasp_node (rclpy) and the combined experiment driver eval_combined.</description>
   <maintainer email="eyehand@example.org">eyehand developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>eyehand_common</exec_depend>
   <exec_depend>eyehand_sim</exec_depend>
   <exec_depend>eyehand_foveation</exec_depend>
   <exec_depend>eyehand_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

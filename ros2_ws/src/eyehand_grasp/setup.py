@@ -15,8 +15,9 @@ setup(
     zip_safe=True,
     maintainer='eyehand developers',
     maintainer_email='eyehand@example.org',
-    description='Eye-arm model: abstract recurrent neural network (Neural Gas + mixture of PPCA), baselines, evaluation, grasp node.',
+    description='Eye-arm model: abstract recurrent neural network (Neural Gas + mixture of PPCA), baselines, evaluation, grasp_node (rclpy) and the combined experiment driver eval_combined.',
     license='Apache-2.0',
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'collect_grasp = eyehand_grasp.collection:main',

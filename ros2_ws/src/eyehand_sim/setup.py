@@ -15,8 +15,9 @@ setup(
     zip_safe=True,
     maintainer='eyehand developers',
     maintainer_email='eyehand@example.org',
-    description='PyBullet world of the eye-hand setup: arm, gripper, pan-tilt stereo head, objects; robot and camera models; sim node.',
+    description='PyBullet world of the eye-hand setup: arm, gripper, pan-tilt stereo head, objects; robot and camera models; sim_node (rclpy), the clock of the graph.',
     license='Apache-2.0',
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'sim_node = eyehand_sim.sim_node:main',

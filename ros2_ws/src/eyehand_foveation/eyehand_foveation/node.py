@@ -6,7 +6,9 @@ the goal topic (std_msgs/String, a colour name). Publishes absolute
 [pan, tilt] commands on ``/pan_tilt_controller/commands``
 (std_msgs/Float64MultiArray), the gaze with the software vergence on
 ``/foveation/gaze`` (eyehand_msgs/GazeState) and one
-eyehand_msgs/FoveationResult per goal on ``/foveation/result``.
+eyehand_msgs/FoveationResult per goal on ``/foveation/result``. Types
+and QoS come from the interface contract (:mod:`eyehand_common.interfaces`);
+``use_sim_time:=true`` runs the node on sim_node's ``/clock``.
 
 After each command the node waits until the joint states show the head at
 the commanded angles and at rest, then for a stereo pair stamped after
@@ -22,11 +24,15 @@ import math
 import os
 
 import numpy as np
+from eyehand_msgs.msg import FoveationResult, GazeState
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float64MultiArray, Header
 
-from eyehand_common import messages
 from eyehand_common.images import from_image_msg, to_image_msg
+from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.transport import COMMAND, SENSOR_DATA, ParameterError, create_node, run_node
+from eyehand_common.node import EyehandNode, ParameterError, positive, run
+from eyehand_common.replay import ReplayError, attach_step
 
 from .controller import FoveationController, default_model_path
 from .saccade import SaccadeLoop
@@ -42,11 +48,7 @@ RESULT = '/foveation/result'
 
 
 def _stamp(header):
-    return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
-
-
-def _in_range(lo, hi):
-    return lambda v: None if lo < v <= hi else f'must be in ({lo}, {hi}]'
+    return stamp_seconds(header.stamp)
 
 
 class FoveationStep:
@@ -74,12 +76,9 @@ class FoveationStep:
         self.goal_topic = goal_topic
         self.logger = logger
         self.inputs = (LEFT_IMAGE, RIGHT_IMAGE, JOINT_STATES, goal_topic)
-        self.types = {LEFT_IMAGE: 'sensor_msgs/msg/Image', RIGHT_IMAGE: 'sensor_msgs/msg/Image',
-                      JOINT_STATES: 'sensor_msgs/msg/JointState', goal_topic: 'std_msgs/msg/String',
-                      PAN_TILT_COMMANDS: 'std_msgs/msg/Float64MultiArray', GAZE: 'eyehand_msgs/msg/GazeState',
-                      RESULT: 'eyehand_msgs/msg/FoveationResult'}
-        self.qos = {LEFT_IMAGE: SENSOR_DATA, RIGHT_IMAGE: SENSOR_DATA, JOINT_STATES: SENSOR_DATA,
-                    goal_topic: COMMAND, PAN_TILT_COMMANDS: COMMAND, GAZE: COMMAND, RESULT: COMMAND}
+        # every topic is in the interface contract but a renamed goal topic: it takes the goal's type and QoS
+        self.types = {goal_topic: TOPICS[GOAL].type}
+        self.qos = {goal_topic: TOPICS[GOAL].qos}
         self.loop = None
         self.images = {'left': None, 'right': None}
         self.gaze = None            # (pan, tilt, stamp) of the last joint state
@@ -91,8 +90,15 @@ class FoveationStep:
         self._nan_logged = -math.inf
 
     def _log(self, level, text):
-        if self.logger is not None:
-            getattr(self.logger, level)(text)
+        # one call site per severity: rclpy's logger refuses a call site whose severity changes
+        if self.logger is None:
+            return
+        if level == 'error':
+            self.logger.error(text)
+        elif level == 'warning':
+            self.logger.warning(text)
+        else:
+            self.logger.info(text)
 
     # -- model ------------------------------------------------------------
     def load_model(self):
@@ -126,10 +132,7 @@ class FoveationStep:
 
     def _header(self, frame_id=''):
         """Stamped with the input clock, never the wall clock: replays give the same stamps."""
-        ns = 0 if self.clock is None else int(round(self.clock * 1e9))
-        stamp = messages.new_message('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000,
-                                     nanosec=ns % 1_000_000_000)
-        return messages.new_message('std_msgs/msg/Header', stamp=stamp, frame_id=frame_id)
+        return Header(stamp=time_msg(0 if self.clock is None else self.clock), frame_id=frame_id)
 
     # -- goal and result --------------------------------------------------
     def _on_goal(self, msg):
@@ -170,12 +173,11 @@ class FoveationStep:
         image = r.get('foveated_image')
         if image is not None:
             header = self._header('foveated_left')
-            image_msg = to_image_msg(messages, np.ascontiguousarray(image), stamp=header.stamp,
-                                     frame_id=header.frame_id)
+            image_msg = to_image_msg(np.ascontiguousarray(image), stamp=header.stamp, frame_id=header.frame_id)
         else:
-            image_msg = messages.new_message('sensor_msgs/msg/Image', encoding='rgb8')
-        msg = messages.new_message(
-            'eyehand_msgs/msg/FoveationResult', header=self._header(), success=bool(r['success']),
+            image_msg = Image(encoding='rgb8')
+        msg = FoveationResult(
+            header=self._header(), success=bool(r['success']),
             saccade_count=int(r['saccade_count']), goal_colour=str(r['goal_colour']),
             centre_region=float(r['centre_region']), target_left=np.asarray(r['target_left'], dtype=float),
             target_right=np.asarray(r['target_right'], dtype=float), pan=float(r['pan']), tilt=float(r['tilt']),
@@ -212,8 +214,7 @@ class FoveationStep:
         self.gaze = (pan, tilt, stamp)
         out = []
         if self.loop is not None:
-            out.append((GAZE, messages.new_message('eyehand_msgs/msg/GazeState', header=msg.header, pan=pan,
-                                                   tilt=tilt, vergence=self.loop.vergence)))
+            out.append((GAZE, GazeState(header=msg.header, pan=pan, tilt=tilt, vergence=float(self.loop.vergence))))
         if not self.active or self.settled_stamp is not None:
             return out
         at_command = self.commanded is None or (abs(pan - self.commanded[0]) <= self.settle_tolerance
@@ -259,16 +260,13 @@ class FoveationStep:
         self.commanded = step.command
         self.settled_stamp = None
         self.waiting_since = self.clock
-        return [(PAN_TILT_COMMANDS, messages.new_message('std_msgs/msg/Float64MultiArray',
-                                                         data=np.asarray(step.command, dtype=float)))]
+        return [(PAN_TILT_COMMANDS, Float64MultiArray(data=[float(v) for v in step.command]))]
 
 
 def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                 settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
     the keywords are the node's parameters."""
-    from eyehand_common.replay import ReplayError
-
     step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
                          settle_timeout_s, stereo_stamp_tolerance_s, goal_topic)
     try:
@@ -277,34 +275,37 @@ def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_t
         raise ReplayError(f'foveation: {exc}') from None
 
 
-class FoveationNode:
-    def __init__(self, argv=None):
-        from eyehand_common.replay import attach_step
+class FoveationNode(EyehandNode):
+    """The saccade loop on topics: :class:`FoveationStep` attached to the contract's topics.
 
-        node = self.node = create_node('foveation_node', argv)
+    The parameters are read once, at start (read-only): a change during a
+    run would not be in the node's bag, and its replay could not match.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__('foveation_node', **kwargs)
         self.recorder = None
         try:
-            p = node.declare_parameter
-            model_path = p('model_path', '', 'Foveation controller file (empty: $EYEHAND_DATA_DIR/'
-                           'foveation_controller.npz, default ./data/)') or default_model_path()
-            region = p('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
-                       validate=_in_range(0.0, 1.0))
-            max_saccades = p('max_saccades', 10, 'Saccades before a goal fails',
-                             validate=lambda v: None if v >= 1 else 'must be >= 1')
-            settle_tolerance = p('settle_tolerance_rad', 0.002, 'Head settled: |joint - command| below this (rad)',
-                                 validate=lambda v: None if v > 0 else 'must be > 0')
-            settle_velocity = p('settle_velocity_rad_s', 0.02, 'Head settled: |joint velocity| below this (rad/s)',
-                                validate=lambda v: None if v > 0 else 'must be > 0')
-            settle_timeout = p('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled and '
-                               'delivered fresh images within this time (s, stamps of the joint states and images)',
-                               validate=lambda v: None if v > 0 else 'must be > 0')
-            stereo_tolerance = p('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps this '
-                                 'close form a stereo pair (s)', validate=lambda v: None if v >= 0 else 'must be >= 0')
-            goal_topic = p('goal_topic', GOAL, 'Goal colour topic (std_msgs/String)')
-            bag_path = p('bag_path', '', 'Record the inputs and outputs in the order this node saw them to a new '
-                                         'rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
+            model_path = self.declare('model_path', '', 'Foveation controller file (empty: $EYEHAND_DATA_DIR/'
+                                      'foveation_controller.npz, default ./data/)') or default_model_path()
+            region = self.declare('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
+                                  check=positive, range=(0.0, 1.0))
+            max_saccades = self.declare('max_saccades', 10, 'Saccades before a goal fails', range=(1, 1000))
+            settle_tolerance = self.declare('settle_tolerance_rad', 0.002,
+                                            'Head settled: |joint - command| below this (rad)', check=positive)
+            settle_velocity = self.declare('settle_velocity_rad_s', 0.02,
+                                           'Head settled: |joint velocity| below this (rad/s)', check=positive)
+            settle_timeout = self.declare('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled '
+                                          'and delivered fresh images within this time (s, stamps of the joint '
+                                          'states and images)', check=positive)
+            stereo_tolerance = self.declare('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps '
+                                            'this close form a stereo pair (s)', range=(0.0, 1.0))
+            goal_topic = self.declare('goal_topic', GOAL, 'Goal colour topic (std_msgs/String)',
+                                      check=lambda v: None if v.startswith('/') else 'must be an absolute topic name')
+            bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
+                                    'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
             self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,
-                                      settle_timeout, stereo_tolerance, goal_topic, logger=node.get_logger())
+                                      settle_timeout, stereo_tolerance, goal_topic, logger=self.get_logger())
             self.step._try_load_model()
             if bag_path:
                 from eyehand_common.bag import BagError, BagRecorder
@@ -312,21 +313,22 @@ class FoveationNode:
                     self.recorder = BagRecorder(bag_path)
                 except BagError as exc:
                     raise ParameterError(f'bag_path: {exc}') from None
-            attach_step(node, self.step, recorder=self.recorder)
+            attach_step(self, self.step, recorder=self.recorder)
         except Exception:
-            self.destroy()
-            node.destroy()
+            self.destroy_node()
             raise
         if bag_path:
-            node.get_logger().info(f'recording inputs and outputs to {bag_path}')
+            self.get_logger().info(f'recording inputs and outputs to {bag_path}')
 
-    def destroy(self):
+    def destroy_node(self):
         if self.recorder is not None:
             self.recorder.close()
+            self.recorder = None
+        return super().destroy_node()
 
 
-def main(argv=None):
-    run_node(FoveationNode, argv)
+def main(args=None):
+    run(FoveationNode, args)
 
 
 if __name__ == '__main__':

@@ -25,9 +25,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+import rclpy
+from eyehand_msgs.msg import SceneRequest
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
 
+from eyehand_common.interfaces import TOPICS, stamp_seconds
+from eyehand_common.node import EyehandNode
 from eyehand_common.seeds import generator
-from eyehand_common.transport import CLOCK as CLOCK_QOS, COMMAND, LATCHED, create_node
 from eyehand_sim import config
 
 SCENE_REQUEST = '/sim/scene_request'
@@ -39,6 +48,15 @@ CLOCK = '/clock'
 
 PAPER = {'trials': 10, 'fixated': 9, 'grasped': 6, 'mean_saccades': 2.9, 'journal_fixated_and_grasped': 0.94}
 NODES = ('sim_node', 'foveation_node', 'grasp_node')
+# the driver keeps every result and every 10 Hz ground-truth sample between two spins
+INBOX_DEPTH = 100
+# Our side seeing a subscriber matched does not mean that subscriber has matched our writer yet, and a
+# volatile reader drops what a writer sent before it knew the writer. DDS shows no remote match state,
+# so the driver gives discovery this long (wall clock) after the graph looks complete...
+DISCOVERY_SETTLE_S = 1.0
+# ...and repeats a scene request the simulator has not answered in this long (a reset takes well under
+# a second; a repeated request of the same seed and pose rebuilds the same scene before the goal is sent).
+SCENE_REQUEST_REPEAT_S = 10.0
 
 
 class GraphError(RuntimeError):
@@ -58,31 +76,50 @@ def brick_poses(n, seed):
 
 
 def _stamp_s(header):
-    return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
+    return stamp_seconds(header.stamp)
 
 
-class TrialDriver:
-    """A node that runs combined-experiment trials on the graph's topics."""
+def _inbox_qos(qos):
+    """The contract's ``qos`` with a deeper history: a driver busy judging a trial must not lose a sample."""
+    return QoSProfile(history=qos.history, depth=max(qos.depth, INBOX_DEPTH), reliability=qos.reliability,
+                      durability=qos.durability)
 
-    def __init__(self, argv=None, goal_colour='red', liveness=None):
-        node = self.node = create_node('eval_combined', argv)
+
+class TrialDriver(EyehandNode):
+    """eval_combined's node: runs combined-experiment trials on the graph's topics, on sim time.
+
+    Scene requests and goals are published, scene states, foveation and grasp results collected into
+    lists that :meth:`trial` reads; :meth:`wait` spins the driver's own executor until a condition
+    holds, checking ``liveness`` (a callable raising GraphError when a node died) meanwhile.
+    """
+
+    def __init__(self, goal_colour='red', liveness=None, nodes=NODES, **kwargs):
+        kwargs.setdefault('parameter_overrides', [Parameter('use_sim_time', value=True)])
+        super().__init__('eval_combined', **kwargs)
         self.goal_colour = goal_colour
-        self.liveness = liveness       # callable raising GraphError when a node died
-        self.scene_pub = node.create_publisher('eyehand_msgs/msg/SceneRequest', SCENE_REQUEST, COMMAND)
-        self.goal_pub = node.create_publisher('std_msgs/msg/String', FOVEATION_GOAL, COMMAND)
+        self.liveness = liveness
+        self.expected_nodes = tuple(nodes)
         self.scenes, self.foveations, self.grasps = [], [], []
-        self.sim_time = None
-        node.create_subscription('eyehand_msgs/msg/SceneState', SCENE_STATE, self.scenes.append, LATCHED)
-        node.create_subscription('eyehand_msgs/msg/FoveationResult', FOVEATION_RESULT, self.foveations.append,
-                                 COMMAND)
-        node.create_subscription('eyehand_msgs/msg/GraspResult', GRASP_RESULT, self.grasps.append, LATCHED)
-        node.create_subscription("rosgraph_msgs/msg/Clock", CLOCK, self._on_clock, CLOCK_QOS)
+        self.scene_pub = self.create_publisher(TOPICS[SCENE_REQUEST].type, SCENE_REQUEST, TOPICS[SCENE_REQUEST].qos)
+        self.goal_pub = self.create_publisher(TOPICS[FOVEATION_GOAL].type, FOVEATION_GOAL, TOPICS[FOVEATION_GOAL].qos)
+        self.inboxes = {}
+        for name, box in ((SCENE_STATE, self.scenes), (FOVEATION_RESULT, self.foveations), (GRASP_RESULT, self.grasps)):
+            t = TOPICS[name]
+            self.inboxes[name] = self.create_subscription(t.type, name, box.append, _inbox_qos(t.qos))
+        self.executor_ = SingleThreadedExecutor(context=self.context)
+        self.executor_.add_node(self)
 
-    def _on_clock(self, msg):
-        self.sim_time = float(msg.clock.sec) + 1e-9 * float(msg.clock.nanosec)
+    def spin_once(self, timeout_s):
+        self.executor_.spin_once(timeout_sec=timeout_s)
 
     def destroy(self):
-        self.node.destroy()
+        self.executor_.shutdown()
+        self.destroy_node()
+
+    def sim_time(self):
+        """Seconds of sim time, None before the first /clock (the node runs with use_sim_time)."""
+        ns = self.get_clock().now().nanoseconds
+        return ns * 1e-9 if ns > 0 else None
 
     def wait(self, predicate, timeout_s, what):
         end = time.monotonic() + timeout_s
@@ -94,27 +131,60 @@ class TrialDriver:
                 self.liveness()
             if time.monotonic() > end:
                 raise GraphError(f'{what}: nothing within {timeout_s:g} s')
-            self.node.spin_once(0.05)
+            self.spin_once(0.05)
+
+    def missing(self, subscribers=1):
+        """What the graph still lacks for a trial (empty when ready), in words."""
+        lacking = []
+        names = set(self.get_node_names())
+        lacking += [f'node {n}' for n in self.expected_nodes if n not in names]
+        for pub in (self.scene_pub, self.goal_pub):
+            count = pub.get_subscription_count()
+            if count < subscribers:
+                lacking.append(f'subscribers of {pub.topic_name} ({count} of {subscribers} matched)')
+        for name, sub in self.inboxes.items():
+            if sub.get_publisher_count() < 1:
+                lacking.append(f'a publisher of {name}')
+        if self.count_publishers(CLOCK) < 1:
+            lacking.append(f'a publisher of {CLOCK}')
+        elif self.sim_time() is None:
+            lacking.append(f'a message on {CLOCK}')
+        return lacking
 
     def wait_for_graph(self, timeout_s, subscribers=1):
-        """Until the graph is matched on the driver's topics: ``subscribers`` readers each on the scene
-        request and goal topics (2 when a bag recorder must see them too) and a running /clock."""
-        def ready():
-            return (self.scene_pub.get_subscription_count() >= subscribers
-                    and self.goal_pub.get_subscription_count() >= subscribers and self.sim_time is not None)
-        self.wait(ready, timeout_s, f'waiting for the graph ({subscribers} subscriber(s) on {SCENE_REQUEST} and '
-                                    f'{FOVEATION_GOAL}, {CLOCK})')
+        """Until the graph is up: its nodes listed, ``subscribers`` readers matched on the scene request and
+        goal topics (2 when a bag recorder must see them too), publishers matched on the result topics and
+        sim time running. On timeout, a GraphError names what is still missing."""
+        end = time.monotonic() + timeout_s
+        while True:
+            lacking = self.missing(subscribers)
+            if not lacking:
+                settled = time.monotonic() + DISCOVERY_SETTLE_S
+                while time.monotonic() < settled:
+                    self.spin_once(0.05)
+                return
+            if self.liveness is not None:
+                self.liveness()
+            if time.monotonic() > end:
+                raise GraphError(f'the graph did not come up within {timeout_s:g} s: missing ' + '; '.join(lacking))
+            self.spin_once(0.05)
 
     def reset_scene(self, scene_seed, pose, num_objects, timeout_s):
         before = len(self.scenes)
         x, y, yaw = (float(v) for v in pose)
-        msg = self.node.new_message('eyehand_msgs/msg/SceneRequest', seed=int(scene_seed),
-                                    num_objects=int(num_objects), place_brick=True,
-                                    brick_x=x, brick_y=y, brick_yaw=yaw)
-        self.scene_pub.publish(msg)
+        request = SceneRequest(seed=int(scene_seed), num_objects=int(num_objects), place_brick=True,
+                               brick_x=x, brick_y=y, brick_yaw=yaw)
+        sent = [-math.inf]
 
         def fresh():
-            return next((s for s in self.scenes[before:] if int(s.seed) == int(scene_seed)), None)
+            state = next((s for s in self.scenes[before:] if int(s.seed) == int(scene_seed)), None)
+            if state is None and time.monotonic() - sent[0] >= SCENE_REQUEST_REPEAT_S:
+                if sent[0] > -math.inf:
+                    self.get_logger().warning(f'no answer to scene request {scene_seed} in '
+                                              f'{SCENE_REQUEST_REPEAT_S:g} s: sending it again')
+                self.scene_pub.publish(request)
+                sent[0] = time.monotonic()
+            return state
         return self.wait(fresh, timeout_s, f'scene {scene_seed} on {SCENE_STATE}')
 
     def brick_heights(self, t0, t1, timeout_s):
@@ -138,7 +208,7 @@ class TrialDriver:
         record['objects'] = len(state.objects)
         del self.scenes[:-1]
         n_fov, n_grasp = len(self.foveations), len(self.grasps)
-        self.goal_pub.publish(self.node.new_message('std_msgs/msg/String', data=self.goal_colour))
+        self.goal_pub.publish(String(data=self.goal_colour))
         fov = self.wait(lambda: next((f for f in self.foveations[n_fov:] if f.goal_colour == self.goal_colour),
                                      None), timeout_s, f'{FOVEATION_RESULT} for goal {self.goal_colour!r}')
         record.update(fixated=bool(fov.success), saccades=int(fov.saccade_count),
@@ -218,10 +288,14 @@ def write_json(path, data):
 
 class GraphProcesses:
     """sim_node, foveation_node and grasp_node as separate processes, each in its own
-    process group with its log in ``log_dir``; :meth:`stop` ends every one it started."""
+    process group with its log in ``log_dir``; :meth:`stop` ends every one it started.
+
+    ``command_prefix`` ({node name: [argv prefix]}) runs a node under another command, e.g.
+    ``{'sim_node': ['ip', 'netns', 'exec', 'eh_sim']}`` to start it in a network namespace.
+    """
 
     def __init__(self, log_dir, foveation_model=None, grasp_model=None, centre_region=0.0025, extra_args=None,
-                 bin_dir=None, env=None):
+                 bin_dir=None, env=None, command_prefix=None):
         self.log_dir = Path(log_dir)
         self.bin_dir = Path(bin_dir) if bin_dir else Path(sys.executable).parent
         # sim_node is the clock (it publishes /clock); the other nodes run on it
@@ -233,12 +307,19 @@ class GraphProcesses:
         self.args['foveation_node'] += ['-p', f'centre_region:={centre_region}']
         if grasp_model:
             self.args['grasp_node'] += ['-p', f'model_path:={grasp_model}']
+        unknown = sorted(set(extra_args or {}).union(command_prefix or {}) - set(NODES))
+        if unknown:
+            raise GraphError(f'not a node of the graph: {", ".join(unknown)} (nodes: {", ".join(NODES)})')
         for name, more in (extra_args or {}).items():
             self.args[name] += list(more)
+        self.prefix = {name: list((command_prefix or {}).get(name, ())) for name in NODES}
         self.env = dict(os.environ if env is None else env)
-        self.env.setdefault('EYEHAND_TRANSPORT', 'dds')
         self.env['PYTHONUNBUFFERED'] = '1'
         self.procs = {}
+
+    def command(self, name):
+        """The argv that starts node ``name``."""
+        return self.prefix[name] + [str(self.bin_dir / name)] + self.args[name]
 
     def start(self):
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -249,8 +330,11 @@ class GraphProcesses:
                 raise GraphError(f'{exe} not found: run bash scripts/setup.sh')
             log = open(self.log_dir / f'{name}.log', 'wb')
             try:
-                self.procs[name] = subprocess.Popen([str(exe)] + self.args[name], stdout=log, stderr=subprocess.STDOUT,
+                self.procs[name] = subprocess.Popen(self.command(name), stdout=log, stderr=subprocess.STDOUT,
                                                     env=self.env, start_new_session=True)
+            except OSError as exc:
+                self.stop()
+                raise GraphError(f'cannot start {name} ({" ".join(self.command(name))}): {exc}') from None
             finally:
                 log.close()
         return self
@@ -296,14 +380,19 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
         hold_s=1.0, liveness=None, progress=True, argv=None, subscribers=1):
     """Run ``trials`` trials on the graph; returns the summary dict (written to ``json_path`` after
     every trial). A graph that stops answering, or an interrupt, ends the run early: the summary
-    then holds the trials done and ``error`` says why."""
+    then holds the trials done and ``error`` says why. ``argv`` are ROS arguments for the driver
+    node (``['--ros-args', ...]``); rclpy is initialised here unless it is already."""
     from tqdm import tqdm
 
     poses, scene_seeds = brick_poses(trials, seed)
-    driver = TrialDriver(argv, liveness=liveness)
-    records, error = [], None
+    owns_rclpy = not rclpy.ok()
+    if owns_rclpy:
+        rclpy.init(args=['eval_combined'] + list(argv or []), signal_handler_options=SignalHandlerOptions.NO)
+    records, error, driver = [], None, None
     try:
+        driver = TrialDriver(liveness=liveness)
         driver.wait_for_graph(graph_timeout_s, subscribers)
+        driver.get_logger().info(f'graph up; running {trials} trial(s), seed {seed}')
         with tqdm(total=trials, desc='eval_combined', unit='trial', disable=not progress, file=sys.stderr) as bar:
             for i in range(trials):
                 records.append(driver.trial(i, scene_seeds[i], poses[i], num_objects, lift_min_m, hold_s, timeout_s))
@@ -316,7 +405,10 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
     except KeyboardInterrupt:
         error = 'interrupted'
     finally:
-        driver.destroy()
+        if driver is not None:
+            driver.destroy()
+        if owns_rclpy:
+            rclpy.try_shutdown()
     summary = summarise(records, seed)
     summary['requested_trials'] = int(trials)
     if error:
@@ -326,13 +418,22 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
     return summary
 
 
+def _first_clause(exc):
+    """rcl's message without the C source locations it appends."""
+    return str(exc).split(', at /')[0].splitlines()[0] if str(exc) else type(exc).__name__
+
+
 def _terminate(signum, frame):
     raise KeyboardInterrupt
 
 
 def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
+    own = argv[:len(argv) - len(ros_args)]
     parser = argparse.ArgumentParser(prog='eval_combined', description=__doc__.split('\n\n')[0],
-                                     epilog='Talks to a running graph unless --start-graph is given.')
+                                     epilog='Talks to a running graph unless --start-graph is given. '
+                                            'ROS arguments for the driver node go after --ros-args.')
     parser.add_argument('--trials', type=int, default=100)
     parser.add_argument('--seed', type=int, default=0, help='brick poses and scene seeds (stream "eval")')
     parser.add_argument('--json', default=None, metavar='PATH', help='write the results here (atomically)')
@@ -350,10 +451,16 @@ def main(argv=None):
     parser.add_argument('--centre-region', type=float, default=0.0025, help='with --start-graph (paper: 0.25%%)')
     parser.add_argument('--log-dir', default=None, help='with --start-graph: node logs (default runs/<time>/)')
     parser.add_argument('--no-progress', action='store_true')
-    args = parser.parse_args(argv)
+    args = parser.parse_args(own)
     if args.trials < 1:
         parser.error(f'--trials must be >= 1, got {args.trials}')
+    for name in ('timeout_s', 'graph_timeout_s'):
+        if not getattr(args, name) > 0:
+            parser.error(f'--{name.replace("_", "-")} must be > 0, got {getattr(args, name)}')
+    # rclpy's own handlers are off (run() passes SignalHandlerOptions.NO): both signals end the run
+    # between callbacks with the trials done so far written
     signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
     graph = None
     try:
         liveness = None
@@ -363,11 +470,14 @@ def main(argv=None):
             liveness = graph.check
             print(f'eval_combined: started {", ".join(NODES)}; logs in {log_dir}', file=sys.stderr)
         summary = run(args.trials, args.seed, args.json, args.num_objects, args.timeout_s, args.graph_timeout_s,
-                      args.lift_min_m, args.hold_s, liveness, not args.no_progress,
+                      args.lift_min_m, args.hold_s, liveness, not args.no_progress, argv=ros_args,
                       subscribers=2 if args.recorded else 1)
     except (GraphError, KeyboardInterrupt) as exc:
         print(f'eval_combined: {exc or "interrupted"}', file=sys.stderr)
         return 1
+    except RCLError as exc:  # malformed --ros-args and the like
+        print(f'eval_combined: {_first_clause(exc)}', file=sys.stderr)
+        return 2
     finally:
         if graph is not None:
             graph.stop()

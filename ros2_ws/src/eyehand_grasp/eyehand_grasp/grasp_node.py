@@ -9,29 +9,38 @@ foveated gaze), recalls the pre-grasp and grasp postures with the abstract RNN
 ``/grasp/plan`` and sends one trajectory_msgs/JointTrajectory home ->
 pre-grasp -> grasp (linear joint paths) on ``/arm_controller/joint_trajectory``.
 When the controller reports the trajectory done on ``/arm_controller/status``
-(``done <id>``, the id being the trajectory's header stamp)
-it closes the gripper (``/gripper_controller/commands``), waits for the
-fingers, lifts back to the pre-grasp posture and publishes one
+(eyehand_msgs/ArmControllerStatus DONE whose ``trajectory_stamp`` is the
+trajectory's header stamp) it closes the gripper
+(``/gripper_controller/commands``), waits for the fingers, lifts back to the pre-grasp posture and publishes one
 eyehand_msgs/GraspResult on ``/grasp/result``. Every failure (a failed or
 malformed foveation result, a wrong image, a missing or damaged model, a
 rejected trajectory, a timeout) is logged and ends in a failure result;
-the node keeps running.
+the node keeps running. Types and QoS come from the interface contract
+(:mod:`eyehand_common.interfaces`); ``use_sim_time:=true`` runs the node on
+sim_node's ``/clock``.
 
 The per-message work is :class:`GraspSequence`, a core step for
 :mod:`eyehand_common.replay`: deterministic given its input messages (its
-clock is the stamps of ``/joint_states``), so ``eyehand_replay --step
-eyehand_grasp.grasp_node:replay_step`` reproduces a recorded run offline.
+clock is the stamps of ``/joint_states``), so ``eyehand_replay BAG --step
+grasp --param model_path=...`` reproduces a run recorded with the
+``bag_path`` parameter offline.
 """
+import array
 import collections
 import math
 import os
 
 import numpy as np
+from builtin_interfaces.msg import Duration
+from eyehand_msgs.msg import ArmControllerStatus, GraspPlan, GraspResult
+from std_msgs.msg import Float64MultiArray, Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from eyehand_common import messages
 from eyehand_common.images import from_image_msg
+from eyehand_common.interfaces import stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.transport import COMMAND, LATCHED, SENSOR_DATA, create_node, run_node
+from eyehand_common.node import EyehandNode, ParameterError, positive, run
+from eyehand_common.replay import attach_step
 from eyehand_sim import config
 from eyehand_sim import robot_model
 from eyehand_sim.camera_model import StereoHead
@@ -48,21 +57,6 @@ GRIPPER_COMMANDS = '/gripper_controller/commands'
 GRASP_PLAN = '/grasp/plan'
 GRASP_RESULT = '/grasp/result'
 
-TOPIC_TYPES = {
-    FOVEATION_RESULT: 'eyehand_msgs/msg/FoveationResult',
-    LEFT_IMAGE: 'sensor_msgs/msg/Image',
-    ARM_STATUS: 'std_msgs/msg/String',
-    JOINT_STATES: 'sensor_msgs/msg/JointState',
-    ARM_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory',
-    GRIPPER_COMMANDS: 'std_msgs/msg/Float64MultiArray',
-    GRASP_PLAN: 'eyehand_msgs/msg/GraspPlan',
-    GRASP_RESULT: 'eyehand_msgs/msg/GraspResult',
-}
-TOPIC_QOS = {
-    FOVEATION_RESULT: COMMAND, LEFT_IMAGE: SENSOR_DATA, ARM_STATUS: COMMAND, JOINT_STATES: SENSOR_DATA,
-    ARM_TRAJECTORY: COMMAND, GRIPPER_COMMANDS: COMMAND, GRASP_PLAN: COMMAND, GRASP_RESULT: LATCHED,
-}
-
 # Both fingers pressing on the 24 mm brick leave about 24 mm between the pads;
 # an empty grip closes to GRIPPER_CLOSED.
 HELD_MIN_OPENING = 0.5 * config.BRICK_SIZE[1]
@@ -75,14 +69,24 @@ FINGERS_STILL_M = 2e-5
 MAX_GAZE_CORRECTION_RAD = math.radians(5.0)
 
 
+STATUS_WORDS = {ArmControllerStatus.ACCEPTED: 'accepted', ArmControllerStatus.DONE: 'done',
+                ArmControllerStatus.REJECTED: 'rejected', ArmControllerStatus.ABORTED: 'aborted'}
+
+
 def _stamp_s(header):
-    return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
+    return stamp_seconds(header.stamp)
 
 
 def _duration(seconds):
     ns = int(round(seconds * 1e9))
-    return messages.new_message('builtin_interfaces/msg/Duration', sec=ns // 1_000_000_000,
-                                nanosec=ns % 1_000_000_000)
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _doubles(values):
+    """A float64 sequence field's value (array.array 'd') from any array-like, through the buffer."""
+    out = array.array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
 
 
 def move_duration(q_from, q_to, max_velocity=config.ARM_MAX_VELOCITY, minimum_s=0.1):
@@ -115,11 +119,9 @@ def joint_trajectory(postures, start, header, max_velocity=config.ARM_MAX_VELOCI
     for q in postures:
         q = np.asarray(q, dtype=float)
         t += move_duration(previous, q, max_velocity)
-        points.append(messages.new_message('trajectory_msgs/msg/JointTrajectoryPoint', positions=q,
-                                           time_from_start=_duration(t)))
+        points.append(JointTrajectoryPoint(positions=_doubles(q), time_from_start=_duration(t)))
         previous = q
-    return messages.new_message('trajectory_msgs/msg/JointTrajectory', header=header,
-                                joint_names=list(config.ARM_JOINTS), points=points)
+    return JointTrajectory(header=header, joint_names=list(config.ARM_JOINTS), points=points)
 
 
 def foveated_gaze(head, pan, tilt, vergence, target_left, target_right, input_size):
@@ -164,8 +166,6 @@ class GraspSequence:
     name = 'grasp_node'
     inputs = (FOVEATION_RESULT, LEFT_IMAGE, ARM_STATUS, JOINT_STATES)
     outputs = (ARM_TRAJECTORY, GRIPPER_COMMANDS, GRASP_PLAN, GRASP_RESULT)
-    types = TOPIC_TYPES
-    qos = TOPIC_QOS
 
     def __init__(self, model_path=None, target_colour='red', gripper_close_s=2.0,
                  image_timeout_s=2.0, motion_timeout_s=30.0, held_min_opening=HELD_MIN_OPENING,
@@ -191,22 +191,27 @@ class GraspSequence:
 
     # -- logging and messages ----------------------------------------------
     def _log(self, level, text):
-        if self.logger is not None:
-            getattr(self.logger, level)(text)
+        # one call site per severity: rclpy's logger refuses a call site whose severity changes
+        if self.logger is None:
+            return
+        if level == 'error':
+            self.logger.error(text)
+        elif level == 'warning':
+            self.logger.warning(text)
+        else:
+            self.logger.info(text)
 
     def _header(self, t=None):
         """Stamped at ``t`` s or at the joint-state clock, never the wall clock: replays give the same stamps."""
         t = self.clock if t is None else t
-        ns = 0 if t is None else int(round(t * 1e9))
-        stamp = messages.new_message('builtin_interfaces/msg/Time', sec=ns // 1_000_000_000,
-                                     nanosec=ns % 1_000_000_000)
-        return messages.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
+        return Header(stamp=time_msg(0 if t is None else t), frame_id='')
 
     def _plan_msg(self, a):
         nan6 = np.full(6, math.nan)
-        return messages.new_message(
-            'eyehand_msgs/msg/GraspPlan', header=self._header(a.get('recalled_at')),
-            pre_grasp_posture=a.get('pre_grasp', nan6), grasp_posture=a.get('grasp', nan6),
+        return GraspPlan(
+            header=self._header(a.get('recalled_at')),
+            pre_grasp_posture=np.asarray(a.get('pre_grasp', nan6), dtype=np.float64),
+            grasp_posture=np.asarray(a.get('grasp', nan6), dtype=np.float64),
             recall_distance=float(a.get('recall_distance', math.nan)), winning_unit=int(a.get('winning_unit', -1)))
 
     def _finish(self, a, success, outcome, reason='', lift_height=0.0, t=None):
@@ -214,8 +219,7 @@ class GraspSequence:
         self.attempt = None
         text = f'grasp {outcome}' + (f': {reason}' if reason else '')
         self._log('info' if success else 'error', text)
-        msg = messages.new_message('eyehand_msgs/msg/GraspResult', header=self._header(t), success=bool(success),
-                                   outcome=outcome, reason=reason, plan=self._plan_msg(a),
+        msg = GraspResult(header=self._header(t), success=bool(success), outcome=outcome, reason=reason, plan=self._plan_msg(a),
                                    lift_height=float(lift_height))
         return [(GRASP_RESULT, msg)]
 
@@ -315,8 +319,7 @@ class GraspSequence:
     def _refuse(self, a, outcome, reason):
         # a refused request must not end the attempt in progress
         self._log('error', f'grasp {outcome}: {reason}')
-        msg = messages.new_message('eyehand_msgs/msg/GraspResult', header=self._header(), success=False,
-                                   outcome=outcome, reason=reason, plan=self._plan_msg(a), lift_height=0.0)
+        msg = GraspResult(header=self._header(), success=False, outcome=outcome, reason=reason, plan=self._plan_msg(a), lift_height=0.0)
         return [(GRASP_RESULT, msg)]
 
     def _on_image(self, msg):
@@ -357,38 +360,38 @@ class GraspSequence:
     def _trajectory(self, a, postures, start, t):
         header = self._header(t)
         # the controller names a trajectory in its status by the header stamp
-        a['trajectory_id'] = f'{header.stamp.sec}.{header.stamp.nanosec:09d}'
-        trajectory = joint_trajectory(postures, start, header, self.max_velocity)
-        end = trajectory.points[-1].time_from_start
-        a['trajectory_end'] = t + end.sec + 1e-9 * end.nanosec
-        return trajectory
+        a['trajectory_stamp'] = (header.stamp.sec, header.stamp.nanosec)
+        return joint_trajectory(postures, start, header, self.max_velocity)
 
     def _on_status(self, msg):
         if self.phase not in ('approach', 'lift'):
             return []
         a = self.attempt
-        word, _, rest = str(msg.data).strip().partition(' ')
-        tid, _, reason = rest.partition(':')
-        if tid.strip() != a['trajectory_id']:
+        if (msg.trajectory_stamp.sec, msg.trajectory_stamp.nanosec) != a['trajectory_stamp']:
             return []       # about another trajectory
+        word = STATUS_WORDS.get(msg.status)
+        if word is None:
+            self._log('warning', f'arm controller status {msg.status} unknown: ignored')
+            return []
         if word in ('rejected', 'aborted'):
-            return self._finish(a, False, word, f'the arm controller {word} the {self.phase} trajectory:'
-                                                f'{reason}')
+            reason = f': {msg.reason}' if msg.reason else ''
+            return self._finish(a, False, word, f'the arm controller {word} the {self.phase} trajectory{reason}')
         if word != 'done':
             return []
         if self.phase == 'approach':
             self.phase = 'close'
             a['since'] = self.clock
             a['previous_opening'] = None
-            return [(GRIPPER_COMMANDS, messages.new_message(
-                'std_msgs/msg/Float64MultiArray', data=np.full(len(config.GRIPPER_JOINTS), config.GRIPPER_CLOSED)))]
+            return [(GRIPPER_COMMANDS, Float64MultiArray(
+                data=_doubles(np.full(len(config.GRIPPER_JOINTS), config.GRIPPER_CLOSED))))]
         a['opening_after_lift'] = self.opening
         held = self.opening is not None and self.opening >= self.held_min_opening
         if held:
             lift = float(robot_model.forward_kinematics(a['pre_grasp'])[2, 3]
                          - robot_model.forward_kinematics(a['grasp'])[2, 3])
-            # stamped with the planned end of the lift (the arm is up by then), not the arrival of 'done'
-            return self._finish(a, True, 'grasped', '', lift, t=a['trajectory_end'])
+            # stamped when the controller saw the arm up (its status stamp): the planned end was too early
+            # when the trajectory reached the controller late, and the arrival time differs in a replay
+            return self._finish(a, True, 'grasped', '', lift, t=_stamp_s(msg.header))
         if a.get('closed_on_brick'):
             return self._finish(a, False, 'dropped', f'finger opening {self.opening:.4f} m after the lift')
         return self._finish(a, False, 'missed', f'the fingers closed to {a.get("opening_closed", math.nan):.4f} m: '
@@ -430,52 +433,60 @@ def replay_step(model_path=None, target_colour='red', gripper_close_s=2.0, image
                          gaze_correction=gaze_correction)
 
 
-def _positive(v):
-    return None if math.isfinite(v) and v > 0 else 'must be a finite number > 0'
+class GraspNode(EyehandNode):
+    """The grasp sequence on topics: :class:`GraspSequence` attached to the contract's topics.
 
+    The parameters are read once, at start (read-only): a change during a
+    run would not be in the node's bag, and its replay could not match.
+    """
 
-class GraspNode:
-    def __init__(self, argv=None):
-        from eyehand_common.replay import attach_step
-
-        node = self.node = create_node('grasp_node', argv)
-        p = node.declare_parameter
-        model_path = p('model_path', '', f'Eye-arm model file (empty: {default_model_path()}; '
-                                         f'$EYEHAND_DATA_DIR overrides the folder)')
-        colour = p('target_colour', 'red', 'Goal colour of the brick: foveation results for it are grasped',
-                   validate=lambda v: None if v.strip() else 'must not be empty')
-        close_s = p('gripper_close_s', 2.0, 'Longest wait for the closing fingers to stop before the lift (s)',
-                    validate=_positive)
-        image_s = p('image_timeout_s', 2.0, 'Fail when no left image comes within this time after the '
-                                            'foveation result (s, joint-state clock)', validate=_positive)
-        motion_s = p('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within this time (s)',
-                     validate=_positive)
-        correction = p('gaze_correction', True, 'Correct the foveated gaze by the target\'s remaining offset from '
-                                               'the input-image centres before the recall (false: the paper\'s '
-                                               'plain pan/tilt)')
-        bag_path = p('bag_path', '', 'Record the inputs and outputs in the order this node saw them to a new '
-                                     'rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
-        self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
-                                  gaze_correction=correction, logger=node.get_logger())
-        try:
-            self.step._model()
-        except ModelFileError as exc:
-            node.get_logger().error(f'{exc}; every grasp will fail until the file is there')
+    def __init__(self, **kwargs):
+        super().__init__('grasp_node', **kwargs)
         self.recorder = None
-        if bag_path:
-            from eyehand_common.bag import BagRecorder
-            self.recorder = BagRecorder(bag_path)
-        attach_step(node, self.step, recorder=self.recorder)
-        node.get_logger().info(f'grasp node ready: grasping foveated {colour!r} objects'
+        try:
+            model_path = self.declare('model_path', '', f'Eye-arm model file (empty: {default_model_path()}; '
+                                                        f'$EYEHAND_DATA_DIR overrides the folder)')
+            colour = self.declare('target_colour', 'red', 'Goal colour of the brick: foveation results for it '
+                                  'are grasped', check=lambda v: None if v.strip() else 'must not be empty')
+            close_s = self.declare('gripper_close_s', 2.0, 'Longest wait for the closing fingers to stop before '
+                                   'the lift (s)', check=positive)
+            image_s = self.declare('image_timeout_s', 2.0, 'Fail when no left image comes within this time after '
+                                   'the foveation result (s, joint-state clock)', check=positive)
+            motion_s = self.declare('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within '
+                                    'this time (s, joint-state clock)', check=positive)
+            correction = self.declare('gaze_correction', True, 'Correct the foveated gaze by the target\'s '
+                                      'remaining offset from the input-image centres before the recall (false: the '
+                                      'paper\'s plain pan/tilt)')
+            bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
+                                    'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
+            self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
+                                      gaze_correction=correction, logger=self.get_logger())
+            try:
+                self.step._model()
+            except ModelFileError as exc:
+                self.get_logger().error(f'{exc}; every grasp will fail until the file is there')
+            if bag_path:
+                from eyehand_common.bag import BagError, BagRecorder
+                try:
+                    self.recorder = BagRecorder(bag_path)
+                except BagError as exc:
+                    raise ParameterError(f'bag_path: {exc}') from None
+            attach_step(self, self.step, recorder=self.recorder)
+        except Exception:
+            self.destroy_node()
+            raise
+        self.get_logger().info(f'grasp node ready: grasping foveated {colour!r} objects'
                                + (f'; recording to {bag_path}' if bag_path else ''))
 
-    def destroy(self):
+    def destroy_node(self):
         if self.recorder is not None:
             self.recorder.close()
+            self.recorder = None
+        return super().destroy_node()
 
 
-def main(argv=None):
-    run_node(GraspNode, argv)
+def main(args=None):
+    run(GraspNode, args)
 
 
 if __name__ == '__main__':

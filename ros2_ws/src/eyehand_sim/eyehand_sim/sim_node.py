@@ -1,23 +1,31 @@
-"""``sim_node``: the PyBullet world of the eye-hand setup on the transport port.
+"""``sim_node``: the PyBullet world of the eye-hand setup as an rclpy node.
 
-Publishes (stamps are sim time):
+Topic names, types and QoS come from eyehand_common.interfaces.TOPICS. Publishes
+(stamps are sim time):
 
 - ``/stereo/left/image_raw``, ``/stereo/right/image_raw`` (sensor_msgs/Image,
   rgb8, sensor-data QoS) and ``/stereo/{left,right}/camera_info``
   (sensor_msgs/CameraInfo, K and P from the camera model, frame ids
   ``left_camera_optical_frame`` / ``right_camera_optical_frame``) at
   ``image_rate_hz`` of sim time; an eye nobody subscribes to is not rendered.
-- ``/joint_states`` (sensor_msgs/JointState) at ``joint_state_rate_hz``:
-  ``arm_joint_1`` .. ``arm_joint_6`` (rad), ``finger_left_joint``,
-  ``finger_right_joint`` (m, each pad's distance from the gripper centre;
-  their sum is the opening), ``pan_joint``, ``tilt_joint`` (rad); positions
-  and velocities (rad/s, m/s: the physics' for the arm and fingers, the
-  commanded speed of the last physics step for pan and tilt), no efforts.
-- ``/clock`` (rosgraph_msgs/Clock) every physics step. Sim time starts at 0
-  and never jumps back, also not on a scene reset.
-- ``/arm_controller/status`` (std_msgs/String): ``accepted <id>``,
-  ``done <id>``, ``rejected <id>: <reason>``, ``aborted <id>: <reason>``;
-  ``<id>`` is the trajectory's header.stamp as ``<sec>.<nanosec>``.
+- ``/joint_states`` (sensor_msgs/JointState, reliable) at
+  ``joint_state_rate_hz``: ``arm_joint_1`` .. ``arm_joint_6`` (rad),
+  ``finger_left_joint``, ``finger_right_joint`` (m, each pad's distance from
+  the gripper centre; their sum is the opening), ``pan_joint``,
+  ``tilt_joint`` (rad); positions and velocities (rad/s, m/s: the physics'
+  for the arm and fingers, the commanded speed of the last physics step for
+  pan and tilt), no efforts.
+- ``/clock`` (rosgraph_msgs/Clock) every physics step. Sim time starts at 0,
+  advances config.TIME_STEP per step and never jumps back, also not on a
+  scene reset. The node paces the steps at ``physics_rate_hz`` per wall
+  second (240 = real time): a timer callback runs every step that wall time
+  says is due, so a slow render is caught up; a backlog beyond
+  MAX_BACKLOG_S of wall time is dropped (sim time then runs slower than
+  asked, with a warning) instead of bursting.
+- ``/arm_controller/status`` (eyehand_msgs/ArmControllerStatus): per
+  trajectory ACCEPTED, DONE, REJECTED or ABORTED, ``trajectory_stamp`` the
+  trajectory's header.stamp, ``reason`` why it was rejected or aborted,
+  header stamped with sim time.
 - ``/sim/scene_state`` (eyehand_msgs/SceneState, latched): ground truth of
   every object at start-up, after each scene request and every
   1 / ``scene_state_rate_hz`` s of sim time; read only by evaluation code.
@@ -29,12 +37,13 @@ Subscribes:
   all joint angles between waypoints (the paper's movement), from the
   current posture, at the points' ``time_from_start`` (all zero: each
   segment timed by ``arm_max_velocity``); header.stamp does not delay it.
-  A new trajectory replaces a running one. Rejected, with no motion, when
-  joint names are unknown, missing or repeated, a value is NaN/inf, a
-  target is outside the joint limits, times do not increase, or a segment
-  would collide with the table, the head, the floor or an object other than
-  a held brick. ``done`` when every joint is within ``goal_tolerance`` of
-  the last point, ``aborted`` if that takes longer than ``goal_time``.
+  A new trajectory replaces a running one (ABORTED). REJECTED, with no
+  motion, when joint names are unknown, missing or repeated, a value is
+  NaN/inf, a target is outside the joint limits, times do not increase, or
+  a segment would collide with the table, the head, the floor or an object
+  other than a held brick. DONE when every joint is within
+  ``goal_tolerance`` of the last point, ABORTED if that takes longer than
+  ``goal_time`` or a scene request resets the scene.
 - ``/pan_tilt_controller/commands`` (std_msgs/Float64MultiArray [pan, tilt],
   rad): clamped to the limits with a warning, reached at
   ``pan_tilt_max_speed``; another length or NaN is logged and ignored.
@@ -46,17 +55,28 @@ Subscribes:
 - ``/sim/scene_request`` (eyehand_msgs/SceneRequest): a new scene from
   ``seed`` (``num_objects`` 0 = the node's ``num_objects``), optionally the
   brick at (brick_x, brick_y, brick_yaw); the arm goes home.
+
+Parameters: ``ros2 param describe /sim_node <name>`` gives each one's
+description and range. The rates, speeds and tolerances can be set while
+the node runs (``ros2 param set``) and take effect at once; image size,
+physics rate, seed, num_objects and gui are read-only. ``use_sim_time`` is
+refused: the node is the clock.
 """
+import array
 import dataclasses
 import math
-import struct
 
 import numpy as np
-
 from eyehand_common.images import to_image_msg
-from eyehand_common.transport import (
-    CLOCK, COMMAND, LATCHED, SENSOR_DATA, ParameterError, create_node, finite_positive, run_node,
-)
+from eyehand_common.interfaces import TOPICS, time_msg
+from eyehand_common.node import EyehandNode, ParameterError, non_negative, positive, run
+from eyehand_msgs.msg import ArmControllerStatus, ObjectState, SceneState
+from geometry_msgs.msg import Point, Pose, Quaternion
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import CameraInfo, JointState
+from std_msgs.msg import Header
 
 from . import config
 from . import robot_model
@@ -68,6 +88,8 @@ EYES = ('left', 'right')
 FINGER_LIMITS = config.FINGER_TRAVEL
 MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
 START_TOLERANCE = 1e-3       # rad: a t = 0 first point this close to the posture is the start itself
+MAX_BURST_S = 0.02           # wall s of catch-up steps in one timer callback: commands are handled in between
+MAX_BACKLOG_S = 0.25         # wall s of due steps kept; an older backlog is dropped, not burst through
 
 TRAJECTORY_TOPIC = '/arm_controller/joint_trajectory'
 STATUS_TOPIC = '/arm_controller/status'
@@ -75,8 +97,11 @@ PAN_TILT_TOPIC = '/pan_tilt_controller/commands'
 GRIPPER_TOPIC = '/gripper_controller/commands'
 SCENE_REQUEST_TOPIC = '/sim/scene_request'
 SCENE_STATE_TOPIC = '/sim/scene_state'
+CLOCK_TOPIC = '/clock'
+JOINT_STATES_TOPIC = '/joint_states'
 
 
+# ---------------------------------------------------------------- pure parts
 class CommandRejected(ValueError):
     """A command the node does not execute; the message is the one logged reason."""
 
@@ -195,8 +220,8 @@ def trajectory_points(msg):
             for p in msg.points]
 
 
-def trajectory_id(msg):
-    stamp = msg.header.stamp
+def stamp_text(stamp):
+    """A builtin_interfaces/Time as ``<sec>.<nanosec, 9 digits>`` (how logs name a trajectory)."""
     return f'{stamp.sec}.{stamp.nanosec:09d}'
 
 
@@ -245,112 +270,193 @@ def step_towards(current, target, max_step):
     return current + np.clip(np.asarray(target, dtype=float) - current, -max_step, max_step)
 
 
-def clock_cdr(t):
-    """rosgraph_msgs/Clock at ``t`` s as the CDR bytes ROS 2 writes (sent every physics step, so not
-    built as a message)."""
-    sec, nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
-    return b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec)
-
-
-def camera_info_fields(head, eye):
+def camera_info_msg(head, eye, frame_id):
+    """The nominal sensor_msgs/CameraInfo of one eye (the stamp is set per publication)."""
     info = head.camera_info(eye)
-    return dict(height=info['height'], width=info['width'], distortion_model=info['distortion_model'],
-                d=np.asarray(info['d'], dtype=float), k=np.asarray(info['k'], dtype=float),
-                r=np.asarray(info['r'], dtype=float), p=np.asarray(info['p'], dtype=float))
+    return CameraInfo(header=Header(frame_id=frame_id), height=info['height'], width=info['width'],
+                      distortion_model=info['distortion_model'], d=[float(v) for v in info['d']],
+                      k=np.asarray(info['k'], dtype=float), r=np.asarray(info['r'], dtype=float),
+                      p=np.asarray(info['p'], dtype=float))
+
+
+def _next_due(due, now, period):
+    """The next multiple of ``period`` after ``now`` on the grid through ``due`` (no bursts after a stall)."""
+    return due + period * (math.floor((now - due) / period + 1e-9) + 1)
+
+
+def _period(rate_hz):
+    return 1.0 / rate_hz if rate_hz > 0 else math.inf
+
+
+class RateSchedule:
+    """Publication times every 1 / rate_hz s of sim time on a fixed grid; the rate may change between calls.
+
+    ``rate_hz`` 0 never publishes. A new rate applies from the last
+    publication on (or from ``now`` if there was none), so a slower rate
+    does not wait for the old grid and 0 -> 2 Hz starts at once.
+    """
+
+    def __init__(self, rate_hz, first_due):
+        self.rate_hz = rate_hz
+        self.due = first_due
+        self.last = None
+
+    def is_due(self, now, rate_hz):
+        """True (and the next time scheduled) when a publication is due at sim time ``now``."""
+        if rate_hz != self.rate_hz:
+            self.rate_hz = rate_hz
+            self.due = (self.last if self.last is not None else now) + _period(rate_hz)
+        if now + 1e-9 < self.due:
+            return False
+        self.last = now
+        self.due = _next_due(self.due, now, _period(self.rate_hz))
+        return True
+
+
+class RealTimePacer:
+    """Physics steps due at a wall time, at ``steps_per_s`` steps per wall second.
+
+    ``due(now_s)`` says how many steps are owed since the start; steps owed
+    beyond ``max_backlog_s`` of wall time are forgiven (``dropped`` counts
+    them) so that a long stall slows sim time down instead of being burst
+    through afterwards.
+    """
+
+    def __init__(self, steps_per_s, now_s, max_backlog_s=MAX_BACKLOG_S):
+        self.steps_per_s = float(steps_per_s)
+        self.origin_s = float(now_s)
+        self.max_backlog = max(1, int(math.ceil(self.steps_per_s * max_backlog_s)))
+        self.steps = 0            # steps done since origin_s
+        self.dropped = 0
+
+    def due(self, now_s):
+        owed = int((now_s - self.origin_s) * self.steps_per_s + 1e-6) - self.steps
+        if owed > self.max_backlog:
+            self.dropped += owed - self.max_backlog
+            self.origin_s += (owed - self.max_backlog) / self.steps_per_s
+            owed = self.max_backlog
+        return max(owed, 0)
+
+    def done(self, n=1):
+        self.steps += n
 
 
 # ------------------------------------------------------------------ node
-def _int_range(lo, hi):
-    def check(v):
-        return None if lo <= v <= hi else f'must be an integer in [{lo}, {hi}]'
-    return check
+class SimNode(EyehandNode):
+    """The world as an rclpy node (see the module docstring)."""
 
-
-def _non_negative(v):
-    return None if math.isfinite(v) and v >= 0 else 'must be a finite number >= 0'
-
-
-class SimNode:
-    """The world on the transport port (see the module docstring)."""
-
-    def __init__(self, argv=None):
-        self.node = node = create_node('sim_node', argv)
+    def __init__(self):
+        super().__init__('sim_node')
         self.world = None
-        p = node.declare_parameter
-        self.physics_rate_hz = p('physics_rate_hz', 1.0 / config.TIME_STEP,
-                                 f'Physics steps per wall-clock second; each step advances sim time by '
-                                 f'{config.TIME_STEP:.6g} s, so {1.0 / config.TIME_STEP:g} runs in real time', finite_positive)
-        self.image_rate_hz = p('image_rate_hz', 10.0, 'Stereo image (and camera_info) rate in sim time (Hz); '
-                               'at most one render per physics step', finite_positive)
-        self.joint_state_rate_hz = p('joint_state_rate_hz', 50.0, '/joint_states rate in sim time (Hz)',
-                                     finite_positive)
-        width = p('image_width', int(config.IMAGE_SIZE[0]), 'Rendered image width (px)', _int_range(16, 4096))
-        height = p('image_height', int(config.IMAGE_SIZE[1]), 'Rendered image height (px)', _int_range(16, 4096))
-        self.pan_tilt_max_speed = p('pan_tilt_max_speed', 3.0, 'Largest pan and tilt speed of the head (rad/s)',
-                                    finite_positive)
-        self.arm_max_velocity = p('arm_max_velocity', float(config.ARM_MAX_VELOCITY),
-                                  'Joint speed (rad/s) timing trajectories whose time_from_start are all zero',
-                                  finite_positive)
-        self.goal_tolerance = p('goal_tolerance', 1e-3, 'Largest joint error (rad) for a trajectory to be done',
-                                finite_positive)
-        self.goal_time = p('goal_time', 2.0, 'Sim seconds after a trajectory\'s end to come within goal_tolerance '
-                           'before it is aborted', _non_negative)
-        self.scene_state_rate_hz = p('scene_state_rate_hz', 1.0, 'Ground-truth /sim/scene_state rate in sim time '
-                                     '(Hz); 0: only at start-up and after a scene request', _non_negative)
-        self.seed = p('seed', 0, 'Scene seed at start-up', _int_range(0, 2**32 - 1))
-        self.num_objects = p('num_objects', int(config.NUM_OBJECTS), 'Objects besides the brick',
-                             _int_range(0, 200))
-        gui = p('gui', False, 'Open the PyBullet GUI')
-        if node.get_parameter('use_sim_time'):
+        steps_per_s = 1.0 / config.TIME_STEP
+        self.physics_rate_hz = self.declare(
+            'physics_rate_hz', steps_per_s,
+            f'Physics steps per wall-clock second; each step advances sim time by {config.TIME_STEP:.6g} s, '
+            f'so {steps_per_s:g} runs in real time', check=positive)
+        self.declare('image_rate_hz', 10.0, 'Stereo image (and camera_info) rate in sim time (Hz); at most one '
+                     'render per physics step', check=positive, read_only=False)
+        self.declare('joint_state_rate_hz', 50.0, '/joint_states rate in sim time (Hz)', check=positive,
+                     read_only=False)
+        width = self.declare('image_width', int(config.IMAGE_SIZE[0]), 'Rendered image width (px)',
+                             range=(16, 4096))
+        height = self.declare('image_height', int(config.IMAGE_SIZE[1]), 'Rendered image height (px)',
+                              range=(16, 4096))
+        self.declare('pan_tilt_max_speed', 3.0, 'Largest pan and tilt speed of the head (rad/s)', check=positive,
+                     read_only=False)
+        self.declare('arm_max_velocity', float(config.ARM_MAX_VELOCITY), 'Joint speed (rad/s) timing trajectories '
+                     'whose time_from_start are all zero (applies to the next trajectory)', check=positive,
+                     read_only=False)
+        self.declare('goal_tolerance', 1e-3, 'Largest joint error (rad) for a trajectory to be done',
+                     check=positive, read_only=False)
+        self.declare('goal_time', 2.0, "Sim seconds after a trajectory's end to come within goal_tolerance before "
+                     'it is aborted', check=non_negative, read_only=False)
+        self.declare('scene_state_rate_hz', 1.0, 'Ground-truth /sim/scene_state rate in sim time (Hz); 0: only at '
+                     'start-up and after a scene request', check=non_negative, read_only=False)
+        self.seed = self.declare('seed', 0, 'Scene seed at start-up', range=(0, 2**32 - 1))
+        self.num_objects = self.declare('num_objects', int(config.NUM_OBJECTS), 'Objects besides the brick at '
+                                        'start-up and in scene requests with num_objects 0', range=(0, 200))
+        gui = self.declare('gui', False, 'Open the PyBullet GUI')
+        if self.get_parameter('use_sim_time').value:
             raise ParameterError('sim_node: parameter use_sim_time=True rejected: sim_node is the clock; '
                                  'it publishes /clock and runs on wall time')
+        self.add_on_set_parameters_callback(self.refuse_sim_time)
         from .world import World  # PyBullet starts only after the parameters are accepted
         try:
             self.world = World(gui=gui, seed=self.seed, num_objects=self.num_objects, image_size=(width, height))
         except RuntimeError as exc:
             raise ParameterError(f'sim_node: parameters seed={self.seed}, num_objects={self.num_objects} '
                                  f'rejected: {exc}') from None
-        self.log = node.get_logger()
+        try:
+            self._start()
+        except BaseException:
+            self.world.close()
+            self.world = None
+            raise
+
+    def _start(self):
         self.dt = config.TIME_STEP
-        self.sim_time = 0.0
         self.steps = 0
+        self.sim_time = 0.0
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.pan_tilt_velocity = np.zeros(2)
         self.path = None
-        self.path_id = None
+        self.path_stamp = None
         self.path_start = 0.0
-        self.next_joint_state = 0.0
-        self.next_image = 0.0
-        self.next_scene_state = self._scene_state_period()
+        self.joint_state_schedule = RateSchedule(self.param('joint_state_rate_hz'), 0.0)
+        self.image_schedule = RateSchedule(self.param('image_rate_hz'), 0.0)
+        scene_rate = self.param('scene_state_rate_hz')
+        self.scene_state_schedule = RateSchedule(scene_rate, _period(scene_rate))
 
-        self.image_pubs = {e: node.create_publisher('sensor_msgs/msg/Image', f'/stereo/{e}/image_raw', SENSOR_DATA)
-                           for e in EYES}
-        self.info_pubs = {e: node.create_publisher('sensor_msgs/msg/CameraInfo', f'/stereo/{e}/camera_info',
-                                                   SENSOR_DATA) for e in EYES}
-        self.joint_pub = node.create_publisher('sensor_msgs/msg/JointState', '/joint_states', COMMAND)
-        self.clock_pub = node.create_publisher('rosgraph_msgs/msg/Clock', '/clock', CLOCK)
-        self.status_pub = node.create_publisher('std_msgs/msg/String', STATUS_TOPIC, COMMAND)
-        self.scene_pub = node.create_publisher('eyehand_msgs/msg/SceneState', SCENE_STATE_TOPIC, LATCHED)
-        node.create_subscription('trajectory_msgs/msg/JointTrajectory', TRAJECTORY_TOPIC, self.on_trajectory, COMMAND)
-        node.create_subscription('std_msgs/msg/Float64MultiArray', PAN_TILT_TOPIC, self.on_pan_tilt, COMMAND)
-        node.create_subscription('std_msgs/msg/Float64MultiArray', GRIPPER_TOPIC, self.on_gripper, COMMAND)
-        node.create_subscription('eyehand_msgs/msg/SceneRequest', SCENE_REQUEST_TOPIC, self.on_scene_request, COMMAND)
-        self.camera_info = {e: camera_info_fields(self.world.head, e) for e in EYES}
+        def publisher(name):
+            t = TOPICS[name]
+            return self.create_publisher(t.type, t.name, t.qos)
+
+        def subscribe(name, callback):
+            t = TOPICS[name]
+            return self.create_subscription(t.type, t.name, callback, t.qos)
+
+        self.image_pubs = {e: publisher(f'/stereo/{e}/image_raw') for e in EYES}
+        self.info_pubs = {e: publisher(f'/stereo/{e}/camera_info') for e in EYES}
+        self.joint_pub = publisher(JOINT_STATES_TOPIC)
+        self.clock_pub = publisher(CLOCK_TOPIC)
+        self.status_pub = publisher(STATUS_TOPIC)
+        self.scene_pub = publisher(SCENE_STATE_TOPIC)
+        subscribe(TRAJECTORY_TOPIC, self.on_trajectory)
+        subscribe(PAN_TILT_TOPIC, self.on_pan_tilt)
+        subscribe(GRIPPER_TOPIC, self.on_gripper)
+        subscribe(SCENE_REQUEST_TOPIC, self.on_scene_request)
+        self.camera_info = {e: camera_info_msg(self.world.head, e, f) for e, f in zip(EYES, OPTICAL_FRAMES)}
         self.publish_scene_state()
-        node.create_timer(1.0 / self.physics_rate_hz, self.on_physics_step)
-        self.log.info(f'{self.world.head.width}x{self.world.head.height} images at {self.image_rate_hz:g} Hz, '
-                      f'physics at {self.physics_rate_hz:g} steps/s, scene seed {self.seed}, '
-                      f'{self.num_objects} objects')
+        self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self.pacer = RealTimePacer(self.physics_rate_hz, self.wall_s())
+        self.create_timer(1.0 / self.physics_rate_hz, self.on_physics_timer, clock=self.wall_clock)
+        self.get_logger().info(
+            f'{self.world.head.width}x{self.world.head.height} images at {self.param("image_rate_hz"):g} Hz, '
+            f'physics at {self.physics_rate_hz:g} steps/s, scene seed {self.seed}, {self.num_objects} objects')
+
+    def refuse_sim_time(self, parameters):
+        for p in parameters:
+            if p.name == 'use_sim_time' and p.value:
+                return SetParametersResult(successful=False,
+                                           reason='use_sim_time=True: sim_node is the clock; it runs on wall time')
+        return SetParametersResult(successful=True)
+
+    def wall_s(self):
+        return self.wall_clock.now().nanoseconds * 1e-9
+
+    def sim_stamp(self):
+        return time_msg(self.sim_time)
 
     # ------------------------------------------------------------ commands
-    def status(self, text):
-        self.status_pub.publish(self.node.new_message('std_msgs/msg/String', data=text))
+    def publish_status(self, trajectory_stamp, status, reason=''):
+        self.status_pub.publish(ArmControllerStatus(header=Header(stamp=self.sim_stamp()),
+                                                    trajectory_stamp=trajectory_stamp, status=status, reason=reason))
 
     def on_trajectory(self, msg):
-        tid = trajectory_id(msg)
+        stamp = msg.header.stamp
         try:
             start = self.world.arm_joints()
-            path = parse_trajectory(msg.joint_names, trajectory_points(msg), start, self.arm_max_velocity)
+            path = parse_trajectory(msg.joint_names, trajectory_points(msg), start, self.param('arm_max_velocity'))
             ignore = (config.BRICK_NAME,) if self.world.brick_held() else ()
             for k, (a, b) in enumerate(path.segments()):
                 if self.world.path_collides(a, b, ignore=ignore):
@@ -358,23 +464,24 @@ class SimNode:
                     raise CommandRejected(f'the linear joint path from {where} to point {k} collides '
                                           f'with the table, the head, the floor or an object')
         except CommandRejected as exc:
-            self.log.error(f'trajectory {tid} rejected: {exc}')
-            self.status(f'rejected {tid}: {exc}')
+            self.get_logger().error(f'trajectory {stamp_text(stamp)} rejected: {exc}')
+            self.publish_status(stamp, ArmControllerStatus.REJECTED, str(exc))
             return
         if self.path is not None:
-            self.status(f'aborted {self.path_id}: replaced by trajectory {tid}')
-        self.path, self.path_id, self.path_start = path, tid, self.sim_time
-        self.status(f'accepted {tid}')
+            self.publish_status(self.path_stamp, ArmControllerStatus.ABORTED,
+                                f'replaced by trajectory {stamp_text(stamp)}')
+        self.path, self.path_stamp, self.path_start = path, stamp, self.sim_time
+        self.publish_status(stamp, ArmControllerStatus.ACCEPTED)
 
     def parsed_command(self, parse, data):
         """``parse(data)`` without its warning (logged), or None when rejected (the reason logged)."""
         try:
             *values, warning = parse(data)
         except CommandRejected as exc:
-            self.log.error(str(exc))
+            self.get_logger().error(str(exc))
             return None
         if warning:
-            self.log.warning(warning)
+            self.get_logger().warning(warning)
         return values
 
     def on_pan_tilt(self, msg):
@@ -389,36 +496,54 @@ class SimNode:
 
     def on_scene_request(self, msg):
         brick = (float(msg.brick_x), float(msg.brick_y), float(msg.brick_yaw))
+        log = self.get_logger()
         if msg.place_brick:
             half = 0.5 * max(config.BRICK_SIZE[:2])
             on_table = (config.TABLE_X[0] + half <= brick[0] <= config.TABLE_X[1] - half
                         and config.TABLE_Y[0] + half <= brick[1] <= config.TABLE_Y[1] - half)
             if not (all(math.isfinite(v) for v in brick) and on_table):
-                self.log.error(f'scene request rejected: brick pose {brick} is not finite or not on the table '
-                               f'(x in {config.TABLE_X}, y in {config.TABLE_Y} m, {half:.3f} m from the edge)')
+                log.error(f'scene request rejected: brick pose {brick} is not finite or not on the table '
+                          f'(x in {config.TABLE_X}, y in {config.TABLE_Y} m, {half:.3f} m from the edge)')
                 return
         num_objects = int(msg.num_objects) or self.num_objects
         previous = (self.world.seed, self.world.num_objects)
         try:
             self.world.reset(int(msg.seed), num_objects, brick if msg.place_brick else None)
         except (RuntimeError, ValueError) as exc:
-            self.log.error(f'scene request rejected: {exc}; restoring scene seed {previous[0]}')
+            log.error(f'scene request rejected: {exc}; restoring scene seed {previous[0]}')
             self.world.reset(*previous)
             return
         if self.path is not None:
-            self.status(f'aborted {self.path_id}: scene reset')
+            self.publish_status(self.path_stamp, ArmControllerStatus.ABORTED, 'scene reset')
             self.path = None
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.pan_tilt_velocity = np.zeros(2)
-        self.log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
-                      + (f', brick at {brick}' if msg.place_brick else ''))
+        log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
+                 + (f', brick at {brick}' if msg.place_brick else ''))
         self.publish_scene_state()
 
     # ------------------------------------------------------------- physics
-    def on_physics_step(self):
+    def on_physics_timer(self):
+        """Every physics step wall time says is due, for at most MAX_BURST_S of wall time."""
+        now = self.wall_s()
+        dropped = self.pacer.dropped
+        due = self.pacer.due(now)
+        if self.pacer.dropped > dropped:
+            self.get_logger().warning(
+                f'physics falls behind physics_rate_hz {self.physics_rate_hz:g}: {self.pacer.dropped} steps '
+                f'dropped so far (sim time runs slower than asked)', throttle_duration_sec=10.0)
+        end = now + MAX_BURST_S
+        for k in range(due):
+            self.physics_step()
+            self.pacer.done()
+            if k + 1 < due and self.wall_s() > end:
+                break
+
+    def physics_step(self):
         current = self.world.pan_tilt()
         if current[0] != self.pan_tilt_target[0] or current[1] != self.pan_tilt_target[1]:
-            moved = self.world.set_pan_tilt(*step_towards(current, self.pan_tilt_target, self.pan_tilt_max_speed * self.dt))
+            max_step = self.param('pan_tilt_max_speed') * self.dt
+            moved = self.world.set_pan_tilt(*step_towards(current, self.pan_tilt_target, max_step))
             self.pan_tilt_velocity = (np.array(moved) - current) / self.dt
         else:
             self.pan_tilt_velocity = np.zeros(2)
@@ -428,86 +553,70 @@ class SimNode:
         self.world.step(1)
         self.steps += 1
         self.sim_time = self.steps * self.dt
-        self.clock_pub.publish_raw(clock_cdr(self.sim_time))
+        stamp = self.sim_stamp()
+        self.clock_pub.publish(ClockMsg(clock=stamp))
         if self.path is not None:
             self.check_goal()
-        if self.sim_time + 1e-9 >= self.next_joint_state:
-            self.next_joint_state = _next_due(self.next_joint_state, self.sim_time, 1.0 / self.joint_state_rate_hz)
-            self.publish_joint_states(self.node.time_msg(self.sim_time))
-        if self.sim_time + 1e-9 >= self.next_image:
-            self.next_image = _next_due(self.next_image, self.sim_time, 1.0 / self.image_rate_hz)
-            self.publish_images(self.node.time_msg(self.sim_time))
-        if self.sim_time + 1e-9 >= self.next_scene_state:
-            self.next_scene_state = _next_due(self.next_scene_state, self.sim_time, self._scene_state_period())
+        if self.joint_state_schedule.is_due(self.sim_time, self.param('joint_state_rate_hz')):
+            self.publish_joint_states(stamp)
+        if self.image_schedule.is_due(self.sim_time, self.param('image_rate_hz')):
+            self.publish_images(stamp)
+        if self.scene_state_schedule.is_due(self.sim_time, self.param('scene_state_rate_hz')):
             self.publish_scene_state()
-
-    def _scene_state_period(self):
-        return 1.0 / self.scene_state_rate_hz if self.scene_state_rate_hz > 0 else math.inf
 
     def check_goal(self):
         elapsed = self.sim_time - self.path_start
         if elapsed < self.path.duration:
             return
         error = np.abs(self.world.arm_joints() - self.path.goal)
-        if float(error.max()) <= self.goal_tolerance:
-            self.status(f'done {self.path_id}')
+        goal_time = self.param('goal_time')
+        if float(error.max()) <= self.param('goal_tolerance'):
+            self.publish_status(self.path_stamp, ArmControllerStatus.DONE)
             self.path = None
-        elif elapsed > self.path.duration + self.goal_time:
+        elif elapsed > self.path.duration + goal_time:
             j = int(np.argmax(error))
-            reason = (f'goal not reached within goal_time {self.goal_time:g} s: {ARM_JOINTS[j]} is '
-                      f'{_fmt_deg(error[j])} off')
-            self.log.error(f'trajectory {self.path_id} aborted: {reason}')
-            self.status(f'aborted {self.path_id}: {reason}')
+            reason = f'goal not reached within goal_time {goal_time:g} s: {ARM_JOINTS[j]} is {_fmt_deg(error[j])} off'
+            self.get_logger().error(f'trajectory {stamp_text(self.path_stamp)} aborted: {reason}')
+            self.publish_status(self.path_stamp, ArmControllerStatus.ABORTED, reason)
             self.path = None
 
     def publish_joint_states(self, stamp):
         names, position, velocity, _ = self.world.joint_states()
-        velocity = np.array(velocity)
+        velocity = array.array('d', velocity)
         # the head is set, not driven, in physics (World.set_pan_tilt): its speed is this node's
-        velocity[-2:] = self.pan_tilt_velocity
-        header = self.node.new_message('std_msgs/msg/Header', stamp=stamp, frame_id='')
-        self.joint_pub.publish(self.node.new_message(
-            'sensor_msgs/msg/JointState', header=header, name=names,
-            position=np.array(position), velocity=velocity))
+        velocity[-2:] = array.array('d', self.pan_tilt_velocity.tolist())
+        self.joint_pub.publish(JointState(header=Header(stamp=stamp), name=names,
+                                          position=array.array('d', position), velocity=velocity))
 
     def publish_images(self, stamp):
         for eye, frame in zip(EYES, OPTICAL_FRAMES):
-            header = self.node.new_message('std_msgs/msg/Header', stamp=stamp, frame_id=frame)
             if self.image_pubs[eye].get_subscription_count() > 0:
-                image = self.world.render(eye)
-                self.image_pubs[eye].publish(to_image_msg(self.node, image, stamp, frame))
-            self.info_pubs[eye].publish(self.node.new_message('sensor_msgs/msg/CameraInfo', header=header,
-                                                              **self.camera_info[eye]))
+                self.image_pubs[eye].publish(to_image_msg(self.world.render(eye), stamp, frame))
+            info = self.camera_info[eye]
+            info.header.stamp = stamp
+            self.info_pubs[eye].publish(info)
 
     def publish_scene_state(self):
-        n = self.node
         objects, brick_pose = [], None
         for obj in self.world.ground_truth():
-            pose = n.new_message('geometry_msgs/msg/Pose',
-                                 position=n.new_message('geometry_msgs/msg/Point', **dict(zip('xyz', map(float, obj['position'])))),
-                                 orientation=n.new_message('geometry_msgs/msg/Quaternion',
-                                                           **dict(zip('xyzw', map(float, obj['orientation'])))))
+            pose = Pose(position=Point(**dict(zip('xyz', map(float, obj['position'])))),
+                        orientation=Quaternion(**dict(zip('xyzw', map(float, obj['orientation'])))))
             if obj['name'] == config.BRICK_NAME:
                 brick_pose = pose
-            objects.append(n.new_message('eyehand_msgs/msg/ObjectState', name=obj['name'], colour=obj['colour'],
-                                         shape=obj['shape'], pose=pose, size=np.asarray(obj['size'], dtype=float)))
-        header = n.new_message('std_msgs/msg/Header', stamp=n.time_msg(self.sim_time), frame_id='world')
-        self.scene_pub.publish(n.new_message('eyehand_msgs/msg/SceneState', header=header, seed=int(self.world.seed),
-                                             brick_pose=brick_pose, objects=objects))
+            objects.append(ObjectState(name=obj['name'], colour=obj['colour'], shape=obj['shape'], pose=pose,
+                                       size=np.asarray(obj['size'], dtype=float)))
+        self.scene_pub.publish(SceneState(header=Header(stamp=self.sim_stamp(), frame_id='world'),
+                                          seed=int(self.world.seed), brick_pose=brick_pose, objects=objects))
 
-    def destroy(self):
+    def destroy_node(self):
         if self.world is not None:
             self.world.close()
             self.world = None
+        return super().destroy_node()
 
 
-def _next_due(due, now, period):
-    """The next multiple of ``period`` after ``now`` on the grid through ``due`` (no bursts after a stall)."""
-    return due + period * (math.floor((now - due) / period + 1e-9) + 1)
-
-
-def main(argv=None):
-    run_node(SimNode, argv)
+def main(args=None):
+    run(SimNode, args)
 
 
 if __name__ == '__main__':
