@@ -1,48 +1,93 @@
 #!/usr/bin/env python3
-"""Transport speed between two processes: the dds adapter beside raw Cyclone DDS and a TCP socket.
+"""Image transport on rclpy (Fast DDS): the graph's own image path against bare rclpy, and the
+rendered-image -> pan/tilt command latency of the real nodes.
 
-For each image size (rgb8) and each transport, a receiver and a sender run as
-two OS processes on loopback:
+Every measurement runs a receiver and a sender as two OS processes (rclpy,
+the default middleware, this host). Paths:
 
-Each measurement runs ``--repeat`` times (transports interleaved) and the
-median run is reported; the JSON output keeps every run.
+- ``typed``: bare rclpy. The sender builds one sensor_msgs/Image (array.array
+  data) and publishes it again and again (only its stamp changes); a typed
+  subscription receives it.
+- ``raw``: bare rclpy, serialised. The sender publishes CDR bytes prepared once
+  (the stamp patched in place); a ``raw=True`` subscription receives bytes.
+- ``graph``: what the graph does. The sender does what sim_node does per frame
+  (``eyehand_common.images.to_image_msg`` of a numpy array, a publisher of the
+  contract type of /stereo/left/image_raw); the receiver does what
+  foveation_node does (a subscription made by ``eyehand_common.replay.attach_step``
+  around a core step that calls ``eyehand_common.images.from_image_msg``).
+- ``graph@contract``: the graph path with the contract's own QoS (SENSOR_DATA:
+  best effort, keep last 5), latency run only (the contract QoS is not
+  lossless, so it has no lossless throughput).
 
-- throughput: the sender streams ``--count`` images, reliable, never more than
-  ``--window`` unacknowledged (the receiver acks each image on a back channel),
-  so a reliable transport must be lossless; messages/s and MB/s at the receiver.
-- latency: the sender publishes at ``--rate-hz`` for ``--latency-s`` seconds
-  with its wall-clock send time in the header; p50/p99 of arrival - send, after
-  ``--warmup`` images that are not counted.
+Throughput: ``--count`` images (scaled down by pixel count above 320x240) as
+fast as the receiver acknowledges them: the receiver acks each image on a
+back channel and the sender keeps at most ``--window`` images unacknowledged.
+All paths use the same QoS for it (reliable, keep all, volatile), so every
+image must arrive; msg/s and MB/s at the receiver, lost = sent - received. A
+run with no progress for ``--stall-s`` seconds is stopped and reported as a
+stall. Latency: ``--rate-hz`` images per second for ``--latency-s`` seconds,
+the wall-clock send time in header.stamp, p50/p99 of callback time - stamp.
+CPU ms/msg: each process's user+system CPU time (getrusage) over its measured
+part, divided by the images sent; the JSON also has each process's minor page
+faults over the same part (an image-sized buffer that glibc maps afresh for
+every message costs one fault per 4 kB page).
 
-Transports: ``port`` (two eyehand nodes: to_image_msg + rosbags CDR + our DDS
-writer, callback with from_image_msg), ``raw`` (cyclonedds-python's own C calls
-for CDR bytes, ``ddspy_write`` of pre-serialised bytes and ``ddspy_take``, no
-message objects), ``tcp`` (one TCP connection carrying the same bytes;
-TCP's own flow control keeps it lossless, so it streams without the ack window).
-The CPU column is each process's CPU time per image during the throughput run.
+Command latency (``--no-command`` skips it): the real sim_node and
+foveation_node (``.venv/bin`` console scripts, use_sim_time on the
+foveation node) with a small foveation model (``--foveation-model``, else one
+trained here in a few seconds as tests/conftest.py's fixture trains it). The
+bench sends a goal colour on /foveation/goal every ``--goal-period`` wall
+seconds (in turn ``--goals``) and subscribes to both stereo image topics,
+/clock and /pan_tilt_controller/commands with the contract's QoS. The command
+message has no header, so its cause is inferred: for each command, the newest
+stereo pair (both images of one stamp) that the bench had received before the
+command arrived; the foveation node computes a command from a complete pair,
+so this is the pair that caused it unless the node lags a whole pair behind
+the bench (then the figure is too small by a pair period). Latency = the sim
+time of the newest /clock message at the command's arrival - the pair's
+stamp, in ms of sim time (resolution: one physics step). The wall-clock
+equivalent divides it by the real-time factor measured over the run (sim
+seconds per wall second from /clock); the output also gives the wall time
+from the pair's arrival in the bench to the command's arrival.
 
-    .venv/bin/python scripts/bench_transport.py --out results/bench_transport.json
+    .venv/bin/python scripts/bench_transport.py --repeat 3 --json results/bench_transport.json
 """
 import argparse
+import array
 import json
 import os
+import re
 import resource
-import socket
+import shutil
+import signal
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
 
-from eyehand_common.io import save_json
-
 SIZES = {'320x240': (240, 320), '640x480': (480, 640)}
-TRANSPORTS = ('port', 'raw', 'tcp')
-IMAGE = 'sensor_msgs/msg/Image'
-ACK = 'std_msgs/msg/UInt64'
-STAMP_OFFSET = 4  # header.stamp.sec right after the CDR encapsulation
-CPU_START = [0.0]  # CPU time when the measured part of a child began
+THROUGHPUT_PATHS = ('typed', 'raw', 'graph')
+LATENCY_PATHS = ('typed', 'raw', 'graph', 'graph@contract')
+ANCHORS = ('typed', 'raw')
+TRIAL_PATH = 'graph+env'                 # the graph path with --graph-env added to its processes' environment
+BENCH_TOPIC = '/bench/image'
+GRAPH_TOPIC = '/stereo/left/image_raw'   # the graph path uses the contract's topic and type
+ACK_TOPIC = '/bench/ack'
+DONE_TOPIC = '/bench/done'               # the sender's last word: how many images it sent
+STAMP_OFFSET = 4                         # header.stamp.sec right after the 4-byte CDR encapsulation
+QOS_TEXT = 'reliable, keep all, volatile'
+
+
+def cpu_seconds():
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def page_faults():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
 def payload(size, seed):
@@ -50,23 +95,32 @@ def payload(size, seed):
     return np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
 
 
-def image_cdr(image):
-    """Pre-serialised sensor_msgs/Image bytes (what the raw and tcp runs carry)."""
-    from eyehand_common import messages
+def lossless_qos():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    h, w = image.shape[:2]
-    msg = messages.new_message(IMAGE, height=h, width=w, encoding='rgb8', step=w * 3, data=image.reshape(-1))
-    return bytearray(messages.serialize(msg))
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
-def stamp_into(buf):
-    sec, nsec = divmod(time.time_ns(), 1_000_000_000)
-    struct.pack_into('<iI', buf, STAMP_OFFSET, sec, nsec)
+def ack_qos():
+    from rclpy.qos import QoSProfile
+
+    return QoSProfile(depth=10)  # only the newest ack matters
 
 
-def stamp_from(buf):
-    sec, nsec = struct.unpack_from('<iI', buf, STAMP_OFFSET)
-    return sec + nsec * 1e-9
+def done_qos():
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    return QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+DONE_GRACE_S = 1.0
+
+
+def image_qos(path):
+    from eyehand_common.interfaces import TOPICS
+
+    return TOPICS[GRAPH_TOPIC].qos if path == 'graph@contract' else lossless_qos()
 
 
 def summary(received, first, last, latencies, nbytes):
@@ -76,251 +130,259 @@ def summary(received, first, last, latencies, nbytes):
         out['mb_per_s'] = out['msg_per_s'] * nbytes / 1e6
     if latencies:
         lat = np.asarray(latencies) * 1e3
-        out.update(p50_ms=float(np.percentile(lat, 50)), p90_ms=float(np.percentile(lat, 90)),
-                   p99_ms=float(np.percentile(lat, 99)), max_ms=float(lat.max()), samples=len(lat),
-                   over_10ms=int((lat > 10).sum()), worst_at=[int(i) for i in np.argsort(lat)[-5:]])
+        out.update(p50_ms=float(np.percentile(lat, 50)), p99_ms=float(np.percentile(lat, 99)),
+                   max_ms=float(lat.max()), samples=len(lat))
     return out
 
 
-# --- receivers --------------------------------------------------------------------------------------
+# --- child processes --------------------------------------------------------------------------------
 
-def receive_port(args, expected):
-    from eyehand_common.images import from_image_msg
-    from eyehand_common.transport import COMMAND, create_node
+class Receiver:
+    """Counts images, records latencies, acks; a stall ends it."""
 
-    node = create_node('bench_receiver')
-    ack = node.create_publisher(ACK, '/bench/ack', COMMAND)
-    state = {'n': 0, 'first': None, 'last': None, 'lat': [], 'ok': True}
+    def __init__(self, args, node):
+        from std_msgs.msg import UInt64
 
-    def on_image(msg):
+        self.args, self.node, self.UInt64 = args, node, UInt64
+        self.n, self.first, self.last, self.lat, self.ok = 0, None, None, [], True
+        self.pixels = int(np.prod(SIZES[args.size])) * 3
+        self.sent = None      # from the sender's done message
+        node.create_subscription(UInt64, DONE_TOPIC, self.on_done, done_qos())
+
+    def on_done(self, msg):
+        self.sent = msg.data
+
+    def arrived(self, stamp_s, ok):
         now = time.time()
-        image = from_image_msg(msg)
-        state['ok'] &= image.shape == expected
-        if args.mode == 'latency':
-            state['lat'].append(now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
-        state['n'] += 1
-        state['first'] = state['first'] or now
-        state['last'] = now
-        if args.mode == 'throughput':
-            ack.publish(node.new_message(ACK, data=state['n']))
+        self.ok &= bool(ok)
+        if self.args.mode == 'latency':
+            self.lat.append(now - stamp_s)
+        self.n += 1
+        self.first = self.first or now
+        self.last = now
 
-    node.create_subscription(IMAGE, '/bench/image', on_image, COMMAND)
-    print('ready', flush=True)
-    CPU_START[0] = cpu_seconds()
-    end = time.monotonic() + args.timeout
-    while state['n'] < args.expect and time.monotonic() < end:
-        node.spin_once(0.05)
-    node.destroy()
-    nbytes = int(np.prod(expected))
-    return summary(state['n'], state['first'], state['last'], state['lat'][args.warmup:], nbytes) | {
-        'shape_ok': bool(state['ok'])}
+    def ack_msg(self):
+        return self.UInt64(data=self.n)
 
-
-def receive_raw(args, expected):
-    from eyehand_common import messages
-    from eyehand_common.transport import COMMAND, _cyclone
-
-    reader = _cyclone.RawReader('/bench/image', IMAGE, COMMAND)
-    ack = _cyclone.RawWriter('/bench/ack', ACK, COMMAND)
-    waitset = _cyclone.new_waitset()
-    waitset.attach(reader.condition)
-    n, first, last, lat = 0, None, None, []
-    size = int(np.prod(expected))  # no deserialisation: the payload must at least hold the pixels
-    ok = True
-    print('ready', flush=True)
-    CPU_START[0] = cpu_seconds()
-    end = time.monotonic() + args.timeout
-    while n < args.expect and time.monotonic() < end:
-        waitset.wait(50_000_000)
-        for data, info in _cyclone.ddspy_take(reader.reader._ref, _cyclone.ANY_STATE, 64):
-            if not info.valid_data:
-                continue
-            now = time.time()
-            ok &= len(data) >= size
-            if args.mode == 'latency':
-                lat.append(now - stamp_from(data))
-            n += 1
-            first = first or now
-            last = now
-            if args.mode == 'throughput':
-                ack.write(messages.serialize(messages.new_message(ACK, data=n)))
-    reader.close()
-    ack.close()
-    return summary(n, first, last, lat[args.warmup:], int(np.prod(expected))) | {'shape_ok': bool(ok)}
+    def run(self, executor):
+        print('ready', flush=True)
+        cpu0, faults0 = cpu_seconds(), page_faults()
+        start = time.monotonic()
+        last_n, progress = 0, start
+        stalled = False
+        done_at = None
+        while self.n < self.args.expect:
+            executor.spin_once(timeout_sec=0.1)
+            now = time.monotonic()
+            if self.n != last_n:
+                last_n, progress = self.n, now
+            if self.sent is not None:
+                # the sender is done: what it sent and was not here within a grace period is lost
+                done_at = done_at or now
+                if self.n >= self.sent or now - done_at > DONE_GRACE_S:
+                    break
+            # before the first image the sender is still starting and matching: allow it more time
+            allowance = self.args.stall_s + (self.args.startup_s if self.n == 0 else 0.0)
+            if now - progress > allowance:
+                stalled = self.args.mode == 'throughput' or self.n == 0
+                break
+        out = summary(self.n, self.first, self.last, self.lat, self.pixels)
+        out.update(receiver_cpu_s=cpu_seconds() - cpu0, receiver_page_faults=page_faults() - faults0,
+                   image_ok=bool(self.ok), receiver_stalled=stalled)
+        return out
 
 
-def _recv_exact(conn, n):
-    buf = bytearray(n)
-    view = memoryview(buf)
-    got = 0
-    while got < n:
-        k = conn.recv_into(view[got:], n - got)
-        if k == 0:
-            raise EOFError
-        got += k
-    return buf
+def receiver_child(args):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
 
+    rclpy.init()
+    node = rclpy.create_node('bench_receiver')
+    rx = Receiver(args, node)
+    throughput = args.mode == 'throughput'
+    ack = node.create_publisher(rx.UInt64, ACK_TOPIC, ack_qos()) if throughput else None
+    if args.path == 'typed':
+        from sensor_msgs.msg import Image
 
-def receive_tcp(args, expected):
-    server = socket.create_server(('127.0.0.1', 0))
-    print('ready', server.getsockname()[1], flush=True)
-    CPU_START[0] = cpu_seconds()
-    server.settimeout(args.timeout)
-    conn, _ = server.accept()
-    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    conn.settimeout(args.timeout)
-    n, first, last, lat = 0, None, None, []
+        def on_typed(msg):
+            rx.arrived(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, len(msg.data) == rx.pixels)
+            if ack:
+                ack.publish(rx.ack_msg())
+
+        node.create_subscription(Image, BENCH_TOPIC, on_typed, lossless_qos())
+    elif args.path == 'raw':
+        from sensor_msgs.msg import Image
+
+        def on_raw(data):
+            sec, nsec = struct.unpack_from('<iI', data, STAMP_OFFSET)
+            rx.arrived(sec + 1e-9 * nsec, len(data) >= rx.pixels)
+            if ack:
+                ack.publish(rx.ack_msg())
+
+        node.create_subscription(Image, BENCH_TOPIC, on_raw, lossless_qos(), raw=True)
+    else:
+        from eyehand_common.images import from_image_msg
+        from eyehand_common.interfaces import stamp_seconds
+        from eyehand_common.replay import attach_step
+
+        expected = SIZES[args.size] + (3,)
+
+        class ImageStep:
+            """foveation_node's shape: a core step on the image topic (here: decode, check, ack)."""
+            inputs = (GRAPH_TOPIC,)
+            outputs = (ACK_TOPIC,) if throughput else ()
+            types = {ACK_TOPIC: rx.UInt64}
+            qos = {GRAPH_TOPIC: image_qos(args.path), ACK_TOPIC: ack_qos()}
+            name = 'bench_image_step'
+
+            def __call__(self, topic, msg, t_ns):
+                image = from_image_msg(msg)
+                rx.arrived(stamp_seconds(msg.header.stamp), image.shape == expected)
+                return [(ACK_TOPIC, rx.ack_msg())] if throughput else []
+
+        attach_step(node, ImageStep())
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        while n < args.expect:
-            (length,) = struct.unpack('<I', _recv_exact(conn, 4))
-            data = _recv_exact(conn, length)
-            now = time.time()
-            if args.mode == 'latency':
-                lat.append(now - stamp_from(data))
-            n += 1
-            first = first or now
-            last = now
-    except (EOFError, socket.timeout, OSError):
-        pass
-    conn.close()
-    return summary(n, first, last, lat[args.warmup:], int(np.prod(expected))) | {'shape_ok': True}
+        result = rx.run(executor)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(json.dumps(result), flush=True)
 
 
-# --- senders ----------------------------------------------------------------------------------------
-
-def paced(args):
-    """Send times for the latency run (None: as fast as the window allows)."""
-    if args.mode == 'throughput':
-        return None
-    return [i / args.rate_hz for i in range(args.expect)]
-
-
-def wait_matched(count, timeout_s=20.0):
+def wait_matched(executor, count, what, timeout_s):
     end = time.monotonic() + timeout_s
     while count() == 0:
         if time.monotonic() > end:
-            raise SystemExit('bench: no receiver matched')
-        time.sleep(0.01)
+            raise SystemExit(f'bench_transport: {what} not matched within {timeout_s:.0f} s')
+        executor.spin_once(timeout_sec=0.01)
 
 
-def send_port(args, image):
-    from eyehand_common.images import to_image_msg
-    from eyehand_common.transport import COMMAND, create_node
+def sender_child(args):
+    import rclpy
+    import rclpy.duration
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import UInt64
 
-    node = create_node('bench_sender')
+    from eyehand_common.interfaces import TOPICS, time_msg
+
+    rclpy.init()
+    node = rclpy.create_node('bench_sender')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    throughput = args.mode == 'throughput'
+    image = payload(args.size, args.seed)
     acked = [0]
-    acks = node.create_subscription(ACK, '/bench/ack', lambda m: acked.__setitem__(0, m.data), COMMAND)
-    pub = node.create_publisher(IMAGE, '/bench/image', COMMAND)
-    wait_matched(pub.get_subscription_count)
-    wait_matched(acks.get_publisher_count)
-    time.sleep(0.5)  # let discovery of the rest of the graph settle
-    schedule = paced(args)
-    CPU_START[0] = cpu_seconds()
-    start = time.monotonic()
-    for i in range(args.expect):
-        if schedule is None:
-            while i - acked[0] >= args.window:
-                node.spin_once(0.01)
-            node.spin_once(0.0)
+    done = node.create_publisher(UInt64, DONE_TOPIC, done_qos())
+    if throughput:
+        acks = node.create_subscription(UInt64, ACK_TOPIC, lambda m: acked.__setitem__(0, max(acked[0], m.data)),
+                                        ack_qos())
+    if args.path in ('typed', 'raw'):
+        from sensor_msgs.msg import Image
+
+        from eyehand_common import messages
+
+        h, w = image.shape[:2]
+        msg = Image(height=h, width=w, encoding='rgb8', is_bigendian=0, step=w * 3,
+                    data=array.array('B', image.tobytes()))
+        msg.header.frame_id = 'bench'
+        pub = node.create_publisher(Image, BENCH_TOPIC, lossless_qos())
+        if args.path == 'typed':
+            def send():
+                msg.header.stamp = time_msg(time.time_ns())
+                pub.publish(msg)
         else:
-            time.sleep(max(0.0, start + schedule[i] - time.monotonic()))
-        pub.publish(to_image_msg(node, image, stamp=time.time(), frame_id='bench'))
-    time.sleep(0.5)
-    node.destroy()
+            buf = bytearray(messages.serialize(msg))
 
+            def send():
+                struct.pack_into('<iI', buf, STAMP_OFFSET, *divmod(time.time_ns(), 1_000_000_000))
+                pub.publish(bytes(buf))
+    else:
+        from eyehand_common.images import to_image_msg
 
-def send_raw(args, image):
-    from eyehand_common import messages
-    from eyehand_common.transport import COMMAND, _cyclone
+        contract = TOPICS[GRAPH_TOPIC]
+        pub = node.create_publisher(contract.type, contract.name, image_qos(args.path))
 
-    buf = image_cdr(image)
-    writer = _cyclone.RawWriter('/bench/image', IMAGE, COMMAND)
-    acks = _cyclone.RawReader('/bench/ack', ACK, COMMAND)
-    waitset = _cyclone.new_waitset()
-    waitset.attach(acks.condition)
-    wait_matched(writer.matched_count)
-    wait_matched(acks.matched_count)
-    time.sleep(0.5)
-    acked = 0
-    schedule = paced(args)
-    CPU_START[0] = cpu_seconds()
-    start = time.monotonic()
-    for i in range(args.expect):
-        if schedule is None:
-            while True:
-                for data, _ in acks.take():
-                    acked = messages.deserialize(data, ACK).data
-                if i - acked < args.window:
+        def send():  # sim_node's per-frame work: a numpy image to an Image message, publish
+            pub.publish(to_image_msg(image, time_msg(time.time_ns()), 'bench'))
+
+    result = {'stalled': False}
+    try:
+        wait_matched(executor, pub.get_subscription_count, 'image subscription', args.startup_s)
+        if throughput:
+            wait_matched(executor, acks.get_publisher_count, 'ack publisher', args.startup_s)
+        # reliable: once the writer has matched the reader, every later image reaches it; best effort
+        # (graph@contract) may lose images the middleware drops, and they count as lost
+        cpu0, faults0 = cpu_seconds(), page_faults()
+        start = time.monotonic()
+        sent = 0
+        for i in range(args.expect):
+            if throughput:
+                waited = time.monotonic()
+                while i - acked[0] >= args.window:
+                    executor.spin_once(timeout_sec=0.05)
+                    if time.monotonic() - waited > args.stall_s:
+                        result['stalled'] = True
+                        break
+                if result['stalled']:
                     break
-                waitset.wait(10_000_000)
-        else:
-            time.sleep(max(0.0, start + schedule[i] - time.monotonic()))
-        stamp_into(buf)
-        writer.write(buf)
-    time.sleep(0.5)
-    writer.close()
-    acks.close()
-
-
-def send_tcp(args, image, port):
-    buf = image_cdr(image)
-    conn = socket.create_connection(('127.0.0.1', port), timeout=args.timeout)
-    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    prefix = struct.pack('<I', len(buf))
-    schedule = paced(args)
-    CPU_START[0] = cpu_seconds()
-    start = time.monotonic()
-    for i in range(args.expect):
-        if schedule is not None:
-            time.sleep(max(0.0, start + schedule[i] - time.monotonic()))
-        stamp_into(buf)
-        conn.sendall(prefix + buf)
-    conn.close()
+            else:
+                time.sleep(max(0.0, start + i / args.rate_hz - time.monotonic()))
+            send()
+            sent += 1
+        if throughput and not result['stalled']:
+            waited = time.monotonic()
+            while acked[0] < sent and time.monotonic() - waited < args.stall_s:
+                executor.spin_once(timeout_sec=0.05)
+        result.update(sent=sent, acked=acked[0], sender_cpu_s=cpu_seconds() - cpu0,
+                      sender_page_faults=page_faults() - faults0)
+        # reliable images: all delivered (or retransmissions given up) before the receiver hears "done";
+        # best effort: returns at once, and the receiver's grace period decides
+        pub.wait_for_all_acked(rclpy.duration.Duration(seconds=args.stall_s))
+        done.publish(UInt64(data=sent))
+        # the done message is reliable and transient local: wait until the receiver has acknowledged it
+        done.wait_for_all_acked(rclpy.duration.Duration(seconds=args.stall_s))
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(json.dumps(result), flush=True)
 
 
 # --- orchestration ----------------------------------------------------------------------------------
 
-def cpu_seconds():
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    return usage.ru_utime + usage.ru_stime
+def last_json(text, who):
+    for line in reversed((text or '').strip().splitlines()):
+        if line.startswith('{'):
+            return json.loads(line)
+    raise RuntimeError(f'{who} printed no result')
 
 
-def child(args):
-    expected = SIZES[args.size] + (3,)
-    if args.child == 'receiver':
-        result = {'port': receive_port, 'raw': receive_raw, 'tcp': receive_tcp}[args.transport](args, expected)
-        result['receiver_cpu_s'] = cpu_seconds() - CPU_START[0]
-        print(json.dumps(result), flush=True)
-    else:
-        image = payload(args.size, args.seed)
-        if args.transport == 'port':
-            send_port(args, image)
-        elif args.transport == 'raw':
-            send_raw(args, image)
-        else:
-            send_tcp(args, image, args.tcp_port)
-        print(json.dumps({'sender_cpu_s': cpu_seconds() - CPU_START[0]}), flush=True)
-
-
-def run_pair(args, transport, size, mode, expect, env):
-    common = [sys.executable, os.path.abspath(__file__), '--transport', transport, '--size', size,
-              '--mode', mode, '--expect', str(expect), '--seed', str(args.seed), '--window', str(args.window),
-              '--rate-hz', str(args.rate_hz), '--timeout', str(args.timeout), '--warmup', str(args.warmup)]
+def run_pair(args, path, size, mode, expect, env):
+    if path == TRIAL_PATH:
+        env = dict(env, **dict(item.split('=', 1) for item in args.graph_env))
+    common = [sys.executable, os.path.abspath(__file__), '--path', 'graph' if path == TRIAL_PATH else path, '--size', size, '--mode', mode,
+              '--expect', str(expect), '--seed', str(args.seed), '--window', str(args.window),
+              '--rate-hz', str(args.rate_hz), '--stall-s', str(args.stall_s), '--startup-s', str(args.startup_s)]
     procs = []
+    limit = args.startup_s * 2 + args.stall_s * 2 + expect / min(args.rate_hz, 50) + 60
     try:
         receiver = subprocess.Popen(common + ['--child', 'receiver'], env=env, stdout=subprocess.PIPE, text=True)
         procs.append(receiver)
         ready = receiver.stdout.readline().split()
         if not ready or ready[0] != 'ready':
-            raise RuntimeError(f'{transport} receiver did not start')
-        extra = ['--tcp-port', ready[1]] if transport == 'tcp' else []
-        sender = subprocess.Popen(common + ['--child', 'sender'] + extra, env=env, stdout=subprocess.PIPE, text=True)
+            raise RuntimeError(f'{path} receiver did not start (exit {receiver.wait()})')
+        sender = subprocess.Popen(common + ['--child', 'sender'], env=env, stdout=subprocess.PIPE, text=True)
         procs.append(sender)
-        out, _ = receiver.communicate(timeout=args.timeout + 30)
-        sender_out, _ = sender.communicate(timeout=30)
-        result = json.loads(out.strip().splitlines()[-1])
-        result.update(json.loads(sender_out.strip().splitlines()[-1]))
-        result['sent'] = expect
+        sender_out, _ = sender.communicate(timeout=limit)
+        out, _ = receiver.communicate(timeout=limit)
+        result = last_json(out, f'{path} receiver')
+        result.update(last_json(sender_out, f'{path} sender'))
+        result['expected'] = expect
+        result['lost'] = result.get('sent', expect) - result['received']
+        result['stalled'] = bool(result.get('stalled') or (mode == 'throughput' and result['receiver_stalled']))
         return result
     finally:
         for p in procs:
@@ -333,98 +395,314 @@ def median_run(runs, mode):
     """The run with the median rate (throughput) or median p50 (latency), with every run's figures."""
     key = (lambda r: r.get('msg_per_s', 0.0)) if mode == 'throughput' else (lambda r: r.get('p50_ms', float('inf')))
     chosen = dict(sorted(runs, key=key)[len(runs) // 2])
-    chosen['all_runs'] = [{k: r.get(k) for k in ('msg_per_s', 'p50_ms', 'p99_ms', 'received', 'sent')} for r in runs]
+    chosen['all_runs'] = [{k: r.get(k) for k in ('msg_per_s', 'p50_ms', 'p99_ms', 'received', 'sent', 'stalled')}
+                          for r in runs]
+    chosen['lost_all_runs'] = sum(r['lost'] for r in runs)
+    chosen['stalled_any_run'] = any(r['stalled'] for r in runs)
     return chosen
 
 
-def lost(run):
-    """Images lost over every repeat of a measurement."""
-    return sum(r['sent'] - r['received'] for r in run.get('all_runs', [run]))
-
-
-def cpu_per_message(run):
-    """CPU per image of each process in a throughput run (set-up excluded)."""
-    send = run['sender_cpu_s'] / run['sent'] * 1e3
-    recv = run['receiver_cpu_s'] / run['sent'] * 1e3
-    return f'{send:.2f} + {recv:.2f}'
+def fmt(value, spec):
+    width = int(re.match(r'\d*', spec).group() or 0)
+    return format(value, spec) if isinstance(value, (int, float)) else '-'.rjust(width)
 
 
 def table(results, sizes):
-    lines = [f'{"size":8} {"transport":10} {"msg/s":>9} {"MB/s":>8} {"lost":>5} {"p50 ms":>8} {"p99 ms":>8} '
-             f'{"vs raw":>7} {"cpu ms/msg (send+recv)":>23}']
+    head = (f'{"size":8} {"path":15} {"msg/s":>7} {"MB/s":>7} {"lost":>5} {"p50 ms":>7} {"p99 ms":>7} '
+            f'{"vs best anchor":>14} {"CPU ms/msg send+recv":>21}')
+    lines = [head]
     for size in sizes:
-        raw = results[size]['raw']['throughput'].get('msg_per_s')
-        for transport in TRANSPORTS:
-            thr = results[size][transport]['throughput']
-            lat = results[size][transport]['latency']
-            rate = thr.get('msg_per_s', float('nan'))
-            ratio = rate / raw if raw else float('nan')
-            lines.append(f'{size:8} {transport:10} {rate:9.0f} {thr.get("mb_per_s", float("nan")):8.1f} '
-                         f'{lost(thr):5d} {lat.get("p50_ms", float("nan")):8.2f} '
-                         f'{lat.get("p99_ms", float("nan")):8.2f} {ratio:7.2f} '
-                         f'{cpu_per_message(thr):>23}')
+        if size not in results['images']:
+            continue
+        by_path = results['images'][size]
+        best = max((by_path[a]['throughput'].get('msg_per_s', 0.0) for a in ANCHORS if a in by_path), default=0.0)
+        for path in LATENCY_PATHS + (TRIAL_PATH,):
+            if path not in by_path:
+                continue
+            thr = by_path[path].get('throughput')
+            lat = by_path[path]['latency']
+            if thr:
+                rate = thr.get('msg_per_s')
+                ratio = rate / best if rate and best else None
+                cpu = f'{thr["sender_cpu_s"] / max(thr["sent"], 1) * 1e3:.2f} + ' \
+                      f'{thr["receiver_cpu_s"] / max(thr["sent"], 1) * 1e3:.2f}'
+                lost = f'{thr["lost_all_runs"]}' + (' STALL' if thr['stalled_any_run'] else '')
+                mbs = thr.get('mb_per_s')
+            else:
+                rate = ratio = mbs = None
+                cpu = '-'
+                lost = f'{lat["lost_all_runs"]}*'
+            lines.append(f'{size:8} {path:15} {fmt(rate, "7.0f")} {fmt(mbs, "7.1f")} {lost:>5} '
+                         f'{fmt(lat.get("p50_ms"), "7.2f")} {fmt(lat.get("p99_ms"), "7.2f")} '
+                         f'{fmt(ratio, "14.2f")} {cpu:>21}')
     return '\n'.join(lines)
 
 
+# --- rendered image -> pan/tilt command -------------------------------------------------------------
+
+def train_small_model(folder):
+    """A small foveation controller, as tests/conftest.py's `models` fixture trains it."""
+    from eyehand_foveation.collection import collect_geometric, make_geometry
+    from eyehand_foveation.controller import FoveationController
+
+    _, sv = make_geometry()
+    s = collect_geometric(150000, seed=5, progress=False)
+    fov = FoveationController(n_hidden=30, epochs=1000, random_state=0).fit(s['X'], s['Y'], sv)
+    return str(fov.save(os.path.join(folder, 'foveation_controller.npz')))
+
+
+def console_script(name):
+    path = os.path.join(os.path.dirname(sys.executable), name)
+    if not os.path.exists(path):
+        path = shutil.which(name)
+    if not path:
+        raise SystemExit(f'bench_transport: console script {name} not found next to {sys.executable}')
+    return path
+
+
+def command_latency(args, env):
+    """p50/p99 of (sim time at a pan/tilt command's arrival) - (stamp of the stereo pair that caused it)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    from eyehand_common.interfaces import TOPICS, stamp_seconds
+
+    folder = tempfile.mkdtemp(prefix='bench_command_')
+    procs, logs = [], {}
+    try:
+        model = args.foveation_model or train_small_model(folder)
+        commands = {
+            'sim_node': [console_script('sim_node')]
+            + (['--ros-args'] + [a for p in args.sim_param for a in ('-p', p)] if args.sim_param else []),
+            'foveation_node': [console_script('foveation_node'), '--ros-args', '-p', 'use_sim_time:=true',
+                               '-p', f'model_path:={model}'],
+        }
+        for name, cmd in commands.items():
+            logs[name] = open(os.path.join(folder, f'{name}.log'), 'w+')
+            procs.append((name, subprocess.Popen(cmd, env=env, stdout=logs[name], stderr=subprocess.STDOUT,
+                                                 start_new_session=True)))
+        rclpy.init()
+        node = rclpy.create_node('bench_command_latency')
+        state = {'clock': None, 'pairs': {}, 'complete': [], 'rows': []}
+        eyes = ('/stereo/left/image_raw', '/stereo/right/image_raw')
+
+        def on_image(topic):
+            def cb(msg):
+                stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+                seen = state['pairs'].setdefault(stamp, set())
+                seen.add(topic)
+                if len(seen) == len(eyes):
+                    state['complete'].append((stamp_seconds(msg.header.stamp), time.monotonic()))
+                    del state['pairs'][stamp]
+                    for old in [s for s in state['pairs'] if s < stamp]:
+                        del state['pairs'][old]
+            return cb
+
+        def on_clock(msg):
+            state['clock'] = stamp_seconds(msg.clock)
+            state.setdefault('clock_first', (state['clock'], time.monotonic()))
+            state['clock_last'] = (state['clock'], time.monotonic())
+
+        def on_command(msg):
+            wall = time.monotonic()
+            if state['clock'] is None or not state['complete']:
+                return
+            pair_stamp, pair_wall = state['complete'][-1]
+            state['rows'].append((state['clock'] - pair_stamp, wall - pair_wall, pair_stamp, state['clock']))
+
+        for eye in eyes:
+            t = TOPICS[eye]
+            node.create_subscription(t.type, t.name, on_image(eye), t.qos)
+        node.create_subscription(TOPICS['/clock'].type, '/clock', on_clock, TOPICS['/clock'].qos)
+        cmd = TOPICS['/pan_tilt_controller/commands']
+        node.create_subscription(cmd.type, cmd.name, on_command, cmd.qos)
+        goal = TOPICS['/foveation/goal']
+        goal_pub = node.create_publisher(goal.type, goal.name, goal.qos)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        end_startup = time.monotonic() + args.command_startup_s
+        while not state['complete'] or goal_pub.get_subscription_count() == 0:
+            for name, p in procs:
+                if p.poll() is not None:
+                    logs[name].seek(0)
+                    raise RuntimeError(f'{name} exited with {p.returncode}: {logs[name].read()[-800:]}')
+            if time.monotonic() > end_startup:
+                raise RuntimeError(f'no stereo pair / goal subscriber within {args.command_startup_s:.0f} s')
+            executor.spin_once(timeout_sec=0.1)
+        state.pop('clock_first', None)
+        end = time.monotonic() + args.command_s
+        next_goal = 0.0
+        colours = args.goals
+        k = 0
+        while time.monotonic() < end:
+            if time.monotonic() >= next_goal:
+                goal_pub.publish(String(data=colours[k % len(colours)]))
+                k += 1
+                next_goal = time.monotonic() + args.goal_period
+            executor.spin_once(timeout_sec=0.05)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        rows = np.asarray([r[:2] for r in state['rows']]) * 1e3
+        out = {'commands': len(state['rows']), 'goals_sent': k, 'stereo_pairs_seen': len(state['complete']),
+               'model': args.foveation_model or 'trained here (small, as tests/conftest.py)', 'seconds': args.command_s,
+               'rows': [dict(zip(('sim_s', 'wall_s', 'pair_stamp', 'clock'), r)) for r in state['rows']]}
+        (sim0, wall0), (sim1, wall1) = state.get('clock_first', (0, 0)), state.get('clock_last', (0, 0))
+        rtf = (sim1 - sim0) / (wall1 - wall0) if wall1 > wall0 else None
+        out['real_time_factor'] = rtf
+        if len(rows) and rtf:
+            out.update(wall_equiv_p50_ms=float(np.percentile(rows[:, 0], 50)) / rtf,
+                       wall_equiv_p99_ms=float(np.percentile(rows[:, 0], 99)) / rtf)
+        if not len(rows):   # say why: the nodes' own words
+            for name, log in logs.items():
+                log.seek(0)
+                out[f'{name}_log_tail'] = log.read()[-800:]
+        if len(rows):
+            out.update(sim_p50_ms=float(np.percentile(rows[:, 0], 50)), sim_p99_ms=float(np.percentile(rows[:, 0], 99)),
+                       wall_p50_ms=float(np.percentile(rows[:, 1], 50)), wall_p99_ms=float(np.percentile(rows[:, 1], 99)),
+                       sim_max_ms=float(rows[:, 0].max()), negative=int((rows[:, 0] < 0).sum()))
+        return out
+    finally:
+        for name, p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+        for name, p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+        for log in logs.values():
+            log.close()
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+# --- main -------------------------------------------------------------------------------------------
+
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
+                                     epilog=__doc__.split('\n\n', 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--sizes', nargs='+', default=list(SIZES), choices=list(SIZES))
-    parser.add_argument('--transports', nargs='+', default=list(TRANSPORTS), choices=TRANSPORTS)
+    parser.add_argument('--paths', nargs='+', default=list(LATENCY_PATHS), choices=LATENCY_PATHS)
     parser.add_argument('--count', type=int, default=3000, help='images per throughput run at 320x240 '
-                        '(scaled down by pixel count for larger sizes)')
-    parser.add_argument('--window', type=int, default=8, help='unacknowledged images allowed (< history depth 10)')
-    parser.add_argument('--rate-hz', type=float, default=30.0)
-    parser.add_argument('--latency-s', type=float, default=10.0)
-    parser.add_argument('--warmup', type=int, default=0, help='latency run: images sent first and not counted')
-    parser.add_argument('--repeat', type=int, default=3, help='runs of each measurement; the median is reported')
-    parser.add_argument('--timeout', type=float, default=60.0)
+                        '(scaled down by pixel count for larger sizes, at least 100)')
+    parser.add_argument('--window', type=int, default=8, help='unacknowledged images allowed in a throughput run')
+    parser.add_argument('--rate-hz', type=float, default=30.0, help='latency run rate')
+    parser.add_argument('--latency-s', type=float, default=5.0, help='latency run length')
+    parser.add_argument('--repeat', type=int, default=1, help='runs of each measurement; the median is reported')
+    parser.add_argument('--stall-s', type=float, default=10.0, help='no progress this long = a stall')
+    parser.add_argument('--startup-s', type=float, default=20.0, help='time allowed for discovery and matching')
     parser.add_argument('--seed', type=int, default=0, help='seed of the image content')
-    parser.add_argument('--out', help='write the results as JSON here (atomically)')
+    parser.add_argument('--json', help='write every result as JSON to this file')
+    parser.add_argument('--quick', action='store_true', help='a few seconds: 300 images, 1 s latency runs, '
+                        'one repeat, no command latency')
+    parser.add_argument('--no-command', action='store_true', help='skip the rendered-image -> command latency')
+    parser.add_argument('--command-only', action='store_true', help='only the rendered-image -> command latency')
+    parser.add_argument('--command-s', type=float, default=30.0, help='command latency: wall seconds measured')
+    parser.add_argument('--command-startup-s', type=float, default=90.0, help='command latency: start-up allowance')
+    parser.add_argument('--goal-period', type=float, default=3.0, help='command latency: a new goal every S s')
+    parser.add_argument('--goals', nargs='+', default=['red', 'green', 'blue'], help='goal colours, in turn')
+    parser.add_argument('--foveation-model', help='foveation controller .npz (default: train a small one)')
+    parser.add_argument('--graph-env', action='append', default=[], metavar='NAME=VALUE',
+                        help=f'also measure the graph path with this in its processes\' environment, as path '
+                             f'{TRIAL_PATH!r} (to try a change such as glibc malloc tuning without editing the graph)')
+    parser.add_argument('--sim-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='command latency: a sim_node parameter, e.g. image_width:=640 (repeatable)')
     # child process arguments
     parser.add_argument('--child', choices=('sender', 'receiver'), help=argparse.SUPPRESS)
-    parser.add_argument('--transport', choices=TRANSPORTS, help=argparse.SUPPRESS)
+    parser.add_argument('--path', choices=LATENCY_PATHS, help=argparse.SUPPRESS)
     parser.add_argument('--size', choices=list(SIZES), help=argparse.SUPPRESS)
     parser.add_argument('--mode', choices=('throughput', 'latency'), help=argparse.SUPPRESS)
     parser.add_argument('--expect', type=int, help=argparse.SUPPRESS)
-    parser.add_argument('--tcp-port', type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.child:
-        return child(args)
+    if args.child == 'receiver':
+        return receiver_child(args)
+    if args.child == 'sender':
+        return sender_child(args)
+    if args.quick:
+        args.count, args.latency_s, args.repeat, args.no_command = min(args.count, 300), 1.0, 1, True
+        args.stall_s = min(args.stall_s, 5.0)
 
-    from tqdm import tqdm
-
-    env = dict(os.environ, EYEHAND_TRANSPORT='dds')
-    env.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 200))
+    env = dict(os.environ)
+    env.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.update(ROS_DOMAIN_ID=env['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE=env['ROS_AUTOMATIC_DISCOVERY_RANGE'])
     base_pixels = 320 * 240
-    # transports interleaved within each repeat, so that a burst of load elsewhere hits all of them
-    jobs = [(r, s, m, t) for r in range(args.repeat) for s in args.sizes for m in ('throughput', 'latency')
-            for t in args.transports]
-    runs = {s: {t: {'throughput': [], 'latency': []} for t in args.transports} for s in args.sizes}
-    for _, size, mode, transport in tqdm(jobs, desc='bench_transport', unit='run'):
+    jobs = [(r, s, m, p) for r in range(args.repeat) for s in args.sizes for m in ('throughput', 'latency')
+            for p in args.paths if m == 'latency' or p in THROUGHPUT_PATHS]
+    if args.graph_env:
+        bad = [item for item in args.graph_env if '=' not in item or item.startswith('=')]
+        if bad:
+            parser.error(f'--graph-env {bad[0]!r}: expected NAME=VALUE')
+        jobs += [(r, s, m, TRIAL_PATH) for r in range(args.repeat) for s in args.sizes
+                 for m in ('throughput', 'latency')]
+        jobs.sort(key=lambda job: job[:3])   # interleaved with the other paths of the same repeat, size, mode
+    if args.command_only:
+        jobs, args.no_command = [], False
+    runs = {}
+    t0 = time.monotonic()
+    for k, (rep, size, mode, path) in enumerate(jobs):
         h, w = SIZES[size]
         if mode == 'throughput':
             expect = max(100, args.count * base_pixels // (h * w))
         else:
-            expect = max(10, int(args.latency_s * args.rate_hz)) + args.warmup
-        runs[size][transport][mode].append(run_pair(args, transport, size, mode, expect, env))
-    results = {s: {t: {m: median_run(r, m) for m, r in by_mode.items()} for t, by_mode in by_t.items()}
-               for s, by_t in runs.items()}
-    meta = {'cpu_count': os.cpu_count(), 'python': sys.version.split()[0], 'argv': sys.argv[1:],
-            'machine': os.uname().nodename, 'load_average_after': os.getloadavg()}
-    try:
-        from eyehand_common.transport._cyclone import cyclonedds_version
-        meta['cyclonedds'] = cyclonedds_version()
-    except ImportError:
-        pass
-    if set(args.transports) == set(TRANSPORTS):
+            expect = max(10, int(args.latency_s * args.rate_hz))
+        result = run_pair(args, path, size, mode, expect, env)
+        runs.setdefault(size, {}).setdefault(path, {}).setdefault(mode, []).append(result)
+        print(f'[{k + 1}/{len(jobs)} {time.monotonic() - t0:5.0f} s] {size} {path} {mode}: '
+              f'{result["received"]}/{result.get("sent", expect)} received'
+              + (f', {result["msg_per_s"]:.0f} msg/s' if mode == 'throughput' and 'msg_per_s' in result else '')
+              + (f', p50 {result["p50_ms"]:.2f} ms' if mode == 'latency' and 'p50_ms' in result else '')
+              + (' STALLED' if result['stalled'] else ''), file=sys.stderr, flush=True)
+    images = {s: {p: {m: median_run(r, m) for m, r in by_mode.items()} for p, by_mode in by_p.items()}
+              for s, by_p in runs.items()}
+    results = {'images': images}
+    for size, by_path in images.items():
+        best = max((by_path[a]['throughput'].get('msg_per_s', 0.0) for a in ANCHORS if a in by_path), default=0.0)
+        for path in ('graph', TRIAL_PATH):
+            graph = by_path.get(path, {}).get('throughput', {}).get('msg_per_s')
+            if best and graph:
+                by_path[path]['vs_best_anchor'] = graph / best
+    import rclpy
+    meta = {'cpu_count': os.cpu_count(), 'python': sys.version.split()[0], 'argv': sys.argv[1:] if argv is None else argv,
+            'machine': os.uname().nodename, 'rmw': rclpy.get_rmw_implementation_identifier()
+            if hasattr(rclpy, 'get_rmw_implementation_identifier') else None,
+            'throughput_qos': QOS_TEXT, 'window': args.window, 'rate_hz': args.rate_hz,
+            'latency_s': args.latency_s, 'repeat': args.repeat, 'ros_domain_id': env['ROS_DOMAIN_ID'],
+            'graph_env': args.graph_env}
+    if images:
         print(table(results, args.sizes))
-        print(f'median of {args.repeat} runs each; load average after: '
-              f'{" ".join(f"{x:.1f}" for x in os.getloadavg())} on {os.cpu_count()} CPUs')
-    else:
-        print(json.dumps(results, indent=2))
-    if args.out:
-        save_json(args.out, {'meta': meta, 'results': results})
+        print(f'two processes per run on this host, {meta["rmw"]}; throughput QoS for every path: {QOS_TEXT}, '
+              f'at most {args.window} images unacknowledged; latency at {args.rate_hz:g} Hz for {args.latency_s:g} s '
+              f'with the same QoS, graph@contract with the contract QoS of {GRAPH_TOPIC} (SENSOR_DATA: best '
+              f'effort, keep last 5; its lost* count is from the latency run); median of {args.repeat} run(s); '
+              f'CPU is user+system time of each process per image sent.'
+              + (f' {TRIAL_PATH}: the graph path with {" ".join(args.graph_env)}.' if args.graph_env else ''))
+    if not args.no_command:
+        results['command'] = command_latency(args, env)
+        c = results['command']
+        if 'sim_p50_ms' in c:
+            print(f'rendered stereo pair stamp -> /pan_tilt_controller/commands: p50 {c["sim_p50_ms"]:.1f} ms, '
+                  f'p99 {c["sim_p99_ms"]:.1f} ms of sim time; wall-clock equivalent p50 '
+                  f'{c.get("wall_equiv_p50_ms", float("nan")):.1f} ms, p99 {c.get("wall_equiv_p99_ms", float("nan")):.1f} '
+                  f'ms (real-time factor {c["real_time_factor"] or float("nan"):.2f}); wall from the pair\'s arrival in '
+                  f'the bench: p50 {c["wall_p50_ms"]:.1f} ms, p99 {c["wall_p99_ms"]:.1f} ms; {c["commands"]} commands, '
+                  f'{c["goals_sent"]} goals in {c["seconds"]:g} s; cause = the newest complete pair seen before '
+                  f'the command, sim time = the newest /clock seen at its arrival')
+        else:
+            print(f'rendered stereo pair -> command: no command in {c["seconds"]:g} s ({c["goals_sent"]} goals, '
+                  f'{c["stereo_pairs_seen"]} pairs seen)')
+    meta['load_average_after'] = os.getloadavg()
+    results['meta'] = meta
+    if args.json:
+        from eyehand_common.io import save_json
+
+        save_json(args.json, results)
+    failed = [f'{s} {p}' for s, by_p in images.items() for p, by_m in by_p.items()
+              if by_m.get('throughput', {}).get('stalled_any_run')]
+    return 1 if failed else 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

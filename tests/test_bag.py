@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 import yaml
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Duration
 from eyehand_msgs.msg import ArmControllerStatus, FoveationResult, ObjectState, SceneState
 from geometry_msgs.msg import Point, Pose
 from mcap.reader import make_reader

@@ -1,11 +1,9 @@
 """eyehand_record: rclpy raw subscriptions of the contract's topics into a rosbag2 bag."""
-import os
 import signal
 import subprocess
 import threading
 import time
 
-import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from eyehand_msgs.msg import ArmControllerStatus, FoveationResult, ObjectState, SceneState

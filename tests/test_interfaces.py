@@ -8,7 +8,6 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from conftest import SRC
 from eyehand_common import messages
 from eyehand_common.images import ImageError, check_image_msg, from_image_msg, to_image_msg
 from eyehand_common.interfaces import CLOCK, LATCHED, SENSOR_DATA, TOPICS, time_msg, stamp_seconds, topic

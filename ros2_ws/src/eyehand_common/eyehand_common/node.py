@@ -135,6 +135,19 @@ class EyehandNode(Node):
         return SetParametersResult(successful=True)
 
 
+def log_at(logger, level, text):
+    """``logger.<level>(text)`` for 'error', 'warning' or 'info' (None: nothing), from one call site per
+    severity: rclpy's logger refuses a call site whose severity changes between calls."""
+    if logger is None:
+        return
+    if level == 'error':
+        logger.error(text)
+    elif level == 'warning':
+        logger.warning(text)
+    else:
+        logger.info(text)
+
+
 class _StopRequest:
     """SIGINT/SIGTERM: the spin stops between callbacks, never inside one.
 

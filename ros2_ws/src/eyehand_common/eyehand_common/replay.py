@@ -139,6 +139,20 @@ def _check_steps(steps):
     return steps
 
 
+def step_recorder(bag_path):
+    """The recorder for a node's ``bag_path`` parameter: None when empty, else a new
+    :class:`eyehand_common.bag.BagRecorder` (ParameterError when the path cannot be a new bag)."""
+    if not bag_path:
+        return None
+    from eyehand_common.bag import BagError, BagRecorder
+    from eyehand_common.node import ParameterError
+
+    try:
+        return BagRecorder(bag_path)
+    except BagError as exc:
+        raise ParameterError(f'bag_path: {exc}') from None
+
+
 def attach_step(node, step, recorder=None):
     """Run ``step`` live on an rclpy node: subscribe its inputs, publish its outputs.
 

@@ -31,8 +31,8 @@ from std_msgs.msg import Float64MultiArray, Header
 from eyehand_common.images import from_image_msg, to_image_msg
 from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.node import EyehandNode, ParameterError, positive, run
-from eyehand_common.replay import ReplayError, attach_step
+from eyehand_common.node import EyehandNode, log_at, positive, run
+from eyehand_common.replay import ReplayError, attach_step, step_recorder
 
 from .controller import FoveationController, default_model_path
 from .saccade import SaccadeLoop
@@ -90,15 +90,7 @@ class FoveationStep:
         self._nan_logged = -math.inf
 
     def _log(self, level, text):
-        # one call site per severity: rclpy's logger refuses a call site whose severity changes
-        if self.logger is None:
-            return
-        if level == 'error':
-            self.logger.error(text)
-        elif level == 'warning':
-            self.logger.warning(text)
-        else:
-            self.logger.info(text)
+        log_at(self.logger, level, text)
 
     # -- model ------------------------------------------------------------
     def load_model(self):
@@ -307,12 +299,7 @@ class FoveationNode(EyehandNode):
             self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,
                                       settle_timeout, stereo_tolerance, goal_topic, logger=self.get_logger())
             self.step._try_load_model()
-            if bag_path:
-                from eyehand_common.bag import BagError, BagRecorder
-                try:
-                    self.recorder = BagRecorder(bag_path)
-                except BagError as exc:
-                    raise ParameterError(f'bag_path: {exc}') from None
+            self.recorder = step_recorder(bag_path)
             attach_step(self, self.step, recorder=self.recorder)
         except Exception:
             self.destroy_node()

@@ -39,8 +39,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from eyehand_common.images import from_image_msg
 from eyehand_common.interfaces import stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.node import EyehandNode, ParameterError, positive, run
-from eyehand_common.replay import attach_step
+from eyehand_common.node import EyehandNode, log_at, positive, run
+from eyehand_common.replay import attach_step, step_recorder
 from eyehand_sim import config
 from eyehand_sim import robot_model
 from eyehand_sim.camera_model import StereoHead
@@ -191,15 +191,7 @@ class GraspSequence:
 
     # -- logging and messages ----------------------------------------------
     def _log(self, level, text):
-        # one call site per severity: rclpy's logger refuses a call site whose severity changes
-        if self.logger is None:
-            return
-        if level == 'error':
-            self.logger.error(text)
-        elif level == 'warning':
-            self.logger.warning(text)
-        else:
-            self.logger.info(text)
+        log_at(self.logger, level, text)
 
     def _header(self, t=None):
         """Stamped at ``t`` s or at the joint-state clock, never the wall clock: replays give the same stamps."""
@@ -465,12 +457,7 @@ class GraspNode(EyehandNode):
                 self.step._model()
             except ModelFileError as exc:
                 self.get_logger().error(f'{exc}; every grasp will fail until the file is there')
-            if bag_path:
-                from eyehand_common.bag import BagError, BagRecorder
-                try:
-                    self.recorder = BagRecorder(bag_path)
-                except BagError as exc:
-                    raise ParameterError(f'bag_path: {exc}') from None
+            self.recorder = step_recorder(bag_path)
             attach_step(self, self.step, recorder=self.recorder)
         except Exception:
             self.destroy_node()
