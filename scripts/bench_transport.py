@@ -676,7 +676,7 @@ def main(argv=None):
         print(f'two processes per run on this host, {meta["rmw"]}; throughput QoS for every path: {QOS_TEXT}, '
               f'at most {args.window} images unacknowledged; latency at {args.rate_hz:g} Hz for {args.latency_s:g} s '
               f'with the same QoS, graph@contract with the contract QoS of {GRAPH_TOPIC} (SENSOR_DATA: best '
-              f'effort, keep last 5; its lost* count is from the latency run); median of {args.repeat} run(s); '
+              f'effort, keep last 5; its lost* count is from the latency runs); lost is the sum over all runs, the rest the median of {args.repeat} run(s); '
               f'CPU is user+system time of each process per image sent.'
               + (f' {TRIAL_PATH}: the graph path with {" ".join(args.graph_env)}.' if args.graph_env else ''))
     if not args.no_command:
