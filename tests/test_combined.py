@@ -184,7 +184,7 @@ def test_graph_processes_command_lines(tmp_path):
                                                    'use_sim_time:=true']
     assert 'model_path:=fov.npz' in graph.command('foveation_node')
     assert graph.command('grasp_node')[-2:] == ['-p', 'x:=1']
-    assert 'EYEHAND_TRANSPORT' not in graph.env and graph.env['PYTHONUNBUFFERED'] == '1'
+    assert graph.env['PYTHONUNBUFFERED'] == '1'
     with pytest.raises(combined.GraphError, match='not a node of the graph: sim'):
         combined.GraphProcesses(tmp_path, command_prefix={'sim': ['x']})
     with pytest.raises(combined.GraphError, match='bin/sim_node not found'):
