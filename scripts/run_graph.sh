@@ -5,7 +5,8 @@
 # eval_combined; the run is recorded to a rosbag2 bag (eyehand_record). Trains
 # the models first when they are missing. Everything goes to runs/<time>/ (node
 # logs, bag, combined.json); every process started here is stopped on exit,
-# error or Ctrl-C. Exits non-zero if a node died or no trial ran.
+# error or Ctrl-C. A node that dies is named (exit code or signal, log tail),
+# the trials done are still summarised, and the exit code is non-zero (also if no trial ran).
 #
 #   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3]
 #                             [--no-bag | --bag-without-images]
@@ -27,7 +28,7 @@ while [ $# -gt 0 ]; do
     --storage) storage="$2"; shift 2 ;;
     --no-bag) bag=0; shift ;;
     --bag-without-images) images=0; shift ;;
-    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_graph: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -103,11 +104,18 @@ if [ "$bag" = 1 ]; then
     /grasp/plan /grasp/result /sim/scene_request /sim/scene_state
 fi
 
-node_died() {
-  local i
+node_died() {  # names the first node that is gone, how it ended and the end of its log
+  local i rc how
   for i in "${!pids[@]}"; do
     if ! kill -0 "${pids[$i]}" 2>/dev/null; then
-      echo "run_graph: ${names[$i]} died; its log, $run_dir/${names[$i]}.log, ends with:" >&2
+      wait "${pids[$i]}" 2>/dev/null
+      rc=$?
+      if [ "$rc" -gt 128 ] && [ "$rc" -lt 160 ]; then
+        how="killed by signal $((rc - 128)) (SIG$(kill -l $((rc - 128))))"
+      else
+        how="exit code $rc"
+      fi
+      echo "run_graph: ${names[$i]} died ($how); its log, $run_dir/${names[$i]}.log, ends with:" >&2
       tail -n 15 "$run_dir/${names[$i]}.log" >&2
       return 0
     fi
@@ -122,7 +130,12 @@ recorded=()
 eval_pid=$!
 died=0
 while kill -0 "$eval_pid" 2>/dev/null; do
-  if node_died; then died=1; kill -TERM "$eval_pid" 2>/dev/null; break; fi
+  if node_died; then
+    died=1
+    echo "run_graph: stopping eval_combined; its summary of the trials done follows" >&2
+    kill -TERM "$eval_pid" 2>/dev/null
+    break
+  fi
   sleep 1
 done
 wait "$eval_pid"

@@ -250,3 +250,73 @@ def test_rclpy_serialised_messages_go_to_the_bag_exact(tmp_path):
         stored = [(m.data, decoded) for _, _, m, decoded in reader.iter_decoded_messages()]
     assert [data for data, _ in stored] == raw
     assert [plain(decoded) for _, decoded in stored] == [plain(traj)] * 2
+
+
+def unclosed_mcap_messages(path):
+    """What a stream reader (no summary, no index) decodes from an MCAP file whose writer is still open."""
+    from mcap.reader import NonSeekingReader
+
+    found = []
+    with open(path, 'rb') as f:
+        try:
+            for _, channel, _, msg in NonSeekingReader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                    log_time_order=False):
+                found.append((channel.topic, msg.data))
+        except Exception:   # the file ends where the open chunk would start
+            pass
+    return found
+
+
+def test_full_chunks_reach_the_file_before_the_bag_is_closed(tmp_path):
+    with BagRecorder(tmp_path / 'run', chunk_bytes=2000, chunk_s=3600) as bag:
+        bag.add_topic('/chatter', 'std_msgs/msg/String')
+        for i in range(60):
+            bag.write('/chatter', String(data=f'{i:03d}' + 'x' * 97), i)
+        got = unclosed_mcap_messages(tmp_path / 'run' / 'run.mcap')
+        # every closed chunk (2000 bytes: 17 records of 120 bytes each), none of the open one
+        assert 30 <= len(got) < 60 and [d[:3] for _, d in got] == [f'{i:03d}' for i in range(len(got))]
+    assert len(unclosed_mcap_messages(tmp_path / 'run' / 'run.mcap')) == 60
+
+
+def test_an_old_chunk_reaches_the_file_on_flush(tmp_path):
+    import time
+
+    with BagRecorder(tmp_path / 'run', chunk_s=0.2) as bag:
+        bag.add_topic('/chatter', 'std_msgs/msg/String')
+        bag.write('/chatter', String(data='first'), 1)
+        bag.flush()
+        assert unclosed_mcap_messages(tmp_path / 'run' / 'run.mcap') == []    # 0.2 s not over yet
+        time.sleep(0.25)
+        bag.flush()
+        assert unclosed_mcap_messages(tmp_path / 'run' / 'run.mcap') == [('/chatter', 'first')]
+        bag.write('/chatter', String(data='second'), 2)
+    assert [m.msg.data for m in read_bag(tmp_path / 'run')] == ['first', 'second']
+
+
+@pytest.mark.parametrize('options, message', [(dict(chunk_bytes=0), 'chunk_bytes must be an integer in'),
+                                              (dict(chunk_bytes=2**21), 'chunk_bytes must be an integer in'),
+                                              (dict(chunk_s=0), 'chunk_s must be > 0 s')])
+def test_chunk_limits_are_checked(tmp_path, options, message):
+    with pytest.raises(BagError, match=message):
+        BagRecorder(tmp_path / 'run', **options)
+
+
+def test_sqlite3_messages_are_committed_before_the_bag_is_closed(tmp_path):
+    import sqlite3
+    import time
+
+    with BagRecorder(tmp_path / 'run', storage='sqlite3', chunk_s=0.2) as bag:
+        bag.add_topic('/chatter', 'std_msgs/msg/String')
+        bag.write('/chatter', String(data='first'), 1)
+
+        def committed():
+            other = sqlite3.connect(tmp_path / 'run' / 'run.db3', timeout=5)
+            try:
+                return other.execute('SELECT COUNT(*) FROM messages').fetchone()[0]
+            finally:
+                other.close()
+        assert committed() == 0
+        time.sleep(0.25)
+        bag.flush()
+        assert committed() == 1
+    assert [m.msg.data for m in read_bag(tmp_path / 'run')] == ['first']

@@ -2,6 +2,7 @@
 rclpy stand-in for the graph), the summary and its table, the graph's command lines."""
 import contextlib
 import math
+import re
 import threading
 
 import numpy as np
@@ -38,9 +39,11 @@ class FakeGraph(Node):
     (0.1 s per 10 ms tick on /clock) and publishes the brick's ground truth every tick with height
     ``brick_z(t, t_lift)``."""
 
-    def __init__(self, fixated=True, grasped=True, brick_z=lambda t, t_lift: 0.012, answer=True):
+    def __init__(self, fixated=True, grasped=True, brick_z=lambda t, t_lift: 0.012, answer=True, answer_goal=True,
+                 result_stamp=None):
         super().__init__('fake_graph')
         self.fixated, self.grasped, self.brick_z, self.answer = fixated, grasped, brick_z, answer
+        self.answer_goal, self.result_stamp = answer_goal, result_stamp
         self.t, self.seed, self.t_lift = 10.0, 0, None
         self.requests = []
         pub = {n: self.create_publisher(TOPICS[n].type, n, TOPICS[n].qos)
@@ -61,10 +64,10 @@ class FakeGraph(Node):
             self.seed, self.t_lift = msg.seed, None
 
     def on_goal(self, msg):
-        if not self.answer:
+        if not (self.answer and self.answer_goal):
             return
         self.pub[combined.FOVEATION_RESULT].publish(FoveationResult(
-            success=self.fixated, saccade_count=3 if self.fixated else 10, goal_colour=msg.data,
+            header=Header(stamp=time_msg(self.result_stamp or 0)), success=self.fixated, saccade_count=3 if self.fixated else 10, goal_colour=msg.data,
             centre_region=0.0025, pan=0.1, tilt=0.6))
         self.t_lift = self.t + 4.0
         plan = GraspPlan(pre_grasp_posture=np.full(6, 0.1), grasp_posture=np.full(6, 0.2), recall_distance=1.5,
@@ -208,3 +211,60 @@ def test_summary_counts_and_the_table():
     assert len(table) == 5 and 'foveation_failed' in table[3] and ' 60 ' in table[1]
     assert 'fixated 3/4' in combined.format_summary(s) and 'grasped (lifted >= 5 cm, held 1 s) 2/4' in \
         combined.format_summary(s)
+
+
+def test_a_clock_that_jumps_back_loses_the_trial_with_the_reason_and_the_next_one_runs(ros):
+    with running(FakeGraph(answer_goal=False, brick_z=lifted_by(0.06))) as graph, driver() as d:
+        d.wait_for_graph(20)
+        d.remember_graph()
+        restart = threading.Timer(1.0, lambda: setattr(graph, 't', 0.3))   # the sim starting over
+        restart.start()
+        try:
+            record = d.trial(0, 123, (0.1, -0.2, 0.3), timeout_s=20.0)
+        finally:
+            restart.cancel()
+        assert record['outcome'] == 'node_lost' and not record['grasped'] and not record['fixated']
+        assert re.fullmatch(r'sim_node restarted \(sim clock jumped back from \d+\.\d s to 0\.\d s\)', record['reason'])
+        assert d.lost.nodes == ('sim_node',)
+        assert 'trial 0 lost: sim_node restarted' in combined.format_table([record])
+        d.recover(d.lost, 20)
+        graph.answer_goal = True
+        assert d.trial(1, 124, (0.1, -0.2, 0.3), timeout_s=20.0)['outcome'] == 'grasped'
+
+
+def test_a_node_replaced_by_a_new_instance_loses_the_trial(ros):
+    with running(FakeGraph(answer_goal=False)), driver() as d:
+        d.wait_for_graph(20)
+        d.remember_graph()
+        with running(FakeGraph()):   # a second fake_graph: new endpoints under the same node name
+            record = d.trial(0, 5, (0.1, -0.2, 0.3), timeout_s=20.0)
+    assert record['outcome'] == 'node_lost'
+    assert record['reason'] == 'fake_graph restarted (a new fake_graph joined the graph)'
+
+
+def test_a_lost_node_that_does_not_come_back_is_an_error_naming_it(ros):
+    with running(FakeGraph(answer_goal=False)), driver() as d:
+        d.wait_for_graph(20)
+        d.remember_graph()
+        lost = combined.NodeLost('fake_graph left the graph', ['fake_graph'])
+        with pytest.raises(combined.GraphError, match=r'fake_graph left the graph; not back within 0.5 s: no new '
+                                                      r'fake_graph with all its topics'):
+            d.recover(lost, 0.5)
+
+
+def test_exit_status_names_the_signal_and_restart_only_knows_the_graphs_nodes(tmp_path):
+    assert combined.exit_status(-9) == 'killed by SIGKILL' and combined.exit_status(2) == 'exit code 2'
+    with pytest.raises(combined.GraphError, match='not a node of the graph: sim'):
+        combined.GraphProcesses(tmp_path).restart('sim')
+
+
+def test_a_result_stamped_before_the_trials_scene_is_a_restarted_sim(ros):
+    # the clock of a restarted sim may reach the driver after the result a node stamped with it
+    with running(FakeGraph(result_stamp=0.4)), driver() as d:
+        d.wait_for_graph(20)
+        d.remember_graph()
+        record = d.trial(0, 5, (0.1, -0.2, 0.3), timeout_s=20.0)
+    assert record['outcome'] == 'node_lost' and d.lost.nodes == ('sim_node',)
+    assert re.fullmatch(r'sim_node restarted \(sim clock jumped back from \d+\.\d s to 0\.4 s, the stamp of the '
+                        r'foveation result\)', record['reason']), record['reason']
+

@@ -13,8 +13,10 @@ def test_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize('content, message', [
-    (b'not a zip', 'not a readable .npz'),
-    (b'', 'not a readable .npz'),
+    (b'not a zip', r'not an \.npz archive \(no zip header\)'),
+    (b'', r'empty file, not an \.npz archive'),
+    (b'PK\x03\x04' + bytes(range(256)) * 4, r'truncated or damaged \.npz archive'),
+    (bytes(range(256)) * 4, r'not an \.npz archive'),   # never "pickled"
 ])
 def test_damaged_file_names_the_file(tmp_path, content, message):
     path = tmp_path / 'bad.npz'
@@ -41,8 +43,17 @@ def test_foreign_and_wrong_files(tmp_path):
 
 def test_object_arrays_are_refused(tmp_path):
     np.savez(tmp_path / 'pickled.npz', a=np.array([{'x': 1}], dtype=object))
-    with pytest.raises(ModelFileError):
+    with pytest.raises(ModelFileError, match="member 'a' holds Python objects"):
         load_npz(tmp_path / 'pickled.npz', 'thing')
+
+
+def test_the_remedy_ends_every_error_line(tmp_path):
+    (tmp_path / 'bad.npz').write_bytes(b'x')
+    for path in (tmp_path / 'bad.npz', tmp_path / 'absent.npz', tmp_path):
+        with pytest.raises(ModelFileError) as err:
+            load_npz(path, 'thing', remedy=f'make_thing --output {path}')
+        assert str(err.value).startswith(f'{path}: ') and str(err.value).endswith(
+            f'; make a good one with: make_thing --output {path}')
 
 
 def test_seed_streams_are_distinct_and_reproducible():

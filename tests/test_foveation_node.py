@@ -11,6 +11,7 @@ from std_msgs.msg import Header, String
 
 from eyehand_common.images import from_image_msg, to_image_msg
 from eyehand_common.interfaces import TOPICS, time_msg
+from eyehand_common.io import ModelFileError
 from eyehand_common.node import ParameterError
 from eyehand_foveation.collection import collect_geometric, make_geometry
 from eyehand_foveation.controller import FoveationController
@@ -57,6 +58,8 @@ class Head:
         self.t = 1.0
         self.encoding = encoding
         self.nan = False
+        self.bad_every = 0   # > 0: every so many stereo pairs is a bgr8 pair (refused by the node)
+        self.pairs = 0
 
     def on_command(self, msg):
         self.commands.append(list(msg.data))
@@ -74,8 +77,12 @@ class Head:
             left, right = self.world.render_stereo()
             if self.encoding == 'mono8':
                 left, right = left[:, :, 0].copy(), right[:, :, 0].copy()
-            self.left.publish(to_image_msg(left, stamp=stamp, frame_id='left'))
-            self.right.publish(to_image_msg(right, stamp=stamp, frame_id='right'))
+            left, right = to_image_msg(left, stamp=stamp, frame_id='left'), to_image_msg(right, stamp, 'right')
+            self.pairs += 1
+            if self.bad_every and self.pairs % self.bad_every == 0:
+                left.encoding = right.encoding = 'bgr8'
+            self.left.publish(left)
+            self.right.publish(right)
 
     def destroy(self):
         self.node.destroy_node()
@@ -133,7 +140,8 @@ def fov_node(*params):
 
 
 def test_node_foveates_the_goal_colour_in_closed_loop(ros, model_path, world):
-    graph = Graph(fov_node(f'model_path:={model_path}', 'centre_region:=0.01'), Head(world))
+    graph = Graph(fov_node(f'model_path:={model_path}', 'centre_region:=0.01', 'settle_timeout_s:=3.0'),
+                  Head(world))
     head = graph.head
     try:
         graph.wait_matched()
@@ -160,7 +168,8 @@ def test_node_foveates_the_goal_colour_in_closed_loop(ros, model_path, world):
 
 
 def test_bad_input_gives_failure_results_and_the_node_keeps_running(ros, model_path, world, tmp_path):
-    graph = Graph(fov_node(f'model_path:={model_path}', 'centre_region:=0.01'), Head(world))
+    graph = Graph(fov_node(f'model_path:={model_path}', 'centre_region:=0.01', 'settle_timeout_s:=3.0'),
+                  Head(world))
     head = graph.head
     try:
         graph.wait_matched()
@@ -174,7 +183,7 @@ def test_bad_input_gives_failure_results_and_the_node_keeps_running(ros, model_p
 
         r = goal('chartreuse')
         assert not r.success and r.goal_colour == 'chartreuse'
-        head.encoding = 'mono8'
+        head.encoding = 'mono8'   # every frame dropped: the goal ends on its own (settle) timeout
         assert not goal('red').success
         head.encoding = 'rgb8'
         head.nan = True
@@ -186,17 +195,17 @@ def test_bad_input_gives_failure_results_and_the_node_keeps_running(ros, model_p
         pan, tilt, _ = make_geometry()[0].gaze_at(world.brick_pose()[0])
         world.set_pan_tilt(pan + 0.05, tilt)
         assert goal('red').success   # still running and working after all that
+        head.bad_every = 2            # every other stereo pair bgr8: dropped, the goal goes on with the next
+        world.set_pan_tilt(pan + 0.12, tilt - 0.05)
+        dropped = graph.fov.step.drop.counts.get('/stereo/left/image_raw', 0)
+        r = goal('red')
+        assert r.success and r.saccade_count >= 1
+        assert graph.fov.step.drop.counts['/stereo/left/image_raw'] > dropped
     finally:
         graph.close()
-    graph = Graph(fov_node(f'model_path:={tmp_path / "none.npz"}'), Head(world))
-    head = graph.head
-    try:
-        graph.wait_matched()
-        head.goal.publish(String(data='red'))
-        assert graph.run(lambda: head.results, 20)
-        assert not head.results[0].success
-    finally:
-        graph.close()
+    with pytest.raises(ModelFileError, match='none.npz: no such file; make a good one with: train_foveation '
+                                             '--output .*none.npz'):
+        fov_node(f'model_path:={tmp_path / "none.npz"}')
 
 
 @pytest.mark.processes

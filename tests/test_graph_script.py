@@ -2,6 +2,7 @@
 dies fails the run, every process it started is gone, bad options are refused."""
 import json
 import os
+import re
 import subprocess
 
 import pytest
@@ -88,3 +89,61 @@ def test_bad_options_are_refused(tmp_path, args):
     done, marker = run_graph(tmp_path, *args)
     assert done.returncode == 2 and 'run_graph:' in done.stderr
     assert not (tmp_path / 'runs').exists()
+
+
+def our_pid(marker, executable):
+    for pid in filter(str.isdigit, os.listdir('/proc')):
+        try:
+            with open(f'/proc/{pid}/environ', 'rb') as f:
+                ours = marker.encode() in f.read()
+            with open(f'/proc/{pid}/cmdline', 'rb') as c:
+                argv = c.read().split(b'\0')
+        except OSError:
+            continue
+        if ours and any(a.endswith(b'/' + executable.encode()) for a in argv[:2]):
+            return int(pid)
+    return None
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_a_node_killed_mid_run_is_named_with_its_signal_and_the_summary_still_prints(ros, models, tmp_path):
+    import signal
+    import time
+
+    from eyehand_common.interfaces import TOPICS
+    from helpers import spin_until
+
+    fov, grasp = models
+    marker = f'EYEHAND_TEST_MARKER={os.getpid()}-{tmp_path.name}'
+    env = dict(os.environ, EYEHAND_RUNS_DIR=str(tmp_path / 'runs'), EYEHAND_FOVEATION_MODEL=fov,
+               EYEHAND_GRASP_MODEL=grasp)
+    env.update([marker.split('=', 1)])
+    client = ros.create_node('run_graph_watcher')
+    goals = []
+    client.create_subscription(TOPICS['/foveation/goal'].type, '/foveation/goal', goals.append,
+                               TOPICS['/foveation/goal'].qos)
+    script = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'run_graph.sh'), '--trials', '3', '--no-bag'],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # the second trial's goal: one trial is done, so there is a summary to print
+        assert spin_until(client, lambda: len(goals) >= 2, timeout_s=300), 'no second goal'
+        time.sleep(0.5)
+        pid = our_pid(marker, 'grasp_node')
+        assert pid is not None
+        os.kill(pid, signal.SIGKILL)
+        out, err = script.communicate(timeout=60)
+    finally:
+        if script.poll() is None:
+            script.kill()
+            script.communicate()
+        client.destroy_node()
+    assert script.returncode == 1, err
+    assert 'run_graph: grasp_node died (killed by signal 9 (SIGKILL)); its log, ' in err, err
+    assert 'grasp_node.log, ends with:' in err and 'failed: a node died' in err
+    # the driver's table and summary of the trials done before the kill (the watcher may have
+    # matched the goal topic late and seen the second goal only as the third)
+    done = re.search(r'eval_combined: stopped after (\d) of 3 trials', err)
+    assert done and 1 <= int(done.group(1)) <= 2, err
+    assert 'fixated' in out and f'{done.group(1)} trials, seed 0' in out, out
+    assert our_processes(marker) == []

@@ -198,16 +198,66 @@ def test_failed_or_malformed_foveation_results_give_failure_results(scene):
     assert d.step.phase == 'idle'
 
 
-def test_wrong_image_size_and_encoding_are_refused(scene):
-    d, first, _, _ = run_sequence(scene, image=scene['image'][:200, :300])
-    result = failure_of(d)
-    assert result.outcome == 'rejected' and '300 x 200' in result.reason and '320 x 240' in result.reason
-    d = Driver(gn.GraspSequence(scene['model']))
+class Log:
+    def __init__(self):
+        self.errors = []
+
+    def error(self, text):
+        self.errors.append(text)
+
+    info = warning = lambda self, text: None
+
+
+@pytest.mark.parametrize('bad, defect', [
+    (lambda s, t: left_image(t, s['image'][:200, :300]), '300 x 200 pixels, the model was trained on 320 x 240'),
+    (lambda s, t: left_image(t, s['image'][:, :, 0]), "encoding 'mono8', expected rgb8"),
+    (lambda s, t: _with(left_image(t, s['image']), encoding='bgr8'), "encoding 'bgr8', expected rgb8"),
+    (lambda s, t: _with(left_image(t, s['image']), step=100), 'step 100 < width 320'),
+    (lambda s, t: _with(left_image(t, s['image']), data=s['image'].tobytes()[:1000]), '1000 bytes of data'),
+])
+def test_a_bad_left_image_is_dropped_with_one_error_and_the_attempt_goes_on(scene, bad, defect):
+    log = Log()
+    d = Driver(gn.GraspSequence(scene['model'], logger=log))
     d.joints()
     d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
-    mono = left_image(d.t + 0.01, scene['image'][:, :, 0])
-    d.feed(gn.LEFT_IMAGE, mono)
-    assert failure_of(d).outcome == 'rejected' and 'mono8' in failure_of(d).reason
+    d.joints()
+    for _ in range(3):   # a flood: one line, the rest counted
+        assert d.feed(gn.LEFT_IMAGE, bad(scene, d.t)) == []
+    drops = [e for e in log.errors if 'dropped' in e]
+    assert len(drops) == 1 and gn.LEFT_IMAGE in drops[0] and defect in drops[0], log.errors
+    assert d.step.phase == 'image' and d.step.drop.counts[gn.LEFT_IMAGE] == 3
+    assert [t for t, _ in d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image']))] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+
+
+def _with(msg, **fields):
+    for k, v in fields.items():
+        setattr(msg, k, v)
+    return msg
+
+
+def test_a_joint_state_whose_arrays_do_not_match_its_names_is_dropped_with_an_error(scene):
+    log = Log()
+    d = Driver(gn.GraspSequence(scene['model'], logger=log))
+    d.joints()
+    bad = joint_state(d.t + 0.1)
+    bad.position = [0.0, 0.0]
+    assert d.feed(gn.JOINT_STATES, bad) == [] and d.step.clock == pytest.approx(d.t)
+    bad = joint_state(d.t + 0.1)
+    bad.velocity = [0.0] * 3
+    d.feed(gn.JOINT_STATES, bad)
+    assert any('10 names and 2 position values' in e and gn.JOINT_STATES in e for e in log.errors), log.errors
+    assert d.step.drop.counts[gn.JOINT_STATES] == 2
+
+
+def test_the_image_timeout_still_ends_an_attempt_fed_only_bad_images(scene):
+    d = Driver(gn.GraspSequence(scene['model'], image_timeout_s=0.5))
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    for _ in range(8):
+        d.joints()
+        d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image'][:, :, 0]))
+    result = failure_of(d)
+    assert result.outcome == 'rejected' and 'no left image' in result.reason
 
 
 def test_missing_or_damaged_model_fails_the_grasp_and_recovers_when_the_file_appears(scene, tmp_path):
@@ -403,3 +453,33 @@ def test_outputs_do_not_depend_on_how_status_and_joint_states_interleave(scene):
     a, b = episode(True), episode(False)
     assert [m.outcome for m in a[gn.GRASP_RESULT]] == ['grasped']
     assert compare_streams(a, b) == []
+
+
+def test_a_sim_restart_ends_the_attempt_saying_so_and_the_next_one_runs_on_the_new_clock(scene):
+    d, first, _, _ = run_sequence(scene)
+    assert [t for t, _ in first] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+    d.joints(steps=100)   # 10 s into the approach
+    old = d.t
+    # one stale joint state is dropped, not a restart
+    assert d.feed(gn.JOINT_STATES, joint_state(0.4)) == [] and d.step.phase == 'approach'
+    d.joints()
+    assert d.step.phase == 'approach'
+    d.t = 0.4
+    got = d.joints(dt=0.02, steps=4)   # the lower clock advances 0.06 s: a restart
+    results = [m for t, m in got if t == gn.GRASP_RESULT]
+    assert len(results) == 1 and results[0].outcome == 'clock_jump', got
+    assert results[0].reason == f'sim clock jumped back from {old + 0.1:.1f} s to {d.t:.1f} s'
+    assert d.step.phase == 'idle' and d.step.clock == pytest.approx(d.t)
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    d.joints()
+    assert [t for t, _ in d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image']))] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+
+
+def test_expire_ends_the_attempt_in_flight_and_replays_from_its_message(scene):
+    from std_msgs.msg import String
+
+    d, _, _, _ = run_sequence(scene)
+    assert d.feed(gn.EXPIRE, String(data='no result within 120 s of wall-clock time'))[0][1].outcome == 'timeout'
+    assert d.step.phase == 'idle' and d.feed(gn.EXPIRE, String(data='late')) == []
+    assert gn.EXPIRE in gn.GraspSequence.inputs and gn.EXPIRE in gn.GraspSequence.internal_inputs

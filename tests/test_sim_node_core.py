@@ -10,8 +10,9 @@ from builtin_interfaces.msg import Time
 
 from eyehand_sim import config
 from eyehand_sim.sim_node import (
-    ARM_JOINTS, CommandRejected, RateSchedule, RealTimePacer, _next_due, camera_info_msg, parse_gripper,
-    parse_pan_tilt, parse_trajectory, stamp_text, step_towards,
+    ARM_JOINTS, MAX_JOINT_NAMES, CommandRejected, RateSchedule, RealTimePacer, TrajectoryReader, _next_due,
+    camera_info_msg, num, parse_gripper, parse_pan_tilt, parse_trajectory, short_text, stamp_text, step_towards,
+    trajectory_points, values_text,
 )
 
 HOME = np.array(config.ARM_HOME)
@@ -241,3 +242,60 @@ def test_an_eye_nobody_subscribes_to_is_not_rendered(ros):
         executor.shutdown()
         node.destroy_node()
     assert node.world is None and world.client is None   # PyBullet disconnected
+
+
+def _random_trajectory(rng):
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    msg = JointTrajectory(joint_names=['j' * int(rng.integers(0, 9)) for _ in range(int(rng.integers(0, 8)))])
+    msg.header.stamp = Time(sec=int(rng.integers(-5, 10**6)), nanosec=int(rng.integers(0, 10**9)))
+    msg.header.frame_id = 'f' * int(rng.integers(0, 9))
+    for _ in range(int(rng.integers(0, 12))):
+        msg.points.append(JointTrajectoryPoint(
+            positions=rng.normal(size=int(rng.integers(0, 8))), velocities=rng.normal(size=int(rng.integers(0, 3))),
+            accelerations=[1.0] * int(rng.integers(0, 2)), effort=[2.0] * int(rng.integers(0, 2)),
+            time_from_start=Duration(sec=int(rng.integers(0, 100)), nanosec=int(rng.integers(0, 10**9)))))
+    return msg
+
+
+def test_trajectory_reader_reads_what_rclpy_deserialises_in_slices_or_at_once():
+    from rclpy.serialization import serialize_message
+    rng = np.random.default_rng(0)
+    for _ in range(200):        # odd string lengths and empty sequences move every alignment
+        msg = _random_trajectory(rng)
+        reader = TrajectoryReader(serialize_message(msg))
+        assert reader.read(deadline_s=0.0 if len(msg.points) % 2 else None) or reader.read()
+        assert (reader.stamp.sec, reader.stamp.nanosec) == (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        assert reader.joint_names == list(msg.joint_names) and reader.count == len(msg.points)
+        for (p, t), (q, u) in zip(reader.points, trajectory_points(msg)):
+            np.testing.assert_array_equal(p, np.asarray(q))
+            assert t == u
+
+
+def test_trajectory_reader_refuses_cut_or_foreign_bytes_and_too_many_names():
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    msg = JointTrajectory(joint_names=list(ARM_JOINTS), points=[JointTrajectoryPoint(positions=A)] * 3)
+    data = serialize_message(msg)
+    points_at = 4 + TrajectoryReader(data).pos           # the first point's byte
+    reader = TrajectoryReader(data[:points_at + 20])    # the header is whole, the points are not
+    with pytest.raises(CommandRejected, match='malformed message'):
+        reader.read()
+    for bad in (b'', b'\x07\x07' + data[2:], data[:20]):
+        with pytest.raises(CommandRejected, match='malformed message'):
+            TrajectoryReader(bad)
+    many = serialize_message(JointTrajectory(joint_names=['a'] * (MAX_JOINT_NAMES + 1)))
+    with pytest.raises(CommandRejected, match=f'{MAX_JOINT_NAMES + 1} joint names, more than {MAX_JOINT_NAMES}'):
+        TrajectoryReader(many)
+
+
+def test_log_texts_are_short():
+    assert num(1e308) == '1e+308' and num(0.5) == '0.5000' and num(-1.0, None) == '-1.0'
+    assert short_text('x' * 1000) == 'x' * 77 + '...' and short_text('abc') == 'abc'
+    assert values_text(np.zeros(100_000)) == '[0, 0, 0, 0, 0, 0, ... (100000 values)]'
+    assert values_text([math.nan, 1e308]) == '[nan, 1e+308]'
+    with pytest.raises(CommandRejected) as info:
+        parse_trajectory(['q' * 10_000] + list(ARM_JOINTS[1:]), [(A, 1.0)], HOME)
+    assert len(str(info.value)) < 200
+    _, _, warning = parse_pan_tilt([1e308, -1e308])
+    assert 'clamped' in warning and len(warning) < 200

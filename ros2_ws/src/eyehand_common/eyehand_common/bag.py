@@ -7,6 +7,7 @@ types included, so ``ros2 bag info/play`` and independent readers (``mcap`` +
 """
 import functools
 import threading
+import time
 from pathlib import Path
 from typing import NamedTuple
 
@@ -26,6 +27,12 @@ from eyehand_common import messages
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 BAG_VERSION = 9  # rosbag2 metadata version written by Jazzy
+# What a killed recorder can lose: the MCAP chunk being filled, at most this many bytes of records or this
+# many seconds (wall clock) of them. rosbags' writer closes a chunk at 1 MiB only, and keeps what it wrote
+# in a Python buffer: a recorder killed with -9 lost everything since the last 1 MiB. The recorder closes
+# the chunk itself and pushes it to the operating system, so the file holds every closed chunk.
+CHUNK_BYTES = 1 << 20
+CHUNK_S = 2.0
 
 
 class BagError(RuntimeError):
@@ -78,6 +85,13 @@ class BagRecorder:
     path : str or Path
         The bag directory to create; an existing path is refused.
     storage : {'mcap', 'sqlite3'}
+    chunk_bytes, chunk_s : int, float
+        MCAP: a chunk is closed and written through to the file once it holds ``chunk_bytes`` of
+        records, or ``chunk_s`` seconds (wall clock) after its first message (on the next ``write`` or
+        :meth:`flush`, which a recorder calls between callbacks). A recorder killed with -9 leaves a file
+        that stream readers (``mcap.reader``) read up to its last closed chunk. sqlite3: the messages are
+        committed ``chunk_s`` after the first uncommitted one (the .db3 holds them; ``metadata.yaml`` is
+        only written on close).
 
     Types come from :func:`eyehand_common.messages.typestore` (ROS 2 Jazzy
     plus eyehand_msgs); their definitions are embedded in the bag.
@@ -88,9 +102,14 @@ class BagRecorder:
     written) once closed.
     """
 
-    def __init__(self, path, storage='mcap'):
+    def __init__(self, path, storage='mcap', chunk_bytes=CHUNK_BYTES, chunk_s=CHUNK_S):
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
+        if not (isinstance(chunk_bytes, int) and 0 < chunk_bytes <= CHUNK_BYTES):
+            raise BagError(f'chunk_bytes must be an integer in [1, {CHUNK_BYTES}], got {chunk_bytes!r}')
+        if not chunk_s > 0:
+            raise BagError(f'chunk_s must be > 0 s, got {chunk_s!r}')
+        self.chunk_bytes, self.chunk_s = chunk_bytes, float(chunk_s)
         self.path = Path(path)
         self.storage = storage
         if self.path.exists():
@@ -101,6 +120,8 @@ class BagRecorder:
         self._typenames = {}
         self._counts = {}
         self._lock = threading.Lock()
+        self._chunk_started = None   # monotonic time of the first message of the open MCAP chunk
+        self._chunks_closed = 0
 
     def add_topic(self, topic, typename, qos=None):
         try:
@@ -133,6 +154,39 @@ class BagRecorder:
             self._check_open()
             self._writer.write(self._connections[topic], t_ns, data)
             self._counts[topic] += 1
+            if self._chunk_started is None:
+                self._chunk_started = time.monotonic()
+            self._end_chunk_if_due()
+
+    def flush(self):
+        """Close the open MCAP chunk if it is ``chunk_s`` old (a recorder calls this between callbacks, so
+        a quiet topic's last messages reach the file too)."""
+        with self._lock:
+            if self._writer is not None:
+                self._end_chunk_if_due()
+
+    def _end_chunk_if_due(self):
+        # rosbags' McapWriter: ``chunk`` (the open chunk, its records in a BytesIO), ``chunks`` (the
+        # closed ones' index records), ``close_chunk()``, ``bio`` (the file); its Sqlite3Writer keeps one
+        # transaction open until close, on ``conn``; pinned rosbags==0.11.9
+        storage = self._writer.storage
+        if storage is None:
+            return
+        if self.storage == 'sqlite3':
+            if self._chunk_started is not None and time.monotonic() - self._chunk_started >= self.chunk_s:
+                storage.conn.commit()
+                self._chunk_started = None
+            return
+        if len(storage.chunks) > self._chunks_closed:   # rosbags closed one itself (1 MiB)
+            self._chunks_closed = len(storage.chunks)
+            self._chunk_started = None
+            storage.bio.flush()
+        if storage.chunk.msgs and (storage.chunk.bio.tell() >= self.chunk_bytes or (
+                self._chunk_started is not None and time.monotonic() - self._chunk_started >= self.chunk_s)):
+            storage.close_chunk()
+            self._chunks_closed = len(storage.chunks)
+            self._chunk_started = None
+            storage.bio.flush()
 
     @property
     def topics(self):

@@ -28,6 +28,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from eyehand_common.io import ModelFileError
+
 
 class ParameterError(ValueError):
     """A parameter value of the wrong type or failing its check."""
@@ -169,7 +171,8 @@ class _StopRequest:
 def run(node_class, args=None):
     """The ros2/demos ``main()``: init, make the node, spin, destroy, shut down.
 
-    A refused parameter prints one line on stderr and exits with code 2;
+    A refused parameter prints one line on stderr and exits with code 2, a
+    model file the node cannot load (ModelFileError) one line and code 1;
     Ctrl-C and SIGTERM (what launch tools and ``kill`` send) end the spin
     between two callbacks, and the node exits with code 0.
     """
@@ -191,6 +194,9 @@ def run(node_class, args=None):
     except ParameterError as exc:
         print(f'error: {exc}', file=sys.stderr)
         code = 2
+    except ModelFileError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -90,11 +90,15 @@ class RecorderNode(EyehandNode):
 def spin(executor, recorder, duration_s=None, progress=None, stop=None):
     """Spin ``executor`` until ``duration_s`` (wall clock) has passed or ``stop`` (an Event) is set.
 
-    Callbacks run to their end: a stop request is seen between them, so no bag write is cut.
+    Callbacks run to their end: a stop request is seen between them, so no bag write is cut. Between
+    callbacks the recorder's open MCAP chunk is closed when it is due (``BagRecorder.flush``), so a
+    recorder killed with -9 leaves a bag readable up to a few seconds before. Publishers that die or
+    restart only change what arrives.
     """
     end = None if duration_s is None else time.monotonic() + duration_s
     while (end is None or time.monotonic() < end) and not (stop is not None and stop.is_set()):
         executor.spin_once(timeout_sec=0.1 if end is None else max(0.0, min(0.1, end - time.monotonic())))
+        recorder.flush()
         if progress is not None:
             progress(sum(recorder.message_counts.values()))
     drain(executor, recorder)

@@ -23,6 +23,7 @@ import dataclasses
 import math
 import os
 import re
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -139,6 +140,51 @@ def _check_steps(steps):
     return steps
 
 
+DEFECT_CHARS = 80   # a defect quoted in a log line is cut here: a 1 MB string is never echoed
+
+
+def short_text(value, limit=DEFECT_CHARS):
+    """``repr(value)`` (or the text itself) cut to ``limit`` characters, with the length when cut."""
+    text = value if isinstance(value, str) else repr(value)
+    text = text.replace('\n', ' ')
+    return text if len(text) <= limit else f'{text[:limit - 3]}... ({len(text)} characters)'
+
+
+class DropLog:
+    """One logged error per topic per ``interval_s`` for dropped input messages, then the count suppressed.
+
+    A core step calls ``drop(topic, defect)`` for every message it refuses;
+    under a flood the log gets one line a second per topic naming the topic,
+    the defect (cut to :data:`DEFECT_CHARS`) and how many more were dropped
+    since the last line. Logging is no output of the step, so its wall clock
+    does not touch replay determinism. ``counts`` has every drop per topic.
+    """
+
+    def __init__(self, logger, name, interval_s=1.0, clock=time.monotonic):
+        self.logger, self.name, self.interval_s, self.clock = logger, name, float(interval_s), clock
+        self.counts = {}
+        self._last = {}        # topic -> (time of the last line, drops since)
+
+    def __call__(self, topic, defect):
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        self._line(topic, f'{self.name}: dropped a message on {topic}: {short_text(defect)}', 'dropped on it')
+
+    def error(self, key, text):
+        """``text`` as an error, at most one line per ``key`` per interval (a flood of refused requests)."""
+        self._line(('error', key), text, 'like it')
+
+    def _line(self, key, text, what):
+        now = self.clock()
+        last, suppressed = self._last.get(key, (-math.inf, 0))
+        if now - last < self.interval_s:
+            self._last[key] = (last, suppressed + 1)
+            return
+        self._last[key] = (now, 0)
+        if self.logger is not None:
+            more = f' ({suppressed} more {what} in the last {now - last:.1f} s)' if suppressed else ''
+            self.logger.error(text + more)
+
+
 def step_recorder(bag_path):
     """The recorder for a node's ``bag_path`` parameter: None when empty, else a new
     :class:`eyehand_common.bag.BagRecorder` (ParameterError when the path cannot be a new bag)."""
@@ -153,6 +199,20 @@ def step_recorder(bag_path):
         raise ParameterError(f'bag_path: {exc}') from None
 
 
+class AttachedStep(dict):
+    """What :func:`attach_step` returns: the publishers by topic, and :meth:`feed`."""
+
+    def __init__(self, publishers, feed):
+        super().__init__(publishers)
+        self._feed = feed
+
+    def feed(self, topic, msg):
+        """Hand ``msg`` to the step on one of its ``internal_inputs`` (e.g. a wall-clock expiry from a node
+        timer): recorded like an arrived input and its outputs published, so a replay of the node's bag
+        sees the same event."""
+        self._feed(topic, msg)
+
+
 def attach_step(node, step, recorder=None):
     """Run ``step`` live on an rclpy node: subscribe its inputs, publish its outputs.
 
@@ -162,7 +222,12 @@ def attach_step(node, step, recorder=None):
     generated message classes, the same ones :func:`replay` gives it. With a
     ``recorder`` (:class:`eyehand_common.bag.BagRecorder`) the node records
     its own inputs (as the CDR bytes that arrived) and outputs in the order
-    the step saw them, the surest bag for a replay. Returns the publishers.
+    the step saw them, the surest bag for a replay. Inputs listed in
+    ``step.internal_inputs`` are not subscribed: the node itself hands them
+    over with the returned :meth:`AttachedStep.feed`. A message that cannot
+    be deserialised, or that makes the step raise, is dropped with a
+    rate-limited error (:class:`DropLog`): nothing a peer sends ends the node.
+    Returns the publishers ({topic: publisher}, an :class:`AttachedStep`).
     """
     from eyehand_common import messages
     from eyehand_common.interfaces import DEFAULT, TOPICS
@@ -170,6 +235,8 @@ def attach_step(node, step, recorder=None):
     _check_steps([step])
     types = dict(getattr(step, 'types', {}))
     qos = dict(getattr(step, 'qos', {}))
+    internal = tuple(getattr(step, 'internal_inputs', ()))
+    drop = DropLog(node.get_logger(), step_name(step))
 
     def contract(topic):
         if topic in TOPICS:
@@ -190,7 +257,14 @@ def attach_step(node, step, recorder=None):
         t_ns = node.get_clock().now().nanoseconds
         if recorder is not None:
             recorder.write(topic, data, t_ns)
-        for out_topic, out_msg in run_step(step, topic, msg, t_ns):
+        try:
+            outputs = run_step(step, topic, msg, t_ns)
+        except ReplayError:
+            raise
+        except Exception as exc:   # a step bug that a message triggers must not end the node
+            drop(topic, f'the step raised {type(exc).__name__}: {exc}')
+            return
+        for out_topic, out_msg in outputs:
             publishers[out_topic].publish(out_msg)
             if recorder is not None:
                 recorder.write(out_topic, out_msg, t_ns)
@@ -199,19 +273,28 @@ def attach_step(node, step, recorder=None):
         try:
             msg = messages.deserialize(data, messages.typename_of(cls))
         except messages.MalformedMessageError as exc:
-            node.get_logger().error(f'{step_name(step)}: dropped a sample on {topic}: {exc}')
+            drop(topic, f'malformed sample: {exc}')
             return
         handle(topic, msg, data)
 
     for topic in step.inputs:
         cls, profile = contract(topic)
+        if recorder is not None:
+            recorder.add_topic(topic, messages.typename_of(cls), profile)
+        if topic in internal:
+            continue
         if recorder is None:
             node.create_subscription(cls, topic, lambda msg, topic=topic: handle(topic, msg, None), profile)
         else:
-            recorder.add_topic(topic, messages.typename_of(cls), profile)
             node.create_subscription(cls, topic, lambda data, topic=topic, cls=cls: on_raw(topic, cls, data),
                                      profile, raw=True)
-    return publishers
+
+    def feed(topic, msg):
+        if topic not in internal:
+            raise ReplayError(f'{step_name(step)}: {topic} is not one of its internal_inputs')
+        handle(topic, msg, msg)
+
+    return AttachedStep(publishers, feed)
 
 
 class Mismatch(NamedTuple):
@@ -395,7 +478,9 @@ def replay(bag, steps, rtol=0.0, atol=0.0, ignore=(), progress=None):
                 replayed[out_topic].append((t_ns, out_msg))
     mismatches = compare_streams({t: [m for _, m in v] for t, v in recorded.items()},
                                  {t: [m for _, m in v] for t, v in replayed.items()}, rtol, atol, ignore)
-    return ReplayReport(fed, replayed, recorded, mismatches, tuple(sorted(listeners)))
+    # an internal input (a node's wall-clock expiry) is in a bag only when it happened
+    expected = [t for t, ss in listeners.items() if not all(t in getattr(s, 'internal_inputs', ()) for s in ss)]
+    return ReplayReport(fed, replayed, recorded, mismatches, tuple(sorted(expected)))
 
 
 STEP_ENTRY_POINTS = 'eyehand.replay_steps'

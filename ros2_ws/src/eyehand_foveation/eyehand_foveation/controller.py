@@ -91,16 +91,21 @@ class FoveationController:
 
     @classmethod
     def load(cls, path):
-        arrays = load_npz(path, KIND, VERSION, required=('W1_', 'vergence_geometry'))
+        """The controller saved at ``path``; ModelFileError (one line: the file, the reason, the
+        command that makes a good one) when it is missing, damaged or not a controller."""
+        path = os.fspath(path)
+        remedy = f'train_foveation --output {path}'
+        arrays = load_npz(path, KIND, VERSION, required=('W1_', 'vergence_geometry'), remedy=remedy)
         try:
             mlp = RpropMLP.from_state_arrays(arrays)
-            if mlp.W1_.shape[0] != len(INPUT_NAMES) or mlp.W2_.shape[1] != len(OUTPUT_NAMES):
-                raise ValueError(f'network is {mlp.W1_.shape[0]}-{mlp.W1_.shape[1]}-{mlp.W2_.shape[1]}, '
+            if mlp.W1_.ndim != 2 or mlp.W1_.shape[0] != len(INPUT_NAMES) or mlp.W2_.shape[1] != len(OUTPUT_NAMES):
+                raise ValueError(f'network is {"-".join(str(n) for n in mlp.W1_.shape + mlp.W2_.shape[1:])}, '
                                  f'expected {len(INPUT_NAMES)}-n-{len(OUTPUT_NAMES)}')
-            W, H, fx, cx, cy, w, h = (float(v) for v in arrays['vergence_geometry'])
+            W, H, fx, cx, cy, w, h = (float(v) for v in np.asarray(arrays['vergence_geometry']).ravel())
             geometry = SoftwareVergence((int(W), int(H)), fx, cx, cy, (int(w), int(h)))
-        except (KeyError, ValueError, TypeError) as exc:
-            raise ModelFileError(f'{path}: damaged {KIND!r} file ({exc})') from None
+        except (KeyError, ValueError, TypeError, IndexError, OverflowError) as exc:
+            raise ModelFileError(f'{path}: damaged {KIND!r} file ({" ".join(str(exc).split())[:80]}); make a good '
+                                 f'one with: {remedy}') from None
         model = cls(n_hidden=mlp.W1_.shape[1])
         model.mlp_ = mlp
         model.vergence_geometry_ = geometry

@@ -12,7 +12,12 @@ and QoS come from the interface contract (:mod:`eyehand_common.interfaces`);
 
 After each command the node waits until the joint states show the head at
 the commanded angles and at rest, then for a stereo pair stamped after
-that joint state, before re-identifying the target: no fixed sleeps.
+that joint state, before re-identifying the target: no fixed sleeps. A
+malformed input is dropped with a rate-limited error and the goal goes on;
+a goal ends on its settle timeout (input stamps), its wall-clock bound
+(``goal_wall_timeout_s``, a timer in the node) or a restarted simulator
+(the input clock jumping back), and a controller file the node cannot load
+stops it at start-up with one line and exit code 1.
 
 The per-message work is :class:`FoveationStep`, a core step for
 :mod:`eyehand_common.replay`: deterministic given its input messages (its
@@ -22,17 +27,19 @@ reproduces a run recorded with the ``bag_path`` parameter offline.
 """
 import math
 import os
+import time
 
 import numpy as np
 from eyehand_msgs.msg import FoveationResult, GazeState
+from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Float64MultiArray, Header, String
 
-from eyehand_common.images import from_image_msg, to_image_msg
+from eyehand_common.images import check_image_msg, from_image_msg, to_image_msg
 from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.node import EyehandNode, log_at, positive, run
-from eyehand_common.replay import ReplayError, attach_step, step_recorder
+from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
+from eyehand_common.replay import DropLog, ReplayError, attach_step, short_text, step_recorder
 
 from .controller import FoveationController, default_model_path
 from .saccade import SaccadeLoop
@@ -47,8 +54,18 @@ GAZE = '/foveation/gaze'
 RESULT = '/foveation/result'
 
 
+EXPIRE = '/foveation_node/expire'   # the node's wall-clock bound, an input of the step in its bag only
+MAX_GOAL_CHARS = 64                # a colour name; a longer goal is malformed and dropped
+
+
 def _stamp(header):
     return stamp_seconds(header.stamp)
+
+
+def _stamp_defect(header):
+    if not 0 <= header.stamp.nanosec < 1_000_000_000:
+        return f'header stamp nanosec {header.stamp.nanosec} outside [0, 1e9)'
+    return None
 
 
 class FoveationStep:
@@ -58,14 +75,26 @@ class FoveationStep:
     publish. Timeouts and output stamps come from the stamps of the input
     joint states and images (``t_ns``, the receive time, is not used), so
     the same inputs in the same order give the same outputs.
+
+    A malformed input (an image that is not a whole rgb8 image of the
+    camera's size, a joint state whose arrays do not match its names, a
+    non-finite gaze, an over-long goal) is dropped with a rate-limited
+    error; a goal goes on with the next good message. Input stamps lower
+    than the step's clock by more than ``clock_jump_tolerance_s`` are
+    dropped too, unless the joint states keep coming on the lower clock
+    (advancing ``clock_jump_confirm_s``): then the simulator restarted, the
+    goal in flight fails saying so, and the step carries on with the new
+    clock. The node's wall-clock bound arrives as a message on
+    :data:`EXPIRE` (``internal_inputs``), so it is in the bag and replays.
     """
 
     name = 'foveation_node'
     outputs = (PAN_TILT_COMMANDS, GAZE, RESULT)
+    internal_inputs = (EXPIRE,)
 
     def __init__(self, model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                  settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
-                 goal_topic=GOAL, logger=None):
+                 goal_topic=GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.centre_region = float(centre_region)
         self.max_saccades = int(max_saccades)
@@ -73,28 +102,36 @@ class FoveationStep:
         self.settle_velocity = float(settle_velocity_rad_s)
         self.settle_timeout = float(settle_timeout_s)
         self.stereo_tolerance = float(stereo_stamp_tolerance_s)
+        self.jump_tolerance = float(clock_jump_tolerance_s)
+        self.jump_confirm = float(clock_jump_confirm_s)
         self.goal_topic = goal_topic
         self.logger = logger
-        self.inputs = (LEFT_IMAGE, RIGHT_IMAGE, JOINT_STATES, goal_topic)
+        self.drop = DropLog(logger, self.name)
+        self.inputs = (LEFT_IMAGE, RIGHT_IMAGE, JOINT_STATES, EXPIRE, goal_topic)
         # every topic is in the interface contract but a renamed goal topic: it takes the goal's type and QoS
-        self.types = {goal_topic: TOPICS[GOAL].type}
+        self.types = {goal_topic: TOPICS[GOAL].type, EXPIRE: String}
         self.qos = {goal_topic: TOPICS[GOAL].qos}
         self.loop = None
+        self.goal_id = 0            # counts goals started: the node's wall-clock bound follows it
+        self.clock = None           # stamp (s) of the latest joint state or image: the step's clock
+        self.jump = None            # (first, latest) stamps of joint states on a lower clock, not yet confirmed
+        self._forget()
+        self.active = False
+
+    def _forget(self):
+        """Drop everything seen on the clock so far (a new goal keeps the head's last gaze)."""
         self.images = {'left': None, 'right': None}
         self.gaze = None            # (pan, tilt, stamp) of the last joint state
         self.settled_stamp = None   # stamp of the joint state that showed the head settled
         self.commanded = None
-        self.active = False
-        self.clock = None           # stamp (s) of the latest joint state or image: the step's clock
         self.waiting_since = None
-        self._nan_logged = -math.inf
 
     def _log(self, level, text):
         log_at(self.logger, level, text)
 
     # -- model ------------------------------------------------------------
     def load_model(self):
-        """Load the controller; raises ModelFileError naming the file."""
+        """Load the controller; raises ModelFileError naming the file and the command that makes one."""
         model = FoveationController.load(self.model_path)
         self.loop = SaccadeLoop(model, TargetVision(), self.centre_region, self.max_saccades)
         self._log('info', f'foveation controller {os.path.abspath(self.model_path)} '
@@ -105,8 +142,7 @@ class FoveationStep:
         try:
             self.load_model()
         except ModelFileError as exc:
-            self._log('error', f'cannot load the foveation controller: {exc} '
-                               f'(train one with train_foveation --output {self.model_path})')
+            self._log('error', f'cannot load the foveation controller: {exc}')
             self.loop = None
         return self.loop is not None
 
@@ -114,21 +150,86 @@ class FoveationStep:
     def __call__(self, topic, msg, t_ns):
         if topic == self.goal_topic:
             return self._on_goal(msg)
+        if topic == EXPIRE:
+            return self.expire(str(msg.data))
         if topic not in (JOINT_STATES, LEFT_IMAGE, RIGHT_IMAGE):
             return []
-        self.clock = _stamp(msg.header)
-        out = self._check_timeout()
+        defect = _stamp_defect(msg.header) or (self._joint_state_defect(msg) if topic == JOINT_STATES
+                                               else self._image_defect(msg))
+        if defect:
+            self.drop(topic, defect)
+            return []
+        out, stamp = [], _stamp(msg.header)
+        if self.clock is not None and stamp < self.clock - self.jump_tolerance:
+            if topic != JOINT_STATES or not self._jumped(stamp):
+                self.drop(topic, f'stamp {stamp:.3f} s is older than the clock ({self.clock:.3f} s)')
+                return []
+            out = self._clock_jumped(stamp)
+        self.jump = None
+        self.clock = stamp
+        out += self._check_timeout()
         if topic == JOINT_STATES:
             return out + self._on_joint_states(msg)
         return out + self._on_image('left' if topic == LEFT_IMAGE else 'right', msg)
+
+    def expire(self, reason):
+        """End the goal in flight with a failure result giving ``reason`` (the node's wall-clock bound)."""
+        if not self.active:
+            return []
+        return self._finish(False, reason)
+
+    def _jumped(self, stamp):
+        """True once joint states on a lower clock have advanced by ``clock_jump_confirm_s``: one old
+        message is a stale or bad one, a lower clock that runs is a restarted simulator."""
+        if self.jump is None or stamp < self.jump[1]:
+            self.jump = (stamp, stamp)
+        else:
+            self.jump = (self.jump[0], stamp)
+        return self.jump[1] - self.jump[0] >= self.jump_confirm
+
+    def _clock_jumped(self, stamp):
+        old = self.clock
+        self._log('warning', f'sim clock jumped back from {old:.1f} s to {stamp:.1f} s: '
+                             f'the simulator restarted; carrying on with the new clock')
+        self.clock = stamp
+        out = self._finish(False, f'sim clock jumped back from {old:.1f} s to {stamp:.1f} s') if self.active else []
+        self._forget()
+        return out
 
     def _header(self, frame_id=''):
         """Stamped with the input clock, never the wall clock: replays give the same stamps."""
         return Header(stamp=time_msg(0 if self.clock is None else self.clock), frame_id=frame_id)
 
+    # -- checks of arriving messages ------------------------------------------
+    def _joint_state_defect(self, msg):
+        n = len(msg.name)
+        for field in ('position', 'velocity', 'effort'):   # each empty or one value per name (sensor_msgs)
+            m = len(getattr(msg, field))
+            if m and m != n:
+                return f'{n} names and {m} {field} values'
+        names = list(msg.name)
+        if 'pan_joint' in names and 'tilt_joint' in names and len(msg.position) == n:
+            i, j = names.index('pan_joint'), names.index('tilt_joint')
+            pan, tilt = float(msg.position[i]), float(msg.position[j])
+            if not (math.isfinite(pan) and math.isfinite(tilt)):
+                return f'non-finite pan/tilt ({pan}, {tilt})'
+        return None
+
+    def _image_defect(self, msg):
+        defect = check_image_msg(msg, encodings=('rgb8',))
+        if defect is None and self.loop is not None:
+            W, H = self.loop.sv.camera_size
+            if (int(msg.width), int(msg.height)) != (W, H):
+                defect = f'{msg.width} x {msg.height} pixels, expected {W} x {H}'
+        return defect
+
     # -- goal and result --------------------------------------------------
     def _on_goal(self, msg):
         colour = str(msg.data).strip()
+        if len(colour) > MAX_GOAL_CHARS or not colour.isprintable():
+            self.drop(self.goal_topic, f'goal of {len(msg.data)} characters is no colour name: '
+                                       f'{short_text(msg.data, 40)}')
+            return []
         out = []
         if self.active:
             out = self._finish(False, f'superseded by a new goal {colour!r}')
@@ -137,8 +238,9 @@ class FoveationStep:
         try:
             self.loop.start(colour)
         except ValueError as exc:
-            return out + self._fail_now(colour, str(exc))
+            return out + self._fail_now(colour, short_text(str(exc), 200))
         self.active = True
+        self.goal_id += 1
         self.commanded = None
         self.settled_stamp = None
         self.waiting_since = None   # from the first stamped input after the goal
@@ -146,7 +248,7 @@ class FoveationStep:
         return out
 
     def _fail_now(self, colour, reason):
-        self._log('error', f'goal {colour!r} failed: {reason}')
+        self.drop.error('refused goal', f'goal {colour!r} failed: {reason}')   # a flood of bad goals: 1 line/s
         return self._result({'success': False, 'saccade_count': 0, 'goal_colour': colour,
                              'centre_region': self.centre_region, 'target_left': [math.nan] * 2,
                              'target_right': [math.nan] * 2, 'pan': math.nan, 'tilt': math.nan,
@@ -156,9 +258,12 @@ class FoveationStep:
         self.active = False
         if result is None:
             result = self.loop.result(False, reason, None, *(self.gaze[:2] if self.gaze else (math.nan, math.nan)))
-        self._log('info' if success else 'error',
-                  f'goal {self.loop.colour!r}: {"foveated" if success else "failed"} after '
-                  f'{result["saccade_count"]} saccades: {reason}')
+        text = (f'goal {self.loop.colour!r}: {"foveated" if success else "failed"} after '
+                f'{result["saccade_count"]} saccades: {reason}')
+        if success:
+            self._log('info', text)
+        else:   # a flood of goals superseding each other: one line a second
+            self.drop.error('failed goal', text)
         return self._result(result)
 
     def _result(self, r):
@@ -186,19 +291,16 @@ class FoveationStep:
             return self._finish(False, f'{what} within {self.settle_timeout:g} s')
         return []
 
-    # -- inputs -----------------------------------------------------------
+    # -- inputs (checked already) --------------------------------------------
     def _on_joint_states(self, msg):
         names = list(msg.name)
         try:
             i, j = names.index('pan_joint'), names.index('tilt_joint')
-            pan, tilt = float(msg.position[i]), float(msg.position[j])
-        except (ValueError, IndexError):
+        except ValueError:
             return []   # a joint state of other joints only (e.g. the arm)
-        if not (math.isfinite(pan) and math.isfinite(tilt)):
-            if self.active or self.clock - self._nan_logged > 1.0:   # at most once a second while idle
-                self._log('error', f'joint state with non-finite pan/tilt ({pan}, {tilt}): ignored')
-                self._nan_logged = self.clock
-            return self._finish(False, 'non-finite joint state for pan/tilt') if self.active else []
+        if len(msg.position) != len(names):
+            return []   # velocities or efforts only
+        pan, tilt = float(msg.position[i]), float(msg.position[j])
         stamp = _stamp(msg.header)
         velocity = msg.velocity if len(msg.velocity) == len(names) else None
         moving = velocity is not None and max(abs(float(velocity[i])), abs(float(velocity[j]))) > self.settle_velocity
@@ -219,19 +321,6 @@ class FoveationStep:
         return out
 
     def _on_image(self, eye, msg):
-        if not self.active:
-            self.images[eye] = msg
-            return []
-        try:
-            image = from_image_msg(msg)
-            if msg.encoding != 'rgb8':
-                raise ValueError(f'encoding {msg.encoding!r}, expected rgb8')
-            W, H = self.loop.sv.camera_size
-            if image.shape[:2] != (H, W):
-                raise ValueError(f'{image.shape[1]} x {image.shape[0]} pixels, expected {W} x {H}')
-        except ValueError as exc:
-            self._log('error', f'{eye} image rejected: {exc}')
-            return self._finish(False, f'bad {eye} image: {exc}')
         self.images[eye] = msg
         return self._try_step()
 
@@ -256,11 +345,13 @@ class FoveationStep:
 
 
 def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
-                settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL):
+                settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL,
+                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
     the keywords are the node's parameters."""
     step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
-                         settle_timeout_s, stereo_stamp_tolerance_s, goal_topic)
+                         settle_timeout_s, stereo_stamp_tolerance_s, goal_topic,
+                         clock_jump_tolerance_s=clock_jump_tolerance_s, clock_jump_confirm_s=clock_jump_confirm_s)
     try:
         return step.load_model()
     except ModelFileError as exc:
@@ -294,18 +385,42 @@ class FoveationNode(EyehandNode):
                                             'this close form a stereo pair (s)', range=(0.0, 1.0))
             goal_topic = self.declare('goal_topic', GOAL, 'Goal colour topic (std_msgs/String)',
                                       check=lambda v: None if v.startswith('/') else 'must be an absolute topic name')
+            self.wall_timeout = self.declare('goal_wall_timeout_s', 60.0, 'Fail a goal that has no result after '
+                                             'this much wall-clock time (s), whatever the inputs and their clock',
+                                             check=positive)
+            jump_tolerance = self.declare('clock_jump_tolerance_s', 1.0, 'Input stamps lower than the latest by more '
+                                          'than this (s) are a clock jump or a stale message', check=positive)
+            jump_confirm = self.declare('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance '
+                                        'this much (s) are a restarted simulator: the goal in flight fails and the '
+                                        'node carries on with the new clock', check=non_negative)
             bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
                                     'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
             self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,
-                                      settle_timeout, stereo_tolerance, goal_topic, logger=self.get_logger())
-            self.step._try_load_model()
+                                      settle_timeout, stereo_tolerance, goal_topic, logger=self.get_logger(),
+                                      clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm)
+            try:
+                self.step.load_model()
+            except ModelFileError as exc:
+                raise ModelFileError(f'foveation_node: cannot load the foveation controller: {exc}') from None
             self.recorder = step_recorder(bag_path)
-            attach_step(self, self.step, recorder=self.recorder)
+            self.attached = attach_step(self, self.step, recorder=self.recorder)
+            # wall time, not the node clock: the bound holds when /clock stops or restarts
+            self.goal_clock = (None, 0.0)   # (goal_id, monotonic time the timer first saw it)
+            self.create_timer(0.1, self.on_wall_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         except Exception:
             self.destroy_node()
             raise
         if bag_path:
             self.get_logger().info(f'recording inputs and outputs to {bag_path}')
+
+    def on_wall_timer(self):
+        step = self.step
+        if not step.active:
+            return
+        if self.goal_clock[0] != step.goal_id:
+            self.goal_clock = (step.goal_id, time.monotonic())
+        elif time.monotonic() - self.goal_clock[1] > self.wall_timeout:
+            self.attached.feed(EXPIRE, String(data=f'no result within {self.wall_timeout:g} s of wall-clock time'))
 
     def destroy_node(self):
         if self.recorder is not None:

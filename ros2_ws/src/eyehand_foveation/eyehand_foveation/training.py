@@ -94,6 +94,12 @@ def main(argv=None):
     if a.seed < 0 or a.refine_rounds < 0 or a.refine_noise < 0:
         p.error('--seed, --refine-rounds and --refine-noise must be >= 0')
     out = a.output or default_model_path()
+    if a.refine_from is not None:
+        try:   # before the collection: a bad file is one line at once, not a traceback minutes later
+            FoveationController.load(a.refine_from)
+        except ModelFileError as exc:
+            print(f'train_foveation: --refine-from {exc}', file=sys.stderr)
+            return 2
     model, report, samples = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
                           a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress,
                                    init_model=a.refine_from)

@@ -11,6 +11,13 @@ later. Brick poses and scene seeds come from ``generator(seed, 'eval')``.
 The driver talks to a running graph (``scripts/run_graph.sh`` starts one),
 or starts sim_node, foveation_node and grasp_node itself with
 ``--start-graph``.
+
+A trial lost to a node that died or restarted (seen in the ROS graph: the
+node's name gone, a new instance of it among the endpoints, or ``/clock``
+jumping back when sim_node restarts) is recorded as failed, outcome
+``node_lost`` with the reason; the driver then waits for the graph to be
+whole again (``--graph-timeout-s``) and goes on with the next trial. If it
+does not come back, the run stops with that error and the trials done.
 """
 import argparse
 import datetime
@@ -57,10 +64,27 @@ DISCOVERY_SETTLE_S = 1.0
 # ...and repeats a scene request the simulator has not answered in this long (a reset takes well under
 # a second; a repeated request of the same seed and pose rebuilds the same scene before the goal is sent).
 SCENE_REQUEST_REPEAT_S = 10.0
+# How often (wall clock) a waiting driver asks the ROS graph whether a node left or was replaced.
+GRAPH_CHECK_S = 0.5
+# The driver's topics: the endpoints each node has on them tell one instance of a node from the next (a
+# restarted node has new endpoint GIDs, while DDS may list the killed one until its lease runs out).
+WATCHED_TOPICS = (SCENE_REQUEST, FOVEATION_GOAL, CLOCK, SCENE_STATE, FOVEATION_RESULT, GRASP_RESULT)
+# Once the driver sees a restarted node whole, the other nodes may not have discovered it yet (a grasp
+# node that met the restarted sim's clock 1.6 s after the driver did failed the next trial with a clock
+# jump, on 2 loaded cores); DDS shows no remote match, so the driver gives them this long (wall clock).
+RESTART_SETTLE_S = 3.0
 
 
 class GraphError(RuntimeError):
     """The graph did not answer in time, or a node of it died."""
+
+
+class NodeLost(GraphError):
+    """A node of the graph left it or was restarted during a trial; ``nodes`` are the ones concerned."""
+
+    def __init__(self, reason, nodes):
+        super().__init__(reason)
+        self.nodes = tuple(nodes)
 
 
 def brick_poses(n, seed):
@@ -106,11 +130,106 @@ class TrialDriver(EyehandNode):
         for name, box in ((SCENE_STATE, self.scenes), (FOVEATION_RESULT, self.foveations), (GRASP_RESULT, self.grasps)):
             t = TOPICS[name]
             self.inboxes[name] = self.create_subscription(t.type, name, box.append, _inbox_qos(t.qos))
+        # the sim's clock as received (the node clock follows it too): a step back means sim_node restarted
+        self.last_clock_s, self.peak_clock_s, self.clock_jumps = None, 0.0, []
+        self.create_subscription(TOPICS[CLOCK].type, CLOCK, self.on_clock, TOPICS[CLOCK].qos)
+        self.watching, self.lost = False, None
+        self.known_endpoints, self.next_graph_check = None, 0.0
         self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
 
     def spin_once(self, timeout_s):
         self.executor_.spin_once(timeout_sec=timeout_s)
+
+    def on_clock(self, msg):
+        t = stamp_seconds(msg.clock)
+        if self.last_clock_s is not None and t < self.last_clock_s:
+            self.clock_jumps.append((self.last_clock_s, t))
+        self.last_clock_s = t
+        self.peak_clock_s = max(self.peak_clock_s, t)
+
+    def check_stamp(self, header, t_scene, what):
+        """A result stamped before the trial's scene comes from a sim clock that started over (its /clock
+        may reach the driver after the result does)."""
+        t = _stamp_s(header)
+        if 0.0 < t < t_scene - 1e-9:
+            raise NodeLost(f'sim_node restarted (sim clock jumped back from {max(t_scene, self.peak_clock_s):.1f} s '
+                           f'to {t:.1f} s, the stamp of the {what})', ['sim_node'])
+
+    def endpoints(self):
+        """{node name: {(topic, 'publisher' | 'subscription'): set of endpoint GIDs}} of the expected nodes."""
+        found = {n: {} for n in self.expected_nodes}
+        for topic in WATCHED_TOPICS:
+            for kind, infos in (('publisher', self.get_publishers_info_by_topic(topic)),
+                                ('subscription', self.get_subscriptions_info_by_topic(topic))):
+                for info in infos:
+                    if info.node_name in found:
+                        found[info.node_name].setdefault((topic, kind), set()).add(bytes(info.endpoint_gid))
+        return found
+
+    def remember_graph(self):
+        """Take the graph as it is now as the healthy one, against which later changes are faults."""
+        self.known_endpoints = self.endpoints()
+        self.clock_jumps.clear()
+        self.peak_clock_s = self.last_clock_s or 0.0
+        self.next_graph_check = 0.0
+
+    def graph_fault(self):
+        """NodeLost for a node that left or was replaced since :meth:`remember_graph`, else None."""
+        if self.clock_jumps:
+            before, after = self.clock_jumps[0]
+            return NodeLost(f'sim_node restarted (sim clock jumped back from {before:.1f} s to {after:.1f} s)',
+                            ['sim_node'])
+        if self.known_endpoints is None or time.monotonic() < self.next_graph_check:
+            return None
+        self.next_graph_check = time.monotonic() + GRAPH_CHECK_S
+        names = set(self.get_node_names())
+        gone = [n for n in self.expected_nodes if n not in names]
+        if gone:
+            return NodeLost(' and '.join(gone) + ' left the graph', gone)
+        now = self.endpoints()
+        for name, known in self.known_endpoints.items():
+            old = set().union(*known.values())
+            current = set().union(*now[name].values())
+            if current - old:
+                return NodeLost(f'{name} restarted (a new {name} joined the graph)', [name])
+            if old and not current:
+                return NodeLost(f'{name} left the graph (its endpoints are gone)', [name])
+        return None
+
+    def replaced(self, names):
+        """Whether each of ``names`` has a new instance with every endpoint the healthy one had."""
+        now = self.endpoints()
+        for name in names:
+            known = (self.known_endpoints or {}).get(name, {})
+            old = set().union(*known.values()) if known else set()
+            if any(not (now[name].get(key, set()) - old) for key in known):
+                return False
+        return True
+
+    def recover(self, lost, timeout_s, subscribers=1):
+        """After :class:`NodeLost` ``lost``: wait until the nodes concerned are back (new instances with all
+        their endpoints) and the graph is complete, then take it as the healthy one. A GraphError says what
+        is still missing after ``timeout_s``."""
+        end = time.monotonic() + timeout_s
+        while True:
+            self.clock_jumps.clear()   # the new sim's clock starting over is expected now
+            if not lost.nodes or self.replaced(lost.nodes):
+                break
+            if self.liveness is not None:
+                self.liveness()
+            if time.monotonic() > end:
+                raise GraphError(f'{lost}; not back within {timeout_s:g} s: no new '
+                                 + ', '.join(lost.nodes) + ' with all its topics')
+            self.spin_once(0.05)
+        try:
+            self.wait_for_graph(max(0.1, end - time.monotonic()), subscribers)
+        except GraphError as exc:
+            raise GraphError(f'{lost}; not back: {exc}') from None
+        settled = time.monotonic() + RESTART_SETTLE_S
+        while time.monotonic() < settled:
+            self.spin_once(0.05)
+        self.remember_graph()
 
     def destroy(self):
         self.executor_.shutdown()
@@ -124,10 +243,21 @@ class TrialDriver(EyehandNode):
     def wait(self, predicate, timeout_s, what):
         end = time.monotonic() + timeout_s
         while True:
+            if self.watching:
+                # before the answer: results that come after a restart (a goal ended by the clock jump) are
+                # the fault's, not the trial's
+                fault = self.graph_fault()
+                if fault is not None:
+                    raise fault
             value = predicate()
             if value:
+                if self.watching:   # an answer is only the trial's if no node was replaced meanwhile
+                    self.next_graph_check = 0.0
+                    fault = self.graph_fault()
+                    if fault is not None:
+                        raise fault
                 return value
-            if self.liveness is not None:
+            if self.liveness is not None:   # a process of --start-graph that ended stops the run
                 self.liveness()
             if time.monotonic() > end:
                 raise GraphError(f'{what}: nothing within {timeout_s:g} s')
@@ -199,23 +329,47 @@ class TrialDriver(EyehandNode):
         return heights
 
     def trial(self, index, scene_seed, pose, num_objects=0, lift_min_m=0.05, hold_s=1.0, timeout_s=120.0):
+        """One trial's record. A node lost meanwhile (:meth:`graph_fault`) ends it as outcome 'node_lost'
+        with the reason, and ``self.lost`` holds the NodeLost for :meth:`recover`."""
         start = time.monotonic()
         record = {'trial': int(index), 'scene_seed': int(scene_seed),
                   'brick_pose': {'x': float(pose[0]), 'y': float(pose[1]), 'yaw': float(pose[2])}}
+        self.lost = None
+        self.watching = True
+        try:
+            return self._trial(record, start, scene_seed, pose, num_objects, lift_min_m, hold_s, timeout_s)
+        except NodeLost as lost:
+            self.lost = lost
+            self.get_logger().error(f'trial {index} lost: {lost}')
+            record.setdefault('fixated', False)
+            record.setdefault('saccades', 0)
+            record.update(outcome='node_lost', reason=str(lost), lifted=False, grasped=False,
+                          seconds=round(time.monotonic() - start, 2))
+            return record
+        finally:
+            self.watching = False
+
+    def _trial(self, record, start, scene_seed, pose, num_objects, lift_min_m, hold_s, timeout_s):
         state = self.reset_scene(scene_seed, pose, num_objects, timeout_s)
         z0 = float(state.brick_pose.position.z)
+        t_scene = _stamp_s(state.header)
         record['brick_pose']['z'] = z0
         record['objects'] = len(state.objects)
+        # results of earlier trials are not kept: a FoveationResult carries its foveated image
+        # (the driver grew about 180 kB per trial in scripts/soak.py)
         del self.scenes[:-1]
-        n_fov, n_grasp = len(self.foveations), len(self.grasps)
+        del self.foveations[:], self.grasps[:]
+        n_fov, n_grasp = 0, 0
         self.goal_pub.publish(String(data=self.goal_colour))
         fov = self.wait(lambda: next((f for f in self.foveations[n_fov:] if f.goal_colour == self.goal_colour),
                                      None), timeout_s, f'{FOVEATION_RESULT} for goal {self.goal_colour!r}')
+        self.check_stamp(fov.header, t_scene, 'foveation result')
         record.update(fixated=bool(fov.success), saccades=int(fov.saccade_count),
                       centre_region=float(fov.centre_region),
                       gaze={'pan': float(fov.pan), 'tilt': float(fov.tilt), 'vergence': float(fov.vergence)})
         grasp = self.wait(lambda: self.grasps[n_grasp] if len(self.grasps) > n_grasp else None, timeout_s,
                           f'{GRASP_RESULT} after the foveation result')
+        self.check_stamp(grasp.header, t_scene, 'grasp result')
         plan = grasp.plan
         record.update(outcome=str(grasp.outcome), reason=str(grasp.reason), grasp_node_success=bool(grasp.success),
                       pre_grasp_posture=[float(v) for v in plan.pre_grasp_posture],
@@ -259,6 +413,7 @@ def format_table(records):
                      f'{"yes" if r["fixated"] else "no":>7} {r["saccades"]:>4} {r["outcome"]:>16} '
                      f'{"-" if lift is None else f"{lift * 1e3:.0f}":>7} {"yes" if r["grasped"] else "no":>5} '
                      f'{r["seconds"]:>6.1f}')
+    lines += [f'trial {r["trial"]} lost: {r["reason"]}' for r in records if r['outcome'] == 'node_lost']
     return '\n'.join(lines)
 
 
@@ -284,6 +439,16 @@ def write_json(path, data):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def exit_status(returncode):
+    """'exit code 2' or 'killed by SIGKILL' for a Popen returncode."""
+    if returncode is not None and returncode < 0:
+        try:
+            return f'killed by {signal.Signals(-returncode).name}'
+        except ValueError:
+            return f'killed by signal {-returncode}'
+    return f'exit code {returncode}'
 
 
 class GraphProcesses:
@@ -324,24 +489,46 @@ class GraphProcesses:
     def start(self):
         self.log_dir.mkdir(parents=True, exist_ok=True)
         for name in NODES:
-            exe = self.bin_dir / name
-            if not exe.exists():
-                self.stop()
-                raise GraphError(f'{exe} not found: run bash scripts/setup.sh')
-            log = open(self.log_dir / f'{name}.log', 'wb')
-            try:
-                self.procs[name] = subprocess.Popen(self.command(name), stdout=log, stderr=subprocess.STDOUT,
-                                                    env=self.env, start_new_session=True)
-            except OSError as exc:
-                self.stop()
-                raise GraphError(f'cannot start {name} ({" ".join(self.command(name))}): {exc}') from None
-            finally:
-                log.close()
+            self._launch(name, 'wb')
         return self
+
+    def _launch(self, name, mode):
+        exe = self.bin_dir / name
+        if not exe.exists():
+            self.stop()
+            raise GraphError(f'{exe} not found: run bash scripts/setup.sh')
+        log = open(self.log_dir / f'{name}.log', mode)
+        try:
+            self.procs[name] = subprocess.Popen(self.command(name), stdout=log, stderr=subprocess.STDOUT,
+                                                env=self.env, start_new_session=True)
+        except OSError as exc:
+            self.stop()
+            raise GraphError(f'cannot start {name} ({" ".join(self.command(name))}): {exc}') from None
+        finally:
+            log.close()
+
+    def kill(self, name, signum=signal.SIGKILL, timeout_s=10.0):
+        """Send ``signum`` to node ``name``'s process group and wait for it to end; returns its exit code."""
+        p = self.procs[name]
+        try:
+            os.killpg(p.pid, signum)
+        except ProcessLookupError:
+            pass
+        return p.wait(timeout_s)
+
+    def restart(self, name, signum=signal.SIGKILL):
+        """Kill node ``name`` (SIGKILL by default: a crash) and start it again, its log appended to."""
+        if name not in NODES:
+            raise GraphError(f'not a node of the graph: {name} (nodes: {", ".join(NODES)})')
+        self.kill(name, signum)
+        with open(self.log_dir / f'{name}.log', 'ab') as log:
+            log.write(f'--- restarted after signal {signal.Signals(signum).name} ---\n'.encode())
+        self._launch(name, 'ab')
+        return self.procs[name]
 
     def check(self):
         """Raise GraphError naming the node(s) that exited."""
-        dead = [f'{n} (exit code {p.returncode}, log {self.log_dir / (n + ".log")})'
+        dead = [f'{n} ({exit_status(p.returncode)}, log {self.log_dir / (n + ".log")})'
                 for n, p in self.procs.items() if p.poll() is not None]
         if dead:
             raise GraphError('node died: ' + ', '.join(dead))
@@ -392,14 +579,23 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
     try:
         driver = TrialDriver(liveness=liveness)
         driver.wait_for_graph(graph_timeout_s, subscribers)
+        driver.remember_graph()
         driver.get_logger().info(f'graph up; running {trials} trial(s), seed {seed}')
         with tqdm(total=trials, desc='eval_combined', unit='trial', disable=not progress, file=sys.stderr) as bar:
             for i in range(trials):
+                between = driver.graph_fault()   # a node lost between two trials costs no trial
+                if between is not None:
+                    driver.get_logger().warning(f'{between}: waiting for the graph')
+                    driver.recover(between, graph_timeout_s, subscribers)
                 records.append(driver.trial(i, scene_seeds[i], poses[i], num_objects, lift_min_m, hold_s, timeout_s))
                 bar.set_postfix(fixated=sum(r['fixated'] for r in records), grasped=sum(r['grasped'] for r in records))
                 bar.update(1)
                 if json_path:
                     write_json(json_path, summarise(records, seed))
+                if driver.lost is not None and i + 1 < trials:
+                    driver.get_logger().warning(f'{driver.lost}: waiting up to {graph_timeout_s:g} s for the graph')
+                    driver.recover(driver.lost, graph_timeout_s, subscribers)
+                    driver.get_logger().info('graph back; going on')
     except GraphError as exc:
         error = str(exc)
     except KeyboardInterrupt:

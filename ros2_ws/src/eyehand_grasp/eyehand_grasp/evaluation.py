@@ -18,7 +18,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from eyehand_common.io import save_json
+from eyehand_common.io import ModelFileError, save_json
 from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
@@ -160,8 +160,12 @@ def main(argv=None):
     parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
     parser.add_argument('--json', default=None, help='write the report here (atomically)')
     args = parser.parse_args(argv)
-    report = evaluate(args.train_seed, args.test_seed, args.patterns, args.test_patterns, args.units,
-                      args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models)
+    try:
+        report = evaluate(args.train_seed, args.test_seed, args.patterns, args.test_patterns, args.units,
+                          args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models)
+    except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
+        print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
+        return 2
     print(format_table(report))
     if args.json:
         save_json(args.json, report)

@@ -13,11 +13,13 @@ When the controller reports the trajectory done on ``/arm_controller/status``
 trajectory's header stamp) it closes the gripper
 (``/gripper_controller/commands``), waits for the fingers, lifts back to the pre-grasp posture and publishes one
 eyehand_msgs/GraspResult on ``/grasp/result``. Every failure (a failed or
-malformed foveation result, a wrong image, a missing or damaged model, a
-rejected trajectory, a timeout) is logged and ends in a failure result;
-the node keeps running. Types and QoS come from the interface contract
-(:mod:`eyehand_common.interfaces`); ``use_sim_time:=true`` runs the node on
-sim_node's ``/clock``.
+malformed foveation result, a rejected trajectory, a timeout on the
+joint-state clock or on the wall clock, a restarted simulator) is logged and
+ends in a failure result; a malformed input message is dropped with a
+rate-limited error; the node keeps running. A model file it cannot load
+stops it at start-up (one line, exit code 1). Types and QoS come from the
+interface contract (:mod:`eyehand_common.interfaces`); ``use_sim_time:=true``
+runs the node on sim_node's ``/clock``.
 
 The per-message work is :class:`GraspSequence`, a core step for
 :mod:`eyehand_common.replay`: deterministic given its input messages (its
@@ -29,18 +31,20 @@ import array
 import collections
 import math
 import os
+import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from eyehand_msgs.msg import ArmControllerStatus, GraspPlan, GraspResult
-from std_msgs.msg import Float64MultiArray, Header
+from rclpy.clock import Clock, ClockType
+from std_msgs.msg import Float64MultiArray, Header, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from eyehand_common.images import from_image_msg
+from eyehand_common.images import check_image_msg, from_image_msg
 from eyehand_common.interfaces import stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.node import EyehandNode, log_at, positive, run
-from eyehand_common.replay import attach_step, step_recorder
+from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
+from eyehand_common.replay import DropLog, attach_step, short_text, step_recorder
 from eyehand_sim import config
 from eyehand_sim import robot_model
 from eyehand_sim.camera_model import StereoHead
@@ -56,6 +60,7 @@ ARM_TRAJECTORY = '/arm_controller/joint_trajectory'
 GRIPPER_COMMANDS = '/gripper_controller/commands'
 GRASP_PLAN = '/grasp/plan'
 GRASP_RESULT = '/grasp/result'
+EXPIRE = '/grasp_node/expire'   # the node's wall-clock bound, an input of the step in its bag only
 
 # Both fingers pressing on the 24 mm brick leave about 24 mm between the pads;
 # an empty grip closes to GRIPPER_CLOSED.
@@ -161,15 +166,28 @@ class GraspSequence:
     successful foveation) -> approach (trajectory to the grasp posture sent)
     -> close (fingers closing) -> lift (trajectory to the pre-grasp posture
     sent) -> idle, with one GraspResult at the end of every attempt.
+
+    A malformed input (a left image that is not a whole rgb8 image, a joint
+    state whose arrays do not match its names, a bad stamp) is dropped with
+    a rate-limited error and the attempt goes on with the next good one.
+    Joint states stamped lower than the clock by more than
+    ``clock_jump_tolerance_s`` are dropped, unless they keep coming and
+    advance ``clock_jump_confirm_s`` on the lower clock: the simulator
+    restarted, the attempt in flight fails (outcome ``clock_jump``) and the
+    step carries on with the new clock. The node's wall-clock bound arrives
+    on :data:`EXPIRE` (``internal_inputs``), so it is in the bag and replays.
     """
 
     name = 'grasp_node'
-    inputs = (FOVEATION_RESULT, LEFT_IMAGE, ARM_STATUS, JOINT_STATES)
+    inputs = (FOVEATION_RESULT, LEFT_IMAGE, ARM_STATUS, JOINT_STATES, EXPIRE)
+    internal_inputs = (EXPIRE,)
+    types = {EXPIRE: String}
     outputs = (ARM_TRAJECTORY, GRIPPER_COMMANDS, GRASP_PLAN, GRASP_RESULT)
 
     def __init__(self, model_path=None, target_colour='red', gripper_close_s=2.0,
                  image_timeout_s=2.0, motion_timeout_s=30.0, held_min_opening=HELD_MIN_OPENING,
-                 max_velocity=config.ARM_MAX_VELOCITY, gaze_correction=True, logger=None):
+                 max_velocity=config.ARM_MAX_VELOCITY, gaze_correction=True, logger=None,
+                 clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.target_colour = target_colour
         self.gripper_close_s = float(gripper_close_s)
@@ -180,6 +198,11 @@ class GraspSequence:
         self.gaze_correction = bool(gaze_correction)
         self.head = StereoHead()
         self.logger = logger
+        self.drop = DropLog(logger, self.name)
+        self.jump_tolerance = float(clock_jump_tolerance_s)
+        self.jump_confirm = float(clock_jump_confirm_s)
+        self.jump = None           # (first, latest) joint-state stamps on a lower clock, not yet confirmed
+        self.attempts = 0          # counts attempts started: the node's wall-clock bound follows it
         self.model = None
         self.phase = 'idle'
         self.arm = None            # latest arm joint positions (6,)
@@ -210,7 +233,10 @@ class GraspSequence:
         self.phase = 'idle'
         self.attempt = None
         text = f'grasp {outcome}' + (f': {reason}' if reason else '')
-        self._log('info' if success else 'error', text)
+        if success:
+            self._log('info', text)
+        else:   # a flood of refused foveation results: one line a second per outcome
+            self.drop.error(outcome, text)
         msg = GraspResult(header=self._header(t), success=bool(success), outcome=outcome, reason=reason, plan=self._plan_msg(a),
                                    lift_height=float(lift_height))
         return [(GRASP_RESULT, msg)]
@@ -221,35 +247,85 @@ class GraspSequence:
             try:
                 self.model = EyeArmModel.load(self.model_path)
             except ModelFileError as exc:
-                raise ModelFileError(f'no usable eye-arm model: {exc} (train one with train_grasp --model '
-                                     f'{self.model_path})') from None
-            except Exception as exc:   # a damaged file can fail anywhere inside numpy
-                raise ModelFileError(f'no usable eye-arm model: {self.model_path}: damaged file '
-                                     f'({type(exc).__name__}: {exc})') from None
+                raise ModelFileError(f'no usable eye-arm model: {exc}') from None
             self._log('info', f'eye-arm model {os.path.abspath(self.model_path)} '
                               f'({self.model.rnn_.n_units} units, camera {self.model.camera_mode})')
         return self.model
 
     # -- the step -------------------------------------------------------------
     def __call__(self, topic, msg, t_ns):
+        if topic == EXPIRE:
+            return self.expire(str(msg.data))
         handler = {JOINT_STATES: self._on_joint_states, FOVEATION_RESULT: self._on_foveation,
                    LEFT_IMAGE: self._on_image, ARM_STATUS: self._on_status}.get(topic)
         if handler is None:
             return []
+        defect = self._defect(topic, msg)
+        if defect:
+            self.drop(topic, defect)
+            return []
         try:
             return handler(msg)
         except Exception as exc:   # a message that breaks the sequence ends the attempt, not the node
-            reason = f'{topic} message could not be used: {type(exc).__name__}: {exc}'
+            reason = f'{topic} message could not be used: {type(exc).__name__}: {short_text(str(exc))}'
             if self.attempt is None:
                 self._log('error', reason)
                 return []
             return self._finish(self.attempt, False, 'error', reason)
 
+    def expire(self, reason):
+        """End the attempt in flight with a failure result (outcome ``timeout``) giving ``reason``."""
+        if self.attempt is None:
+            return []
+        return self._finish(self.attempt, False, 'timeout', reason)
+
+    def _defect(self, topic, msg):
+        stamp = msg.header.stamp
+        if not 0 <= stamp.nanosec < 1_000_000_000:
+            return f'header stamp nanosec {stamp.nanosec} outside [0, 1e9)'
+        if topic == JOINT_STATES:
+            n = len(msg.name)
+            for field in ('position', 'velocity', 'effort'):   # each empty or one value per name (sensor_msgs)
+                m = len(getattr(msg, field))
+                if m and m != n:
+                    return f'{n} names and {m} {field} values'
+        elif topic == LEFT_IMAGE:
+            defect = check_image_msg(msg, encodings=('rgb8',))
+            if defect is None and self.model is not None:
+                width, height = self.model.image_settings_['image_size']
+                if (int(msg.width), int(msg.height)) != (width, height):
+                    defect = f'{msg.width} x {msg.height} pixels, the model was trained on {width} x {height}'
+            return defect
+        return None
+
+    def _jumped(self, stamp):
+        """True once joint states on a lower clock have advanced by ``clock_jump_confirm_s``: one old
+        message is a stale or bad one, a lower clock that runs is a restarted simulator."""
+        if self.jump is None or stamp < self.jump[1]:
+            self.jump = (stamp, stamp)
+        else:
+            self.jump = (self.jump[0], stamp)
+        return self.jump[1] - self.jump[0] >= self.jump_confirm
+
     def _on_joint_states(self, msg):
         names = list(msg.name)
         position = np.asarray(msg.position, dtype=float)
         if len(position) != len(names):
-            return []
+            return []   # velocities or efforts only
+        stamp, out = _stamp_s(msg.header), []
+        if self.clock is not None and stamp < self.clock - self.jump_tolerance:
+            if not self._jumped(stamp):
+                self.drop(JOINT_STATES, f'stamp {stamp:.3f} s is older than the clock ({self.clock:.3f} s)')
+                return []
+            old, self.clock = self.clock, stamp
+            self._log('warning', f'sim clock jumped back from {old:.1f} s to {stamp:.1f} s: the simulator '
+                                 f'restarted; carrying on with the new clock')
+            self.arm = self.opening = None
+            self.recent_images.clear()
+            if self.attempt is not None:
+                out = self._finish(self.attempt, False, 'clock_jump',
+                                   f'sim clock jumped back from {old:.1f} s to {stamp:.1f} s')
+        self.jump = None
         index = {n: i for i, n in enumerate(names)}
         if all(n in index for n in config.ARM_JOINTS):
             arm = position[[index[n] for n in config.ARM_JOINTS]]
@@ -257,16 +333,16 @@ class GraspSequence:
                 self.arm = arm
         if all(n in index for n in config.GRIPPER_JOINTS):
             self.opening = float(sum(position[index[n]] for n in config.GRIPPER_JOINTS))
-        self.clock = _stamp_s(msg.header)
-        return self._advance()
+        self.clock = stamp
+        return out + self._advance()
 
     def _on_foveation(self, msg):
-        a = {'goal_colour': str(msg.goal_colour)}
+        a = {'goal_colour': short_text(str(msg.goal_colour), 64)}
         if str(msg.goal_colour) != self.target_colour:
-            self._log('info', f'foveation result for {msg.goal_colour!r}: not the brick ({self.target_colour}), ignored')
+            self._log('info', f'foveation result for {short_text(str(msg.goal_colour), 40)}: not the brick '
+                              f'({self.target_colour}), ignored')
             return []
         if self.phase != 'idle':
-            self._log('warning', f'foveation result while {self.phase}: a grasp is in progress, result refused')
             return self._refuse(a, 'busy', f'a grasp is in progress ({self.phase})')
         if not msg.success:
             return self._finish(a, False, 'foveation_failed',
@@ -289,6 +365,7 @@ class GraspSequence:
                 return self._finish(a, False, 'rejected', f'foveation result unusable for the gaze '
                                                           f'correction: {exc}')
         self.attempt = a
+        self.attempts += 1
         self.phase = 'image'
         for image in self.recent_images:
             if _stamp_s(image.header) >= a['after']:
@@ -310,7 +387,7 @@ class GraspSequence:
 
     def _refuse(self, a, outcome, reason):
         # a refused request must not end the attempt in progress
-        self._log('error', f'grasp {outcome}: {reason}')
+        self.drop.error(outcome, f'grasp {outcome}: {reason}')
         msg = GraspResult(header=self._header(), success=False, outcome=outcome, reason=reason, plan=self._plan_msg(a), lift_height=0.0)
         return [(GRASP_RESULT, msg)]
 
@@ -356,17 +433,17 @@ class GraspSequence:
         return joint_trajectory(postures, start, header, self.max_velocity)
 
     def _on_status(self, msg):
+        word = STATUS_WORDS.get(msg.status)
+        if word is None:
+            self.drop(ARM_STATUS, f'status {msg.status} unknown')
+            return []
         if self.phase not in ('approach', 'lift'):
             return []
         a = self.attempt
         if (msg.trajectory_stamp.sec, msg.trajectory_stamp.nanosec) != a['trajectory_stamp']:
             return []       # about another trajectory
-        word = STATUS_WORDS.get(msg.status)
-        if word is None:
-            self._log('warning', f'arm controller status {msg.status} unknown: ignored')
-            return []
         if word in ('rejected', 'aborted'):
-            reason = f': {msg.reason}' if msg.reason else ''
+            reason = f': {short_text(str(msg.reason), 200)}' if msg.reason else ''
             return self._finish(a, False, word, f'the arm controller {word} the {self.phase} trajectory{reason}')
         if word != 'done':
             return []
@@ -419,10 +496,11 @@ class GraspSequence:
 
 
 def replay_step(model_path=None, target_colour='red', gripper_close_s=2.0, image_timeout_s=2.0,
-                motion_timeout_s=30.0, gaze_correction=True):
+                motion_timeout_s=30.0, gaze_correction=True, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
     """The grasp node's core step, for ``eyehand_replay --step eyehand_grasp.grasp_node:replay_step``."""
     return GraspSequence(model_path, target_colour, gripper_close_s, image_timeout_s, motion_timeout_s,
-                         gaze_correction=gaze_correction)
+                         gaze_correction=gaze_correction, clock_jump_tolerance_s=clock_jump_tolerance_s,
+                         clock_jump_confirm_s=clock_jump_confirm_s)
 
 
 class GraspNode(EyehandNode):
@@ -449,21 +527,42 @@ class GraspNode(EyehandNode):
             correction = self.declare('gaze_correction', True, 'Correct the foveated gaze by the target\'s '
                                       'remaining offset from the input-image centres before the recall (false: the '
                                       'paper\'s plain pan/tilt)')
+            self.wall_timeout = self.declare('attempt_wall_timeout_s', 120.0, 'Fail a grasp attempt that has no '
+                                             'result after this much wall-clock time (s), whatever the inputs and '
+                                             'their clock', check=positive)
+            jump_tolerance = self.declare('clock_jump_tolerance_s', 1.0, 'Joint states stamped lower than the latest '
+                                          'by more than this (s) are a clock jump or a stale message', check=positive)
+            jump_confirm = self.declare('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance '
+                                        'this much (s) are a restarted simulator: the attempt in flight fails and '
+                                        'the node carries on with the new clock', check=non_negative)
             bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
                                     'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
             self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
-                                      gaze_correction=correction, logger=self.get_logger())
+                                      gaze_correction=correction, logger=self.get_logger(),
+                                      clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm)
             try:
                 self.step._model()
             except ModelFileError as exc:
-                self.get_logger().error(f'{exc}; every grasp will fail until the file is there')
+                raise ModelFileError(f'grasp_node: {exc}') from None
             self.recorder = step_recorder(bag_path)
-            attach_step(self, self.step, recorder=self.recorder)
+            self.attached = attach_step(self, self.step, recorder=self.recorder)
+            # wall time, not the node clock: the bound holds when /clock stops or restarts
+            self.attempt_clock = (None, 0.0)   # (attempt number, monotonic time the timer first saw it)
+            self.create_timer(0.1, self.on_wall_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         except Exception:
             self.destroy_node()
             raise
         self.get_logger().info(f'grasp node ready: grasping foveated {colour!r} objects'
                                + (f'; recording to {bag_path}' if bag_path else ''))
+
+    def on_wall_timer(self):
+        step = self.step
+        if step.attempt is None:
+            return
+        if self.attempt_clock[0] != step.attempts:
+            self.attempt_clock = (step.attempts, time.monotonic())
+        elif time.monotonic() - self.attempt_clock[1] > self.wall_timeout:
+            self.attached.feed(EXPIRE, String(data=f'no result within {self.wall_timeout:g} s of wall-clock time'))
 
     def destroy_node(self):
         if self.recorder is not None:

@@ -110,20 +110,26 @@ class EyeArmModel:
 
     @classmethod
     def load(cls, path):
+        """The model saved at ``path``; ModelFileError (one line: the file, the reason, the command
+        that makes a good one) when it is missing, damaged or not an eye-arm model."""
+        path = os.fspath(path)
+        remedy = f'train_grasp --output {path}'
         required = ('meta', 'coder_low', 'coder_high', 'coder_scale', 'coder_params') + \
             tuple('rnn_' + k for k in AbstractRNN.ARRAY_NAMES)
-        arrays = load_npz(path, MODEL_KIND, MODEL_VERSION, required=required)
+        arrays = load_npz(path, MODEL_KIND, MODEL_VERSION, required=required, remedy=remedy)
         try:
             meta = json.loads(str(arrays['meta']))
             model = cls(**meta['params'])
             model.image_settings_ = meta['image_settings']
             model.coder_ = PatternCoder.from_state(arrays)
             model.rnn_ = AbstractRNN.from_arrays(arrays)
-        except (ValueError, KeyError, TypeError, np.linalg.LinAlgError) as exc:
-            raise ModelFileError(f'{os.fspath(path)}: damaged {MODEL_KIND!r} file ({exc})') from None
-        if model.rnn_.n_features_in_ != model.coder_.n_features:
-            raise ModelFileError(f'{os.fspath(path)}: model has {model.rnn_.n_features_in_} features, '
-                                 f'its coder {model.coder_.n_features}')
+            if model.rnn_.n_features_in_ != model.coder_.n_features:
+                raise ValueError(f'model has {model.rnn_.n_features_in_} features, its coder {model.coder_.n_features}')
+            # one recall: arrays of the wrong shape fail here, at load, not on the first grasp
+            model.recall(np.zeros((1, 2)), np.zeros((1, 4)))
+        except Exception as exc:   # a damaged file can fail anywhere inside numpy
+            raise ModelFileError(f'{path}: damaged {MODEL_KIND!r} file ({type(exc).__name__}: '
+                                 f'{" ".join(str(exc).split())[:80]}); make a good one with: {remedy}') from None
         return model
 
 

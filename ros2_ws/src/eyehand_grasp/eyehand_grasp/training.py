@@ -9,6 +9,7 @@ import argparse
 import sys
 import time
 
+from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
 from .collection import CAMERAS, MODES, PAPER_PATTERNS, load_patterns, patterns
@@ -33,10 +34,15 @@ def main(argv=None):
     parser.add_argument('--components', type=int, default=3)
     parser.add_argument('--ng-steps-per-sample', type=int, default=20, help='Neural Gas steps = this x patterns')
     parser.add_argument('--em-max-iter', type=int, default=100)
-    parser.add_argument('--model', default=None, help=f'output model file (default {default_model_path()})')
+    parser.add_argument('--output', '--model', dest='model', default=None,
+                        help=f'output model file (default {default_model_path()})')
     args = parser.parse_args(argv)
     if args.data:
-        data, path = load_patterns(args.data), args.data
+        try:
+            data, path = load_patterns(args.data), args.data
+        except ModelFileError as exc:
+            print(f'train_grasp: {exc}', file=sys.stderr)
+            return 2
     else:
         data, path = patterns(None, args.patterns, args.seed, 'train', args.mode, args.camera)
     n = len(data['grasp_postures'])

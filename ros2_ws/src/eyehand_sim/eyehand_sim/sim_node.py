@@ -44,6 +44,18 @@ Subscribes:
   other than a held brick. DONE when every joint is within
   ``goal_tolerance`` of the last point, ABORTED if that takes longer than
   ``goal_time`` or a scene request resets the scene.
+  The subscription takes the serialised message: more than
+  MAX_TRAJECTORY_POINTS (1,000) points or MAX_JOINT_NAMES names is
+  REJECTED from the header alone, before anything is parsed. The rest is
+  read, parsed and collision-checked in slices of CHECK_SLICE_S (2 ms) of
+  wall time between physics steps (world.PathCheck puts the world back
+  after every slice), so physics, /clock and /joint_states go on; ACCEPTED
+  comes when every segment is clear (a one-point trajectory usually in the
+  callback it arrives in). If the arm moved meanwhile, the way from its
+  posture to the first point is parsed and checked again at acceptance. A
+  newer trajectory or a scene request cancels a pending check (REJECTED,
+  ``replaced by trajectory ... before its check finished`` / ``scene reset
+  before its check finished``).
 - ``/pan_tilt_controller/commands`` (std_msgs/Float64MultiArray [pan, tilt],
   rad): clamped to the limits with a warning, reached at
   ``pan_tilt_max_speed``; another length or NaN is logged and ignored.
@@ -53,8 +65,17 @@ Subscribes:
   0 .. 0.07 m with a warning. Fingers stopped by an object are held 3 mm
   inside (config.GRIPPER_SQUEEZE): the brick is held by contact friction.
 - ``/sim/scene_request`` (eyehand_msgs/SceneRequest): a new scene from
-  ``seed`` (``num_objects`` 0 = the node's ``num_objects``), optionally the
-  brick at (brick_x, brick_y, brick_yaw); the arm goes home.
+  ``seed`` (``num_objects`` 0 = the node's ``num_objects``, at most
+  MAX_SCENE_OBJECTS), optionally the brick at (brick_x, brick_y,
+  brick_yaw); the arm goes home.
+
+A message that is malformed or refused is dropped with one logged line
+(error; warning for a clamp) that names the topic and the defect: numbers
+short (4 digits, 1e+308 not 309 digits), a peer's strings cut at 80
+characters, at most 6 values of an array, the line at most MAX_LOG_CHARS.
+Per topic at most LOG_BURST lines at once and LOG_RATE_HZ lines per second
+after that; the next line logged says how many were not. An exception that
+no check foresaw is caught the same way: nothing a peer sends ends the node.
 
 Parameters: ``ros2 param describe /sim_node <name>`` gives each one's
 description and range. The rates, speeds and tolerances can be set while
@@ -65,8 +86,11 @@ refused: the node is the clock.
 import array
 import dataclasses
 import math
+import struct
+import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from eyehand_common.images import to_image_msg
 from eyehand_common.interfaces import TOPICS, time_msg
 from eyehand_common.node import EyehandNode, ParameterError, non_negative, positive, run
@@ -90,6 +114,16 @@ MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
 START_TOLERANCE = 1e-3       # rad: a t = 0 first point this close to the posture is the start itself
 MAX_BURST_S = 0.02           # wall s of catch-up steps in one timer callback: commands are handled in between
 MAX_BACKLOG_S = 0.25         # wall s of due steps kept; an older backlog is dropped, not burst through
+# Longest trajectory: rclpy takes about 9 ms to turn a 1,000-point message into Python objects on the
+# spin thread (0.87 s for 100,000), so a longer one is rejected from its serialised length alone.
+MAX_TRAJECTORY_POINTS = 1000
+MAX_JOINT_NAMES = 64         # a trajectory with more names is rejected before they are read
+CHECK_SLICE_S = 0.002        # wall s of collision checking per physics timer callback
+MAX_SCENE_OBJECTS = 200      # largest num_objects of a scene request (as the num_objects parameter)
+LOG_BURST = 10               # log lines per topic at once; then LOG_RATE_HZ, the rest counted
+LOG_RATE_HZ = 1.0
+MAX_TEXT = 80                # characters of a peer's string (a joint name) in a log line
+MAX_LOG_CHARS = 400          # characters of one log line
 
 TRAJECTORY_TOPIC = '/arm_controller/joint_trajectory'
 STATUS_TOPIC = '/arm_controller/status'
@@ -104,6 +138,50 @@ JOINT_STATES_TOPIC = '/joint_states'
 # ---------------------------------------------------------------- pure parts
 class CommandRejected(ValueError):
     """A command the node does not execute; the message is the one logged reason."""
+
+
+def short_text(text, limit=MAX_TEXT):
+    """``text`` cut to ``limit`` characters, ending in '...' when cut."""
+    text = str(text)
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def num(value, spec='.4f'):
+    """A number in ``spec`` (None: repr), or in 4 significant digits when that is long (1e308 in .4f has 309 digits)."""
+    text = repr(float(value)) if spec is None else format(float(value), spec)
+    return text if len(text) <= 12 else format(float(value), '.4g')
+
+
+def values_text(values, first=6):
+    """At most ``first`` values of a sequence, short, and how many there are: '[0.1, nan, ... (1000 values)]'."""
+    n = len(values)
+    items = [num(v, 'g') for v in list(values[:first])]
+    return '[' + ', '.join(items) + (f', ... ({n} values)]' if n > first else ']')
+
+
+def names_text(names, first=6):
+    names = [short_text(n, 40) for n in list(names)[:first + 1]]
+    return ', '.join(names[:first]) + (', ...' if len(names) > first else '')
+
+
+class LogThrottle:
+    """Per key: LOG_BURST lines at once, then LOG_RATE_HZ lines per second; ``allow`` counts the rest."""
+
+    def __init__(self, burst=LOG_BURST, rate_hz=LOG_RATE_HZ, clock=time.monotonic):
+        self.burst, self.rate_hz, self.clock = burst, rate_hz, clock
+        self.tokens, self.stamp, self.suppressed = {}, {}, {}
+
+    def allow(self, key):
+        """(True, lines suppressed since the last allowed one) or (False, None) when this one is suppressed."""
+        now = self.clock()
+        tokens = min(self.burst, self.tokens.get(key, self.burst) + (now - self.stamp.get(key, now)) * self.rate_hz)
+        self.stamp[key] = now
+        if tokens < 1.0:
+            self.tokens[key] = tokens
+            self.suppressed[key] = self.suppressed.get(key, 0) + 1
+            return False, None
+        self.tokens[key] = tokens - 1.0
+        return True, self.suppressed.pop(key, 0)
 
 
 # ---------------------------------------------------------------- pure parts
@@ -160,10 +238,10 @@ def parse_trajectory(joint_names, points, start, max_velocity=config.ARM_MAX_VEL
     names = [str(n) for n in joint_names]
     unknown = [n for n in names if n not in ARM_JOINTS]
     if unknown:
-        raise CommandRejected(f'unknown joint name(s) {", ".join(unknown)}; the arm joints are {", ".join(ARM_JOINTS)}')
+        raise CommandRejected(f'unknown joint name(s) {names_text(unknown)}; the arm joints are {", ".join(ARM_JOINTS)}')
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
-        raise CommandRejected(f'joint name(s) given twice: {", ".join(repeated)}')
+        raise CommandRejected(f'joint name(s) given twice: {names_text(repeated)}')
     missing = [n for n in ARM_JOINTS if n not in names]
     if missing:
         raise CommandRejected(f'missing joint name(s) {", ".join(missing)}: a trajectory moves all six arm joints')
@@ -172,25 +250,34 @@ def parse_trajectory(joint_names, points, start, max_velocity=config.ARM_MAX_VEL
     order = [names.index(n) for n in ARM_JOINTS]
     # physics may leave a joint a hair past its limit; the path starts at the limit
     start = np.clip(np.asarray(start, dtype=float).reshape(6), limits[:, 0], limits[:, 1])
-    postures, times = [], []
-    for i, (positions, t) in enumerate(points):
-        positions = np.asarray(positions, dtype=float).reshape(-1)
-        if positions.size != len(names):
-            raise CommandRejected(f'point {i} has {positions.size} positions for {len(names)} joint names')
-        if not np.all(np.isfinite(positions)):
-            raise CommandRejected(f'point {i} has a non-finite position ({positions.tolist()})')
-        if not math.isfinite(t) or t < 0.0:
-            raise CommandRejected(f'point {i} has time_from_start {t} s; it must be finite and >= 0')
-        q = positions[order]
-        outside = np.flatnonzero((q < limits[:, 0]) | (q > limits[:, 1]))
-        if outside.size:
-            j = int(outside[0])
-            raise CommandRejected(f'point {i}: {ARM_JOINTS[j]} = {q[j]:.4f} rad outside its limits '
-                                  f'[{limits[j, 0]:.4f}, {limits[j, 1]:.4f}]')
-        postures.append(q)
-        times.append(float(t))
-    times = np.array(times)
-    postures = np.array(postures)
+    # whole arrays, not a loop per point; the first defect of the lowest point is the reason
+    sizes = np.fromiter((len(p) for p, _ in points), dtype=np.int64, count=len(points))
+    wrong_size = np.flatnonzero(sizes != len(names))
+    n = int(wrong_size[0]) if wrong_size.size else len(points)
+    postures = np.array([np.asarray(p, dtype=float) for p, _ in points[:n]], dtype=float).reshape(n, len(names))
+    times = np.array([float(t) for _, t in points[:n]], dtype=float)
+    defects = []   # (point, check order, reason)
+    bad = np.flatnonzero(~np.all(np.isfinite(postures), axis=1))
+    if bad.size:
+        i = int(bad[0])
+        defects.append((i, 1, f'point {i} has a non-finite position ({values_text(postures[i])})'))
+    bad = np.flatnonzero(~np.isfinite(times) | (times < 0.0))
+    if bad.size:
+        i = int(bad[0])
+        defects.append((i, 2, f'point {i} has time_from_start {num(times[i], None)} s; it must be finite and >= 0'))
+    postures = postures[:, order]
+    with np.errstate(invalid='ignore'):
+        outside = (postures < limits[:, 0]) | (postures > limits[:, 1])
+    rows = np.flatnonzero(np.any(outside, axis=1))
+    if rows.size:
+        i = int(rows[0])
+        j = int(np.flatnonzero(outside[i])[0])
+        defects.append((i, 3, f'point {i}: {ARM_JOINTS[j]} = {num(postures[i, j])} rad outside its limits '
+                              f'[{limits[j, 0]:.4f}, {limits[j, 1]:.4f}]'))
+    if n < len(points):
+        defects.append((n, 0, f'point {n} has {int(sizes[n])} positions for {len(names)} joint names'))
+    if defects:
+        raise CommandRejected(min(defects)[2])
     if np.all(times == 0.0):
         previous, t, timed = start, 0.0, []
         for q in postures:
@@ -209,15 +296,95 @@ def parse_trajectory(joint_names, points, start, max_velocity=config.ARM_MAX_VEL
     steps = np.diff(times)
     if np.any(steps <= 0.0):
         i = int(np.flatnonzero(steps <= 0.0)[0]) + 1
-        raise CommandRejected(f'time_from_start must increase: point {i} at {times[i]:g} s '
-                              f'after point {i - 1} at {times[i - 1]:g} s')
+        raise CommandRejected(f'time_from_start must increase: point {i} at {num(times[i], "g")} s '
+                              f'after point {i - 1} at {num(times[i - 1], "g")} s')
     return JointPath(np.concatenate([[0.0], times]), np.vstack([start[None, :], postures]))
 
 
 def trajectory_points(msg):
     """[(positions, time_from_start_s)] of a trajectory_msgs/JointTrajectory."""
-    return [(np.asarray(p.positions, dtype=float), p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
-            for p in msg.points]
+    return [(p.positions, p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec) for p in msg.points]
+
+
+class TrajectoryReader:
+    """A serialised trajectory_msgs/JointTrajectory (CDR bytes) read in slices.
+
+    rclpy takes about 13 ms to turn a 1,000-point trajectory into Python
+    objects in one call on the spin thread (0.87 s for 100,000 points); this
+    reads the header at once (``stamp``, ``joint_names``, ``count`` of
+    points), so an oversized trajectory is refused from its length alone,
+    and then ``read(deadline_s)`` takes the points' positions and
+    time_from_start until the deadline (velocities, accelerations and
+    efforts are skipped, as the node ignores them). ``points`` are
+    [(positions, time_from_start_s)] as :func:`parse_trajectory` takes
+    them. CommandRejected when the bytes are not such a message.
+    """
+
+    def __init__(self, data):
+        self.data = memoryview(data)
+        if len(self.data) < 12 or self.data[0] != 0 or self.data[1] not in (0, 1):
+            raise CommandRejected(f'malformed message ({len(self.data)} bytes, not a CDR JointTrajectory)')
+        self.e = '<' if self.data[1] == 1 else '>'
+        self.body = self.data[4:]
+        self.pos = 8
+        sec, nanosec = struct.unpack_from(self.e + 'iI', self.body, 0)
+        self.stamp = Time(sec=sec, nanosec=nanosec)
+        self._string()                     # header.frame_id
+        names = self._uint32()
+        if names > MAX_JOINT_NAMES:
+            raise CommandRejected(f'{names} joint names, more than {MAX_JOINT_NAMES}; the arm joints are '
+                                  f'{", ".join(ARM_JOINTS)}')
+        self.joint_names = [self._string() for _ in range(names)]
+        self.count = self._uint32()
+        self.points = []
+
+    def _need(self, size, what):
+        if size < 0 or self.pos + size > len(self.body):
+            raise CommandRejected(f'malformed message: {what} of {size} bytes at byte {self.pos + 4} '
+                                  f'of {len(self.data)}')
+
+    def _uint32(self):
+        self.pos = (self.pos + 3) & ~3
+        self._need(4, 'a length')
+        value = struct.unpack_from(self.e + 'I', self.body, self.pos)[0]
+        self.pos += 4
+        return value
+
+    def _string(self):
+        length = self._uint32()
+        self._need(length, 'a string')
+        text = bytes(self.body[self.pos:self.pos + length]).rstrip(b'\0').decode('utf-8', 'replace')
+        self.pos += length
+        return text
+
+    def _doubles(self, keep):
+        n = self._uint32()
+        if n == 0:
+            return np.zeros(0)
+        self.pos = (self.pos + 7) & ~7
+        self._need(8 * n, f'{n} doubles')
+        values = np.frombuffer(self.body, dtype=self.e + 'f8', count=n, offset=self.pos) if keep else None
+        self.pos += 8 * n
+        return values
+
+    @property
+    def done(self):
+        return len(self.points) == self.count
+
+    def read(self, deadline_s=None):
+        """Read points until ``deadline_s`` (perf_counter s; None: all); returns ``done``."""
+        while len(self.points) < self.count:
+            positions = self._doubles(True)
+            for _ in range(3):             # velocities, accelerations, effort
+                self._doubles(False)
+            self.pos = (self.pos + 3) & ~3
+            self._need(8, 'a time_from_start')
+            sec, nanosec = struct.unpack_from(self.e + 'iI', self.body, self.pos)
+            self.pos += 8
+            self.points.append((positions, sec + 1e-9 * nanosec))
+            if deadline_s is not None and len(self.points) % 50 == 0 and time.perf_counter() >= deadline_s:
+                break
+        return self.done
 
 
 def stamp_text(stamp):
@@ -231,12 +398,12 @@ def parse_pan_tilt(data):
     if data.size != 2:
         raise CommandRejected(f'pan/tilt command has {data.size} values, expected 2 ([pan, tilt] in rad); ignored')
     if not np.all(np.isfinite(data)):
-        raise CommandRejected(f'pan/tilt command {data.tolist()} is not finite; ignored')
+        raise CommandRejected(f'pan/tilt command {values_text(data)} is not finite; ignored')
     pan = float(np.clip(data[0], *config.PAN_LIMITS))
     tilt = float(np.clip(data[1], *config.TILT_LIMITS))
     warning = None
     if (pan, tilt) != (float(data[0]), float(data[1])):
-        warning = (f'pan/tilt command ({data[0]:.4f}, {data[1]:.4f}) rad clamped to ({pan:.4f}, {tilt:.4f}): '
+        warning = (f'pan/tilt command ({num(data[0])}, {num(data[1])}) rad clamped to ({pan:.4f}, {tilt:.4f}): '
                    f'pan limits [{config.PAN_LIMITS[0]:.4f}, {config.PAN_LIMITS[1]:.4f}], '
                    f'tilt limits [{config.TILT_LIMITS[0]:.4f}, {config.TILT_LIMITS[1]:.4f}]')
     return pan, tilt, warning
@@ -253,13 +420,13 @@ def parse_gripper(data):
         raise CommandRejected(f'gripper command has {data.size} values, expected 1 ([opening] in m) '
                               f'or 2 ([finger_left, finger_right] in m); ignored')
     if not np.all(np.isfinite(data)):
-        raise CommandRejected(f'gripper command {data.tolist()} is not finite; ignored')
+        raise CommandRejected(f'gripper command {values_text(data)} is not finite; ignored')
     targets = np.repeat(data / 2.0, 2) if data.size == 1 else data
     clamped = np.clip(targets, *FINGER_LIMITS)
     warning = None
     if not np.array_equal(clamped, targets):
         lo, hi = FINGER_LIMITS
-        warning = (f'gripper command {data.tolist()} clamped to finger positions {clamped.tolist()} m '
+        warning = (f'gripper command {values_text(data)} clamped to finger positions {values_text(clamped)} m '
                    f'(each finger {lo:g} .. {hi:g} m, opening {2 * lo:g} .. {2 * hi:g} m)')
     return float(clamped[0]), float(clamped[1]), warning
 
@@ -341,6 +508,22 @@ class RealTimePacer:
         self.steps += n
 
 
+@dataclasses.dataclass
+class PendingTrajectory:
+    """A trajectory being read (TrajectoryReader), parsed and collision-checked (world.PathCheck) in slices."""
+
+    reader: TrajectoryReader
+    path: JointPath = None
+    start: np.ndarray = None   # the arm posture the path was parsed from
+    check: object = None       # the PathCheck; True when the path has one posture (nothing to check)
+    held: bool = None
+    ignore: tuple = ()
+
+    @property
+    def stamp(self):
+        return self.reader.stamp
+
+
 # ------------------------------------------------------------------ node
 class SimNode(EyehandNode):
     """The world as an rclpy node (see the module docstring)."""
@@ -402,6 +585,8 @@ class SimNode(EyehandNode):
         self.path = None
         self.path_stamp = None
         self.path_start = 0.0
+        self.pending = None          # the trajectory whose collision check runs between physics steps
+        self.log_throttle = LogThrottle()
         self.joint_state_schedule = RateSchedule(self.param('joint_state_rate_hz'), 0.0)
         self.image_schedule = RateSchedule(self.param('image_rate_hz'), 0.0)
         scene_rate = self.param('scene_state_rate_hz')
@@ -411,9 +596,9 @@ class SimNode(EyehandNode):
             t = TOPICS[name]
             return self.create_publisher(t.type, t.name, t.qos)
 
-        def subscribe(name, callback):
+        def subscribe(name, callback, raw=False):
             t = TOPICS[name]
-            return self.create_subscription(t.type, t.name, callback, t.qos)
+            return self.create_subscription(t.type, t.name, self.guarded(name, callback), t.qos, raw=raw)
 
         self.image_pubs = {e: publisher(f'/stereo/{e}/image_raw') for e in EYES}
         self.info_pubs = {e: publisher(f'/stereo/{e}/camera_info') for e in EYES}
@@ -421,7 +606,7 @@ class SimNode(EyehandNode):
         self.clock_pub = publisher(CLOCK_TOPIC)
         self.status_pub = publisher(STATUS_TOPIC)
         self.scene_pub = publisher(SCENE_STATE_TOPIC)
-        subscribe(TRAJECTORY_TOPIC, self.on_trajectory)
+        subscribe(TRAJECTORY_TOPIC, self.on_trajectory, raw=True)   # its length is read before rclpy parses it
         subscribe(PAN_TILT_TOPIC, self.on_pan_tilt)
         subscribe(GRIPPER_TOPIC, self.on_gripper)
         subscribe(SCENE_REQUEST_TOPIC, self.on_scene_request)
@@ -452,45 +637,123 @@ class SimNode(EyehandNode):
         self.status_pub.publish(ArmControllerStatus(header=Header(stamp=self.sim_stamp()),
                                                     trajectory_stamp=trajectory_stamp, status=status, reason=reason))
 
-    def on_trajectory(self, msg):
-        stamp = msg.header.stamp
-        try:
-            start = self.world.arm_joints()
-            path = parse_trajectory(msg.joint_names, trajectory_points(msg), start, self.param('arm_max_velocity'))
-            ignore = (config.BRICK_NAME,) if self.world.brick_held() else ()
-            for k, (a, b) in enumerate(path.segments()):
-                if self.world.path_collides(a, b, ignore=ignore):
-                    where = 'the current posture' if k == 0 else f'point {k - 1}'
-                    raise CommandRejected(f'the linear joint path from {where} to point {k} collides '
-                                          f'with the table, the head, the floor or an object')
-        except CommandRejected as exc:
-            self.get_logger().error(f'trajectory {stamp_text(stamp)} rejected: {exc}')
-            self.publish_status(stamp, ArmControllerStatus.REJECTED, str(exc))
+    def report(self, topic, text, level='error'):
+        """One bounded log line about a message on ``topic``, at most LOG_BURST at once and LOG_RATE_HZ after."""
+        allowed, suppressed = self.log_throttle.allow(topic)
+        if not allowed:
             return
+        line = short_text(f'{topic}: {text}', MAX_LOG_CHARS)
+        if suppressed:
+            line += f' ({suppressed} more on {topic} not logged)'
+        # one call site per severity: rclpy refuses a severity change at one call site
+        if level == 'warning':
+            self.get_logger().warning(line)
+        else:
+            self.get_logger().error(line)
+
+    def guarded(self, topic, callback):
+        """``callback`` that logs, and does not raise, what a message makes go wrong (nothing a peer sends ends the node)."""
+        def run(msg):
+            try:
+                callback(msg)
+            except Exception as exc:   # a defect no check foresaw: the message is dropped, the node runs on
+                try:
+                    self.report(topic, f'message dropped: {type(exc).__name__}: {short_text(exc)}')
+                except Exception:
+                    pass
+        return run
+
+    def reject_trajectory(self, stamp, reason):
+        self.report(TRAJECTORY_TOPIC, f'trajectory {stamp_text(stamp)} rejected: {reason}')
+        self.publish_status(stamp, ArmControllerStatus.REJECTED, short_text(reason, MAX_LOG_CHARS))
+
+    def on_trajectory(self, data):
+        """A serialised JointTrajectory: refused at once when too long; read, parsed and checked in slices."""
+        try:
+            reader = TrajectoryReader(data)
+        except CommandRejected as exc:
+            self.report(TRAJECTORY_TOPIC, f'trajectory dropped: {exc}')
+            return
+        if reader.count > MAX_TRAJECTORY_POINTS:
+            self.reject_trajectory(reader.stamp, f'{reader.count} points, more than the limit of '
+                                                 f'{MAX_TRAJECTORY_POINTS}')
+            return
+        self.cancel_check(f'replaced by trajectory {stamp_text(reader.stamp)} before its check finished')
+        self.pending = PendingTrajectory(reader)
+        self.advance_check(time.perf_counter() + CHECK_SLICE_S)
+
+    def cancel_check(self, reason):
+        if self.pending is not None:
+            self.reject_trajectory(self.pending.stamp, reason)
+            self.pending = None
+
+    def advance_check(self, deadline_s):
+        """The pending trajectory read, parsed and collision-checked until ``deadline_s``; accepted or
+        rejected once that is done. Between slices the world is as physics left it."""
+        p = self.pending
+        try:
+            if not p.reader.read(deadline_s):
+                return
+            if p.path is None:
+                p.start = self.world.arm_joints()
+                p.path = parse_trajectory(p.reader.joint_names, p.reader.points, p.start,
+                                          self.param('arm_max_velocity'))
+        except CommandRejected as exc:
+            self.pending = None
+            self.reject_trajectory(p.stamp, str(exc))
+            return
+        held = self.world.brick_held()
+        if p.check is None or held != p.held:      # a brick grasped or let go meanwhile: check again
+            p.held, p.ignore = held, ((config.BRICK_NAME,) if held else ())
+            p.check = self.world.path_check(p.path.postures, p.ignore) if len(p.path.postures) > 1 else True
+        if p.check is not True and not p.check.run(deadline_s):
+            return
+        self.pending = None
+        path = p.path
+        if p.check is not True and p.check.collides:
+            self.reject_trajectory(p.stamp, self.collision_reason(p.check.segment))
+            return
+        now = self.world.arm_joints()
+        if float(np.max(np.abs(now - p.start))) > START_TOLERANCE:
+            # the arm moved while the waypoints were checked (a trajectory ran): the way there starts here
+            try:
+                path = parse_trajectory(p.reader.joint_names, p.reader.points, now, self.param('arm_max_velocity'))
+            except CommandRejected as exc:
+                self.reject_trajectory(p.stamp, str(exc))
+                return
+            if len(path.postures) > 1 and self.world.path_collides(path.postures[0], path.postures[1], p.ignore):
+                self.reject_trajectory(p.stamp, self.collision_reason(0))
+                return
         if self.path is not None:
             self.publish_status(self.path_stamp, ArmControllerStatus.ABORTED,
-                                f'replaced by trajectory {stamp_text(stamp)}')
-        self.path, self.path_stamp, self.path_start = path, stamp, self.sim_time
-        self.publish_status(stamp, ArmControllerStatus.ACCEPTED)
+                                f'replaced by trajectory {stamp_text(p.stamp)}')
+        self.path, self.path_stamp, self.path_start = path, p.stamp, self.sim_time
+        self.publish_status(p.stamp, ArmControllerStatus.ACCEPTED)
 
-    def parsed_command(self, parse, data):
+    @staticmethod
+    def collision_reason(k):
+        where = 'the current posture' if k == 0 else f'point {k - 1}'
+        return (f'the linear joint path from {where} to point {k} collides '
+                f'with the table, the head, the floor or an object')
+
+    def parsed_command(self, topic, parse, data):
         """``parse(data)`` without its warning (logged), or None when rejected (the reason logged)."""
         try:
             *values, warning = parse(data)
         except CommandRejected as exc:
-            self.get_logger().error(str(exc))
+            self.report(topic, str(exc))
             return None
         if warning:
-            self.get_logger().warning(warning)
+            self.report(topic, warning, 'warning')
         return values
 
     def on_pan_tilt(self, msg):
-        values = self.parsed_command(parse_pan_tilt, msg.data)
+        values = self.parsed_command(PAN_TILT_TOPIC, parse_pan_tilt, msg.data)
         if values is not None:
             self.pan_tilt_target = np.array(values)
 
     def on_gripper(self, msg):
-        values = self.parsed_command(parse_gripper, msg.data)
+        values = self.parsed_command(GRIPPER_TOPIC, parse_gripper, msg.data)
         if values is not None:
             self.world.command_fingers(*values)
 
@@ -502,25 +765,37 @@ class SimNode(EyehandNode):
             on_table = (config.TABLE_X[0] + half <= brick[0] <= config.TABLE_X[1] - half
                         and config.TABLE_Y[0] + half <= brick[1] <= config.TABLE_Y[1] - half)
             if not (all(math.isfinite(v) for v in brick) and on_table):
-                log.error(f'scene request rejected: brick pose {brick} is not finite or not on the table '
-                          f'(x in {config.TABLE_X}, y in {config.TABLE_Y} m, {half:.3f} m from the edge)')
+                self.report(SCENE_REQUEST_TOPIC, f'scene request rejected: brick pose ({num(brick[0])}, '
+                            f'{num(brick[1])}, {num(brick[2])}) is not finite or not on the table '
+                            f'(x in {config.TABLE_X}, y in {config.TABLE_Y} m, {half:.3f} m from the edge)')
                 return
+        if msg.num_objects > MAX_SCENE_OBJECTS:
+            self.report(SCENE_REQUEST_TOPIC, f'scene request rejected: num_objects {msg.num_objects}, more than '
+                        f'{MAX_SCENE_OBJECTS}')
+            return
         num_objects = int(msg.num_objects) or self.num_objects
         previous = (self.world.seed, self.world.num_objects)
+        self.cancel_check('scene reset before its check finished')
         try:
             self.world.reset(int(msg.seed), num_objects, brick if msg.place_brick else None)
         except (RuntimeError, ValueError) as exc:
-            log.error(f'scene request rejected: {exc}; restoring scene seed {previous[0]}')
+            self.report(SCENE_REQUEST_TOPIC, f'scene request rejected: {short_text(exc, 200)}; '
+                        f'restoring scene seed {previous[0]}')
             self.world.reset(*previous)
+            self.abort_for_reset()
+            self.publish_scene_state()
             return
+        self.abort_for_reset()
+        log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
+                 + (f', brick at ({num(brick[0])}, {num(brick[1])}, {num(brick[2])})' if msg.place_brick else ''))
+        self.publish_scene_state()
+
+    def abort_for_reset(self):
         if self.path is not None:
             self.publish_status(self.path_stamp, ArmControllerStatus.ABORTED, 'scene reset')
             self.path = None
         self.pan_tilt_target = np.array(self.world.pan_tilt())
         self.pan_tilt_velocity = np.zeros(2)
-        log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
-                 + (f', brick at {brick}' if msg.place_brick else ''))
-        self.publish_scene_state()
 
     # ------------------------------------------------------------- physics
     def on_physics_timer(self):
@@ -538,6 +813,8 @@ class SimNode(EyehandNode):
             self.pacer.done()
             if k + 1 < due and self.wall_s() > end:
                 break
+        if self.pending is not None:   # behind wall time: the smallest slice, physics comes first
+            self.advance_check(time.perf_counter() + (CHECK_SLICE_S if due <= 1 else 0.0))
 
     def physics_step(self):
         current = self.world.pan_tilt()

@@ -9,6 +9,7 @@ position-controlled motors in physics; a brick is held by the fingers'
 contact and friction only.
 """
 import math
+import time
 
 import numpy as np
 import pybullet as pb
@@ -91,7 +92,6 @@ class World:
         self._objects = {}          # name -> dict(id, colour, shape, size)
         self._steps = 0
         try:
-            self._build_static()
             self.reset(seed)
         except Exception:
             pb.disconnect(self.client)
@@ -155,9 +155,12 @@ class World:
         if num_objects is not None:
             self.num_objects = self._check_num_objects(num_objects)
         rng = generator(seed, 'scene')
-        for obj in self._objects.values():
-            self._pb(pb.removeBody, obj['id'])
+        # The whole world is rebuilt: removeBody frees neither the collision nor the visual shapes of a
+        # body (about 135 kB a scene of 31 objects, never returned; removeCollisionShape refuses a shape
+        # a removed body used), resetSimulation frees them all (about 9 ms more per reset).
+        self._pb(pb.resetSimulation)
         self._objects = {}
+        self._build_static()
         self._steps = 0
         self._held = False
         self.seed = int(seed)
@@ -488,36 +491,13 @@ class World:
         sinks more than config.HELD_BRICK_PENETRATION into anything, so
         setting it down on the table is allowed. The world is left as it was.
         """
-        q_from = np.asarray(q_from, dtype=float).reshape(6)
-        q_to = np.asarray(q_to, dtype=float).reshape(6)
-        ignore_ids = self._ids_of(ignore)
-        brick = self._objects[config.BRICK_NAME]['id']
-        held = self.brick_held()
-        if held:
-            ignore_ids.add(brick)
-            saved_brick = (self._pb(pb.getBasePositionAndOrientation, brick), self._pb(pb.getBaseVelocity, brick))
-            grasp_from_brick = np.linalg.inv(self.grasp_pose()) @ _pose_matrix(*saved_brick[0])
-        saved = self._pb(pb.getJointStates, self.arm_id, self._arm_idx)
-        n = max(1, int(math.ceil(np.max(np.abs(q_to - q_from)) / config.PATH_CHECK_STEP)))
-        try:
-            for k in range(n + 1):
-                q = q_from + (k / n) * (q_to - q_from)
-                for j, v in zip(self._arm_idx, q):
-                    self._pb(pb.resetJointState, self.arm_id, j, float(v), 0.0)
-                if held:
-                    T = self.grasp_pose() @ grasp_from_brick
-                    self._pb(pb.resetBasePositionAndOrientation, brick, T[:3, 3].tolist(), _quaternion_of(T[:3, :3]))
-                self._pb(pb.performCollisionDetection)
-                if self._colliding(ignore_ids) or (held and self._brick_colliding(ignore_ids - {brick})):
-                    return True
-            return False
-        finally:
-            for j, s in zip(self._arm_idx, saved):
-                self._pb(pb.resetJointState, self.arm_id, j, s[0], s[1])
-            if held:
-                self._pb(pb.resetBasePositionAndOrientation, brick, *saved_brick[0])
-                self._pb(pb.resetBaseVelocity, brick, *saved_brick[1])
-            self._pb(pb.performCollisionDetection)
+        check = self.path_check([q_from, q_to], ignore)
+        check.run()
+        return check.collides
+
+    def path_check(self, postures, ignore=()):
+        """A :class:`PathCheck` of the linear joint path through ``postures`` (n, 6), to run in slices."""
+        return PathCheck(self, postures, ignore)
 
     def move_arm(self, q_target, duration_s=None, check_collision=True, ignore=()):
         """Move the arm in physics along the linear joint path to ``q_target``.
@@ -581,3 +561,78 @@ class World:
             self.close()
         except Exception:
             pass
+
+
+class PathCheck:
+    """The collision check of a linear joint path through waypoints, run in bounded slices.
+
+    ``run(deadline_s)`` checks configurations (as :meth:`World.path_collides`
+    does, segment by segment) until ``time.perf_counter()`` passes
+    ``deadline_s`` (None: to the end) and puts the world back as it was
+    after every slice, so physics can step between slices. ``done`` once a
+    collision is found (``collides``, ``segment`` its index: 0 is postures[0]
+    -> postures[1]) or every segment is clear. ``configurations`` counts
+    those checked. Whether the brick is held is read at each slice.
+    """
+
+    def __init__(self, world, postures, ignore=()):
+        self.world = world
+        self.postures = np.asarray(postures, dtype=float).reshape(-1, 6)
+        if len(self.postures) < 2:
+            raise ValueError(f'a path needs at least 2 postures, got {len(self.postures)}')
+        self.ignore_ids = world._ids_of(ignore)
+        largest = np.max(np.abs(np.diff(self.postures, axis=0)), axis=1)
+        self.steps = np.maximum(1, np.ceil(largest / config.PATH_CHECK_STEP).astype(int))
+        self.segment, self.k = 0, 0        # the next configuration: segment, step within it
+        self.configurations = 0
+        self.collides = None
+        self.done = False
+
+    @property
+    def total(self):
+        """Configurations of the whole path (each segment's steps + 1)."""
+        return int(np.sum(self.steps + 1))
+
+    def run(self, deadline_s=None):
+        """Check until ``deadline_s`` (perf_counter seconds; at least one configuration); returns ``done``."""
+        if self.done:
+            return True
+        w = self.world
+        brick = w._objects[config.BRICK_NAME]['id']
+        held = w.brick_held()
+        ignore_ids = set(self.ignore_ids)
+        if held:
+            ignore_ids.add(brick)
+            saved_brick = (w._pb(pb.getBasePositionAndOrientation, brick), w._pb(pb.getBaseVelocity, brick))
+            grasp_from_brick = np.linalg.inv(w.grasp_pose()) @ _pose_matrix(*saved_brick[0])
+        saved = w._pb(pb.getJointStates, w.arm_id, w._arm_idx)
+        try:
+            while True:
+                n = int(self.steps[self.segment])
+                q_from, q_to = self.postures[self.segment], self.postures[self.segment + 1]
+                q = q_from + (self.k / n) * (q_to - q_from)
+                for j, v in zip(w._arm_idx, q):
+                    w._pb(pb.resetJointState, w.arm_id, j, float(v), 0.0)
+                if held:
+                    T = w.grasp_pose() @ grasp_from_brick
+                    w._pb(pb.resetBasePositionAndOrientation, brick, T[:3, 3].tolist(), _quaternion_of(T[:3, :3]))
+                w._pb(pb.performCollisionDetection)
+                self.configurations += 1
+                if w._colliding(ignore_ids) or (held and w._brick_colliding(ignore_ids - {brick})):
+                    self.collides, self.done = True, True
+                    return True
+                self.k += 1
+                if self.k > n:
+                    self.segment, self.k = self.segment + 1, 0
+                    if self.segment == len(self.steps):
+                        self.collides, self.done = False, True
+                        return True
+                if deadline_s is not None and time.perf_counter() >= deadline_s:
+                    return False
+        finally:
+            for j, s in zip(w._arm_idx, saved):
+                w._pb(pb.resetJointState, w.arm_id, j, s[0], s[1])
+            if held:
+                w._pb(pb.resetBasePositionAndOrientation, brick, *saved_brick[0])
+                w._pb(pb.resetBaseVelocity, brick, *saved_brick[1])
+            w._pb(pb.performCollisionDetection)

@@ -1,0 +1,324 @@
+"""The fault catalogue (issue 12): each class of bad input to each subscription of each node, sent by a
+separate client process (tests/fault_client.py) over the real middleware to one running graph.
+
+After each case: every node still runs; /joint_states (as the sim publishes it, seen by a monitor in this
+process) kept its rate within 20% of the sim's 50 Hz with no gap of 50 ms or more while the case ran; each
+node the case is aimed at logged an error for it (a clamped command: an error or a warning), under a flood
+far fewer lines than messages; every new log line is bounded (no 1 MB echo, no 309-digit number) and no
+traceback; and a foveation goal 'red' sent afterwards succeeds. A node that died is restarted before the
+next case, so one crash fails its own case only. The last test runs a full combined trial.
+The summary table is written at the end of the module (and to fault_catalogue.txt in the log folder).
+"""
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from fault_client import CASES, FAULT_FRAME, FLOOD
+
+pytestmark = [pytest.mark.catalogue, pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(900)]
+
+HERE = Path(__file__).resolve().parent
+JOINT_STATE_HZ = 50.0        # sim_node's default joint_state_rate_hz
+RATE_TOLERANCE = 0.2
+MAX_GAP_S = 0.05
+MAX_LINE_CHARS = 1000        # one concise line: no echoed megabyte
+MAX_DIGITS = 40              # no 309-digit number
+FLOOD_MAX_LINES = FLOOD // 20
+SETTLE_S = 1.0               # after the client's last message was acknowledged, before the checks
+GOAL_TIMEOUT_S = 40.0
+LEVEL = re.compile(r'^\[(ERROR|WARN|FATAL)\]')
+
+
+class JointStateMonitor:
+    """Wall-clock receive times of the sim's /joint_states, spun in a thread of its own."""
+
+    def __init__(self, rclpy):
+        from rclpy.executors import SingleThreadedExecutor
+
+        from eyehand_common.interfaces import TOPICS
+        t = TOPICS['/joint_states']
+        self.node = rclpy.create_node('fault_catalogue_monitor')
+        self.times = []
+        self.node.create_subscription(t.type, t.name, self.on_joint_states, t.qos)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.spin, daemon=True)
+        self.thread.start()
+
+    def spin(self):
+        from rclpy.executors import ExternalShutdownException
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:   # rclpy shut down under an interrupt
+            pass
+
+    def on_joint_states(self, msg):
+        if msg.header.frame_id != FAULT_FRAME:
+            self.times.append(time.monotonic())
+
+    def window(self, t0, t1):
+        """(rate Hz, longest gap s) of the receptions in [t0, t1], the edges counted as gaps too."""
+        ts = [t for t in list(self.times) if t0 <= t <= t1]
+        edges = [t0] + ts + [t1]
+        gap = max(b - a for a, b in zip(edges[:-1], edges[1:]))
+        return len(ts) / (t1 - t0), gap
+
+    def steady(self, timeout_s):
+        """Wait until the last 10 receptions came at the nominal rate (no catch-up after a scene reset)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            ts = self.times[-10:]
+            if len(ts) == 10 and time.monotonic() - ts[-1] < 0.04 and max(
+                    b - a for a, b in zip(ts[:-1], ts[1:])) < 0.03:
+                return True
+            time.sleep(0.02)
+        return False
+
+    def close(self):
+        self.executor.shutdown()
+        self.thread.join(5)
+        self.node.destroy_node()
+
+
+class Catalogue:
+    def __init__(self, graph, driver, monitor, client, log_dir, scene):
+        self.graph, self.driver, self.monitor, self.client = graph, driver, monitor, client
+        self.log_dir, self.scene = log_dir, scene
+        self.results = []
+        self.pending_grasp = None   # len(driver.grasps) when a successful goal may have started a grasp
+        self._grasps_seen = (0, time.monotonic())
+
+    def last_grasp_s(self):
+        """Wall time at which the number of grasp results last changed."""
+        n = len(self.driver.grasps)
+        if n != self._grasps_seen[0]:
+            self._grasps_seen = (n, time.monotonic())
+        return self._grasps_seen[1]
+
+    def log_size(self, name):
+        return (self.log_dir / f'{name}.log').stat().st_size
+
+    def new_lines(self, name, offset):
+        with open(self.log_dir / f'{name}.log', 'rb') as f:
+            f.seek(offset)
+            return f.read().decode('utf-8', 'replace').splitlines()
+
+    def restart_dead(self):
+        from eyehand_grasp.combined import NODES
+        restarted = []
+        for name in NODES:
+            p = self.graph.procs[name]
+            if p.poll() is None:
+                continue
+            with open(self.log_dir / f'{name}.log', 'ab') as log:
+                log.write(f'\n--- fault catalogue: restarting {name} (exit code {p.returncode}) ---\n'.encode())
+                log.flush()
+                self.graph.procs[name] = subprocess.Popen(self.graph.command(name), stdout=log,
+                                                          stderr=subprocess.STDOUT, env=self.graph.env,
+                                                          start_new_session=True)
+            restarted.append(name)
+        if restarted:
+            self.driver.wait_for_graph(90)
+        return restarted
+
+    def prepare(self):
+        """The graph idle in the catalogue's scene: dead nodes restarted, the arm home, no grasp running."""
+        notes = []
+        restarted = self.restart_dead()
+        if restarted:
+            notes.append('restarted ' + ', '.join(restarted))
+            self.pending_grasp = None
+        seed, pose = self.scene
+        self.driver.reset_scene(seed, pose, 0, 30.0)
+        if self.pending_grasp is not None:
+            try:
+                self.driver.wait(lambda: len(self.driver.grasps) > self.pending_grasp, 40.0,
+                                 'the grasp node ending the grasp started by the last goal')
+            except Exception as exc:   # noted, not failed: the next checks show whether it matters
+                notes.append(str(exc))
+            self.pending_grasp = None
+        # and quiet: a grasp started by a fake or late foveation result ends before the case
+        try:
+            self.driver.wait(lambda: time.monotonic() - self.last_grasp_s() > 1.5, 40.0, 'no grasp result for 1.5 s')
+        except Exception as exc:
+            notes.append(str(exc))
+        if not self.monitor.steady(3.0):
+            notes.append('/joint_states not steady 3 s after the scene reset')
+        return notes
+
+    def send(self, name, readers):
+        self.client.stdin.write(f'CASE {name} {readers}\n')
+        self.client.stdin.flush()
+
+    def answer(self, timeout_s=90.0):
+        """The client's next line (it answers every case; a dead client is a harness error)."""
+        line = self.client.stdout.readline()
+        if not line:
+            raise RuntimeError(f'fault client ended (exit code {self.client.poll()})')
+        return line.split()
+
+    def goal(self):
+        """Publish the goal 'red'; returns a function that waits for its result (None on timeout)."""
+        from std_msgs.msg import String
+        d = self.driver
+        before, grasps = len(d.foveations), len(d.grasps)
+        d.goal_pub.publish(String(data='red'))
+
+        def result():
+            try:
+                r = d.wait(lambda: next((f for f in d.foveations[before:] if f.goal_colour == 'red'), None),
+                           GOAL_TIMEOUT_S, 'foveation result for goal red')
+            except Exception as exc:
+                return None, str(exc)
+            if r.success:
+                self.pending_grasp = grasps
+            return r, ''
+        return result
+
+    def run(self, name):
+        from eyehand_grasp.combined import NODES
+        case = CASES[name]
+        failures = []
+        notes = self.prepare()
+        readers = len(_subscribers(case.topic))
+        offsets = {n: self.log_size(n) for n in NODES}
+        t0 = time.monotonic()
+        self.send(name, readers)
+        pending = self.goal() if case.during_goal else None
+        words = self.answer()
+        if words[0] != 'DONE':
+            failures.append('client: ' + ' '.join(words[2:]))
+        elif words[4] != 'acked':
+            failures.append('not every reader acknowledged the messages within 20 s')
+        time.sleep(SETTLE_S)
+        t1 = time.monotonic()
+        rate, gap = self.monitor.window(t0, t1)
+        dead = [n for n in NODES if self.graph.procs[n].poll() is not None]
+        if dead:
+            failures.append('died: ' + ', '.join(f'{n} (exit {self.graph.procs[n].returncode})' for n in dead))
+        if abs(rate - JOINT_STATE_HZ) > RATE_TOLERANCE * JOINT_STATE_HZ:
+            failures.append(f'/joint_states at {rate:.1f} Hz')
+        if gap >= MAX_GAP_S:
+            failures.append(f'/joint_states gap {gap * 1e3:.0f} ms')
+        logged = {}
+        for n in NODES:
+            lines = self.new_lines(n, offsets[n])
+            levels = [m.group(1) for m in map(LEVEL.match, lines) if m]
+            logged[n] = (levels.count('ERROR') + levels.count('FATAL'), levels.count('WARN'))
+            long_lines = [len(s) for s in lines if len(s) > MAX_LINE_CHARS]
+            if long_lines:
+                failures.append(f'{n} logged a {max(long_lines)}-char line')
+            digits = max((len(m) for s in lines for m in re.findall(r'\d+', s)), default=0)
+            if digits >= MAX_DIGITS:
+                failures.append(f'{n} logged a {digits}-digit number')
+            if any('Traceback' in s for s in lines):
+                failures.append(f'{n} logged a traceback')
+            if case.count >= FLOOD and sum(logged[n]) > FLOOD_MAX_LINES:
+                failures.append(f'{n} logged {sum(logged[n])} error/warning lines for {case.count} messages')
+        for n in case.nodes:
+            errors, warnings = logged[n]
+            if case.expect == 'error' and errors == 0:
+                failures.append(f'{n} logged no error' + (f' ({warnings} warnings)' if warnings else ''))
+            if case.expect == 'warn' and errors + warnings == 0:
+                failures.append(f'{n} logged no error or warning')
+        if pending is None and not dead:
+            if case.expect == 'warn' and case.nodes == ('sim_node',):
+                # a clamped command was executed (the head or fingers at a limit): the goal starts from home
+                self.driver.reset_scene(*self.scene, 0, 30.0)
+            pending = self.goal()
+        goal_ok = False
+        if pending is not None:
+            result, why = pending()
+            goal_ok = result is not None and bool(result.success)
+            if not goal_ok:
+                failures.append('goal red: ' + (why or f'failed after {result.saccade_count} saccades'))
+        else:
+            failures.append('goal red: not sent (a node died)')
+        row = {'case': name, 'topic': case.topic, 'messages': case.count, 'rate_hz': rate, 'gap_ms': gap * 1e3,
+               'logged': {n: logged[n] for n in case.nodes}, 'alive': not dead, 'goal': goal_ok,
+               'failures': failures, 'notes': notes}
+        self.results.append(row)
+        return row
+
+
+def _subscribers(topic):
+    """The nodes of the graph subscribing ``topic`` (how many readers the client waits for)."""
+    return {'/arm_controller/joint_trajectory': ['sim_node'], '/pan_tilt_controller/commands': ['sim_node'],
+            '/gripper_controller/commands': ['sim_node'], '/sim/scene_request': ['sim_node'],
+            '/stereo/left/image_raw': ['foveation_node', 'grasp_node'],
+            '/stereo/right/image_raw': ['foveation_node'],
+            '/joint_states': ['foveation_node', 'grasp_node', 'fault_catalogue_monitor'],
+            '/foveation/goal': ['foveation_node'], '/foveation/result': ['grasp_node', 'eval_combined'],
+            '/arm_controller/status': ['grasp_node']}[topic]
+
+
+def summary_table(results):
+    lines = [f'{"case":<36} {"topic":<34} {"msgs":>6} {"Hz":>5} {"gap ms":>6} {"errors/warnings":<26} '
+             f'{"alive":>5} {"goal":>4}  verdict']
+    for r in results:
+        logged = ' '.join(f'{n.split("_")[0]}:{e}/{w}' for n, (e, w) in r['logged'].items())
+        verdict = 'pass' if not r['failures'] else 'FAIL: ' + '; '.join(r['failures'])
+        lines.append(f'{r["case"]:<36} {r["topic"]:<34} {r["messages"]:>6} {r["rate_hz"]:>5.1f} {r["gap_ms"]:>6.0f} '
+                     f'{logged:<26} {"yes" if r["alive"] else "NO":>5} {"ok" if r["goal"] else "NO":>4}  {verdict}')
+    failed = sum(1 for r in results if r['failures'])
+    lines.append(f'{len(results)} cases, {len(results) - failed} passed, {failed} failed')
+    return '\n'.join(lines)
+
+
+@pytest.fixture(scope='module')
+def catalogue(ros, models, tmp_path_factory, request):
+    from eyehand_grasp.combined import GraphProcesses, TrialDriver, brick_poses
+
+    log_dir = tmp_path_factory.mktemp('fault_catalogue')
+    fov_path, grasp_path = models
+    env = dict(os.environ, PYTHONUNBUFFERED='1')   # the session's ROS_DOMAIN_ID (conftest)
+    graph = GraphProcesses(log_dir, fov_path, grasp_path, env=env).start()
+    monitor = driver = client = None
+    poses, seeds = brick_poses(1, 0)   # the scene of test_graph_e2e's trial, which fixates and grasps
+    try:
+        monitor = JointStateMonitor(ros)
+        driver = TrialDriver(liveness=graph.check)
+        driver.wait_for_graph(120)
+        client = subprocess.Popen([sys.executable, str(HERE / 'fault_client.py')], stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, stderr=open(log_dir / 'fault_client.log', 'w'),
+                                  text=True, env=env, start_new_session=True)
+        assert client.stdout.readline().strip() == 'READY'
+        cat = Catalogue(graph, driver, monitor, client, log_dir, (int(seeds[0]), poses[0]))
+        yield cat
+    finally:
+        if client is not None and client.poll() is None:
+            client.stdin.write('QUIT\n')
+            client.stdin.flush()
+            try:
+                client.wait(10)
+            except subprocess.TimeoutExpired:
+                client.kill()
+        if driver is not None:
+            driver.destroy()
+        if monitor is not None:
+            monitor.close()
+        codes = graph.stop()
+        text = summary_table(cat.results) if 'cat' in locals() else 'no case ran'
+        (log_dir / 'fault_catalogue.txt').write_text(text + f'\nexit codes at the end: {codes}\n')
+        capture = request.config.pluginmanager.get_plugin('capturemanager')
+        with capture.global_and_fixture_disabled():
+            print('\nfault catalogue (' + str(log_dir) + '):\n' + text + f'\nexit codes: {codes}', flush=True)
+
+
+@pytest.mark.parametrize('name', list(CASES))
+def test_bad_input_is_dropped_and_the_graph_carries_on(catalogue, name):
+    row = catalogue.run(name)
+    assert not row['failures'], f'{name}: ' + '; '.join(row['failures'])
+
+
+def test_a_combined_trial_after_the_catalogue_grasps_the_brick(catalogue):
+    catalogue.prepare()
+    seed, pose = catalogue.scene
+    record = catalogue.driver.trial(0, seed, pose, timeout_s=60.0)
+    assert record['fixated'] and record['grasped'], {k: record.get(k) for k in ('fixated', 'outcome', 'reason', 'lift_m')}
