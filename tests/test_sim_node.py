@@ -293,7 +293,10 @@ def test_trajectory_is_linear_in_joint_space_and_arrives_within_a_tenth_of_a_deg
     velocities = np.array([m.velocity[:6] for m in sim.joint_states[start:]])
     np.testing.assert_allclose(velocities[midway], np.tile((pre - home) / 2.0, (midway.sum(), 1)),
                                atol=0.01 * np.abs(pre - home).max() / 2.0)
-    assert np.abs(velocities[-1]).max() < 1e-3
+    # at rest a moment after DONE (physics still settles the last 1e-3 rad right at it)
+    settled = stamp_seconds(done.header.stamp) + 0.2
+    sim.spin_until(lambda: sim.sim_now() >= settled, what='a joint state 0.2 s after done')
+    assert np.abs(np.asarray(sim.joint_states[-1].velocity[:6])).max() < 1e-3
 
     # joint names in another order, two waypoints, all times zero (timed by the max velocity)
     names = list(reversed(ARM_JOINTS))
