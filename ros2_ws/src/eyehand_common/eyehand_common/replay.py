@@ -185,6 +185,28 @@ class DropLog:
             self.logger.error(text + more)
 
 
+class ClockRestart:
+    """Stamps on a lower clock than a step's that keep coming: the simulator restarted.
+
+    One old stamp is a stale or bad message; joint states whose lower clock
+    advances by ``confirm_s`` are a new simulator. ``confirmed(stamp)`` is
+    called with each such stamp, ``reset()`` when a stamp is on time again.
+    """
+
+    def __init__(self, confirm_s):
+        self.confirm_s = float(confirm_s)
+        self.first = self.latest = None
+
+    def confirmed(self, stamp):
+        if self.first is None or stamp < self.latest:
+            self.first = stamp
+        self.latest = stamp
+        return self.latest - self.first >= self.confirm_s
+
+    def reset(self):
+        self.first = self.latest = None
+
+
 def step_recorder(bag_path):
     """The recorder for a node's ``bag_path`` parameter: None when empty, else a new
     :class:`eyehand_common.bag.BagRecorder` (ParameterError when the path cannot be a new bag)."""

@@ -39,7 +39,7 @@ from eyehand_common.images import check_image_msg, from_image_msg, to_image_msg
 from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
 from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
-from eyehand_common.replay import DropLog, ReplayError, attach_step, short_text, step_recorder
+from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_step, short_text, step_recorder
 
 from .controller import FoveationController, default_model_path
 from .saccade import SaccadeLoop
@@ -103,7 +103,6 @@ class FoveationStep:
         self.settle_timeout = float(settle_timeout_s)
         self.stereo_tolerance = float(stereo_stamp_tolerance_s)
         self.jump_tolerance = float(clock_jump_tolerance_s)
-        self.jump_confirm = float(clock_jump_confirm_s)
         self.goal_topic = goal_topic
         self.logger = logger
         self.drop = DropLog(logger, self.name)
@@ -114,7 +113,7 @@ class FoveationStep:
         self.loop = None
         self.goal_id = 0            # counts goals started: the node's wall-clock bound follows it
         self.clock = None           # stamp (s) of the latest joint state or image: the step's clock
-        self.jump = None            # (first, latest) stamps of joint states on a lower clock, not yet confirmed
+        self.jump = ClockRestart(clock_jump_confirm_s)   # joint states on a lower clock, not yet confirmed
         self._forget()
         self.active = False
 
@@ -161,11 +160,11 @@ class FoveationStep:
             return []
         out, stamp = [], _stamp(msg.header)
         if self.clock is not None and stamp < self.clock - self.jump_tolerance:
-            if topic != JOINT_STATES or not self._jumped(stamp):
+            if topic != JOINT_STATES or not self.jump.confirmed(stamp):
                 self.drop(topic, f'stamp {stamp:.3f} s is older than the clock ({self.clock:.3f} s)')
                 return []
             out = self._clock_jumped(stamp)
-        self.jump = None
+        self.jump.reset()
         self.clock = stamp
         out += self._check_timeout()
         if topic == JOINT_STATES:
@@ -177,15 +176,6 @@ class FoveationStep:
         if not self.active:
             return []
         return self._finish(False, reason)
-
-    def _jumped(self, stamp):
-        """True once joint states on a lower clock have advanced by ``clock_jump_confirm_s``: one old
-        message is a stale or bad one, a lower clock that runs is a restarted simulator."""
-        if self.jump is None or stamp < self.jump[1]:
-            self.jump = (stamp, stamp)
-        else:
-            self.jump = (self.jump[0], stamp)
-        return self.jump[1] - self.jump[0] >= self.jump_confirm
 
     def _clock_jumped(self, stamp):
         old = self.clock

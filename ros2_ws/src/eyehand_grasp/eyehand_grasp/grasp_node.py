@@ -44,7 +44,7 @@ from eyehand_common.images import check_image_msg, from_image_msg
 from eyehand_common.interfaces import stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
 from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
-from eyehand_common.replay import DropLog, attach_step, short_text, step_recorder
+from eyehand_common.replay import ClockRestart, DropLog, attach_step, short_text, step_recorder
 from eyehand_sim import config
 from eyehand_sim import robot_model
 from eyehand_sim.camera_model import StereoHead
@@ -200,8 +200,7 @@ class GraspSequence:
         self.logger = logger
         self.drop = DropLog(logger, self.name)
         self.jump_tolerance = float(clock_jump_tolerance_s)
-        self.jump_confirm = float(clock_jump_confirm_s)
-        self.jump = None           # (first, latest) joint-state stamps on a lower clock, not yet confirmed
+        self.jump = ClockRestart(clock_jump_confirm_s)   # joint states on a lower clock, not yet confirmed
         self.attempts = 0          # counts attempts started: the node's wall-clock bound follows it
         self.model = None
         self.phase = 'idle'
@@ -298,15 +297,6 @@ class GraspSequence:
             return defect
         return None
 
-    def _jumped(self, stamp):
-        """True once joint states on a lower clock have advanced by ``clock_jump_confirm_s``: one old
-        message is a stale or bad one, a lower clock that runs is a restarted simulator."""
-        if self.jump is None or stamp < self.jump[1]:
-            self.jump = (stamp, stamp)
-        else:
-            self.jump = (self.jump[0], stamp)
-        return self.jump[1] - self.jump[0] >= self.jump_confirm
-
     def _on_joint_states(self, msg):
         names = list(msg.name)
         position = np.asarray(msg.position, dtype=float)
@@ -314,7 +304,7 @@ class GraspSequence:
             return []   # velocities or efforts only
         stamp, out = _stamp_s(msg.header), []
         if self.clock is not None and stamp < self.clock - self.jump_tolerance:
-            if not self._jumped(stamp):
+            if not self.jump.confirmed(stamp):
                 self.drop(JOINT_STATES, f'stamp {stamp:.3f} s is older than the clock ({self.clock:.3f} s)')
                 return []
             old, self.clock = self.clock, stamp
@@ -325,7 +315,7 @@ class GraspSequence:
             if self.attempt is not None:
                 out = self._finish(self.attempt, False, 'clock_jump',
                                    f'sim clock jumped back from {old:.1f} s to {stamp:.1f} s')
-        self.jump = None
+        self.jump.reset()
         index = {n: i for i, n in enumerate(names)}
         if all(n in index for n in config.ARM_JOINTS):
             arm = position[[index[n] for n in config.ARM_JOINTS]]
