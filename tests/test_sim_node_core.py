@@ -197,7 +197,7 @@ def test_a_start_a_hair_past_a_limit_gives_a_path_inside_the_limits():
         assert robot_model.within_limits(path.sample(t)[0])
 
 
-def test_an_eye_nobody_subscribes_to_is_not_rendered(ros):
+def test_an_eye_nobody_subscribes_to_is_not_rendered_and_the_render_process_draws_the_world(ros):
     from rclpy.executors import SingleThreadedExecutor
 
     from eyehand_common.images import from_image_msg
@@ -208,9 +208,10 @@ def test_an_eye_nobody_subscribes_to_is_not_rendered(ros):
     client = ros.create_node('render_probe')
     executor = SingleThreadedExecutor()
     executor.add_node(client)
-    rendered, received = [], {'left': [], 'right': []}
-    render = node.world.render
-    node.world.render = lambda eye='left', **kw: rendered.append(eye) or render(eye, **kw)
+    requested, received = [], {'left': [], 'right': []}
+    renderer = node.renderer
+    request = renderer.request
+    renderer.request = lambda token, eyes, world: requested.append(tuple(eyes)) or request(token, eyes, world)
     world = node.world
 
     def subscribe(eye):
@@ -221,27 +222,59 @@ def test_an_eye_nobody_subscribes_to_is_not_rendered(ros):
             executor.spin_once(timeout_sec=0.01)
 
     def publish_and_receive(t, eyes):
-        node.publish_images(time_msg(t))
+        node.request_images(time_msg(t))
+        frame = renderer.wait()
+        assert frame is not None and stamp_seconds(frame[0]) == t
+        node.publish_frame(*frame)
         end = time.monotonic() + 10.0
         while not all(received[e] and stamp_seconds(received[e][-1].header.stamp) == t for e in eyes) \
                 and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.01)
     try:
-        node.publish_images(time_msg(0.5))
-        assert rendered == []
+        node.request_images(time_msg(0.5))
+        assert requested == [] and not renderer.busy
         subscribe('left')
         publish_and_receive(1.0, ['left'])
-        assert rendered == ['left'] and received['right'] == []
+        assert requested == [('left',)] and received['right'] == []
         assert from_image_msg(received['left'][-1]).shape == (240, 320, 3)
+        world.set_pan_tilt(0.2, 0.4)     # the replica is posed from the world at each request
+        world.place_brick(0.1, -0.2, 0.7)
         subscribe('right')
         publish_and_receive(2.0, ['left', 'right'])
-        assert rendered == ['left', 'left', 'right']
+        assert requested == [('left',), ('left', 'right')]
+        for eye in ('left', 'right'):
+            np.testing.assert_array_equal(from_image_msg(received[eye][-1]), world.render(eye))
     finally:
         executor.remove_node(client)
         client.destroy_node()
         executor.shutdown()
         node.destroy_node()
     assert node.world is None and world.client is None   # PyBullet disconnected
+    assert renderer.process.poll() == 0                  # and the render process ended with it
+
+
+def test_a_lost_render_process_is_replaced_with_one_error(ros):
+    from eyehand_common.interfaces import time_msg
+    from eyehand_sim.sim_node import SimNode
+
+    node = SimNode()
+    errors = []
+    node.get_logger = lambda: type('L', (), {'error': lambda self, text, **kw: errors.append(text),
+                                             'warning': lambda self, *a, **kw: None,
+                                             'info': lambda self, *a, **kw: None})()
+    try:
+        first = node.renderer
+        first.process.kill()
+        first.process.wait()
+        node.image_pubs['left'].get_subscription_count = lambda: 1
+        node.request_images(time_msg(1.0))
+        node.collect_images()
+        node.request_images(time_msg(1.1))   # waits for a frame still being rendered, or starts one
+        assert node.renderer is not first and node.renderer.process.poll() is None
+        assert len(errors) == 1 and 'render process' in errors[0], errors
+        assert node.renderer.wait() is not None
+    finally:
+        node.destroy_node()
 
 
 def _random_trajectory(rng):

@@ -8,6 +8,10 @@ Topic names, types and QoS come from eyehand_common.interfaces.TOPICS. Publishes
   (sensor_msgs/CameraInfo, K and P from the camera model, frame ids
   ``left_camera_optical_frame`` / ``right_camera_optical_frame``) at
   ``image_rate_hz`` of sim time; an eye nobody subscribes to is not rendered.
+  The images are rendered in a process of their own (renderer.RenderProcess:
+  a replica of the world posed as it was at the image's stamp), so physics
+  goes on meanwhile; they are published when done, about one render time
+  (20 ms an image at 320 x 240) after their stamp, with their camera_info.
 - ``/joint_states`` (sensor_msgs/JointState, reliable) at
   ``joint_state_rate_hz``: ``arm_joint_1`` .. ``arm_joint_6`` (rad),
   ``finger_left_joint``, ``finger_right_joint`` (m, each pad's distance from
@@ -19,7 +23,7 @@ Topic names, types and QoS come from eyehand_common.interfaces.TOPICS. Publishes
   advances config.TIME_STEP per step and never jumps back, also not on a
   scene reset. The node paces the steps at ``physics_rate_hz`` per wall
   second (240 = real time): a timer callback runs every step that wall time
-  says is due, so a slow render is caught up; a backlog beyond
+  says is due, so a slow step is caught up; a backlog beyond
   MAX_BACKLOG_S of wall time is dropped (sim time then runs slower than
   asked, with a warning) instead of bursting.
 - ``/arm_controller/status`` (eyehand_msgs/ArmControllerStatus): per
@@ -104,6 +108,7 @@ from std_msgs.msg import Header
 
 from . import config
 from . import robot_model
+from .renderer import RenderError, RenderProcess
 from .urdf_model import OPTICAL_FRAMES
 
 ARM_JOINTS = config.ARM_JOINTS
@@ -531,6 +536,7 @@ class SimNode(EyehandNode):
     def __init__(self):
         super().__init__('sim_node')
         self.world = None
+        self.renderer = None
         steps_per_s = 1.0 / config.TIME_STEP
         self.physics_rate_hz = self.declare(
             'physics_rate_hz', steps_per_s,
@@ -570,10 +576,10 @@ class SimNode(EyehandNode):
             raise ParameterError(f'sim_node: parameters seed={self.seed}, num_objects={self.num_objects} '
                                  f'rejected: {exc}') from None
         try:
+            self.renderer = RenderProcess(self.world)
             self._start()
         except BaseException:
-            self.world.close()
-            self.world = None
+            self.close_world()
             raise
 
     def _start(self):
@@ -800,6 +806,7 @@ class SimNode(EyehandNode):
     # ------------------------------------------------------------- physics
     def on_physics_timer(self):
         """Every physics step wall time says is due, for at most MAX_BURST_S of wall time."""
+        self.collect_images()
         now = self.wall_s()
         dropped = self.pacer.dropped
         due = self.pacer.due(now)
@@ -837,7 +844,7 @@ class SimNode(EyehandNode):
         if self.joint_state_schedule.is_due(self.sim_time, self.param('joint_state_rate_hz')):
             self.publish_joint_states(stamp)
         if self.image_schedule.is_due(self.sim_time, self.param('image_rate_hz')):
-            self.publish_images(stamp)
+            self.request_images(stamp)
         if self.scene_state_schedule.is_due(self.sim_time, self.param('scene_state_rate_hz')):
             self.publish_scene_state()
 
@@ -865,10 +872,38 @@ class SimNode(EyehandNode):
         self.joint_pub.publish(JointState(header=Header(stamp=stamp), name=names,
                                           position=array.array('d', position), velocity=velocity))
 
-    def publish_images(self, stamp):
+    def request_images(self, stamp):
+        """Start rendering the images of this instant in the render process; a frame still being rendered
+        is waited for first (physics then runs slower than asked, as when a step is slow)."""
+        eyes = [e for e in EYES if self.image_pubs[e].get_subscription_count() > 0]
+        try:
+            if self.renderer.busy:
+                self.publish_frame(*self.renderer.wait())
+            if not eyes:
+                self.publish_frame(stamp, {})
+                return
+            self.renderer.request(stamp, eyes, self.world)
+        except RenderError as exc:
+            self.restart_renderer(exc)
+
+    def collect_images(self):
+        try:
+            frame = self.renderer.result()
+        except RenderError as exc:
+            self.restart_renderer(exc)
+            return
+        if frame is not None:
+            self.publish_frame(*frame)
+
+    def restart_renderer(self, exc):
+        self.get_logger().error(f'{exc}; starting a new render process (the frame is lost)')
+        self.renderer.close()
+        self.renderer = RenderProcess(self.world)
+
+    def publish_frame(self, stamp, images):
         for eye, frame in zip(EYES, OPTICAL_FRAMES):
-            if self.image_pubs[eye].get_subscription_count() > 0:
-                self.image_pubs[eye].publish(to_image_msg(self.world.render(eye), stamp, frame))
+            if eye in images:
+                self.image_pubs[eye].publish(to_image_msg(images[eye], stamp, frame))
             info = self.camera_info[eye]
             info.header.stamp = stamp
             self.info_pubs[eye].publish(info)
@@ -885,10 +920,16 @@ class SimNode(EyehandNode):
         self.scene_pub.publish(SceneState(header=Header(stamp=self.sim_stamp(), frame_id='world'),
                                           seed=int(self.world.seed), brick_pose=brick_pose, objects=objects))
 
-    def destroy_node(self):
+    def close_world(self):
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
         if self.world is not None:
             self.world.close()
             self.world = None
+
+    def destroy_node(self):
+        self.close_world()
         return super().destroy_node()
 
 

@@ -164,6 +164,7 @@ class World:
         self._steps = 0
         self._held = False
         self.seed = int(seed)
+        self.scene = (self.seed, self.num_objects, None if brick_pose is None else tuple(float(v) for v in brick_pose))
 
         self._set_arm_state(config.ARM_HOME, config.GRIPPER_OPEN)
         pan, tilt, _ = self.head.gaze_at((0.0, 0.0, 0.0))
@@ -399,6 +400,27 @@ class World:
                 self._update_grip()
         if n >= 1:
             self._held = self._fingers_press_on_brick()
+
+    # ------------------------------------------------------------ replicas
+    def pose(self):
+        """What a replica needs to look the same: (scene, arm joint positions, head joint positions, object
+        poses). ``scene`` is (seed, num_objects, brick_pose): the replica's :meth:`reset` makes the same bodies."""
+        arm = [s[0] for s in self._pb(pb.getJointStates, self.arm_id, range(self._pb(pb.getNumJoints, self.arm_id)))]
+        head = [s[0] for s in self._pb(pb.getJointStates, self.head_id, range(self._pb(pb.getNumJoints, self.head_id)))]
+        objects = [self._pb(pb.getBasePositionAndOrientation, obj['id']) for obj in self._objects.values()]
+        return self.scene, arm, head, objects
+
+    def set_pose(self, pose):
+        """Put every joint and object where :meth:`pose` of another world of the same scene found them
+        (no physics: for rendering)."""
+        scene, arm, head, objects = pose
+        if scene != self.scene:
+            self.reset(*scene)
+        for body, positions in ((self.arm_id, arm), (self.head_id, head)):
+            for j, v in enumerate(positions):
+                self._pb(pb.resetJointState, body, j, v, 0.0)
+        for obj, (position, orientation) in zip(self._objects.values(), objects):
+            self._pb(pb.resetBasePositionAndOrientation, obj['id'], position, orientation)
 
     # ------------------------------------------------------------ rendering
     def _head_at(self, size):
