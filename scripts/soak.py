@@ -4,7 +4,8 @@ Starts sim_node, foveation_node and grasp_node (eyehand_grasp.combined.GraphProc
 ``physics_rate_hz`` above real time where the machine allows: the simulator drops what it cannot step
 and says so in its log) and drives N trials with eval_combined's TrialDriver in this process. Every
 ``--sample-every`` trials it reads each node's resident memory (VmRSS in /proc/<pid>/status) and its open
-file descriptors (/proc/<pid>/fd), the driver's own included. After ``--warmup`` trials it fits a line to
+file descriptors (/proc/<pid>/fd), those of their child processes (sim_node's render process) and the
+driver's own (after malloc_trim; untrimmed too). After ``--warmup`` trials it fits a line to
 each and prints one line per node: the slope in MB and descriptors per 100 trials, pass when the memory
 slope is at most ``--threshold-mb`` (1 MB per 100 trials) and the descriptors do not grow
 (``--threshold-fds``). ``--json`` writes every sample, the fits and the trial outcomes (atomically,
@@ -35,6 +36,36 @@ def proc_sample(pid):
     except (FileNotFoundError, ProcessLookupError, StopIteration):
         return None
     return rss_kb / 1024.0, fds
+
+
+def children(pid):
+    """[(program name, pid)] of the child processes of ``pid`` (sim_node's render process)."""
+    try:
+        with open(f'/proc/{pid}/task/{pid}/children') as f:
+            kids = [int(v) for v in f.read().split()]
+    except (FileNotFoundError, ProcessLookupError):
+        return []
+    out = []
+    for kid in kids:
+        try:
+            with open(f'/proc/{kid}/cmdline', 'rb') as f:
+                argv = f.read().split(b'\0')
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        module = next((a.decode() for a, b in zip(argv, argv[1:]) if a == b'-m'), None)
+        out.append(((argv[argv.index(b'-m') + 1].decode() if module else os.path.basename(argv[0].decode())), kid))
+    return out
+
+
+def trim_heap():
+    """Give glibc's free heap pages back before this process's own sample: eyehand_common.images keeps up
+    to 64 MB of freed heap untrimmed in every process that handles images (the driver receives the
+    foveated image of every trial), which is the allocator's cache, not memory in use."""
+    try:
+        import ctypes
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def slope_per_100(trials, values):
@@ -126,9 +157,12 @@ def main(argv=None):
 
     def sample(trial):
         pids = {n: p.pid for n, p in graph.procs.items()}
-        pids['eval_combined'] = os.getpid()
-        samples.append({'trial': trial, 'wall_s': round(time.monotonic() - start, 2),
-                        'processes': {n: proc_sample(pid) for n, pid in pids.items()}})
+        pids.update({f'{n}/{child}': pid for n, p in graph.procs.items() for child, pid in children(p.pid)})
+        processes = {n: proc_sample(pid) for n, pid in pids.items()}
+        processes['eval_combined (untrimmed)'] = proc_sample(os.getpid())
+        trim_heap()
+        processes['eval_combined'] = proc_sample(os.getpid())
+        samples.append({'trial': trial, 'wall_s': round(time.monotonic() - start, 2), 'processes': processes})
         if args.json:
             write_json(args.json, dict(report, fits=fits(samples, warmup, args.threshold_mb, args.threshold_fds)))
 
@@ -184,7 +218,8 @@ def main(argv=None):
         print(f'soak.py: results in {os.path.abspath(args.json)}')
     if error:
         print(f'soak.py: stopped early: {error}', file=sys.stderr)
-    passed = not error and report['fits'] and all(f['pass'] for f in report['fits'].values())
+    passed = not error and report['fits'] and all(f['pass'] for n, f in report['fits'].items()
+                                                  if not n.endswith('(untrimmed)'))   # shown, not judged
     print(f'soak.py: {"PASS" if passed else "FAIL"}')
     return 0 if passed else 1
 

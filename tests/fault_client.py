@@ -17,6 +17,7 @@ import numpy as np
 
 MB = 1 << 20
 FLOOD = 1000
+BEST_EFFORT_COPIES = 5   # of a single bad message on a best-effort topic (the stereo images)
 FAULT_FRAME = 'fault_client'   # frame_id of every header sent here: the test's /joint_states monitor skips them
 
 # expect: 'error' = at least one ERROR line in each of ``nodes``' logs; 'warn' = an ERROR or WARN line
@@ -243,6 +244,7 @@ def main():
     import rclpy
     import rclpy.duration
     from rclpy.node import Node
+    from rclpy.qos import ReliabilityPolicy
 
     from eyehand_common.interfaces import TOPICS
 
@@ -271,16 +273,19 @@ def main():
                 continue
             msg = case.build() if case.count else None
             start = time.monotonic()
-            # a flood: FLOOD messages in about a second; during a goal: 30 Hz
-            interval = 1.0 / 30 if case.during_goal else (1.0 / case.count if case.count > 1 else 0.0)
-            for i in range(case.count):
+            # a flood: FLOOD messages in about a second; during a goal: 30 Hz. A best-effort sample may be
+            # lost (a 1 MB one in fragments often is), so a single one is sent BEST_EFFORT_COPIES times
+            count, interval = case.count, 1.0 / 30 if case.during_goal else (1.0 / case.count if case.count > 1 else 0.0)
+            if count == 1 and t.qos.reliability == ReliabilityPolicy.BEST_EFFORT:
+                count, interval = BEST_EFFORT_COPIES, 0.1
+            for i in range(count):
                 pub.publish(msg)
                 pause = start + (i + 1) * interval - time.monotonic()
                 if pause > 0:
                     time.sleep(pause)
             sent_s = time.monotonic() - start
             acked = pub.wait_for_all_acked(rclpy.duration.Duration(seconds=20.0))
-            print(f'DONE {name} {case.count} {sent_s:.3f} {"acked" if acked else "not-acked"}', flush=True)
+            print(f'DONE {name} {count} {sent_s:.3f} {"acked" if acked else "not-acked"}', flush=True)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from fault_client import CASES, FAULT_FRAME, FLOOD
+from fault_client import CASES, FLOOD
 
 pytestmark = [pytest.mark.catalogue, pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(900)]
 
@@ -36,34 +36,27 @@ LEVEL = re.compile(r'^\[(ERROR|WARN|FATAL)\]')
 
 
 class JointStateMonitor:
-    """Wall-clock receive times of the sim's /joint_states, spun in a thread of its own."""
+    """When the sim published each /joint_states (tests/joint_state_monitor.py, a process of its own)."""
 
-    def __init__(self, rclpy):
-        from rclpy.executors import SingleThreadedExecutor
-
-        from eyehand_common.interfaces import TOPICS
-        t = TOPICS['/joint_states']
-        self.node = rclpy.create_node('fault_catalogue_monitor')
+    def __init__(self, env):
         self.times = []
-        self.node.create_subscription(t.type, t.name, self.on_joint_states, t.qos)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.spin, daemon=True)
+        self.process = subprocess.Popen([sys.executable, str(HERE / 'joint_state_monitor.py')], stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, text=True, env=env, start_new_session=True)
+        if self.process.stdout.readline().strip() != 'READY':
+            raise RuntimeError(f'joint state monitor did not start (exit code {self.process.poll()})')
+        self.thread = threading.Thread(target=self.read, daemon=True)
         self.thread.start()
 
-    def spin(self):
-        from rclpy.executors import ExternalShutdownException
-        try:
-            self.executor.spin()
-        except ExternalShutdownException:   # rclpy shut down under an interrupt
-            pass
-
-    def on_joint_states(self, msg):
-        if msg.header.frame_id != FAULT_FRAME:
-            self.times.append(time.monotonic())
+    def read(self):
+        for line in self.process.stdout:
+            self.times.append(float(line))
 
     def window(self, t0, t1):
-        """(rate Hz, longest gap s) of the receptions in [t0, t1], the edges counted as gaps too."""
+        """(rate Hz, longest gap s) of the publications in [t0, t1], the edges counted as gaps too (once
+        one published after t1 has arrived, or 5 s later)."""
+        end = time.monotonic() + 5.0
+        while not (self.times and self.times[-1] >= t1) and time.monotonic() < end:
+            time.sleep(0.01)
         ts = [t for t in list(self.times) if t0 <= t <= t1]
         edges = [t0] + ts + [t1]
         gap = max(b - a for a, b in zip(edges[:-1], edges[1:]))
@@ -81,9 +74,13 @@ class JointStateMonitor:
         return False
 
     def close(self):
-        self.executor.shutdown()
+        self.process.stdin.close()
+        try:
+            self.process.wait(10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
         self.thread.join(5)
-        self.node.destroy_node()
 
 
 class Catalogue:
@@ -282,7 +279,7 @@ def catalogue(ros, models, tmp_path_factory, request):
     monitor = driver = client = None
     poses, seeds = brick_poses(1, 0)   # the scene of test_graph_e2e's trial, which fixates and grasps
     try:
-        monitor = JointStateMonitor(ros)
+        monitor = JointStateMonitor(env)
         driver = TrialDriver(liveness=graph.check)
         driver.wait_for_graph(120)
         client = subprocess.Popen([sys.executable, str(HERE / 'fault_client.py')], stdin=subprocess.PIPE,
