@@ -4,12 +4,15 @@
 # N trials of goal "red" -> foveate -> grasp -> lift are driven by
 # eval_combined; the run is recorded to a rosbag2 bag (eyehand_record). Trains
 # the models first when they are missing. Everything goes to runs/<time>/ (node
-# logs, bag, combined.json); every process started here is stopped on exit,
+# logs, bag, combined.json, report.html); every process started here is stopped on exit,
 # error or Ctrl-C. A node that dies is named (exit code or signal, log tail),
 # the trials done are still summarised, and the exit code is non-zero (also if no trial ran).
 #
 #   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3]
-#                             [--no-bag | --bag-without-images]
+#                             [--no-bag | --bag-without-images] [--view [--view-port P]]
+#
+# --view also starts eyehand_viz: the live view over the Foxglove WebSocket protocol
+# (ws://localhost:8765 by default; open viz/eyehand_layout.json in Foxglove).
 #
 # Environment: EYEHAND_FOVEATION_MODEL, EYEHAND_GRASP_MODEL (model files;
 # default data/graph/*.npz; EYEHAND_DATA_DIR replaces data/, also for the
@@ -19,7 +22,7 @@
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-trials=3 seed=0 num_objects=0 storage=mcap bag=1 images=1
+trials=3 seed=0 num_objects=0 storage=mcap bag=1 images=1 view=0 view_port=8765
 while [ $# -gt 0 ]; do
   case "$1" in
     --trials) trials="$2"; shift 2 ;;
@@ -28,7 +31,9 @@ while [ $# -gt 0 ]; do
     --storage) storage="$2"; shift 2 ;;
     --no-bag) bag=0; shift ;;
     --bag-without-images) images=0; shift ;;
-    -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --view) view=1; shift ;;
+    --view-port) view_port="$2"; shift 2 ;;
+    -h|--help) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_graph: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -101,7 +106,11 @@ if [ "$bag" = 1 ]; then
     --topics /clock /joint_states "${cameras[@]}" \
     /foveation/goal /foveation/result /foveation/gaze /pan_tilt_controller/commands \
     /arm_controller/joint_trajectory /arm_controller/status /gripper_controller/commands \
-    /grasp/plan /grasp/result /sim/scene_request /sim/scene_state
+    /grasp/plan /grasp/result /sim/scene_request /sim/scene_state /eval/trials
+fi
+if [ "$view" = 1 ]; then
+  start eyehand_viz "$bin/eyehand_viz" --ros-args -p "port:=$view_port"
+  echo "run_graph: live view on ws://localhost:$view_port (Foxglove: open connection, then import viz/eyehand_layout.json)" >&2
 fi
 
 node_died() {  # names the first node that is gone, how it ended and the end of its log
@@ -151,6 +160,14 @@ if [ "$bag" = 1 ]; then
   [ -n "$recorded_line" ] && echo "run_graph: recorded ${recorded_line#eyehand_record: }"
 fi
 echo "run_graph: results $run_dir/combined.json, node logs in $run_dir"
+# the paper's figures from this run (a failed report is said, the exit code stays the trials')
+if [ "$ran" != 0 ]; then
+  if "$bin/eyehand_report" "$run_dir" >"$run_dir/eyehand_report.log" 2>&1; then
+    echo "run_graph: report $run_dir/report.html"
+  else
+    echo "run_graph: no report: $(tail -n 1 "$run_dir/eyehand_report.log") (full output in $run_dir/eyehand_report.log)" >&2
+  fi
+fi
 if [ "$died" = 1 ]; then echo "run_graph: failed: a node died" >&2; exit 1; fi
 if [ "$ran" = 0 ]; then echo "run_graph: failed: no trial ran (eval_combined exit code $eval_rc)" >&2; exit 1; fi
 exit "$eval_rc"

@@ -22,7 +22,7 @@ done
 stamp="$venv/.eyehand-installed"
 want="$(cat "$0" "$root/requirements.txt" "$root/constraints.txt" "$root"/ros2_ws/src/*/setup.py \
         "$root"/ros2_ws/src/eyehand_msgs/CMakeLists.txt "$root"/ros2_ws/src/eyehand_msgs/package.xml \
-        "$root"/ros2_ws/src/eyehand_msgs/msg/*.msg | sha256sum | cut -d' ' -f1)"
+        "$root"/ros2_ws/src/eyehand_msgs/msg/*.msg "$root"/tests/foxglove_client/package-lock.json | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
   exit 0
 fi
@@ -62,9 +62,14 @@ rm -rf "$build"
 )
 rm -rf "$build"
 
-for pkg in eyehand_common eyehand_sim eyehand_foveation eyehand_grasp; do
+for pkg in eyehand_common eyehand_sim eyehand_foveation eyehand_grasp eyehand_viz; do
   quiet "${pip[@]}" --no-deps --no-build-isolation -e "$root/ros2_ws/src/$pkg"
 done
 quiet "$venv/bin/python" -c 'import rclpy; from eyehand_msgs.msg import GazeState'
+# tests/test_viz.py's Foxglove client (@foxglove/ws-protocol under node), when node and npm exist
+client="$root/tests/foxglove_client"
+if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then
+  quiet npm ci --prefix "$client" --no-audit --no-fund
+fi
 echo "$want" > "$stamp"
 echo "eyehand: environment ready in $((SECONDS - start)) s; console scripts are in $venv/bin" >&2

@@ -6,7 +6,7 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
-AMENT_PYTHON_PACKAGES = ('eyehand_common', 'eyehand_sim', 'eyehand_foveation', 'eyehand_grasp')
+AMENT_PYTHON_PACKAGES = ('eyehand_common', 'eyehand_sim', 'eyehand_foveation', 'eyehand_grasp', 'eyehand_viz')
 VENV_BIN = pathlib.Path(sys.executable).parent
 
 # One ROS domain per test session, away from the default domain 0 where a

@@ -31,10 +31,11 @@ def test_ament_python_layout(package):
 
 
 CONSOLE_SCRIPTS = {
-    'eyehand_common': ['eyehand_record', 'eyehand_replay'],
+    'eyehand_common': ['eyehand_record', 'eyehand_replay', 'eyehand_report'],
     'eyehand_sim': ['sim_node'],
     'eyehand_foveation': ['collect_foveation', 'eval_foveation', 'foveation_node', 'train_foveation'],
     'eyehand_grasp': ['collect_grasp', 'eval_combined', 'eval_grasp', 'grasp_node', 'train_grasp'],
+    'eyehand_viz': ['eyehand_viz'],
 }
 REPLAY_STEPS = {'foveation': 'eyehand_foveation.node:replay_step', 'grasp': 'eyehand_grasp.grasp_node:replay_step'}
 

@@ -74,6 +74,8 @@ TOPICS = _topics(
     Topic('/grasp/result', GraspResult, DEFAULT, 'grasp_node', 'one per grasp attempt'),
     Topic('/sim/scene_request', SceneRequest, DEFAULT, 'eval_combined', 'new scene (evaluation only)'),
     Topic('/sim/scene_state', SceneState, LATCHED, 'sim_node', 'ground truth of every object (evaluation only)'),
+    Topic('/eval/trials', String, LATCHED, 'eval_combined',
+          'the trial table so far, JSON: the summary eval_combined writes, after every trial (for viewers)'),
 )
 
 

@@ -88,6 +88,8 @@ def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False
             results.append({'success': ok, 'saccades': n})
         else:
             results.append(runner.trial(int(scene_rng.integers(2**31)), rng, region))
+            if trial == 0 and results[0]['history']:   # eyehand_report draws trial 0's saccade path on it
+                results[0]['first_left'] = runner.scene.look(*results[0]['history'][0][:2])[0]
     if runner is not None:
         runner.close()
     ok = [r for r in results if r['success']]
@@ -98,6 +100,13 @@ def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False
                'region': float(region), 'seed': int(seed), 'objects': int(objects),
                'path': 'geometric' if geometric else 'rendered',
                'seconds': time.perf_counter() - start}
+    # per trial, for eyehand_report: rendered trials add the gaze and the target's left/right input-image
+    # position at every stereo pair (pan, tilt, vergence, x_left, x_right, y_left, y_right)
+    summary['records'] = [{'success': bool(r['success']), 'saccades': int(r['saccades']),
+                           **({'reason': r.get('reason', ''), 'history': [list(h) for h in r['history']]}
+                              if 'history' in r else {})} for r in results]
+    summary['camera'] = {'camera_size': list(sv.camera_size), 'input_size': list(sv.input_size),
+                         'fx': sv.fx, 'cx': sv.cx, 'cy': sv.cy}
     if not geometric:
         summary['ground_truth_successes'] = sum(1 for r in results if r.get('ground_truth_success'))
         summary['lost'] = sum(1 for r in results if r.get('lost'))
@@ -149,6 +158,11 @@ def main(argv=None):
         if not r['success']:
             print(f'  trial {i}: failed after {r["saccades"]} saccades{": " + r["reason"] if r.get("reason") else ""}')
     if a.json:
+        if results and 'first_left' in results[0]:
+            from matplotlib.image import imsave
+            image_file = os.path.splitext(a.json)[0] + '_trial0_first_left.png'
+            imsave(image_file, results[0]['first_left'])
+            summary['first_image_file'] = os.path.basename(image_file)   # beside the JSON
         tmp = a.json + '.tmp'
         with open(tmp, 'w') as f:
             json.dump(summary, f, indent=2)

@@ -35,6 +35,7 @@ import numpy as np
 import rclpy
 from eyehand_msgs.msg import SceneRequest
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -51,6 +52,7 @@ SCENE_STATE = '/sim/scene_state'
 FOVEATION_GOAL = '/foveation/goal'
 FOVEATION_RESULT = '/foveation/result'
 GRASP_RESULT = '/grasp/result'
+TRIAL_TABLE = '/eval/trials'
 CLOCK = '/clock'
 
 PAPER = {'trials': 10, 'fixated': 9, 'grasped': 6, 'mean_saccades': 2.9, 'journal_fixated_and_grasped': 0.94}
@@ -126,6 +128,7 @@ class TrialDriver(EyehandNode):
         self.scenes, self.foveations, self.grasps = [], [], []
         self.scene_pub = self.create_publisher(TOPICS[SCENE_REQUEST].type, SCENE_REQUEST, TOPICS[SCENE_REQUEST].qos)
         self.goal_pub = self.create_publisher(TOPICS[FOVEATION_GOAL].type, FOVEATION_GOAL, TOPICS[FOVEATION_GOAL].qos)
+        self.table_pub = self.create_publisher(TOPICS[TRIAL_TABLE].type, TRIAL_TABLE, TOPICS[TRIAL_TABLE].qos)
         self.inboxes = {}
         for name, box in ((SCENE_STATE, self.scenes), (FOVEATION_RESULT, self.foveations), (GRASP_RESULT, self.grasps)):
             t = TOPICS[name]
@@ -232,6 +235,11 @@ class TrialDriver(EyehandNode):
         self.remember_graph()
 
     def destroy(self):
+        # the last trial table reaches its readers (a viewer) before the driver goes
+        try:
+            self.table_pub.wait_for_all_acked(Duration(seconds=1.0))
+        except RCLError:   # the context is gone already
+            pass
         self.executor_.shutdown()
         self.destroy_node()
 
@@ -590,6 +598,7 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
                 records.append(driver.trial(i, scene_seeds[i], poses[i], num_objects, lift_min_m, hold_s, timeout_s))
                 bar.set_postfix(fixated=sum(r['fixated'] for r in records), grasped=sum(r['grasped'] for r in records))
                 bar.update(1)
+                driver.table_pub.publish(String(data=json.dumps(summarise(records, seed))))
                 if json_path:
                     write_json(json_path, summarise(records, seed))
                 if driver.lost is not None and i + 1 < trials:

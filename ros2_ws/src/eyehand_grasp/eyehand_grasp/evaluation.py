@@ -12,13 +12,14 @@ of trials the geometric model (:mod:`eyehand_grasp.graspability`) calls
 graspable.  Model fitting draws from ``generator(train_seed, 'init')``.
 """
 import argparse
+import os
 import sys
 import time
 
 import numpy as np
 from tqdm import tqdm
 
-from eyehand_common.io import ModelFileError, save_json
+from eyehand_common.io import ModelFileError, save_json, save_npz
 from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
@@ -64,20 +65,28 @@ def _timed(fn, *args):
 
 def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_TEST_PATTERNS, units=160,
              components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
-             latency_queries=50, progress=True):
+             latency_queries=50, progress=True, outputs_prefix=None):
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, progress=progress)
     test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, progress=progress)
     results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
-                            latency_queries, progress)
+                            latency_queries, progress, outputs_prefix=outputs_prefix)
+    files = {}
+    if outputs_prefix is not None and 'abstract_rnn' in results:
+        files = {'model_file': outputs_prefix + '_eye_arm_model.npz',
+                 'coded_patterns_file': outputs_prefix + '_coded_patterns.npz'}
     return {'train_seed': train_seed, 'test_seed': test_seed, 'patterns': int(len(train['grasp_postures'])),
             'test_patterns': int(len(test['grasp_postures'])), 'units': units, 'components': components,
             'mode': mode, 'camera': camera, 'gmr_components': gmr_components, 'mlp_hidden': list(mlp_hidden),
-            'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER}
+            'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER, **files}
 
 
 def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_components=32, mlp_hidden=(100,),
-                  models=MODEL_NAMES, latency_queries=50, progress=True, **model_params):
-    """Fit every model on the ``train`` data dict and score it on ``test``; {name: measures}."""
+                  models=MODEL_NAMES, latency_queries=50, progress=True, outputs_prefix=None, **model_params):
+    """Fit every model on the ``train`` data dict and score it on ``test``; {name: measures}.
+
+    With ``outputs_prefix``, the fitted eye-arm model goes to ``<prefix>_eye_arm_model.npz`` and the coded
+    training patterns, test queries and their recalls to ``<prefix>_coded_patterns.npz`` (for eyehand_report's
+    picture of the units over the patterns)."""
     rng = generator(train_seed, 'init')
     results = {}
     steps = tqdm(total=len(models), desc='eval_grasp: fit + recall', unit='model', disable=not progress,
@@ -108,6 +117,12 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
         results[name].update(recall_ms_per_query=recall_s * 1e3 / len(Q), fit_seconds=fit_s,
                              pre_grasp_position_error_mm=float(pre_err.mean() * 1e3),
                              max_position_error_mm=float(np.linalg.norm(abs_err, axis=1).max() * 1e3))
+        # per test pattern, for eyehand_report's error histograms
+        results[name]['per_pattern'] = {'error_x_mm': (abs_err[:, 0] * 1e3).tolist(),
+                                        'error_y_mm': (abs_err[:, 1] * 1e3).tolist(),
+                                        'error_z_mm': (abs_err[:, 2] * 1e3).tolist(),
+                                        'orientation_error_deg': np.degrees(yaw_err).tolist(),
+                                        'graspable': [bool(v) for v in ok]}
         steps.update(1)
     steps.close()
     if 'abstract_rnn' in results:
@@ -116,7 +131,12 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
         for i in range(n):
             model.recall(test['pan_tilt'][i:i + 1], test['shape'][i:i + 1])
         results['abstract_rnn']['recall_ms_single_query'] = (time.perf_counter() - t) * 1e3 / n
-        _, distance, unit = model.rnn_.recall(Q)
+        outputs, distance, unit = model.rnn_.recall(Q)
+        if outputs_prefix is not None:
+            model.save(outputs_prefix + '_eye_arm_model.npz')
+            save_npz(outputs_prefix + '_coded_patterns.npz', 'coded_patterns', 1, train=X.astype(np.float32),
+                     queries=np.asarray(Q, dtype=np.float32), outputs=np.asarray(outputs, dtype=np.float32),
+                     units=np.asarray(unit, dtype=np.int32), input_columns=np.asarray(coder.input_columns))
         extra['abstract_rnn'] = {'units_used_in_test': int(len(np.unique(unit))),
                                  'em_iterations': int(model.rnn_.mixture_.n_iter_),
                                  'em_converged': bool(model.rnn_.mixture_.converged_),
@@ -162,7 +182,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         report = evaluate(args.train_seed, args.test_seed, args.patterns, args.test_patterns, args.units,
-                          args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models)
+                          args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models,
+                          outputs_prefix=os.path.splitext(args.json)[0] if args.json else None)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2

@@ -1,0 +1,1 @@
+"""eyehand_viz: the graph live (or a recorded bag) in Foxglove."""
