@@ -139,3 +139,33 @@ def test_rendered_centroids_match_projections_within_one_pixel(size):
         assert (np.abs(errors.mean(axis=0)) < 0.2).all(), errors.mean(axis=0)  # no half-pixel bias either
     finally:
         pb.disconnect(client)
+
+
+def test_a_calibrated_eye_turns_scales_and_shifts_its_image_as_its_calibration_says():
+    from eyehand_sim.camera_model import EyeCalibration
+    nominal = StereoHead()
+    yaw = math.radians(0.5)
+    turned = StereoHead(calibration={'left': EyeCalibration(rotation=(yaw, 0.0, 0.0))})
+    pan, tilt = 0.1, 0.7
+    T = nominal.camera_pose(pan, tilt, 'left')
+    ahead = T[:3, 3] + 0.9 * T[:3, 2]                     # on the nominal left optical axis
+    uv, _ = turned.project(ahead[None], pan, tilt, 'left')
+    # positive yaw turns the line of sight right: a point straight ahead moves left by f tan(yaw)
+    np.testing.assert_allclose(uv[0], [nominal.cx - nominal.focal_px * math.tan(yaw), nominal.cy], atol=1e-9)
+    np.testing.assert_allclose(turned.project(ahead[None], pan, tilt, 'right')[0],
+                               nominal.project(ahead[None], pan, tilt, 'right')[0])   # the other eye is nominal
+    scaled = StereoHead(calibration={'left': EyeCalibration(focal_scale=1.02, principal_offset=(2.0, -1.5))})
+    point = np.array([[0.1, 0.05, 0.0]])
+    off = nominal.project(point, pan, tilt)[0][0] - [nominal.cx, nominal.cy]
+    np.testing.assert_allclose(scaled.project(point, pan, tilt)[0][0], [nominal.cx + 2.0, nominal.cy - 1.5] + 1.02 * off)
+    big = scaled.with_size(640, 480)
+    assert big.intrinsics('left') == pytest.approx((2 * 1.02 * nominal.focal_px, 320 + 4.0, 240 - 3.0))
+    assert big.intrinsics('right') == pytest.approx((2 * nominal.focal_px, 320.0, 240.0))
+    # the render matrices follow: PyBullet's view matrix of the turned camera's pose
+    T = turned.camera_pose(pan, tilt, 'left')
+    view = pytest.importorskip('pybullet').computeViewMatrix(T[:3, 3].tolist(), (T[:3, 3] + T[:3, 2]).tolist(),
+                                                             (-T[:3, 1]).tolist())
+    np.testing.assert_allclose(turned.view_matrix(pan, tilt, 'left'), view, atol=1e-6)
+    assert scaled.projection_matrix(eye='left') != scaled.projection_matrix() == nominal.projection_matrix()
+    with pytest.raises(ValueError, match="'left' and 'right'"):
+        StereoHead(calibration={'middle': EyeCalibration()})

@@ -474,6 +474,8 @@ def test_stops_cleanly_on_sigint(sim):
     ('image_height:=tall', "image_height rejected: image_height='tall': expected int, got str"),
     ('seed:=-1', 'seed rejected: seed=-1: must be in [0, 4294967295]'),
     ('use_sim_time:=true', 'use_sim_time=True rejected: sim_node is the clock'),
+    ('robot_seed:=bogus', "robot_seed rejected: robot seed 'bogus' is neither 'ideal' nor a non-negative integer"),
+    ('robot_seed:=-3', "robot_seed rejected: robot seed '-3' is neither 'ideal' nor a non-negative integer"),
 ])
 def test_bad_parameters_exit_with_code_2_and_one_line(param, reason):
     proc = subprocess.run([str(SIM_NODE), '--ros-args', '-p', param], capture_output=True, text=True, timeout=60,
@@ -481,3 +483,53 @@ def test_bad_parameters_exit_with_code_2_and_one_line(param, reason):
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('error: sim_node: parameter ') and reason in lines[0], lines
+
+
+def test_a_true_robot_is_drawn_logged_and_reported_through_its_encoders(ros):
+    """robot_seed 3: the drawn robot is logged at start-up; camera_info stays nominal; the head reports the
+    commanded angles (plus reading noise) once at rest, whatever backlash and motor error did to it."""
+    from eyehand_sim.true_robot import TrueRobot
+    robot = TrueRobot.draw(3)
+    args = [str(SIM_NODE), '--ros-args', '-p', 'robot_seed:=3', '-p', 'num_objects:=4', '-p', 'image_rate_hz:=5.0',
+            '-p', f'pan_tilt_max_speed:={PAN_TILT_SPEED}', '-p', 'physics_rate_hz:=720.0']
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, '')), daemon=True)
+    reader.start()
+    client = Client(proc, lines)
+    try:
+        client.spin_until(lambda: client.joint_states and client.info['right'], what='joint states and camera_info')
+        logged = ''.join(lines)
+        for line in robot.describe().splitlines():
+            assert line.strip() in logged, (line, logged)
+        assert '[INFO]' in next(ln for ln in lines if 'robot seed 3' in ln)
+        info = client.info['right'][-1]
+        head = StereoHead()
+        np.testing.assert_allclose(np.asarray(info.k).reshape(3, 3), head.K_pixel_centre)
+        np.testing.assert_allclose(np.asarray(info.p).reshape(3, 4)[0, 3], -head.focal_px * config.STEREO_BASELINE)
+        pan0 = client.joints()['pan_joint']
+        target = (pan0 + 0.3, 0.7)
+        client.send_pan_tilt(target)
+        start = len(client.joint_states)
+        client.spin_until(lambda: len(client.joint_states) > start + 30 and all(
+            abs(client.joints(m)['pan_joint'] - target[0]) < 5 * robot.joint_noise_sd
+            and abs(client.joints(m)['tilt_joint'] - target[1]) < 5 * robot.joint_noise_sd
+            for m in client.joint_states[-10:]), what='the head at rest at the target')
+        client.spin_for_sim(0.3)
+        rest = np.array([[client.joints(m)['pan_joint'], client.joints(m)['tilt_joint']]
+                         for m in client.joint_states[-10:]])
+        error = rest - target
+        assert np.abs(error).max() < 5 * robot.joint_noise_sd, error
+        assert error.std() > 0.2 * robot.joint_noise_sd, 'no reading noise'    # a new draw per reading
+        arm = client.arm()
+        np.testing.assert_allclose(arm, config.ARM_HOME, atol=0.1 * DEG)   # reported: without the offsets
+    finally:
+        client.destroy()
+        proc.send_signal(signal.SIGINT)
+        try:
+            assert proc.wait(timeout=15) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=10)
+    assert not any('Traceback' in line for line in lines), ''.join(lines)

@@ -9,7 +9,7 @@ import zlib
 
 import numpy as np
 
-STREAMS = ('train', 'eval', 'test', 'scene', 'refine', 'init')
+STREAMS = ('train', 'eval', 'test', 'scene', 'refine', 'init', 'robot')
 
 
 def seed_sequence(seed, stream):

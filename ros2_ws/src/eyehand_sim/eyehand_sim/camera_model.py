@@ -16,7 +16,17 @@ Frames: ``camera_pose`` is world_from_camera for the optical frame (z
 forward, x right, y down). The head frame is world_from_head = Trans(pivot)
 Rz(pan) Ry(tilt) (x forward along the cyclopean line of sight, y left, z up);
 the left eye sits at +baseline/2 on the head's y axis.
+
+Calibration: a head built with ``calibration`` ({eye: EyeCalibration}) is
+a real head that differs from the design: per eye a rotation offset of the
+optical frame, a focal scale and a principal-point offset (given in pixels
+at REFERENCE_SIZE, scaled with the image size), and its own ``baseline``.
+Without it the head is exactly the nominal design. ``focal_px``, ``cx``,
+``cy`` and ``K`` are always the design's (nominal) values; ``intrinsics``,
+``project``, ``back_project``, ``camera_rotation``, ``camera_pose``,
+``view_matrix`` and ``projection_matrix(..., eye=...)`` use each eye's own.
 """
+import dataclasses
 import math
 
 import numpy as np
@@ -26,6 +36,40 @@ from . import config
 EYES = ('left', 'right')
 # head (x forward, y left, z up) from optical (x right, y down, z forward)
 _HEAD_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+REFERENCE_SIZE = tuple(config.IMAGE_SIZE)   # the image size principal-point offsets are given at
+
+
+def _rot(axis, a):
+    c, s = math.cos(a), math.sin(a)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+@dataclasses.dataclass(frozen=True)
+class EyeCalibration:
+    """How one real camera differs from the design.
+
+    ``rotation`` (yaw, pitch, roll) rad: the true optical frame is the
+    nominal one turned by Ry(yaw) Rx(pitch) Rz(roll) about its own axes
+    (optical frame: x right, y down, z forward; positive yaw turns the line
+    of sight to the right, positive pitch turns it up, roll turns the image
+    about the line of sight). ``focal_scale``: true focal length / nominal.
+    ``principal_offset`` (du, dv) px at REFERENCE_SIZE: where the principal
+    point sits relative to the image centre (scaled with the image size).
+    """
+
+    rotation: tuple = (0.0, 0.0, 0.0)
+    focal_scale: float = 1.0
+    principal_offset: tuple = (0.0, 0.0)
+
+    def rotation_matrix(self):
+        """nominal_optical_from_true_optical (3, 3)."""
+        yaw, pitch, roll = (float(v) for v in self.rotation)
+        return _rot(1, yaw) @ _rot(0, pitch) @ _rot(2, roll)
 
 
 def head_rotation(pan, tilt):
@@ -57,7 +101,8 @@ class StereoHead:
         vertical one follows from square pixels.
     """
 
-    def __init__(self, width=None, height=None, hfov=None, baseline=None, pivot=None, forward_offset=None):
+    def __init__(self, width=None, height=None, hfov=None, baseline=None, pivot=None, forward_offset=None,
+                 calibration=None):
         self.width = int(config.IMAGE_SIZE[0] if width is None else width)
         self.height = int(config.IMAGE_SIZE[1] if height is None else height)
         if self.width <= 0 or self.height <= 0:
@@ -74,10 +119,43 @@ class StereoHead:
         self.cy = self.height / 2.0
         self.K = np.array([[self.focal_px, 0.0, self.cx], [0.0, self.focal_px, self.cy], [0.0, 0.0, 1.0]])
         self.K_pixel_centre = self.K - np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.5], [0.0, 0.0, 0.0]])
+        self.calibration = None
+        if calibration is not None:
+            unknown = set(calibration) - set(EYES)
+            if unknown:
+                raise ValueError(f"calibration eyes must be 'left' and 'right', got {sorted(unknown)}")
+            self.calibration = {e: calibration.get(e, EyeCalibration()) for e in EYES}
+        self._intrinsics, self._offsets = {}, {}
+        for e in EYES:
+            c = None if self.calibration is None else self.calibration[e]
+            if c is None:
+                self._intrinsics[e] = (self.focal_px, self.cx, self.cy)
+                self._offsets[e] = None
+            else:
+                du, dv = (float(v) for v in c.principal_offset)
+                self._intrinsics[e] = (self.focal_px * float(c.focal_scale),
+                                       self.cx + du * self.width / REFERENCE_SIZE[0],
+                                       self.cy + dv * self.height / REFERENCE_SIZE[1])
+                self._offsets[e] = c.rotation_matrix()
+
+    @property
+    def is_nominal(self):
+        """True for the design head (no calibration)."""
+        return self.calibration is None
 
     def with_size(self, width, height):
-        """The same head rendering at another resolution (same field of view)."""
-        return StereoHead(width, height, self.hfov, self.baseline, self.pivot, self.forward_offset)
+        """The same head rendering at another resolution (same field of view and calibration)."""
+        return StereoHead(width, height, self.hfov, self.baseline, self.pivot, self.forward_offset, self.calibration)
+
+    def intrinsics(self, eye='left'):
+        """(focal length px, cx, cy) of one eye (this module's pixel convention)."""
+        self._eye_offset(eye)
+        return self._intrinsics[eye]
+
+    def K_of(self, eye='left'):
+        """The 3 x 3 camera matrix of one eye (this module's pixel convention)."""
+        f, cx, cy = self.intrinsics(eye)
+        return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
     def _eye_offset(self, eye):
         if eye not in EYES:
@@ -89,13 +167,16 @@ class StereoHead:
         """Optical centre(s) in the world, shape broadcast(pan, tilt) + (3,)."""
         return self.pivot + head_rotation(pan, tilt) @ self._eye_offset(eye)
 
-    def camera_rotation(self, pan, tilt):
-        """world_from_optical rotation (both eyes are parallel)."""
-        return head_rotation(pan, tilt) @ _HEAD_FROM_OPTICAL
+    def camera_rotation(self, pan, tilt, eye='left'):
+        """world_from_optical rotation of ``eye`` (the nominal eyes are parallel)."""
+        self._eye_offset(eye)
+        R = head_rotation(pan, tilt) @ _HEAD_FROM_OPTICAL
+        offset = self._offsets[eye]
+        return R if offset is None else R @ offset
 
     def camera_pose(self, pan, tilt, eye='left'):
         """world_from_camera (optical frame), (4, 4) or broadcast(pan, tilt) + (4, 4)."""
-        R = self.camera_rotation(pan, tilt)
+        R = self.camera_rotation(pan, tilt, eye)
         T = np.zeros(R.shape[:-2] + (4, 4))
         T[..., :3, :3] = R
         T[..., :3, 3] = self.camera_centre(pan, tilt, eye)
@@ -112,16 +193,17 @@ class StereoHead:
         points = np.asarray(points, dtype=float)
         if points.ndim < 1 or points.shape[-1] != 3:
             raise ValueError(f'points must have shape (n, 3), got {points.shape}')
-        R = self.camera_rotation(pan, tilt)
+        R = self.camera_rotation(pan, tilt, eye)
         c = self.camera_centre(pan, tilt, eye)
+        f, cx, cy = self._intrinsics[eye]
         rel = points - c[..., None, :]
         cam = np.einsum('...ji,...nj->...ni', R, rel)
         z = cam[..., 2]
         front = z > 1e-9
         with np.errstate(divide='ignore', invalid='ignore'):
             zs = np.where(front, z, np.nan)
-            uv = np.stack([self.focal_px * cam[..., 0] / zs + self.cx,
-                           self.focal_px * cam[..., 1] / zs + self.cy], axis=-1)
+            uv = np.stack([f * cam[..., 0] / zs + cx,
+                           f * cam[..., 1] / zs + cy], axis=-1)
         return uv, front
 
     def in_image(self, pixels):
@@ -135,10 +217,12 @@ class StereoHead:
         pixels = np.asarray(pixels, dtype=float)
         if pixels.ndim < 1 or pixels.shape[-1] != 2:
             raise ValueError(f'pixels must have shape (n, 2), got {pixels.shape}')
-        rays = np.stack([(pixels[..., 0] - self.cx) / self.focal_px,
-                         (pixels[..., 1] - self.cy) / self.focal_px,
+        self._eye_offset(eye)
+        f, cx, cy = self._intrinsics[eye]
+        rays = np.stack([(pixels[..., 0] - cx) / f,
+                         (pixels[..., 1] - cy) / f,
                          np.ones(pixels.shape[:-1])], axis=-1)
-        R = self.camera_rotation(pan, tilt)
+        R = self.camera_rotation(pan, tilt, eye)
         d = np.einsum('...ij,...nj->...ni', R, rays)
         d /= np.linalg.norm(d, axis=-1, keepdims=True)
         origins = np.broadcast_to(self.camera_centre(pan, tilt, eye)[..., None, :], d.shape).copy()
@@ -172,8 +256,9 @@ class StereoHead:
         world_from_gl[:3, :3] = T[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # OpenGL camera looks along -z, y up
         return tuple(np.linalg.inv(world_from_gl).T.reshape(-1))
 
-    def projection_matrix(self, near=None, far=None, sample_offset=(0.0, 0.0)):
-        """PyBullet/OpenGL projection matrix (16 floats, column-major) for K.
+    def projection_matrix(self, near=None, far=None, sample_offset=(0.0, 0.0), eye=None):
+        """PyBullet/OpenGL projection matrix (16 floats, column-major) for K
+        (``eye`` None: the design's K; 'left' or 'right': that eye's own).
 
         ``sample_offset`` (px) is where a renderer samples pixel (i, j)
         relative to its centre (i + 0.5, j + 0.5) for a frustum built from
@@ -182,11 +267,12 @@ class StereoHead:
         """
         n = config.NEAR_CLIP if near is None else float(near)
         f = config.FAR_CLIP if far is None else float(far)
-        cx = self.cx + float(sample_offset[0])
-        cy = self.cy + float(sample_offset[1])
+        focal, cx, cy = (self.focal_px, self.cx, self.cy) if eye is None else self.intrinsics(eye)
+        cx = cx + float(sample_offset[0])
+        cy = cy + float(sample_offset[1])
         P = np.array([
-            [2.0 * self.focal_px / self.width, 0.0, 1.0 - 2.0 * cx / self.width, 0.0],
-            [0.0, 2.0 * self.focal_px / self.height, 2.0 * cy / self.height - 1.0, 0.0],
+            [2.0 * focal / self.width, 0.0, 1.0 - 2.0 * cx / self.width, 0.0],
+            [0.0, 2.0 * focal / self.height, 2.0 * cy / self.height - 1.0, 0.0],
             [0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n)],
             [0.0, 0.0, -1.0, 0.0]])
         return tuple(P.T.reshape(-1))
@@ -194,13 +280,15 @@ class StereoHead:
     def camera_info(self, eye='left'):
         """sensor_msgs/CameraInfo fields (ROS pixel-centre convention): a dict with
         width, height, distortion_model, d, k (9), r (9), p (12); the right
-        camera's p carries Tx = -fx * baseline as for a rectified stereo pair."""
+        camera's p carries Tx = -fx * baseline as for a rectified stereo pair.
+        Always the design's K and baseline: for a calibrated head this is the
+        calibration its owner would publish, not the truth."""
         self._eye_offset(eye)
         K = self.K_pixel_centre
         P = np.zeros((3, 4))
         P[:, :3] = K
         if eye == 'right':
-            P[0, 3] = -self.focal_px * self.baseline
+            P[0, 3] = -self.focal_px * (config.STEREO_BASELINE if self.calibration is not None else self.baseline)
         return {'width': self.width, 'height': self.height, 'distortion_model': 'plumb_bob',
                 'd': [0.0] * 5, 'k': K.reshape(-1).tolist(), 'r': np.eye(3).reshape(-1).tolist(),
                 'p': P.reshape(-1).tolist()}

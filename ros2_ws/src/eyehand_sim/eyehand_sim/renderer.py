@@ -4,7 +4,8 @@ PyBullet holds the GIL while it renders (about 20 ms an image at 320 x 240
 with the tiny renderer), so a render on sim_node's spin thread stalls
 physics, /clock and /joint_states for that long. :class:`RenderProcess`
 starts ``python -m eyehand_sim.renderer``: a replica :class:`World` of the
-same scene, posed from :meth:`World.pose` snapshots and rendered there. The
+same scene and the same true robot (its seed is passed on the command
+line), posed from :meth:`World.pose` snapshots and rendered there. The
 two talk over a socket pair with multiprocessing's Connection; the replica
 exits when its end of the socket closes, so it never outlives sim_node.
 """
@@ -33,9 +34,10 @@ class RenderProcess:
     def __init__(self, world):
         ours, theirs = socket.socketpair()
         width, height = world.head.width, world.head.height
+        robot = 'ideal' if world.robot.is_ideal else str(world.robot.seed)
         try:
             self.process = subprocess.Popen(
-                [sys.executable, '-m', 'eyehand_sim.renderer', str(theirs.fileno()), str(width), str(height)],
+                [sys.executable, '-m', 'eyehand_sim.renderer', str(theirs.fileno()), str(width), str(height), robot],
                 pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
         finally:
             theirs.close()
@@ -111,12 +113,13 @@ class RenderProcess:
             self.process.wait()
 
 
-def serve(conn, image_size):
+def serve(conn, image_size, robot_seed='ideal'):
     """The replica's loop: the first message is a pose (the scene), then (token, eyes, pose) requests."""
+    from .true_robot import TrueRobot
     from .world import World
     pose = conn.recv()
     scene = pose[0]
-    world = World(seed=scene[0], num_objects=scene[1], image_size=image_size)
+    world = World(seed=scene[0], num_objects=scene[1], image_size=image_size, robot=TrueRobot.parse(robot_seed))
     world.set_pose(pose)
     conn.send(('ready', None))
     while True:
@@ -135,9 +138,10 @@ def serve(conn, image_size):
 def main():
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C reaches the whole group: sim_node ends us
     fd, width, height = (int(v) for v in sys.argv[1:4])
+    robot_seed = sys.argv[4] if len(sys.argv) > 4 else 'ideal'
     conn = Connection(fd)
     try:
-        serve(conn, (width, height))
+        serve(conn, (width, height), robot_seed)
     except (EOFError, BrokenPipeError, ConnectionResetError):
         pass
     finally:

@@ -81,10 +81,23 @@ Per topic at most LOG_BURST lines at once and LOG_RATE_HZ lines per second
 after that; the next line logged says how many were not. An exception that
 no check foresaw is caught the same way: nothing a peer sends ends the node.
 
+The robot: ``robot_seed`` 'ideal' (the default for now) simulates the
+nominal robot exactly; a non-negative integer draws a true robot that
+differs from it (eyehand_sim.true_robot: miscalibrated cameras, per-scene
+lighting and image noise, pan/tilt backlash and motor error, noisy head
+joint states, arm joint offsets), logged once at start-up. The images come
+from the true cameras; camera_info stays the NOMINAL calibration (what a
+robot's owner would have); a pan/tilt command sets the physical target
+(World.command_pan_tilt) that the physical joints move to at
+``pan_tilt_max_speed``; /joint_states report the encoders (World.joint_states:
+the commanded angle at rest plus noise for pan and tilt, the arm's angles
+without their offsets). Nothing the node publishes but images and
+/sim/scene_state (ground truth, for evaluation) shows the true robot.
+
 Parameters: ``ros2 param describe /sim_node <name>`` gives each one's
 description and range. The rates, speeds and tolerances can be set while
 the node runs (``ros2 param set``) and take effect at once; image size,
-physics rate, seed, num_objects and gui are read-only. ``use_sim_time`` is
+physics rate, seed, num_objects, robot_seed and gui are read-only. ``use_sim_time`` is
 refused: the node is the clock.
 """
 import array
@@ -100,7 +113,7 @@ from eyehand_common.interfaces import TOPICS, time_msg
 from eyehand_common.node import EyehandNode, ParameterError, non_negative, positive, run
 from eyehand_msgs.msg import ArmControllerStatus, ObjectState, SceneState
 from geometry_msgs.msg import Point, Pose, Quaternion
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, JointState
@@ -109,6 +122,7 @@ from std_msgs.msg import Header
 from . import config
 from . import robot_model
 from .renderer import RenderError, RenderProcess
+from .true_robot import TrueRobot
 from .urdf_model import OPTICAL_FRAMES
 
 ARM_JOINTS = config.ARM_JOINTS
@@ -565,13 +579,15 @@ class SimNode(EyehandNode):
         self.num_objects = self.declare('num_objects', int(config.NUM_OBJECTS), 'Objects besides the brick at '
                                         'start-up and in scene requests with num_objects 0', range=(0, 200))
         gui = self.declare('gui', False, 'Open the PyBullet GUI')
+        robot = self.declare_robot()
         if self.get_parameter('use_sim_time').value:
             raise ParameterError('sim_node: parameter use_sim_time=True rejected: sim_node is the clock; '
                                  'it publishes /clock and runs on wall time')
         self.add_on_set_parameters_callback(self.refuse_sim_time)
         from .world import World  # PyBullet starts only after the parameters are accepted
         try:
-            self.world = World(gui=gui, seed=self.seed, num_objects=self.num_objects, image_size=(width, height))
+            self.world = World(gui=gui, seed=self.seed, num_objects=self.num_objects, image_size=(width, height),
+                               robot=robot)
         except RuntimeError as exc:
             raise ParameterError(f'sim_node: parameters seed={self.seed}, num_objects={self.num_objects} '
                                  f'rejected: {exc}') from None
@@ -581,6 +597,23 @@ class SimNode(EyehandNode):
         except BaseException:
             self.close_world()
             raise
+
+    def declare_robot(self):
+        """The TrueRobot of parameter robot_seed (a string, or an integer as ``-p robot_seed:=3`` gives it)."""
+        description = ("The simulated robot: 'ideal' (the nominal model exactly) or a non-negative integer seed "
+                       'that draws a true robot differing from it (camera rotation, focal length, principal point '
+                       'and baseline errors, pan/tilt backlash and motor error, joint-state and image noise, '
+                       'lighting per scene, arm joint offsets; logged at start-up). The learners never see it: '
+                       'camera_info stays nominal, /joint_states are what the encoders report')
+        value = self.declare_parameter('robot_seed', 'ideal', ParameterDescriptor(
+            description=description, read_only=True, dynamic_typing=True)).value
+        try:
+            if type(value) not in (str, int):
+                raise ValueError(f"robot seed {value!r} is neither 'ideal' nor a non-negative integer")
+            return TrueRobot.parse(str(value))
+        except ValueError as exc:
+            self.destroy_node()
+            raise ParameterError(f'sim_node: parameter robot_seed rejected: {exc}') from None
 
     def _start(self):
         self.dt = config.TIME_STEP
@@ -624,6 +657,10 @@ class SimNode(EyehandNode):
         self.get_logger().info(
             f'{self.world.head.width}x{self.world.head.height} images at {self.param("image_rate_hz"):g} Hz, '
             f'physics at {self.physics_rate_hz:g} steps/s, scene seed {self.seed}, {self.num_objects} objects')
+        for line in self.world.robot.describe().splitlines():
+            self.get_logger().info(line)
+        if self.world.lighting is not None:
+            self.get_logger().info(f'scene seed {self.seed} {self.world.lighting.describe()}')
 
     def refuse_sim_time(self, parameters):
         for p in parameters:
@@ -755,8 +792,8 @@ class SimNode(EyehandNode):
 
     def on_pan_tilt(self, msg):
         values = self.parsed_command(PAN_TILT_TOPIC, parse_pan_tilt, msg.data)
-        if values is not None:
-            self.pan_tilt_target = np.array(values)
+        if values is not None:   # the physical target: backlash and motor error of the true robot
+            self.pan_tilt_target = np.array(self.world.command_pan_tilt(*values))
 
     def on_gripper(self, msg):
         values = self.parsed_command(GRIPPER_TOPIC, parse_gripper, msg.data)
@@ -793,7 +830,8 @@ class SimNode(EyehandNode):
             return
         self.abort_for_reset()
         log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
-                 + (f', brick at ({num(brick[0])}, {num(brick[1])}, {num(brick[2])})' if msg.place_brick else ''))
+                 + (f', brick at ({num(brick[0])}, {num(brick[1])}, {num(brick[2])})' if msg.place_brick else '')
+                 + ('' if self.world.lighting is None else f'; {self.world.lighting.describe()}'))
         self.publish_scene_state()
 
     def abort_for_reset(self):
@@ -827,7 +865,7 @@ class SimNode(EyehandNode):
         current = self.world.pan_tilt()
         if current[0] != self.pan_tilt_target[0] or current[1] != self.pan_tilt_target[1]:
             max_step = self.param('pan_tilt_max_speed') * self.dt
-            moved = self.world.set_pan_tilt(*step_towards(current, self.pan_tilt_target, max_step))
+            moved = self.world.move_head(*step_towards(current, self.pan_tilt_target, max_step))
             self.pan_tilt_velocity = (np.array(moved) - current) / self.dt
         else:
             self.pan_tilt_velocity = np.zeros(2)
@@ -867,7 +905,7 @@ class SimNode(EyehandNode):
     def publish_joint_states(self, stamp):
         names, position, velocity, _ = self.world.joint_states()
         velocity = array.array('d', velocity)
-        # the head is set, not driven, in physics (World.set_pan_tilt): its speed is this node's
+        # the head is set, not driven, in physics (World.move_head): its speed is this node's (physical)
         velocity[-2:] = array.array('d', self.pan_tilt_velocity.tolist())
         self.joint_pub.publish(JointState(header=Header(stamp=stamp), name=names,
                                           position=array.array('d', position), velocity=velocity))

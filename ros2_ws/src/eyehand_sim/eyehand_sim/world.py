@@ -7,6 +7,18 @@ with ER_TINY_RENDERER from the view and projection matrices of
 geometric camera model. The arm is moved along linear joint paths by
 position-controlled motors in physics; a brick is held by the fingers'
 contact and friction only.
+
+The robot need not be its nominal model: ``World(robot=TrueRobot.draw(seed))``
+renders with the true, miscalibrated cameras, varies the lighting per scene
+and adds image noise per render, drives the head through backlash and motor
+error (:meth:`World.command_pan_tilt`) and reports noisy head angles, and
+puts each physical arm joint at the commanded angle plus a small offset
+(see eyehand_sim.true_robot). Every angle the World takes or gives for the
+arm (command_arm, set_joints, arm_joints, joint_states, path_collides) is a
+commanded/reported one; only grasp_pose and rendering show the physical
+robot. ``head`` is the nominal camera model (what the robot's owner has),
+``true_head`` the real one. The default, the ideal robot, is exactly the
+nominal model.
 """
 import math
 import time
@@ -19,7 +31,8 @@ from eyehand_common.seeds import generator
 from . import config
 from . import robot_model
 from . import urdf_model
-from .camera_model import StereoHead
+from .camera_model import EYES, StereoHead
+from .true_robot import TrueRobot, normal_noise
 
 _HELD_MIN_FORCE = 0.5   # N of normal force on each finger for the brick to count as held
 _GRIP_SETTLE_STEPS = 30     # physics steps after a finger command before the fingers can count as stopped
@@ -79,13 +92,19 @@ class World:
         Number of objects besides the brick.
     image_size : (int, int)
         Default (width, height) of rendered images.
+    robot : TrueRobot
+        The robot as it really is (default: the ideal robot, the nominal model).
     """
 
-    def __init__(self, gui=False, seed=0, num_objects=config.NUM_OBJECTS, image_size=config.IMAGE_SIZE):
+    def __init__(self, gui=False, seed=0, num_objects=config.NUM_OBJECTS, image_size=config.IMAGE_SIZE, robot=None):
         self.gui = bool(gui)
         self.num_objects = self._check_num_objects(num_objects)
+        self.robot = TrueRobot.ideal() if robot is None else robot
         self.head = StereoHead(*image_size)
-        self._heads = {tuple(image_size): self.head}
+        self.true_head = self.robot.head(*image_size)
+        self._heads = {tuple(image_size): self.true_head}
+        self._arm_offset = None if self.robot.is_ideal else np.array(self.robot.arm_offsets, dtype=float)
+        self._render_counts = (None, {})
         self.client = pb.connect(pb.GUI if self.gui else pb.DIRECT)
         if self.client < 0:
             raise RuntimeError('could not start a PyBullet client' + (' with a GUI (is there a display?)' if gui else ''))
@@ -165,6 +184,10 @@ class World:
         self._held = False
         self.seed = int(seed)
         self.scene = (self.seed, self.num_objects, None if brick_pose is None else tuple(float(v) for v in brick_pose))
+        self.lighting = self.robot.lighting(self.seed)
+        self._motor_rng = self.robot.noise_generator('motor', self.seed)
+        self._reading_rng = self.robot.noise_generator('joint_noise', self.seed)
+        self._render_counts = (None, {})
 
         self._set_arm_state(config.ARM_HOME, config.GRIPPER_OPEN)
         pan, tilt, _ = self.head.gaze_at((0.0, 0.0, 0.0))
@@ -272,8 +295,12 @@ class World:
         """Simulated seconds since the last reset."""
         return self._steps * config.TIME_STEP
 
+    def _physical(self, q):
+        """Physical arm joint angles of commanded/reported ones."""
+        return q if self._arm_offset is None else np.asarray(q, dtype=float) + self._arm_offset
+
     def _set_arm_state(self, q, finger):
-        for j, v in zip(self._arm_idx, q):
+        for j, v in zip(self._arm_idx, self._physical(q)):
             self._pb(pb.resetJointState, self.arm_id, j, float(v), 0.0)
         for j in self._finger_idx:
             self._pb(pb.resetJointState, self.arm_id, j, float(finger), 0.0)
@@ -285,15 +312,16 @@ class World:
 
     def _apply_motors(self, q, qd=None):
         self._pb(pb.setJointMotorControlArray, self.arm_id, self._arm_idx, pb.POSITION_CONTROL,
-                 targetPositions=list(q), targetVelocities=[0.0] * 6 if qd is None else list(qd),
+                 targetPositions=list(self._physical(q)), targetVelocities=[0.0] * 6 if qd is None else list(qd),
                  forces=[config.ARM_MAX_TORQUE] * 6, positionGains=[0.3] * 6, velocityGains=[1.0] * 6)
         self._pb(pb.setJointMotorControlArray, self.arm_id, self._finger_idx, pb.POSITION_CONTROL,
                  targetPositions=list(self._finger_targets), forces=[config.GRIPPER_FORCE] * 2,
                  positionGains=[0.05] * 2, velocityGains=[1.0] * 2)
 
     def arm_joints(self):
-        """Current arm joint positions (6,)."""
-        return np.array([s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)])
+        """Current arm joint positions (6,), as the encoders report them (physical - offset)."""
+        q = np.array([s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)])
+        return q if self._arm_offset is None else q - self._arm_offset
 
     def get_joints(self):
         """name -> position for the arm, gripper, pan and tilt joints."""
@@ -302,11 +330,17 @@ class World:
 
     def joint_states(self):
         """(names, positions, velocities, efforts) of the arm, gripper, pan and
-        tilt joints, in the order of config.JOINT_NAMES (for sensor_msgs/JointState)."""
+        tilt joints, in the order of config.JOINT_NAMES (for sensor_msgs/JointState).
+        Positions are the reported ones: arm joints without their offsets, pan and
+        tilt from :meth:`reported_pan_tilt` (with a new noise draw per call)."""
         names = config.JOINT_NAMES
         states = list(self._pb(pb.getJointStates, self.arm_id, self._arm_idx + self._finger_idx))
         states += list(self._pb(pb.getJointStates, self.head_id, [self._pan_idx, self._tilt_idx]))
-        return (list(names), [float(s[0]) for s in states], [float(s[1]) for s in states], [float(s[3]) for s in states])
+        positions = [float(s[0]) for s in states]
+        if not self.robot.is_ideal:
+            positions[:6] = [float(v) for v in np.array(positions[:6]) - self._arm_offset]
+            positions[-2:] = self.reported_pan_tilt()
+        return (list(names), positions, [float(s[1]) for s in states], [float(s[3]) for s in states])
 
     def command_arm(self, q, qd=None):
         """Set the arm motors' targets without stepping (for a node that steps
@@ -369,21 +403,87 @@ class World:
             if n in positions:
                 self._pb(pb.resetJointState, self.arm_id, self._finger_idx[config.GRIPPER_JOINTS.index(n)], float(positions[n]), 0.0)
         if config.PAN_JOINT in positions or config.TILT_JOINT in positions:
-            pan, tilt = self.pan_tilt()
+            pan, tilt = self._head_command
             self.set_pan_tilt(positions.get(config.PAN_JOINT, pan), positions.get(config.TILT_JOINT, tilt))
 
+    # ------------------------------------------------------------- the head
     def pan_tilt(self):
+        """The physical pan and tilt (where the cameras point; exact, not what the encoders say)."""
         return (float(self._pb(pb.getJointState, self.head_id, self._pan_idx)[0]),
                 float(self._pb(pb.getJointState, self.head_id, self._tilt_idx)[0]))
 
-    def set_pan_tilt(self, pan, tilt):
-        """Move the head to (pan, tilt), clamped to the unit's limits; returns the clamped values."""
-        pan = float(np.clip(pan, *config.PAN_LIMITS))
-        tilt = float(np.clip(tilt, *config.TILT_LIMITS))
+    @staticmethod
+    def _clamp_head(pan, tilt):
+        return float(np.clip(pan, *config.PAN_LIMITS)), float(np.clip(tilt, *config.TILT_LIMITS))
+
+    def move_head(self, pan, tilt):
+        """Put the physical joints at (pan, tilt), clamped to the limits, keeping the command (a controller's
+        step towards :meth:`command_pan_tilt`'s target); returns the clamped values."""
+        pan, tilt = self._clamp_head(pan, tilt)
         for j, v in ((self._pan_idx, pan), (self._tilt_idx, tilt)):
             self._pb(pb.resetJointState, self.head_id, j, v, 0.0)
             self._pb(pb.setJointMotorControl2, self.head_id, j, pb.POSITION_CONTROL, targetPosition=v, force=50.0)
         return pan, tilt
+
+    def set_pan_tilt(self, pan, tilt):
+        """Teleport the head to exactly (pan, tilt), clamped to the unit's limits, no backlash or motor error
+        (physical = commanded = reported but for noise); returns the clamped values."""
+        pan, tilt = self.move_head(pan, tilt)
+        here = np.array([pan, tilt])
+        self._head_command = (pan, tilt)     # commanded, = the motor side at rest
+        self._head_play = here.copy()        # the output after the backlash alone, at rest
+        self._head_target = here.copy()      # where the physical joint goes
+        self._head_start = (here.copy(), here.copy())   # (physical, motor side) when the command came
+        return pan, tilt
+
+    def command_pan_tilt(self, pan, tilt):
+        """Command the head to (pan, tilt) (clamped to the limits); returns the physical target (pan, tilt):
+        the output of the backlash on the side the joint came from plus a motor error drawn for each axis whose
+        command changed. A controller moves the physical joint there (:meth:`move_head`); the encoders then
+        report the commanded angles (:meth:`reported_pan_tilt`). The ideal robot's target is the command.
+        A command that comes while the head still moves takes the backlash as the last command left it (as if
+        that move had ended): a simplification of the play model."""
+        command = np.array(self._clamp_head(pan, tilt))
+        if self.robot.is_ideal:
+            target = command
+        else:
+            half = 0.5 * np.array(self.robot.backlash)
+            limit = self.robot.motor_error_sd and 3.0 * self.robot.motor_error_sd
+            error = np.clip(self._motor_rng.normal(0.0, 1.0, 2) * self.robot.motor_error_sd, -limit, limit)
+            changed = command != np.array(self._head_command)
+            play = np.clip(self._head_play, command - half, command + half)
+            target = np.where(changed, play + error, self._head_target)
+            self._head_play = np.where(changed, play, self._head_play)
+            target = np.array(self._clamp_head(*target))
+        self._head_start = (np.array(self.pan_tilt()), self._reported_clean())
+        self._head_command = (float(command[0]), float(command[1]))
+        self._head_target = target
+        return float(target[0]), float(target[1])
+
+    def head_target(self):
+        """The physical (pan, tilt) the last command sends the head to."""
+        return float(self._head_target[0]), float(self._head_target[1])
+
+    def _reported_clean(self):
+        """The motor side of pan and tilt without reading noise: from where it was at the command to the command,
+        in proportion to the physical joint's way to its target."""
+        physical = np.array(self.pan_tilt())
+        if self.robot.is_ideal:
+            return physical
+        p0, r0 = self._head_start
+        command = np.array(self._head_command)
+        way = self._head_target - p0
+        with np.errstate(divide='ignore', invalid='ignore'):
+            fraction = np.where(way != 0.0, np.clip((physical - p0) / way, 0.0, 1.0), 1.0)
+        return r0 + fraction * (command - r0)
+
+    def reported_pan_tilt(self):
+        """(pan, tilt) as the encoders report them: the commanded angles once the head is at rest, plus reading
+        noise (a new draw per call); the ideal robot reports the physical angles exactly."""
+        reported = self._reported_clean()
+        if self.robot.joint_noise_sd > 0.0:
+            reported = reported + self._reading_rng.normal(0.0, self.robot.joint_noise_sd, 2)
+        return float(reported[0]), float(reported[1])
 
     def grasp_pose(self):
         """world_from_grasp of the gripper as PyBullet has it (4, 4)."""
@@ -404,18 +504,23 @@ class World:
     # ------------------------------------------------------------ replicas
     def pose(self):
         """What a replica needs to look the same: (scene, arm joint positions, head joint positions, object
-        poses). ``scene`` is (seed, num_objects, brick_pose): the replica's :meth:`reset` makes the same bodies."""
+        poses, (robot seed, physics steps)). ``scene`` is (seed, num_objects, brick_pose): the replica's
+        :meth:`reset` makes the same bodies and lighting; joint positions are physical; the steps key the
+        image noise, so the replica's images are this world's. The replica must be built with the same robot."""
         arm = [s[0] for s in self._pb(pb.getJointStates, self.arm_id, range(self._pb(pb.getNumJoints, self.arm_id)))]
         head = [s[0] for s in self._pb(pb.getJointStates, self.head_id, range(self._pb(pb.getNumJoints, self.head_id)))]
         objects = [self._pb(pb.getBasePositionAndOrientation, obj['id']) for obj in self._objects.values()]
-        return self.scene, arm, head, objects
+        return self.scene, arm, head, objects, (self.robot.seed, self._steps)
 
     def set_pose(self, pose):
-        """Put every joint and object where :meth:`pose` of another world of the same scene found them
-        (no physics: for rendering)."""
-        scene, arm, head, objects = pose
+        """Put every joint and object where :meth:`pose` of another world of the same scene and robot found
+        them (no physics: for rendering)."""
+        scene, arm, head, objects, (robot_seed, steps) = pose
+        if robot_seed != self.robot.seed:
+            raise ValueError(f'pose of robot seed {robot_seed} given to a world of robot seed {self.robot.seed}')
         if scene != self.scene:
             self.reset(*scene)
+        self._steps = steps
         for body, positions in ((self.arm_id, arm), (self.head_id, head)):
             for j, v in enumerate(positions):
                 self._pb(pb.resetJointState, body, j, v, 0.0)
@@ -424,18 +529,31 @@ class World:
 
     # ------------------------------------------------------------ rendering
     def _head_at(self, size):
+        """The true head at ``size``."""
         if size is None:
-            return self.head
+            return self.true_head
         key = (int(size[0]), int(size[1]))
         if key not in self._heads:
-            self._heads[key] = self.head.with_size(*key)
+            self._heads[key] = self.true_head.with_size(*key)
         return self._heads[key]
 
+    def _noise_generator(self, eye):
+        """Image noise of the n-th render of ``eye`` at this physics step of this scene (reproducible)."""
+        key, counts = self._render_counts
+        if key != self._steps:
+            counts = {}
+            self._render_counts = (self._steps, counts)
+        n = counts.get(eye, 0)
+        counts[eye] = n + 1
+        return self.robot.noise_generator('image', self.seed, self._steps, EYES.index(eye), n)
+
     def render(self, eye='left', size=None, segmentation=False):
-        """RGB image (H, W, 3) uint8 of one camera at the current pan/tilt;
-        with ``segmentation`` also the (H, W) body-id image."""
+        """RGB image (H, W, 3) uint8 of one camera (the true one) at the current physical pan/tilt;
+        with ``segmentation`` also the (H, W) body-id image. A true robot's image is lit by the scene's
+        light, scaled by its gain and has noise added."""
         head = self._head_at(size)
         pan, tilt = self.pan_tilt()
+        light = {} if self.lighting is None else {'lightDirection': list(self.lighting.direction)}
         w, h = head.width, head.height
         flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
         # The tiny renderer does not clip at the near plane: the head's own
@@ -444,12 +562,22 @@ class World:
             self._pb(pb.changeVisualShape, self.head_id, link, rgbaColor=(0, 0, 0, 0))
         try:
             _, _, rgba, _, seg = self._pb(pb.getCameraImage, w, h, head.view_matrix(pan, tilt, eye),
-                                          head.projection_matrix(sample_offset=config.TINY_RENDERER_SAMPLE_OFFSET),
-                                          renderer=pb.ER_TINY_RENDERER, shadow=0, flags=flags)
+                                          head.projection_matrix(sample_offset=config.TINY_RENDERER_SAMPLE_OFFSET,
+                                                                 eye=eye),
+                                          renderer=pb.ER_TINY_RENDERER, shadow=0, flags=flags, **light)
         finally:
             for link, rgba_link in self._head_visuals:
                 self._pb(pb.changeVisualShape, self.head_id, link, rgbaColor=rgba_link)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        if not self.robot.is_ideal:
+            rng = self._noise_generator(eye)
+            value = rgb.astype(np.float32)
+            if self.lighting is not None:
+                value *= np.float32(self.lighting.gain)
+            if self.robot.image_noise_sd > 0.0:
+                value += normal_noise(rng, value.shape, self.robot.image_noise_sd)
+            np.rint(value, out=value)
+            rgb = np.clip(value, 0, 255, out=value).astype(np.uint8)
         if segmentation:
             return rgb, np.asarray(seg, dtype=np.int32).reshape(h, w)
         return rgb
@@ -633,7 +761,7 @@ class PathCheck:
                 n = int(self.steps[self.segment])
                 q_from, q_to = self.postures[self.segment], self.postures[self.segment + 1]
                 q = q_from + (self.k / n) * (q_to - q_from)
-                for j, v in zip(w._arm_idx, q):
+                for j, v in zip(w._arm_idx, w._physical(q)):
                     w._pb(pb.resetJointState, w.arm_id, j, float(v), 0.0)
                 if held:
                     T = w.grasp_pose() @ grasp_from_brick
