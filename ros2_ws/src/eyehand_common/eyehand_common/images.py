@@ -19,7 +19,7 @@ def tune_allocator(mmap_threshold=16 << 20, trim_threshold=64 << 20):
     top above M_TRIM_THRESHOLD, so every Image built or received (230 kB at
     320x240, 900 kB at 640x480) started on new pages and page-faulted on each
     of them: to_image_msg took 0.19 ms at 320x240 and 1.1 ms at 640x480, 0.02
-    and 0.2 ms with these thresholds (scripts/bench_transport.py --graph-env
+    and 0.2 ms with these thresholds (scripts/bench.py --only transport --graph-env
     measures the whole path). No-op off glibc, with EYEHAND_TUNE_MALLOC=0, or
     when the user tunes glibc's allocator already (MALLOC_MMAP_THRESHOLD_, ...).
     """

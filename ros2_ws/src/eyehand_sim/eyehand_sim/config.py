@@ -32,7 +32,7 @@ grasp rectangle REACHABLE_RECT_X x REACHABLE_RECT_Y (400 x 250 mm) lies
 0.15-0.40 m in front of it and below the shoulder. There, for the gripper
 facing down at grasp and pre-grasp height, the four elbow-up branches
 (shoulder front/back x wrist flip) are within the limits everywhere; the
-elbow-down ones need the shoulder past 150 deg. ``scripts/bench_sim.py``
+elbow-down ones need the shoulder past 150 deg. ``scripts/bench.py --only sim``
 counts the branches whose home -> pre-grasp -> grasp paths are
 collision-free (seed 0, 100 placements: 3.78 on average, never fewer than 2).
 
