@@ -20,6 +20,7 @@ whole again (``--graph-timeout-s``) and goes on with the next trial. If it
 does not come back, the run stops with that error and the trials done.
 """
 import argparse
+import collections
 import datetime
 import json
 import math
@@ -105,6 +106,15 @@ def _stamp_s(header):
     return stamp_seconds(header.stamp)
 
 
+# What the driver keeps of a /sim/scene_state (10 Hz of 31 objects each): the whole messages, some hundred
+# Python objects apiece, were the bulk of what it allocated per trial
+SceneSample = collections.namedtuple('SceneSample', 'stamp_s seed brick_z objects')
+
+
+def scene_sample(msg):
+    return SceneSample(_stamp_s(msg.header), int(msg.seed), float(msg.brick_pose.position.z), len(msg.objects))
+
+
 def _inbox_qos(qos):
     """The contract's ``qos`` with a deeper history: a driver busy judging a trial must not lose a sample."""
     return QoSProfile(history=qos.history, depth=max(qos.depth, INBOX_DEPTH), reliability=qos.reliability,
@@ -130,9 +140,10 @@ class TrialDriver(EyehandNode):
         self.goal_pub = self.create_publisher(TOPICS[FOVEATION_GOAL].type, FOVEATION_GOAL, TOPICS[FOVEATION_GOAL].qos)
         self.table_pub = self.create_publisher(TOPICS[TRIAL_TABLE].type, TRIAL_TABLE, TOPICS[TRIAL_TABLE].qos)
         self.inboxes = {}
-        for name, box in ((SCENE_STATE, self.scenes), (FOVEATION_RESULT, self.foveations), (GRASP_RESULT, self.grasps)):
+        for name, keep in ((SCENE_STATE, lambda m: self.scenes.append(scene_sample(m))),
+                           (FOVEATION_RESULT, self.foveations.append), (GRASP_RESULT, self.grasps.append)):
             t = TOPICS[name]
-            self.inboxes[name] = self.create_subscription(t.type, name, box.append, _inbox_qos(t.qos))
+            self.inboxes[name] = self.create_subscription(t.type, name, keep, _inbox_qos(t.qos))
         # the sim's clock as received (the node clock follows it too): a step back means sim_node restarted
         self.last_clock_s, self.peak_clock_s, self.clock_jumps = None, 0.0, []
         self.create_subscription(TOPICS[CLOCK].type, CLOCK, self.on_clock, TOPICS[CLOCK].qos)
@@ -315,7 +326,7 @@ class TrialDriver(EyehandNode):
         sent = [-math.inf]
 
         def fresh():
-            state = next((s for s in self.scenes[before:] if int(s.seed) == int(scene_seed)), None)
+            state = next((s for s in self.scenes[before:] if s.seed == int(scene_seed)), None)
             if state is None and time.monotonic() - sent[0] >= SCENE_REQUEST_REPEAT_S:
                 if sent[0] > -math.inf:
                     self.get_logger().warning(f'no answer to scene request {scene_seed} in '
@@ -327,10 +338,9 @@ class TrialDriver(EyehandNode):
 
     def brick_heights(self, t0, t1, timeout_s):
         """[(stamp, brick z)] of the scene states stamped in [t0, t1], once one at or after t1 arrived."""
-        self.wait(lambda: any(_stamp_s(s.header) >= t1 - 1e-9 for s in self.scenes), timeout_s,
+        self.wait(lambda: any(s.stamp_s >= t1 - 1e-9 for s in self.scenes), timeout_s,
                   f'brick ground truth at sim time {t1:.2f} s on {SCENE_STATE}')
-        heights = [(_stamp_s(s.header), float(s.brick_pose.position.z)) for s in self.scenes
-                   if t0 - 1e-9 <= _stamp_s(s.header) <= t1 + 1e-9]
+        heights = [(s.stamp_s, s.brick_z) for s in self.scenes if t0 - 1e-9 <= s.stamp_s <= t1 + 1e-9]
         if not heights:
             raise GraphError(f'no {SCENE_STATE} stamped between {t0:.2f} and {t1:.2f} s: run sim_node with '
                              f'scene_state_rate_hz > 1')
@@ -359,10 +369,9 @@ class TrialDriver(EyehandNode):
 
     def _trial(self, record, start, scene_seed, pose, num_objects, lift_min_m, hold_s, timeout_s):
         state = self.reset_scene(scene_seed, pose, num_objects, timeout_s)
-        z0 = float(state.brick_pose.position.z)
-        t_scene = _stamp_s(state.header)
+        z0, t_scene = state.brick_z, state.stamp_s
         record['brick_pose']['z'] = z0
-        record['objects'] = len(state.objects)
+        record['objects'] = state.objects
         # results of earlier trials are not kept: a FoveationResult carries its foveated image
         # (the driver grew about 180 kB per trial in scripts/soak.py)
         del self.scenes[:-1]
