@@ -116,3 +116,153 @@ def test_rendered_brick_orientations_give_distinct_shape_features(world):
     for i in range(4):
         for j in range(i + 1, 4):
             assert np.linalg.norm(feats[i] - feats[j]) > 0.1 * np.linalg.norm(feats[i]), (i, j)
+
+
+# ------------------------------------------------------------------ the learned gaze (issue 11 item 4)
+LEARNED_ROBOT = 1        # a true robot the small test controller foveates to 0.25 % in most placements
+LEARNED_REGION = 0.0025
+
+
+@pytest.fixture(scope='module')
+def true_world():
+    from eyehand_sim.true_robot import TrueRobot
+    w = world_module.World(gui=False, seed=0, num_objects=0, robot=TrueRobot.draw(LEARNED_ROBOT))
+    yield w
+    w.close()
+
+
+@pytest.fixture(scope='module')
+def foveation_controller(models):
+    from eyehand_foveation.controller import FoveationController
+    return FoveationController.load(models[0])
+
+
+@pytest.fixture(scope='module')
+def learned(true_world, foveation_controller):
+    """Learned-gaze patterns on a true robot, with every encoder reading (and the physical angles then)."""
+    readings = []
+    read = true_world.reported_pan_tilt
+
+    def recording():
+        value = read()
+        readings.append((value, true_world.pan_tilt()))
+        return value
+    true_world.reported_pan_tilt = recording
+    try:
+        data = collect_patterns(8, seed=3, split='train', camera=None, gaze='learned', world=true_world,
+                                foveation_controller=foveation_controller, region=LEARNED_REGION, progress=False)
+    finally:
+        del true_world.reported_pan_tilt
+    return data, readings
+
+
+def test_learned_gaze_ends_foveated_within_the_criterion(learned, foveation_controller):
+    data, _ = learned
+    assert len(data['pan_tilt']) == 8
+    assert str(data['gaze']) == 'learned' and str(data['robot_seed']) == str(LEARNED_ROBOT)
+    assert str(data['camera_mode']) == 'foveated' and float(data['foveation_region']) == LEARNED_REGION
+    half = foveation_controller.vergence_geometry_.centre_region_half_side(LEARNED_REGION)
+    assert np.all(np.abs(data['target_offset']) <= half + 1e-9)      # both images, x and y
+    assert np.all(data['saccades'] >= 1)           # the fixed start gaze is off the brick
+    assert np.all(data['shape'].sum(1) > 100)       # the left image at that gaze sees the brick
+    # the foveated gaze differs from the analytic one (another camera, another criterion): it was not computed
+    head = StereoHead()
+    analytic = np.array([head.gaze_at(b[:3])[:2] for b in data['brick_pose']])
+    assert np.abs(data['pan_tilt'] - analytic).max() > math.radians(0.1)
+    assert np.abs(data['pan_tilt'] - analytic).max() < math.radians(5.0)
+
+
+def test_learned_gaze_stores_the_reported_pan_tilt(learned):
+    data, readings = learned
+    reported = [r for r, _ in readings]
+    for row in np.flatnonzero(data['executed']):
+        pan_tilt = tuple(float(v) for v in data['pan_tilt'][row])
+        assert pan_tilt in reported                      # exactly an encoder reading ...
+        physical = readings[reported.index(pan_tilt)][1]
+        assert np.abs(np.subtract(pan_tilt, physical)).max() > 1e-5   # ... not the physical angle
+
+
+def test_true_robot_brick_lies_where_the_physical_gripper_releases_it(learned):
+    from eyehand_grasp.evaluation import grasp_errors, physical_offsets
+    from eyehand_sim.true_robot import TrueRobot
+    data, _ = learned
+    offsets = physical_offsets(data)
+    assert np.array_equal(offsets, TrueRobot.draw(LEARNED_ROBOT).arm_offsets)
+    executed = np.flatnonzero(data['executed'])
+    q = data['grasp_postures'][executed]
+    physical = rm.forward_kinematics(q + offsets)
+    assert np.allclose(physical[:, :2, 3], data['brick_pose'][executed, :2], atol=1e-6)
+    assert np.allclose(physical[:, :3, 3], data['grasp_position'][executed], atol=1e-6)
+    nominal = rm.forward_kinematics(q)
+    assert np.linalg.norm(nominal[:, :2, 3] - data['brick_pose'][executed, :2], axis=1).max() > 5e-4
+    rows = {k: (v[executed] if getattr(v, 'ndim', 0) and len(v) == len(data['pan_tilt']) else v)
+            for k, v in data.items()}
+    abs_err, yaw_err, ok = grasp_errors(q, rows)
+    assert abs_err.max() < 1e-6 and yaw_err.max() < 1e-6 and ok.all()
+
+
+def test_offset_inputs_model_learns_from_the_offsets(tmp_path, learned):
+    from eyehand_grasp.model import EyeArmModel
+    data, _ = learned
+    model = EyeArmModel(n_units=3, n_principal=2, offset_inputs=True, random_state=0).fit(data)
+    assert model.coder_.n_features == 60 + 16 and len(model.coder_.input_columns) == 12 + 16
+    pre, grasp, _, _ = model.recall(data['pan_tilt'], data['shape'], data['target_offset'])
+    assert grasp.shape == (8, 6)
+    with pytest.raises(ValueError, match='extra inputs'):
+        model.recall(data['pan_tilt'], data['shape'])
+    back = EyeArmModel.load(model.save(tmp_path / 'm.npz'))
+    assert back.offset_inputs and back.image_settings_['gaze'] == 'learned'
+    assert np.allclose(back.recall(data['pan_tilt'], data['shape'], data['target_offset'])[1], grasp)
+    plain = EyeArmModel(n_units=3, n_principal=2, random_state=0).fit(data)
+    with pytest.raises(ValueError, match='no extra inputs'):
+        plain.recall(data['pan_tilt'], data['shape'], data['target_offset'])
+
+
+def test_failed_foveation_skips_the_placement_with_its_reason(true_world, foveation_controller):
+    from eyehand_common.seeds import generator
+    from eyehand_grasp.collection import PatternCollector
+    collector = PatternCollector(true_world, camera='foveated', gaze='learned',
+                                 foveation_controller=foveation_controller, region=1e-6)
+    collector.learned.max_saccades = 1
+    rng = generator(3, 'train')
+    reasons = [collector.placement(rng) for _ in range(4)]
+    assert all(p == [] for p, _ in reasons)
+    assert 'foveation: not foveated after # saccades' in [why for _, why in reasons]
+    with pytest.raises(ValueError, match="camera must be 'foveated'"):
+        PatternCollector(true_world, camera='fixed', gaze='learned', foveation_controller=foveation_controller)
+
+
+def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
+    from eyehand_grasp.collection import file_tag, patterns_path
+    from eyehand_grasp.paths import default_patterns_path
+    monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
+    assert default_patterns_path('train', 0, 10).name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
+    assert patterns_path('train', 0, 10, robot_seed='ideal').name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
+    assert patterns_path('train', 0, 10, robot_seed=2).name == 'grasp_patterns_train_s0_n10_fast_fixed_analytic_r2.npz'
+    name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0]).name
+    assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}.npz'
+
+
+@pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])
+def test_bad_foveation_model_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, command):
+    import importlib
+    module = {'collect_grasp': 'collection', 'train_grasp': 'training', 'eval_grasp': 'evaluation'}[command]
+    main = importlib.import_module(f'eyehand_grasp.{module}').main
+    monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
+    bad = tmp_path / 'damaged.npz'
+    bad.write_bytes(b'not a zip file')
+    for path in (tmp_path / 'missing.npz', bad):
+        code = main(['--gaze', 'learned', '--robot-seed', '1', '--patterns', '4', '--foveation-model', str(path)])
+        err = capsys.readouterr().err.strip()
+        assert code == 2
+        assert len(err.splitlines()) == 1 and err.startswith(command + ': ') and str(path) in err
+        assert 'train_foveation --output' in err
+    assert not list(tmp_path.glob('grasp_patterns*'))   # nothing collected
+
+
+def test_bad_robot_seed_is_refused(capsys):
+    from eyehand_grasp.collection import main
+    with pytest.raises(SystemExit) as exc:
+        main(['--robot-seed', 'bogus'])
+    assert exc.value.code == 2
+    assert "neither 'ideal' nor a non-negative integer" in capsys.readouterr().err

@@ -25,6 +25,10 @@ are two different postures (the linear joint path from home differs by a
 full turn) and the two sides stay far apart in pattern space, where the
 abstract RNN treats them like two branches of the one-to-many mapping.
 Decoded angles are wrapped back into [-pi, pi) (:mod:`eyehand_grasp.model`).
+Optionally (``n_extra``) more input variables follow pan and tilt, coded the
+same way: with the learned gaze, the target's remaining offset in both input
+images (x and y, left and right, px from the centre) as the saccade loop
+measured it at the end of the foveation; the model learns what they mean.
 The 4 shape values are appended unchanged, and every one of
 the 60 dimensions is then divided by its standard deviation over the
 training patterns (``scale_``), as in the paper.
@@ -108,19 +112,24 @@ class PopulationCode:
 class PatternCoder:
     """The 60-d pattern: 14 coded variables (56 values) + 4 shape values, unit variance.
 
-    Column layout of the raw variables (``fit``/``encode`` input, n x 14):
-    pre-grasp angles 0-5, grasp angles 6-11, pan 12, tilt 13.  The coded
-    pattern keeps that order (4 neurons each), then the shape values.
+    Column layout of the raw variables (``fit``/``encode`` input, n x (14 + n_extra)):
+    pre-grasp angles 0-5, grasp angles 6-11, pan 12, tilt 13, then the ``n_extra``
+    further input variables.  The coded pattern keeps that order (4 neurons
+    each), then the shape values.
     """
 
     n_angles = 12
-    n_variables = 14
     n_shape = 4
 
-    def __init__(self, neurons=NEURONS_PER_VARIABLE, width=1.0, margin=0.02):
+    def __init__(self, neurons=NEURONS_PER_VARIABLE, width=1.0, margin=0.02, n_extra=0):
         self.neurons = neurons
         self.width = width
         self.margin = margin
+        self.n_extra = n_extra
+
+    @property
+    def n_variables(self):
+        return 14 + int(self.n_extra)
 
     @property
     def n_features(self):
@@ -128,9 +137,9 @@ class PatternCoder:
 
     @property
     def input_columns(self):
-        """Pattern columns of the clamped inputs: pan, tilt and shape."""
-        n = self.neurons
-        return np.r_[12 * n:14 * n, 14 * n:14 * n + self.n_shape]
+        """Pattern columns of the clamped inputs: pan, tilt (and the extra inputs) and shape."""
+        n, v = self.neurons, self.n_variables
+        return np.r_[12 * n:v * n, v * n:v * n + self.n_shape]
 
     @property
     def output_columns(self):
@@ -159,17 +168,25 @@ class PatternCoder:
         return np.hstack([self.code_.encode(variables), shape])
 
     def encode(self, variables, shape):
-        """(n, 14) variables and (n, 4) shape values -> (n, 60) scaled patterns."""
+        """(n, 14 + n_extra) variables and (n, 4) shape values -> (n, 60 + 4 n_extra) scaled patterns."""
         self._check_fitted()
         variables = _check_2d(variables, self.n_variables, 'PatternCoder.encode variables')
         shape = _check_2d(shape, self.n_shape, 'PatternCoder.encode shape')
         return self._raw(variables, shape) / self.scale_
 
-    def encode_inputs(self, pan_tilt, shape):
-        """(n, 2) pan/tilt and (n, 4) shape -> (n, 12) scaled input dimensions."""
+    def encode_inputs(self, pan_tilt, shape, extra=None):
+        """(n, 2) pan/tilt, (n, 4) shape (and (n, n_extra) extra inputs) -> (n, 12 + 4 n_extra) scaled
+        input dimensions."""
         self._check_fitted()
         pan_tilt = _check_2d(pan_tilt, 2, 'PatternCoder.encode_inputs pan_tilt')
         shape = _check_2d(shape, self.n_shape, 'PatternCoder.encode_inputs shape')
+        if self.n_extra:
+            if extra is None:
+                raise ValueError(f'this coder takes {self.n_extra} extra inputs (the target\'s image offsets) '
+                                 f'besides pan, tilt and shape; none given')
+            pan_tilt = np.hstack([pan_tilt, _check_2d(extra, self.n_extra, 'PatternCoder.encode_inputs extra')])
+        elif extra is not None:
+            raise ValueError('this coder takes no extra inputs (fitted on pan, tilt and shape only)')
         sub = PopulationCode(self.low_[12:], self.high_[12:], self.neurons, self.width)
         return np.hstack([sub.encode(pan_tilt), shape]) / self.scale_[self.input_columns]
 
@@ -183,12 +200,14 @@ class PatternCoder:
     def state(self):
         self._check_fitted()
         return {'coder_low': self.low_, 'coder_high': self.high_, 'coder_scale': self.scale_,
-                'coder_params': np.array([self.neurons, self.width, self.margin], dtype=float)}
+                'coder_params': np.array([self.neurons, self.width, self.margin, self.n_extra], dtype=float)}
 
     @classmethod
     def from_state(cls, arrays):
-        neurons, width, margin = (float(v) for v in arrays['coder_params'])
-        coder = cls(int(neurons), width, margin)
+        params = [float(v) for v in arrays['coder_params']]
+        neurons, width, margin = params[:3]
+        n_extra = int(params[3]) if len(params) > 3 else 0   # files from before the extra inputs: none
+        coder = cls(int(neurons), width, margin, n_extra)
         coder.low_ = np.asarray(arrays['coder_low'], dtype=float)
         coder.high_ = np.asarray(arrays['coder_high'], dtype=float)
         coder.scale_ = np.asarray(arrays['coder_scale'], dtype=float)

@@ -27,6 +27,37 @@ Camera: ``fixed`` (the paper: one fixed direction, looking at the centre of
 the reachable rectangle) or ``foveated`` (looking at the brick, as the
 combined system sees it after foveation).
 
+Gaze (``gaze``):
+- ``analytic`` (the paper's training): the pan and tilt that fixate the
+  brick's centre, computed with the nominal camera model
+  (``StereoHead.gaze_at``); the image is taken at the fixed or at that gaze
+  (``camera``).
+- ``learned`` (the paper's Discussion: "we could use the pre-trained
+  foveation controller to produce these values"): after the sequence, with
+  the arm at home, the trained foveation controller foveates the brick on
+  the robot with eyehand_foveation's saccade loop (selection,
+  re-identification, centre region; :class:`LearnedGaze`) to the 0.25%
+  criterion, from the fixed camera's gaze as the start command. Every
+  saccade is a command through the head's backlash and motor error
+  (``World.command_pan_tilt``), every stereo pair is rendered by the true
+  cameras and read with the encoders' pan/tilt (``World.reported_pan_tilt``).
+  The pattern's input is the reported pan/tilt the loop ends at and the shape
+  features of the left image there (so ``camera`` is ``foveated``); the
+  target's remaining offset in both input images (``target_offset``, input
+  px from the centre: x left, y left, x right, y right, as the loop measured
+  it) is stored beside it for models with offset inputs. A placement whose
+  foveation fails is skipped with the loop's reason counted
+  (``foveation: ...``).
+
+Robot (``robot_seed``): ``'ideal'`` (default: the nominal model) or the seed
+of a true robot (eyehand_sim.true_robot), whose arm joints sit off their
+commanded angles: the brick is then placed where the PHYSICAL gripper is at
+the executed grasp posture (``World.grasp_pose``: where it would release the
+brick), so image and commanded postures agree as on a real robot, and
+``grasp_position``/``grasp_yaw``/``brick_pose`` are that physical pose
+(ground truth for the evaluation only; the learners see postures, pan/tilt
+and images).
+
 Seeds: the training set draws from ``generator(seed, 'train')``, the test
 set from ``generator(seed, 'test')``, so a test set never repeats training
 placements.  Files: ``eyehand_common.io`` kind ``'grasp_patterns'``.
@@ -35,20 +66,23 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
+import zlib
 
 import numpy as np
 from tqdm import tqdm
 
 from eyehand_common.io import load_npz, save_npz
-from eyehand_common.seeds import generator
+from eyehand_common.seeds import generator, seed_sequence
 from eyehand_sim import config
 from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
+from eyehand_sim.true_robot import TrueRobot
 
 from .graspability import brick_yaw_for_grasp_yaw
-from .paths import default_patterns_path
+from .paths import default_foveation_model_path, default_patterns_path
 from .shape_features import shape_features
 
 KIND = 'grasp_patterns'
@@ -58,12 +92,86 @@ PAPER_TEST_PATTERNS = 200
 SPLITS = {'train': 'train', 'test': 'test'}
 MODES = ('fast', 'faithful')
 CAMERAS = ('fixed', 'foveated')
+GAZES = ('analytic', 'learned')
+FOVEATION_REGION = 0.0025      # the paper's tighter criterion
+MAX_SACCADES = 10
+BRICK_COLOUR = 'red'
+# The true cameras are not row-aligned (each camera's pitch and roll are off by tenths of a degree): the
+# target's rows differ by up to ~5 px between the images on robot seed 0, where the vision core's default
+# of 2 px lost it after the first saccade in 18 of 20 placements. A tolerance, not a correction.
+ROW_TOLERANCE_PX = 6.0
 SHAPE_THRESHOLD = 1.5
 ARM_HOME = np.array(config.ARM_HOME, dtype=float)
 BRICK_CENTRE_Z = config.BRICK_SIZE[2] / 2
 FIXED_GAZE_POINT = (float(np.mean(config.REACHABLE_RECT_X)), float(np.mean(config.REACHABLE_RECT_Y)), 0.0)
 ARRAYS = ('pre_grasp_postures', 'grasp_postures', 'pan_tilt', 'shape', 'brick_pose', 'grasp_position',
           'grasp_yaw', 'branch', 'placement', 'executed')
+LEARNED_ARRAYS = ('target_offset', 'vergence', 'saccades')
+
+
+def robot_name(robot):
+    """'ideal' or the seed as text (file names, reports)."""
+    return 'ideal' if robot.is_ideal else str(robot.seed)
+
+
+def file_tag(path):
+    """8 hex digits of a file's CRC-32 (which foveation model made a learned-gaze patterns file)."""
+    with open(path, 'rb') as f:
+        return f'{zlib.crc32(f.read()):08x}'
+
+
+def load_foveation_model(path=None):
+    """The trained foveation controller; ModelFileError (one line with the fix) when missing or bad."""
+    from eyehand_foveation.controller import FoveationController
+    return FoveationController.load(path or default_foveation_model_path())
+
+
+class LearnedGaze:
+    """The trained foveation controller foveates the brick on the robot of ``world``.
+
+    eyehand_foveation's saccade loop decides (select the goal-coloured blob, re-identify it after each
+    saccade, stop inside the centre region of both input images, at most ``max_saccades``); this class only
+    moves the head and takes the pictures: a saccade is a command through the head's backlash and motor
+    error (``command_pan_tilt``, the joint then put at its target: the head at rest), a stereo pair is
+    rendered by the true cameras and given to the loop with the encoders' pan/tilt.
+    """
+
+    def __init__(self, world, controller, start, region=FOVEATION_REGION, max_saccades=MAX_SACCADES,
+                 vision=None, colour=BRICK_COLOUR):
+        from eyehand_foveation.vision import TargetVision
+        self.size = tuple(int(v) for v in controller.vergence_geometry_.camera_size)
+        self.world = world
+        self.controller = controller
+        self.start = tuple(float(v) for v in start)
+        self.region = region
+        self.max_saccades = max_saccades
+        self.vision = TargetVision(max_row_difference_px=ROW_TOLERANCE_PX) if vision is None else vision
+        self.colour = colour
+
+    def _move(self, pan, tilt):
+        self.world.command_pan_tilt(pan, tilt)
+        self.world.move_head(*self.world.head_target())
+
+    def foveate(self):
+        """(the loop's result dict, the left image at the end); result['success'] False with its reason
+        when the brick was not foveated."""
+        from eyehand_foveation.saccade import SaccadeLoop
+        loop = SaccadeLoop(self.controller, self.vision, self.region, self.max_saccades)
+        loop.start(self.colour)
+        self._move(*self.start)
+        while True:
+            pan, tilt = self.world.reported_pan_tilt()
+            left, right = self.world.render_stereo(self.size)
+            step = loop.step(left, right, pan, tilt)
+            if step.done:
+                return step.result, left
+            self._move(*step.command)
+
+    def target_offset(self, result):
+        """(x left, y left, x right, y right) of the target in the input images, px from their centre."""
+        cx, cy = self.controller.vergence_geometry_.centre
+        (xl, yl), (xr, yr) = result['target_left'], result['target_right']
+        return np.array([xl - cx, yl - cy, xr - cx, yr - cy], dtype=float)
 
 
 def postures_for(position, yaw):
@@ -91,18 +199,35 @@ class PatternCollector:
     """Runs the IK-guided sequences in a ``eyehand_sim.world.World``."""
 
     def __init__(self, world, mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
-                 shape_threshold=SHAPE_THRESHOLD):
+                 shape_threshold=SHAPE_THRESHOLD, gaze='analytic', foveation_controller=None,
+                 region=FOVEATION_REGION):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         if camera not in CAMERAS:
             raise ValueError(f'camera must be one of {CAMERAS}, got {camera!r}')
+        if gaze not in GAZES:
+            raise ValueError(f'gaze must be one of {GAZES}, got {gaze!r}')
+        if gaze == 'learned' and camera != 'foveated':
+            raise ValueError("the learned gaze takes the image where the foveation ends: camera must be 'foveated'")
         self.world = world
         self.mode = mode
         self.camera = camera
+        self.gaze = gaze
         self.image_size = tuple(int(v) for v in image_size)
         self.shape_threshold = shape_threshold
         self.head = StereoHead(*self.image_size)
         self.fixed_gaze = self.head.gaze_at(FIXED_GAZE_POINT)[:2]
+        robot = getattr(world, 'robot', None)
+        self.ideal = robot is None or robot.is_ideal
+        self.learned = None
+        if gaze == 'learned':
+            if foveation_controller is None:
+                raise ValueError('the learned gaze needs a trained foveation controller')
+            size = tuple(int(v) for v in foveation_controller.vergence_geometry_.camera_size)
+            if size != self.image_size:
+                raise ValueError(f'the foveation controller was trained on {size[0]} x {size[1]} px images, the '
+                                 f'patterns are of {self.image_size[0]} x {self.image_size[1]} px images')
+            self.learned = LearnedGaze(world, foveation_controller, self.fixed_gaze, region)
 
     def _joints(self, q):
         return dict(zip(config.ARM_JOINTS, (float(v) for v in q)))
@@ -124,6 +249,24 @@ class PatternCollector:
         moved = np.linalg.norm(np.asarray(self.world.brick_pose()[0], dtype=float) - start)
         return 'brick disturbed' if moved > 0.002 else None
 
+    def release_pose(self, grasp, x, y, yaw):
+        """(x, y, gripper yaw, grasp position (3,)) where the physical gripper is at the commanded ``grasp``
+        posture: the nominal pose for the ideal robot (exactly), PyBullet's grasp link for a true one."""
+        if self.ideal:
+            return x, y, yaw, np.array([x, y, config.BRICK_GRASP_Z])
+        self.world.set_joints(self._joints(grasp))
+        T = self.world.grasp_pose()
+        return float(T[0, 3]), float(T[1, 3]), float(math.atan2(T[1, 0], T[0, 0])), np.array(T[:3, 3], dtype=float)
+
+    def learned_view(self):
+        """Foveate the brick with the trained controller (arm at home); (the loop's result, shape features,
+        target offset) or (result, None, None) when it failed."""
+        self.world.set_joints(self._joints(ARM_HOME))
+        result, left = self.learned.foveate()
+        if not result['success']:
+            return result, None, None
+        return result, shape_features(left, self.shape_threshold), self.learned.target_offset(result)
+
     def view(self, brick_xyz):
         """(pan, tilt) foveating the brick and the shape features of the left image."""
         pan, tilt, _ = self.head.gaze_at(brick_xyz)
@@ -144,44 +287,99 @@ class PatternCollector:
         if len(branches) < 2:
             return [], 'fewer than 2 IK solutions'
         first, second = rng.choice(branches, 2, replace=False)
+        pre, grasp = options[first]
+        x, y, yaw, position = self.release_pose(grasp, x, y, yaw)
         brick_yaw = brick_yaw_for_grasp_yaw(yaw)
         brick_xyz = np.array([x, y, BRICK_CENTRE_Z])
         self.world.place_brick(x, y, brick_yaw)
-        pre, grasp = options[first]
         why = self.sequence_fails(pre, grasp)
         if why is not None:
             return [], why
         if self.mode == 'faithful':
             self.world.place_brick(x, y, brick_yaw)  # exactly where the labels say
-        pan_tilt, shape = self.view(brick_xyz)
+        extra = {}
+        if self.learned is not None:
+            result, shape, offset = self.learned_view()
+            if shape is None:
+                return [], 'foveation: ' + re.sub(r'[-+]?\d+(\.\d+)?', '#', result['reason'])
+            pan_tilt = (result['pan'], result['tilt'])
+            extra = {'target_offset': offset, 'vergence': result['vergence'], 'saccades': result['saccade_count']}
+        else:
+            pan_tilt, shape = self.view(brick_xyz)
         patterns = []
         for b, executed in ((first, True), (second, False)):
             pre, grasp = options[b]
             patterns.append({'pre_grasp_postures': pre, 'grasp_postures': grasp, 'pan_tilt': pan_tilt,
                              'shape': shape, 'brick_pose': [x, y, BRICK_CENTRE_Z, brick_yaw],
-                             'grasp_position': position, 'grasp_yaw': yaw, 'branch': b, 'executed': executed})
+                             'grasp_position': position, 'grasp_yaw': yaw, 'branch': b, 'executed': executed,
+                             **extra})
         return patterns, None
 
 
+def resolve_camera(camera, gaze):
+    """The camera mode for ``gaze`` when none is given: 'fixed' (the paper) for the analytic gaze,
+    'foveated' (the only one it has) for the learned gaze."""
+    if camera is None:
+        return 'foveated' if gaze == 'learned' else 'fixed'
+    return camera
+
+
+def parse_robot(robot_seed):
+    """TrueRobot of 'ideal' / None (the nominal robot) or a seed (int or text); ValueError otherwise."""
+    if isinstance(robot_seed, TrueRobot):
+        return robot_seed
+    return TrueRobot.ideal() if robot_seed is None else TrueRobot.parse(robot_seed)
+
+
+def scene_seed(seed, split, placement):
+    """The World scene of a placement on a true robot (its lighting, motor and image noise draws): from the
+    collection's seed, split and placement number, outside the placement stream (same placements as ideal)."""
+    base = seed_sequence(seed, 'scene')
+    return int(np.random.SeedSequence(list(base.entropy) + [zlib.crc32(split.encode()), int(placement)])
+               .generate_state(1)[0] % 2**31)
+
+
 def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
-                     world=None, progress=True):
-    """Collect ``n_patterns`` patterns (two per placement); returns the data dict."""
+                     world=None, progress=True, gaze='analytic', robot_seed=None, foveation_controller=None,
+                     foveation_model=None, region=FOVEATION_REGION, max_failed_placements=100):
+    """Collect ``n_patterns`` patterns (two per placement); returns the data dict.
+
+    ``robot_seed``: 'ideal' / None or a true robot's seed (the World built here is that robot; a given
+    ``world`` must be it). The learned gaze needs ``foveation_controller`` (a fitted FoveationController)
+    or ``foveation_model`` (its file). RuntimeError when the first ``max_failed_placements`` placements all
+    fail (a foveation controller that never foveates would otherwise run forever)."""
     if split not in SPLITS:
         raise ValueError(f'split must be one of {tuple(SPLITS)}, got {split!r}')
     if n_patterns < 1:
         raise ValueError(f'n_patterns must be >= 1, got {n_patterns}')
+    if gaze not in GAZES:
+        raise ValueError(f'gaze must be one of {GAZES}, got {gaze!r}')
+    camera = resolve_camera(camera, gaze)
+    robot = parse_robot(robot_seed)
+    if world is not None:
+        world_robot = getattr(world, 'robot', TrueRobot.ideal())
+        if robot_seed is None:
+            robot = world_robot
+        elif world_robot.seed != robot.seed:
+            raise ValueError(f'the given world is robot {robot_name(world_robot)}, asked for robot {robot_name(robot)}')
+    if gaze == 'learned' and foveation_controller is None:
+        foveation_controller = load_foveation_model(foveation_model)
     rng = generator(seed, SPLITS[split])
     own_world = world is None
     if own_world:
         from eyehand_sim.world import World
-        world = World(gui=False, seed=seed, num_objects=0, image_size=tuple(image_size))
-    collector = PatternCollector(world, mode, camera, image_size)
+        world = World(gui=False, seed=seed, num_objects=0, image_size=tuple(image_size), robot=robot)
     rows, skipped, placements = [], {}, 0
     start = time.perf_counter()
     try:
-        with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera})', unit='pattern',
-                  disable=not progress, file=sys.stderr) as bar:
+        collector = PatternCollector(world, mode, camera, image_size, gaze=gaze,
+                                     foveation_controller=foveation_controller, region=region)
+        with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot '
+                  f'{robot_name(robot)})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
             while len(rows) < n_patterns:
+                if not collector.ideal:
+                    # a scene per placement: a true robot's lighting differs between scenes
+                    world.reset(scene_seed(seed, split, placements), num_objects=0)
                 patterns, why = collector.placement(rng)
                 if why is not None:
                     skipped[why] = skipped.get(why, 0) + 1
@@ -190,14 +388,24 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
                     rows.append(p)
                     bar.update(1)
                 placements += 1
+                if not rows and placements >= max_failed_placements:
+                    raise RuntimeError(f'no pattern from the first {placements} placements (skipped: '
+                                       f'{json.dumps(skipped)})')
     finally:
         if own_world and hasattr(world, 'close'):
             world.close()
-    data = {k: np.array([r[k] for r in rows]) for k in ARRAYS}
+    keys = ARRAYS + (LEARNED_ARRAYS if gaze == 'learned' else ())
+    data = {k: np.array([r[k] for r in rows]) for k in keys}
     data.update(seed=np.array(seed), split=np.array(split), mode=np.array(mode), camera_mode=np.array(camera),
                 image_size=np.array(image_size, dtype=int), shape_threshold=np.array(SHAPE_THRESHOLD),
                 placements=np.array(placements), skipped=np.array(json.dumps(skipped)),
-                seconds=np.array(time.perf_counter() - start))
+                seconds=np.array(time.perf_counter() - start), gaze=np.array(gaze),
+                robot_seed=np.array(robot_name(robot)))
+    if gaze == 'learned':
+        data.update(foveation_region=np.array(float(region)),
+                    foveation_failures=np.array(sum(v for k, v in skipped.items() if k.startswith('foveation'))))
+        if foveation_model is not None:
+            data['foveation_model'] = np.array(str(foveation_model))
     return data
 
 
@@ -209,22 +417,77 @@ def load_patterns(path):
     return load_npz(path, KIND, VERSION, required=ARRAYS + ('camera_mode', 'image_size', 'shape_threshold'))
 
 
+def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot_seed=None,
+                  foveation_model=None, region=FOVEATION_REGION):
+    """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32)."""
+    tag = None
+    if gaze == 'learned':
+        tag = file_tag(foveation_model or default_foveation_model_path())
+        if float(region) != FOVEATION_REGION:
+            tag += f'_c{float(region):g}'   # another centre region
+    return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
+                                 robot_name(parse_robot(robot_seed)), tag)
+
+
 def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
-             image_size=config.IMAGE_SIZE, progress=True):
-    """Load the patterns file, collecting (and saving) it first when missing."""
-    path = path or default_patterns_path(split, seed, n_patterns, mode, camera)
+             image_size=config.IMAGE_SIZE, progress=True, gaze='analytic', robot_seed=None, foveation_model=None,
+             region=FOVEATION_REGION):
+    """Load the patterns file, collecting (and saving) it first when missing.
+
+    The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
+    controller = None
+    if gaze == 'learned':
+        foveation_model = foveation_model or default_foveation_model_path()
+        controller = load_foveation_model(foveation_model)
+    path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region)
     if os.path.exists(path):
         data = load_patterns(path)
         if tuple(data['image_size']) != tuple(image_size):
             raise ValueError(f'{path}: patterns of {tuple(int(v) for v in data["image_size"])} px images, asked for '
                              f'{tuple(image_size)}; delete the file or name another one')
         return data, path
-    data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress)
+    data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
+                            robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
+                            region=region)
     save_patterns(path, data)
     return data, path
 
 
+def robot_seed_arg(text):
+    """argparse type of --robot-seed: 'ideal' or a non-negative integer, kept as text."""
+    try:
+        return robot_name(TrueRobot.parse(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_gaze_arguments(parser):
+    """--gaze, --robot-seed and --foveation-model (collect_grasp, train_grasp, eval_grasp)."""
+    parser.add_argument('--gaze', choices=GAZES, default='analytic',
+                        help="where the patterns' pan/tilt come from: 'analytic' (the nominal camera model's gaze "
+                             "at the brick, the paper's training) or 'learned' (the trained foveation controller "
+                             "foveates the brick to the 0.25%% criterion; the reported pan/tilt it ends at)")
+    parser.add_argument('--robot-seed', type=robot_seed_arg, default='ideal',
+                        help="the simulated robot: 'ideal' (the nominal model) or the seed of a true robot")
+    parser.add_argument('--foveation-model', default=None,
+                        help=f'foveation controller of the learned gaze (default {default_foveation_model_path()})')
+    parser.add_argument('--foveation-region', type=region_arg, default=FOVEATION_REGION,
+                        help='centre region the learned gaze foveates to, a fraction of the input image area '
+                             f'(default {FOVEATION_REGION:g}, the paper\'s tighter criterion)')
+
+
+def region_arg(text):
+    try:
+        value = float(text)
+    except ValueError:
+        value = float('nan')
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f'the centre region is a fraction in (0, 1], got {text!r}')
+    return value
+
+
 def main(argv=None):
+    from eyehand_common.io import ModelFileError
     parser = argparse.ArgumentParser(prog='collect_grasp', description=__doc__.split('\n\n')[0])
     parser.add_argument('--split', choices=tuple(SPLITS), default='train',
                         help="'train' or 'test' (independent seed streams)")
@@ -232,13 +495,28 @@ def main(argv=None):
     parser.add_argument('--patterns', type=int, default=None,
                         help=f'number of patterns (default {PAPER_PATTERNS} for train, {PAPER_TEST_PATTERNS} for test)')
     parser.add_argument('--mode', choices=MODES, default='fast')
-    parser.add_argument('--camera', choices=CAMERAS, default='fixed')
+    parser.add_argument('--camera', choices=CAMERAS, default=None,
+                        help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
     parser.add_argument('--image-size', type=int, nargs=2, default=list(config.IMAGE_SIZE), metavar=('W', 'H'))
+    add_gaze_arguments(parser)
     parser.add_argument('--output', default=None, help='npz file (default under data/, $EYEHAND_DATA_DIR overrides)')
     args = parser.parse_args(argv)
     n = args.patterns or (PAPER_PATTERNS if args.split == 'train' else PAPER_TEST_PATTERNS)
-    path = args.output or default_patterns_path(args.split, args.seed, n, args.mode, args.camera)
-    data = collect_patterns(n, args.seed, args.split, args.mode, args.camera, tuple(args.image_size))
+    camera = resolve_camera(args.camera, args.gaze)
+    try:
+        controller = None
+        fov_path = args.foveation_model or default_foveation_model_path()
+        if args.gaze == 'learned':
+            controller = load_foveation_model(fov_path)
+        path = args.output or patterns_path(args.split, args.seed, n, args.mode, camera, args.gaze, args.robot_seed,
+                                            fov_path, args.foveation_region)
+        data = collect_patterns(n, args.seed, args.split, args.mode, camera, tuple(args.image_size), gaze=args.gaze,
+                                robot_seed=args.robot_seed, foveation_controller=controller,
+                                foveation_model=fov_path if args.gaze == 'learned' else None,
+                                region=args.foveation_region)
+    except (ModelFileError, ValueError, RuntimeError) as exc:
+        print(f'collect_grasp: {exc}', file=sys.stderr)
+        return 2
     save_patterns(path, data)
     print(f'{path}: {n} patterns from {int(data["placements"])} placements, skipped {data["skipped"]}, '
           f'{float(data["seconds"]):.1f} s')

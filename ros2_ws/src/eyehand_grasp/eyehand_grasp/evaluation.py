@@ -10,8 +10,18 @@ made from: mean absolute error in x and y on the table and z vertical (mm),
 gripper yaw error modulo the brick's 180 deg symmetry (deg), and the share
 of trials the geometric model (:mod:`eyehand_grasp.graspability`) calls
 graspable.  Model fitting draws from ``generator(train_seed, 'init')``.
+
+``--gaze learned`` collects train and test patterns with the learned gaze
+(the trained foveation controller foveates the brick; see
+:mod:`eyehand_grasp.collection`), ``--robot-seed S`` on a true robot, and
+``--offset-inputs`` adds the target's remaining image offsets as model
+inputs.  On a true robot the errors are those of the PHYSICAL arm: forward
+kinematics of the recalled (commanded) posture plus the robot's joint
+offsets against the physical pose where the brick was released (the
+evaluation's ground truth; the models never see it).
 """
 import argparse
+import json
 import os
 import sys
 import time
@@ -24,7 +34,9 @@ from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
 from .baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
-from .collection import CAMERAS, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, patterns
+from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, add_gaze_arguments,
+                         load_foveation_model, parse_robot, patterns, resolve_camera, robot_name)
+from .paths import default_foveation_model_path
 from .graspability import GraspabilityModel, orientation_error
 from .model import EyeArmModel, angles_to_postures, pattern_variables
 
@@ -37,10 +49,18 @@ PAPER = {  # the paper's rows (Results): None = not reported
 MODEL_NAMES = ('abstract_rnn', 'lut', 'gmr', 'mlp')
 
 
+def physical_offsets(data):
+    """The arm joint offsets of the robot the patterns were collected on (zeros for the ideal robot): ground
+    truth, for judging the recalled postures only."""
+    robot = parse_robot(str(data['robot_seed']) if 'robot_seed' in data else None)
+    return np.array(robot.arm_offsets, dtype=float)
+
+
 def grasp_errors(grasp_postures, data, graspability=None):
-    """Per-trial |dx|, |dy|, |dz| (m), yaw error (rad) and graspable flags for decoded grasp postures."""
+    """Per-trial |dx|, |dy|, |dz| (m), yaw error (rad) and graspable flags for decoded grasp postures, the
+    physical arm's (commanded posture + the robot's joint offsets) against the physical release pose."""
     graspability = graspability or GraspabilityModel()
-    T = rm.forward_kinematics(np.asarray(grasp_postures, dtype=float))
+    T = rm.forward_kinematics(np.asarray(grasp_postures, dtype=float) + physical_offsets(data))
     target = np.asarray(data['grasp_position'], dtype=float)
     abs_err = np.abs(T[:, :3, 3] - target)
     yaw = np.arctan2(T[:, 1, 0], T[:, 0, 0])
@@ -65,11 +85,16 @@ def _timed(fn, *args):
 
 def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_TEST_PATTERNS, units=160,
              components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
-             latency_queries=50, progress=True, outputs_prefix=None):
-    train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, progress=progress)
-    test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, progress=progress)
+             latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
+             foveation_model=None, offset_inputs=False, region=FOVEATION_REGION):
+    camera = resolve_camera(camera, gaze)
+    if gaze == 'learned':
+        foveation_model = str(foveation_model or default_foveation_model_path())
+    where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress)
+    train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
+    test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, **where)
     results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
-                            latency_queries, progress, outputs_prefix=outputs_prefix)
+                            latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs)
     files = {}
     if outputs_prefix is not None and 'abstract_rnn' in results:
         files = {'model_file': outputs_prefix + '_eye_arm_model.npz',
@@ -77,7 +102,22 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
     return {'train_seed': train_seed, 'test_seed': test_seed, 'patterns': int(len(train['grasp_postures'])),
             'test_patterns': int(len(test['grasp_postures'])), 'units': units, 'components': components,
             'mode': mode, 'camera': camera, 'gmr_components': gmr_components, 'mlp_hidden': list(mlp_hidden),
-            'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER, **files}
+            'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER,
+            'gaze': gaze, 'robot_seed': robot_name(parse_robot(robot_seed)),
+            'offset_inputs': bool(offset_inputs), **learned_info(train, test, foveation_model), **files}
+
+
+def learned_info(train, test, foveation_model):
+    """The learned gaze's part of the report: the foveation model, region and failures per split."""
+    if str(train.get('gaze', 'analytic')) != 'learned':
+        return {}
+    failures = {name: int(d['foveation_failures']) for name, d in (('train', train), ('test', test))}
+    saccades = np.concatenate([train['saccades'][train['executed']], test['saccades'][test['executed']]])
+    return {'foveation_model': str(foveation_model), 'foveation_region': float(train['foveation_region']),
+            'foveation_failures': failures,
+            'foveation_placements': {'train': int(train['placements']), 'test': int(test['placements'])},
+            'mean_saccades': float(np.mean(saccades)),
+            'skipped': {'train': json.loads(str(train['skipped'])), 'test': json.loads(str(test['skipped']))}}
 
 
 def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_components=32, mlp_hidden=(100,),
@@ -93,8 +133,9 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
                  file=sys.stderr)
     model, fit_s = _timed(EyeArmModel(units, components, random_state=rng, **model_params).fit, train)
     coder = model.coder_
-    X = coder.encode(pattern_variables(train), train['shape'])
-    Q = coder.encode_inputs(test['pan_tilt'], test['shape'])
+    offsets = model.offset_inputs
+    X = coder.encode(pattern_variables(train, offsets), train['shape'])
+    Q = coder.encode_inputs(test['pan_tilt'], test['shape'], test['target_offset'] if offsets else None)
     fitted = {'abstract_rnn': (model.rnn_, fit_s)}
     makers = {'lut': lambda: LookUpTable(coder.input_columns),
               'gmr': lambda: GaussianMixtureRegression(coder.input_columns, n_components=gmr_components,
@@ -110,7 +151,7 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
         outputs, recall_s = _timed(estimator.predict, Q)
         pre, grasp = angles_to_postures(coder.decode_angles(outputs))
         abs_err, yaw_err, ok = grasp_errors(grasp, test, graspability)
-        pre_err = np.linalg.norm(rm.forward_kinematics(pre)[:, :3, 3] - test['grasp_position']
+        pre_err = np.linalg.norm(rm.forward_kinematics(pre + physical_offsets(test))[:, :3, 3] - test['grasp_position']
                                  - [0.0, 0.0, 0.06], axis=1)
         results[name] = summarise(abs_err, yaw_err, ok)
         # batch latency: the whole test set in one call, decoding included
@@ -129,7 +170,8 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
         n = min(latency_queries, len(Q))
         t = time.perf_counter()
         for i in range(n):
-            model.recall(test['pan_tilt'][i:i + 1], test['shape'][i:i + 1])
+            model.recall(test['pan_tilt'][i:i + 1], test['shape'][i:i + 1],
+                         test['target_offset'][i:i + 1] if offsets else None)
         results['abstract_rnn']['recall_ms_single_query'] = (time.perf_counter() - t) * 1e3 / n
         outputs, distance, unit = model.rnn_.recall(Q)
         if outputs_prefix is not None:
@@ -174,19 +216,38 @@ def main(argv=None):
     parser.add_argument('--units', type=int, default=160)
     parser.add_argument('--components', type=int, default=3, help='principal components per unit')
     parser.add_argument('--mode', choices=MODES, default='fast')
-    parser.add_argument('--camera', choices=CAMERAS, default='fixed')
+    parser.add_argument('--camera', choices=CAMERAS, default=None,
+                        help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
+    add_gaze_arguments(parser)
+    parser.add_argument('--offset-inputs', action='store_true',
+                        help="learned gaze: the target's remaining offset in both input images as model inputs")
     parser.add_argument('--gmr-components', type=int, default=32)
     parser.add_argument('--mlp-hidden', type=int, nargs='+', default=[100])
     parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
     parser.add_argument('--json', default=None, help='write the report here (atomically)')
     args = parser.parse_args(argv)
+    if args.offset_inputs and args.gaze != 'learned':
+        parser.error('--offset-inputs needs --gaze learned (only the foveation leaves an offset)')
+    if args.gaze == 'learned':
+        try:
+            load_foveation_model(args.foveation_model)
+        except ModelFileError as exc:
+            print(f'eval_grasp: {exc}', file=sys.stderr)
+            return 2
     try:
         report = evaluate(args.train_seed, args.test_seed, args.patterns, args.test_patterns, args.units,
                           args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models,
-                          outputs_prefix=os.path.splitext(args.json)[0] if args.json else None)
+                          outputs_prefix=os.path.splitext(args.json)[0] if args.json else None, gaze=args.gaze,
+                          robot_seed=args.robot_seed, foveation_model=args.foveation_model,
+                          offset_inputs=args.offset_inputs, region=args.foveation_region)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
+    print(f'gaze {report["gaze"]}, robot {report["robot_seed"]}, camera {report["camera"]}'
+          + (f', offset inputs' if report['offset_inputs'] else '')
+          + (f', foveation to {100 * report["foveation_region"]:g}% with {report["foveation_model"]}: '
+             f'{report["mean_saccades"]:.2f} saccades, failed placements {report["foveation_failures"]}'
+             if 'foveation_failures' in report else ''))
     print(format_table(report))
     if args.json:
         save_json(args.json, report)

@@ -6,6 +6,12 @@ and decodes the recalled 48 output values into the 6 pre-grasp and 6 grasp
 joint angles.  Decoded angles are wrapped into [-pi, pi) and clipped to the
 joint limits (forward kinematics is periodic, so wrapping changes no pose).
 
+With ``offset_inputs`` (learned-gaze patterns only) the target's remaining
+offset in both input images at the end of the foveation (``target_offset``:
+x left, y left, x right, y right, input-image px from the centre) is a
+further clamped input, population-coded like pan and tilt; queries then
+need it too (``offsets``).
+
 Model file: ``eyehand_common.io`` kind ``'abstract_rnn'``, holding the
 coder's ranges and scales, the density model of the RNN and the image
 settings the shape features were computed with (``camera_mode``,
@@ -38,45 +44,60 @@ def angles_to_postures(angles):
     return pre, grasp
 
 
-def pattern_variables(data):
-    """(n, 14) raw variables (pre-grasp, grasp, pan, tilt) of a grasp_patterns data dict."""
-    return np.hstack([data['pre_grasp_postures'], data['grasp_postures'], data['pan_tilt']])
+OFFSET_NAMES = ('x_left', 'y_left', 'x_right', 'y_right')
+
+
+def pattern_variables(data, offset_inputs=False):
+    """(n, 14) raw variables (pre-grasp, grasp, pan, tilt) of a grasp_patterns data dict; with
+    ``offset_inputs`` (n, 18): the target's four image offsets appended."""
+    columns = [data['pre_grasp_postures'], data['grasp_postures'], data['pan_tilt']]
+    if offset_inputs:
+        if 'target_offset' not in data:
+            raise ValueError("offset inputs need learned-gaze patterns (gaze 'learned' stores target_offset); "
+                             "these patterns have none")
+        columns.append(data['target_offset'])
+    return np.hstack(columns)
 
 
 class EyeArmModel:
     def __init__(self, n_units=160, n_principal=3, ng_steps_per_sample=20, em_max_iter=100, em_tol=1e-5,
-                 min_variance=1e-4, random_state=None):
+                 min_variance=1e-4, offset_inputs=False, random_state=None):
         self.n_units = n_units
         self.n_principal = n_principal
         self.ng_steps_per_sample = ng_steps_per_sample
         self.em_max_iter = em_max_iter
         self.em_tol = em_tol
         self.min_variance = min_variance
+        self.offset_inputs = offset_inputs
         self.random_state = random_state
 
     def fit(self, data):
         """Fit on a grasp_patterns data dict (see :mod:`eyehand_grasp.collection`)."""
-        variables = pattern_variables(data)
-        self.coder_ = PatternCoder().fit(variables, data['shape'])
+        variables = pattern_variables(data, self.offset_inputs)
+        self.coder_ = PatternCoder(n_extra=len(OFFSET_NAMES) if self.offset_inputs else 0).fit(variables,
+                                                                                                data['shape'])
         patterns = self.coder_.encode(variables, data['shape'])
         self.rnn_ = AbstractRNN(self.coder_.input_columns, self.n_units, self.n_principal,
                                 ng_steps_per_sample=self.ng_steps_per_sample, em_max_iter=self.em_max_iter,
                                 em_tol=self.em_tol, min_variance=self.min_variance,
                                 random_state=check_random_state(self.random_state)).fit(patterns)
         self.image_settings_ = {k: _plain(data[k]) for k in ('camera_mode', 'image_size', 'shape_threshold')}
+        # where the gaze of the patterns came from (absent in files collected before the learned gaze)
+        self.image_settings_.update({k: _plain(data[k]) for k in ('gaze', 'robot_seed') if k in data})
         return self
 
     def _check_fitted(self):
         if not hasattr(self, 'rnn_'):
             raise RuntimeError('EyeArmModel is not fitted yet; call fit(data) or EyeArmModel.load(path)')
 
-    def query_inputs(self, pan_tilt, shape):
+    def query_inputs(self, pan_tilt, shape, offsets=None):
         self._check_fitted()
-        return self.coder_.encode_inputs(pan_tilt, shape)
+        return self.coder_.encode_inputs(pan_tilt, shape, offsets)
 
-    def recall(self, pan_tilt, shape):
-        """Batched recall: (n, 2) pan/tilt, (n, 4) shape -> pre-grasp (n, 6), grasp (n, 6), distance, unit."""
-        outputs, distance, unit = self.rnn_.recall(self.query_inputs(pan_tilt, shape))
+    def recall(self, pan_tilt, shape, offsets=None):
+        """Batched recall: (n, 2) pan/tilt, (n, 4) shape (and (n, 4) target offsets for a model with offset
+        inputs) -> pre-grasp (n, 6), grasp (n, 6), distance, unit."""
+        outputs, distance, unit = self.rnn_.recall(self.query_inputs(pan_tilt, shape, offsets))
         pre, grasp = angles_to_postures(self.coder_.decode_angles(outputs))
         return pre, grasp, distance, unit
 
@@ -89,10 +110,11 @@ class EyeArmModel:
                              f'the model was trained on {width} x {height} px images')
         return shape_features(image, self.image_settings_['shape_threshold'])
 
-    def predict_postures(self, pan, tilt, left_image):
+    def predict_postures(self, pan, tilt, left_image, offsets=None):
         """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view."""
         shape = self.shape_of(left_image)
-        pre, grasp, distance, unit = self.recall(np.array([[pan, tilt]], dtype=float), shape[None])
+        extra = None if offsets is None else np.asarray(offsets, dtype=float).reshape(1, -1)
+        pre, grasp, distance, unit = self.recall(np.array([[pan, tilt]], dtype=float), shape[None], extra)
         return pre[0], grasp[0], float(distance[0]), int(unit[0])
 
     @property
@@ -104,7 +126,7 @@ class EyeArmModel:
         self._check_fitted()
         meta = {'image_settings': self.image_settings_,
                 'params': {k: getattr(self, k) for k in ('n_units', 'n_principal', 'ng_steps_per_sample',
-                                                         'em_max_iter', 'em_tol', 'min_variance')}}
+                                                         'em_max_iter', 'em_tol', 'min_variance', 'offset_inputs')}}
         return save_npz(path, MODEL_KIND, MODEL_VERSION, meta=np.array(json.dumps(meta)),
                         **self.coder_.state(), **self.rnn_.to_arrays())
 
@@ -126,7 +148,8 @@ class EyeArmModel:
             if model.rnn_.n_features_in_ != model.coder_.n_features:
                 raise ValueError(f'model has {model.rnn_.n_features_in_} features, its coder {model.coder_.n_features}')
             # one recall: arrays of the wrong shape fail here, at load, not on the first grasp
-            model.recall(np.zeros((1, 2)), np.zeros((1, 4)))
+            model.recall(np.zeros((1, 2)), np.zeros((1, 4)),
+                         np.zeros((1, model.coder_.n_extra)) if model.coder_.n_extra else None)
         except Exception as exc:   # a damaged file can fail anywhere inside numpy
             raise ModelFileError(f'{path}: damaged {MODEL_KIND!r} file ({type(exc).__name__}: '
                                  f'{" ".join(str(exc).split())[:80]}); make a good one with: {remedy}') from None

@@ -18,5 +18,18 @@ def default_model_path():
     return data_dir() / 'eye_arm_model.npz'
 
 
-def default_patterns_path(split, seed, n_patterns, mode='fast', camera='fixed'):
-    return data_dir() / f'grasp_patterns_{split}_s{seed}_n{n_patterns}_{mode}_{camera}.npz'
+def default_foveation_model_path():
+    """The foveation controller the learned gaze uses by default (the one run_graph.sh trains)."""
+    return data_dir() / 'graph' / 'foveation_controller.npz'
+
+
+def default_patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot='ideal',
+                          foveation_tag=None):
+    """The cache file of a collection: today's name for the analytic gaze on the ideal robot; otherwise the
+    gaze, the robot ('r' + seed) and, for the learned gaze, the foveation model file's tag in it as well."""
+    name = f'grasp_patterns_{split}_s{seed}_n{n_patterns}_{mode}_{camera}'
+    if gaze != 'analytic' or str(robot) != 'ideal':
+        name += f'_{gaze}_r{robot}'
+    if foveation_tag:
+        name += f'_f{foveation_tag}'
+    return data_dir() / f'{name}.npz'

@@ -3,7 +3,11 @@
 The training patterns are read from ``--data`` or, by default, from the
 cached file for (``--seed``, ``--patterns``, ``--mode``, ``--camera``) under
 ``data/``, collected first when missing.  Fitting draws from
-``generator(seed, 'init')``.
+``generator(seed, 'init')``.  ``--gaze learned`` / ``--robot-seed S`` /
+``--foveation-model PATH`` select (and collect when missing) the learned-gaze
+patterns of a true robot (:mod:`eyehand_grasp.collection`);
+``--offset-inputs`` fits a model that takes the target's remaining image
+offsets as inputs too.
 """
 import argparse
 import sys
@@ -12,14 +16,15 @@ import time
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .collection import CAMERAS, MODES, PAPER_PATTERNS, load_patterns, patterns
+from .collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, load_foveation_model, load_patterns,
+                         patterns, resolve_camera)
 from .model import EyeArmModel
 from .paths import default_model_path
 
 
-def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100):
+def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False):
     return EyeArmModel(units, components, ng_steps_per_sample=ng_steps_per_sample, em_max_iter=em_max_iter,
-                       random_state=generator(seed, 'init')).fit(data)
+                       offset_inputs=offset_inputs, random_state=generator(seed, 'init')).fit(data)
 
 
 def main(argv=None):
@@ -29,7 +34,11 @@ def main(argv=None):
     parser.add_argument('--patterns', type=int, default=PAPER_PATTERNS,
                         help='patterns to collect when the data file is missing (small = fast)')
     parser.add_argument('--mode', choices=MODES, default='fast')
-    parser.add_argument('--camera', choices=CAMERAS, default='fixed')
+    parser.add_argument('--camera', choices=CAMERAS, default=None,
+                        help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
+    add_gaze_arguments(parser)
+    parser.add_argument('--offset-inputs', action='store_true',
+                        help="learned gaze: the target's remaining offset in both input images as model inputs")
     parser.add_argument('--units', type=int, default=160)
     parser.add_argument('--components', type=int, default=3)
     parser.add_argument('--ng-steps-per-sample', type=int, default=20, help='Neural Gas steps = this x patterns')
@@ -44,13 +53,26 @@ def main(argv=None):
             print(f'train_grasp: {exc}', file=sys.stderr)
             return 2
     else:
-        data, path = patterns(None, args.patterns, args.seed, 'train', args.mode, args.camera)
+        try:
+            if args.gaze == 'learned':
+                load_foveation_model(args.foveation_model)
+            data, path = patterns(None, args.patterns, args.seed, 'train', args.mode,
+                                  resolve_camera(args.camera, args.gaze), gaze=args.gaze, robot_seed=args.robot_seed,
+                                  foveation_model=args.foveation_model, region=args.foveation_region)
+        except ModelFileError as exc:
+            print(f'train_grasp: {exc}', file=sys.stderr)
+            return 2
+    if args.offset_inputs and 'target_offset' not in data:
+        print(f'train_grasp: --offset-inputs needs learned-gaze patterns (--gaze learned); {path} has no target '
+              f'offsets', file=sys.stderr)
+        return 2
     n = len(data['grasp_postures'])
     units = min(args.units, n)
     if units < args.units:
         print(f'train_grasp: only {n} patterns, using {units} units', file=sys.stderr)
     start = time.perf_counter()
-    model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter)
+    model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter,
+                  args.offset_inputs)
     seconds = time.perf_counter() - start
     out = args.model or default_model_path()
     model.save(out)
