@@ -63,12 +63,14 @@ class JointStateMonitor:
         return len(ts) / (t1 - t0), gap
 
     def steady(self, timeout_s):
-        """Wait until the last 10 receptions came at the nominal rate (no catch-up after a scene reset)."""
+        """Wait until the last 10 publications came at the nominal rate: no gap, and no catch-up burst after a
+        stall (a burst's gaps are short too, so their span must be the nominal one as well)."""
         end = time.monotonic() + timeout_s
+        nominal = 9 / JOINT_STATE_HZ
         while time.monotonic() < end:
             ts = self.times[-10:]
             if len(ts) == 10 and time.monotonic() - ts[-1] < 0.04 and max(
-                    b - a for a, b in zip(ts[:-1], ts[1:])) < 0.03:
+                    b - a for a, b in zip(ts[:-1], ts[1:])) < 0.03 and abs(ts[-1] - ts[0] - nominal) < 0.1 * nominal:
                 return True
             time.sleep(0.02)
         return False

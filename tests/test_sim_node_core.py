@@ -211,7 +211,7 @@ def test_an_eye_nobody_subscribes_to_is_not_rendered_and_the_render_process_draw
     requested, received = [], {'left': [], 'right': []}
     renderer = node.renderer
     request = renderer.request
-    renderer.request = lambda token, eyes, world: requested.append(tuple(eyes)) or request(token, eyes, world)
+    renderer.request = lambda token, eyes, pose: requested.append(tuple(eyes)) or request(token, eyes, pose)
     world = node.world
 
     def subscribe(eye):
@@ -244,6 +244,14 @@ def test_an_eye_nobody_subscribes_to_is_not_rendered_and_the_render_process_draw
         assert requested == [('left',), ('left', 'right')]
         for eye in ('left', 'right'):
             np.testing.assert_array_equal(from_image_msg(received[eye][-1]), world.render(eye))
+        # physics never waits for the render process: a frame due while one is rendered waits its turn, and a
+        # newer one replaces it
+        for t in (3.0, 3.1, 3.2):
+            node.request_images(time_msg(t))
+        assert node.frames_dropped == 1 and stamp_seconds(node.next_frame[0]) == 3.2
+        assert stamp_seconds(renderer.wait()[0]) == 3.0
+        node.send_frame()
+        assert stamp_seconds(renderer.wait()[0]) == 3.2 and node.next_frame is None
     finally:
         executor.remove_node(client)
         client.destroy_node()
@@ -269,7 +277,7 @@ def test_a_lost_render_process_is_replaced_with_one_error(ros):
         node.image_pubs['left'].get_subscription_count = lambda: 1
         node.request_images(time_msg(1.0))
         node.collect_images()
-        node.request_images(time_msg(1.1))   # waits for a frame still being rendered, or starts one
+        node.request_images(time_msg(1.1))
         assert node.renderer is not first and node.renderer.process.poll() is None
         assert len(errors) == 1 and 'render process' in errors[0], errors
         assert node.renderer.wait() is not None

@@ -261,7 +261,7 @@ def test_the_render_process_renders_the_true_robot_as_the_world_would():
         try:
             world.step(3)
             world.move_head(*world.command_pan_tilt(0.05, 0.8))
-            renderer.request('frame', ('left', 'right'), world)
+            renderer.request('frame', ('left', 'right'), world.pose())
             token, images = renderer.wait()
             assert token == 'frame'
             for eye in EYES:

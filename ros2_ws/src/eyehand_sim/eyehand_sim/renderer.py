@@ -26,8 +26,8 @@ class RenderError(RuntimeError):
 class RenderProcess:
     """A replica of ``world`` that renders :meth:`request`\\ ed frames while the caller goes on.
 
-    One frame is in flight at a time: ``request(token, eyes)`` snapshots the
-    world's pose now and sends it; ``result()`` returns ``(token, {eye: rgb})``
+    One frame is in flight at a time: ``request(token, eyes, world.pose())``
+    sends a snapshot of the world's pose; ``result()`` returns ``(token, {eye: rgb})``
     once it is back (None before), ``wait()`` blocks for it.
     """
 
@@ -55,10 +55,11 @@ class RenderProcess:
     def busy(self):
         return self.pending is not None
 
-    def request(self, token, eyes, world):
+    def request(self, token, eyes, pose):
+        """Render ``eyes`` of the world as :meth:`World.pose` found it (``pose``), answered as ``token``."""
         if self.busy:
             raise RenderError(f'frame {self.pending!r} is still being rendered')
-        self._send((token, tuple(eyes), world.pose()))
+        self._send((token, tuple(eyes), pose))
         self.pending = token
 
     def result(self):
@@ -137,6 +138,10 @@ def serve(conn, image_size, robot_seed='ideal'):
 
 def main():
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C reaches the whole group: sim_node ends us
+    try:    # started again by a physics thread with real-time priority: rendering is not real-time work
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (PermissionError, OSError, AttributeError):
+        pass
     fd, width, height = (int(v) for v in sys.argv[1:4])
     robot_seed = sys.argv[4] if len(sys.argv) > 4 else 'ideal'
     conn = Connection(fd)

@@ -103,6 +103,7 @@ refused: the node is the clock.
 import array
 import dataclasses
 import math
+import os
 import struct
 import time
 
@@ -579,6 +580,10 @@ class SimNode(EyehandNode):
         self.num_objects = self.declare('num_objects', int(config.NUM_OBJECTS), 'Objects besides the brick at '
                                         'start-up and in scene requests with num_objects 0', range=(0, 200))
         gui = self.declare('gui', False, 'Open the PyBullet GUI')
+        self.thread_priority = self.declare(
+            'thread_priority', 50, 'SCHED_FIFO priority of the physics thread, as ros2_control\'s controller_manager '
+            'gives its control loop (0: the normal scheduler); without the permission (root, CAP_SYS_NICE or an '
+            'rtprio limit) a warning and the normal scheduler', range=(0, 99))
         robot = self.declare_robot()
         if self.get_parameter('use_sim_time').value:
             raise ParameterError('sim_node: parameter use_sim_time=True rejected: sim_node is the clock; '
@@ -625,6 +630,8 @@ class SimNode(EyehandNode):
         self.path_stamp = None
         self.path_start = 0.0
         self.pending = None          # the trajectory whose collision check runs between physics steps
+        self.next_frame = None       # (stamp, eyes, world pose) waiting for the render process
+        self.frames_dropped = 0
         self.log_throttle = LogThrottle()
         self.joint_state_schedule = RateSchedule(self.param('joint_state_rate_hz'), 0.0)
         self.image_schedule = RateSchedule(self.param('image_rate_hz'), 0.0)
@@ -654,6 +661,7 @@ class SimNode(EyehandNode):
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.pacer = RealTimePacer(self.physics_rate_hz, self.wall_s())
         self.create_timer(1.0 / self.physics_rate_hz, self.on_physics_timer, clock=self.wall_clock)
+        self.set_thread_priority()
         self.get_logger().info(
             f'{self.world.head.width}x{self.world.head.height} images at {self.param("image_rate_hz"):g} Hz, '
             f'physics at {self.physics_rate_hz:g} steps/s, scene seed {self.seed}, {self.num_objects} objects')
@@ -661,6 +669,18 @@ class SimNode(EyehandNode):
             self.get_logger().info(line)
         if self.world.lighting is not None:
             self.get_logger().info(f'scene seed {self.seed} {self.world.lighting.describe()}')
+
+    def set_thread_priority(self):
+        """Physics, /clock and /joint_states before other processes' work: on 2 cores a flood of messages to the
+        other nodes starved this thread for 100 ms and more. The render process started before keeps the normal
+        scheduler (and resets it, when it is restarted later)."""
+        if self.thread_priority == 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.thread_priority))
+        except (PermissionError, OSError, AttributeError) as exc:
+            self.get_logger().warning(f'could not give the physics thread SCHED_FIFO priority {self.thread_priority} '
+                                      f'({exc}); it runs on the normal scheduler (thread_priority:=0 says so quietly)')
 
     def refuse_sim_time(self, parameters):
         for p in parameters:
@@ -911,16 +931,26 @@ class SimNode(EyehandNode):
                                           position=array.array('d', position), velocity=velocity))
 
     def request_images(self, stamp):
-        """Start rendering the images of this instant in the render process; a frame still being rendered
-        is waited for first (physics then runs slower than asked, as when a step is slow)."""
+        """Render the images of this instant in the render process. Physics never waits for it: while a frame
+        is still being rendered (a starved render process, a replica building a new scene) this instant's
+        pose waits its turn, and a newer one replaces it (the older frame is dropped, with a warning)."""
         eyes = [e for e in EYES if self.image_pubs[e].get_subscription_count() > 0]
+        if not eyes:
+            self.publish_frame(stamp, {})
+            return
+        if self.next_frame is not None:
+            self.frames_dropped += 1
+            self.get_logger().warning(f'rendering falls behind image_rate_hz {self.param("image_rate_hz"):g}: '
+                                      f'{self.frames_dropped} frames dropped so far', throttle_duration_sec=10.0)
+        self.next_frame = (stamp, eyes, self.world.pose())
+        self.send_frame()
+
+    def send_frame(self):
+        if self.next_frame is None or self.renderer.busy:
+            return
+        frame, self.next_frame = self.next_frame, None
         try:
-            if self.renderer.busy:
-                self.publish_frame(*self.renderer.wait())
-            if not eyes:
-                self.publish_frame(stamp, {})
-                return
-            self.renderer.request(stamp, eyes, self.world)
+            self.renderer.request(*frame)
         except RenderError as exc:
             self.restart_renderer(exc)
 
@@ -932,6 +962,7 @@ class SimNode(EyehandNode):
             return
         if frame is not None:
             self.publish_frame(*frame)
+        self.send_frame()
 
     def restart_renderer(self, exc):
         self.get_logger().error(f'{exc}; starting a new render process (the frame is lost)')
