@@ -52,8 +52,8 @@ def children(pid):
                 argv = f.read().split(b'\0')
         except (FileNotFoundError, ProcessLookupError):
             continue
-        module = next((a.decode() for a, b in zip(argv, argv[1:]) if a == b'-m'), None)
-        out.append(((argv[argv.index(b'-m') + 1].decode() if module else os.path.basename(argv[0].decode())), kid))
+        name = argv[argv.index(b'-m') + 1] if b'-m' in argv[:-1] else os.path.basename(argv[0])
+        out.append((name.decode(), kid))
     return out
 
 
