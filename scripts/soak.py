@@ -100,10 +100,6 @@ def format_fit(name, f, threshold_mb):
             f'(threshold {threshold_mb:g} MB/100 trials)')
 
 
-def _stop(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='soak.py', description=__doc__.split('\n\n')[0])
     parser.add_argument('--trials', type=int, default=300)
@@ -141,14 +137,16 @@ def main(argv=None):
     from rclpy.signals import SignalHandlerOptions
     from tqdm import tqdm
 
+    from eyehand_common.node import StopRequest
     from eyehand_grasp.combined import GraphError, GraphProcesses, TrialDriver, brick_poses, write_json
 
     log_dir = Path(args.log_dir or ROOT / 'runs' / datetime.datetime.now().strftime('soak-%Y%m%d-%H%M%S'))
     graph = GraphProcesses(log_dir, args.foveation_model, args.grasp_model,
                            extra_args={'sim_node': ['-p', f'physics_rate_hz:={args.physics_rate_hz:g}']})
     poses, scene_seeds = brick_poses(args.trials, args.seed)
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
+    stop = StopRequest()
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     samples, outcomes, error, driver = [], {}, None, None
     report = {'trials_requested': args.trials, 'seed': args.seed, 'physics_rate_hz': args.physics_rate_hz,
               'sample_every': sample_every, 'warmup': warmup, 'threshold_mb_per_100_trials': args.threshold_mb,
@@ -172,7 +170,7 @@ def main(argv=None):
     try:
         graph.start()
         print(f'soak.py: graph started (physics_rate_hz {args.physics_rate_hz:g}); logs in {log_dir}', file=sys.stderr)
-        driver = TrialDriver(liveness=graph.check)
+        driver = TrialDriver(liveness=graph.check, stop=stop)
         driver.wait_for_graph(120)
         sim_start, wall_start = driver.sim_time(), time.monotonic()
         sample(0)

@@ -268,3 +268,55 @@ def test_a_result_stamped_before_the_trials_scene_is_a_restarted_sim(ros):
     assert re.fullmatch(r'sim_node restarted \(sim clock jumped back from \d+\.\d s to 0\.4 s, the stamp of the '
                         r'foveation result\)', record['reason']), record['reason']
 
+
+
+@pytest.mark.timeout(180)
+def test_a_signal_while_messages_pour_in_ends_eval_combined_with_its_summary_not_a_traceback(ros):
+    """A signal handler that raised KeyboardInterrupt could fire inside rclpy's conversion of a message,
+    which came out as pybind11's 'Unable to convert call argument' RuntimeError and a traceback (seen
+    in CI when run_graph.sh stopped the driver). The stop request is now checked between callbacks."""
+    import random
+    import signal
+    import subprocess
+    import time
+
+    from eyehand_msgs.msg import ObjectState
+
+    from conftest import VENV_BIN
+
+    flood = ros.create_node('scene_state_flood')
+    pub = flood.create_publisher(SceneState, combined.SCENE_STATE, TOPICS[combined.SCENE_STATE].qos)
+    msg = SceneState(objects=[ObjectState(name=f'object_{i}', colour='red', shape='box') for i in range(300)])
+    pouring = threading.Event()
+    pouring.set()
+
+    def pour():
+        while pouring.is_set():
+            pub.publish(msg)
+    thread = threading.Thread(target=pour, daemon=True)
+    thread.start()
+    rng = random.Random(0)
+    try:
+        for attempt in range(6):
+            driver = subprocess.Popen([str(VENV_BIN / 'eval_combined'), '--trials', '2', '--graph-timeout-s', '60',
+                                       '--no-progress'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            try:
+                end = time.monotonic() + 30
+                while pub.get_subscription_count() < 1 and time.monotonic() < end:
+                    time.sleep(0.05)
+                assert pub.get_subscription_count() >= 1, 'eval_combined never subscribed the scene state'
+                time.sleep(rng.uniform(0.3, 1.0))
+                driver.send_signal(signal.SIGINT)
+                out, err = driver.communicate(timeout=30)
+            finally:
+                if driver.poll() is None:
+                    driver.kill()
+                    driver.communicate()
+            assert 'Traceback' not in err, f'attempt {attempt}: {err}'
+            assert driver.returncode == 1 and 'stopped after 0 of 2 trials: interrupted' in err, err
+            while pub.get_subscription_count() > 0 and time.monotonic() < end:
+                time.sleep(0.05)
+    finally:
+        pouring.clear()
+        thread.join(5)
+        flood.destroy_node()

@@ -150,7 +150,7 @@ def log_at(logger, level, text):
         logger.info(text)
 
 
-class _StopRequest:
+class StopRequest:
     """SIGINT/SIGTERM: the spin stops between callbacks, never inside one.
 
     rclpy's own handlers shut the context down at once, so a callback busy
@@ -179,7 +179,7 @@ def run(node_class, args=None):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
-    stop = _StopRequest()
+    stop = StopRequest()
     main_thread = threading.current_thread() is threading.main_thread()
     previous = {}
     try:

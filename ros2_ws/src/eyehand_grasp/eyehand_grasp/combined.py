@@ -44,7 +44,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from eyehand_common.interfaces import TOPICS, stamp_seconds
-from eyehand_common.node import EyehandNode
+from eyehand_common.node import EyehandNode, StopRequest
 from eyehand_common.seeds import generator
 from eyehand_sim import config
 
@@ -129,10 +129,11 @@ class TrialDriver(EyehandNode):
     holds, checking ``liveness`` (a callable raising GraphError when a node died) meanwhile.
     """
 
-    def __init__(self, goal_colour='red', liveness=None, nodes=NODES, **kwargs):
+    def __init__(self, goal_colour='red', liveness=None, nodes=NODES, stop=None, **kwargs):
         kwargs.setdefault('parameter_overrides', [Parameter('use_sim_time', value=True)])
         super().__init__('eval_combined', **kwargs)
         self.goal_colour = goal_colour
+        self.stop = stop
         self.liveness = liveness
         self.expected_nodes = tuple(nodes)
         self.scenes, self.foveations, self.grasps = [], [], []
@@ -153,7 +154,11 @@ class TrialDriver(EyehandNode):
         self.executor_.add_node(self)
 
     def spin_once(self, timeout_s):
+        # a stop request (StopRequest, the signal handler) ends the run here, between callbacks: an
+        # exception raised inside one (a message being converted) came out as pybind11's RuntimeError
         self.executor_.spin_once(timeout_sec=timeout_s)
+        if self.stop is not None and self.stop.requested:
+            raise KeyboardInterrupt
 
     def on_clock(self, msg):
         t = stamp_seconds(msg.clock)
@@ -581,9 +586,10 @@ class GraphProcesses:
 
 
 def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_timeout_s=120.0, lift_min_m=0.05,
-        hold_s=1.0, liveness=None, progress=True, argv=None, subscribers=1):
+        hold_s=1.0, liveness=None, progress=True, argv=None, subscribers=1, stop=None):
     """Run ``trials`` trials on the graph; returns the summary dict (written to ``json_path`` after
-    every trial). A graph that stops answering, or an interrupt, ends the run early: the summary
+    every trial). A graph that stops answering, or an interrupt (``stop``, a StopRequest installed as
+    the signal handler, is checked between callbacks), ends the run early: the summary
     then holds the trials done and ``error`` says why. ``argv`` are ROS arguments for the driver
     node (``['--ros-args', ...]``); rclpy is initialised here unless it is already."""
     from tqdm import tqdm
@@ -594,7 +600,7 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
         rclpy.init(args=['eval_combined'] + list(argv or []), signal_handler_options=SignalHandlerOptions.NO)
     records, error, driver = [], None, None
     try:
-        driver = TrialDriver(liveness=liveness)
+        driver = TrialDriver(liveness=liveness, stop=stop)
         driver.wait_for_graph(graph_timeout_s, subscribers)
         driver.remember_graph()
         driver.get_logger().info(f'graph up; running {trials} trial(s), seed {seed}')
@@ -637,10 +643,6 @@ def _first_clause(exc):
     return str(exc).split(', at /')[0].splitlines()[0] if str(exc) else type(exc).__name__
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
@@ -673,8 +675,9 @@ def main(argv=None):
             parser.error(f'--{name.replace("_", "-")} must be > 0, got {getattr(args, name)}')
     # rclpy's own handlers are off (run() passes SignalHandlerOptions.NO): both signals end the run
     # between callbacks with the trials done so far written
-    signal.signal(signal.SIGTERM, _terminate)
-    signal.signal(signal.SIGINT, _terminate)
+    stop = StopRequest()
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     graph = None
     try:
         liveness = None
@@ -685,7 +688,7 @@ def main(argv=None):
             print(f'eval_combined: started {", ".join(NODES)}; logs in {log_dir}', file=sys.stderr)
         summary = run(args.trials, args.seed, args.json, args.num_objects, args.timeout_s, args.graph_timeout_s,
                       args.lift_min_m, args.hold_s, liveness, not args.no_progress, argv=ros_args,
-                      subscribers=2 if args.recorded else 1)
+                      subscribers=2 if args.recorded else 1, stop=stop)
     except (GraphError, KeyboardInterrupt) as exc:
         print(f'eval_combined: {exc or "interrupted"}', file=sys.stderr)
         return 1
