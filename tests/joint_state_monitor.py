@@ -1,6 +1,7 @@
 """The fault catalogue's /joint_states monitor: a process of its own that prints, one per line, when sim_node
 published each /joint_states message: the sample's DDS source timestamp (the publisher's system clock),
-moved onto time.monotonic() (the same clock in every process of the machine). Receive times showed when
+moved onto time.monotonic() (the same clock in every process of the machine), then the message's stamp
+(sim time) and its publication sequence number. Receive times showed when
 a subscriber was scheduled, not when the sim published: in the test's own process they were those of a
 thread waiting for the GIL while the test's driver spun (gaps of 350 ms with nothing sent at all), and a
 flood of /joint_states aimed at the other subscribers delayed this one's callbacks too.
@@ -27,7 +28,9 @@ def main():
 
     def on_joint_states(msg, info):
         if msg.header.frame_id != FAULT_FRAME:
-            out.write(f'{info["source_timestamp"] * 1e-9 - (time.time() - time.monotonic()):.6f}\n')
+            t = info['source_timestamp'] * 1e-9 - (time.time() - time.monotonic())
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            out.write(f'{t:.6f} {stamp:.6f} {info.get("publication_sequence_number", -1)}\n')
             out.flush()
 
     node.create_subscription(t.type, t.name, on_joint_states, t.qos)

@@ -44,7 +44,7 @@ class FakeGraph(Node):
         super().__init__('fake_graph')
         self.fixated, self.grasped, self.brick_z, self.answer = fixated, grasped, brick_z, answer
         self.answer_goal, self.result_stamp = answer_goal, result_stamp
-        self.t, self.seed, self.t_lift = 10.0, 0, None
+        self.t, self.seed, self.request_id, self.t_lift = 10.0, 0, 0, None
         self.requests = []
         pub = {n: self.create_publisher(TOPICS[n].type, n, TOPICS[n].qos)
                for n in ('/clock', combined.SCENE_STATE, combined.FOVEATION_RESULT, combined.GRASP_RESULT)}
@@ -56,12 +56,13 @@ class FakeGraph(Node):
 
     def scene_state(self):
         pose = Pose(position=Point(x=0.1, y=-0.2, z=self.brick_z(self.t, self.t_lift)))
-        return SceneState(header=Header(stamp=time_msg(self.t)), seed=self.seed, brick_pose=pose)
+        return SceneState(header=Header(stamp=time_msg(self.t)), seed=self.seed, request_id=self.request_id,
+                          brick_pose=pose)
 
     def on_scene_request(self, msg):
         self.requests.append(msg)
         if self.answer:
-            self.seed, self.t_lift = msg.seed, None
+            self.seed, self.request_id, self.t_lift = msg.seed, msg.request_id, None
 
     def on_goal(self, msg):
         if not (self.answer and self.answer_goal):

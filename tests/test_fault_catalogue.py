@@ -39,7 +39,7 @@ class JointStateMonitor:
     """When the sim published each /joint_states (tests/joint_state_monitor.py, a process of its own)."""
 
     def __init__(self, env):
-        self.times = []
+        self.times, self.stamps, self.sequence = [], [], []
         self.process = subprocess.Popen([sys.executable, str(HERE / 'joint_state_monitor.py')], stdin=subprocess.PIPE,
                                         stdout=subprocess.PIPE, text=True, env=env, start_new_session=True)
         if self.process.stdout.readline().strip() != 'READY':
@@ -49,7 +49,10 @@ class JointStateMonitor:
 
     def read(self):
         for line in self.process.stdout:
-            self.times.append(float(line))
+            t, stamp, seq = line.split()
+            self.stamps.append(float(stamp))
+            self.sequence.append(int(seq))
+            self.times.append(float(t))
 
     def window(self, t0, t1):
         """(rate Hz, longest gap s) of the publications in [t0, t1], the edges counted as gaps too (once
@@ -61,6 +64,18 @@ class JointStateMonitor:
         edges = [t0] + ts + [t1]
         gap = max(b - a for a, b in zip(edges[:-1], edges[1:]))
         return len(ts) / (t1 - t0), gap
+
+    def explain(self, t0, t1):
+        """What a wrong rate in [t0, t1] was made of: sim time per wall second, and repeats of a sequence
+        number or a stamp."""
+        n = len(self.times)
+        rows = [(t, s, q) for t, s, q in zip(self.times[:n], self.stamps[:n], self.sequence[:n]) if t0 <= t <= t1]
+        if len(rows) < 2:
+            return 'too few messages'
+        ratio = (rows[-1][1] - rows[0][1]) / (rows[-1][0] - rows[0][0])
+        seqs, stamps = [q for _, _, q in rows], [s for _, s, _ in rows]
+        return (f'sim time at {ratio:.3f} x wall, {len(rows) - len(set(seqs))} repeated sequence numbers, '
+                f'{len(rows) - len(set(stamps))} repeated stamps, sequence {seqs[0]}..{seqs[-1]}')
 
     def steady(self, timeout_s):
         """Wait until the last 10 publications came at the nominal rate: no gap, and no catch-up burst after a
@@ -202,7 +217,7 @@ class Catalogue:
         if dead:
             failures.append('died: ' + ', '.join(f'{n} (exit {self.graph.procs[n].returncode})' for n in dead))
         if abs(rate - JOINT_STATE_HZ) > RATE_TOLERANCE * JOINT_STATE_HZ:
-            failures.append(f'/joint_states at {rate:.1f} Hz')
+            failures.append(f'/joint_states at {rate:.1f} Hz ({self.monitor.explain(t0, t1)})')
         if gap >= MAX_GAP_S:
             failures.append(f'/joint_states gap {gap * 1e3:.0f} ms')
         logged = {}

@@ -125,6 +125,7 @@ def test_next_due_keeps_the_grid_and_skips_missed_periods():
     assert _next_due(0.0, 0.0, 0.1) == pytest.approx(0.1)
     assert _next_due(0.1, 0.1 + 1e-12, 0.1) == pytest.approx(0.2)
     assert _next_due(0.1, 0.37, 0.1) == pytest.approx(0.4)  # one render after a stall, not three
+    assert _next_due(0.3, 0.3 - 1e-12, 0.1) == pytest.approx(0.4)   # due within is_due's tolerance: the next
 
 
 
@@ -140,6 +141,22 @@ def test_rate_schedule_keeps_the_rate_on_the_physics_grid():
     # is 4.8 steps
     assert len(published) == 501 and published[0] == dt and published[-1] == pytest.approx(10.0)
     assert set(np.round(np.diff(published) / dt).astype(int)) == {4, 5}
+
+
+@pytest.mark.parametrize('rate_hz', [50.0, 10.0, 30.0])
+def test_rate_schedule_keeps_the_rate_through_long_runs(rate_hz):
+    # between 175 and 290 s of sim time the rounding errors of the steps and the grid once made every grid
+    # point that falls on a step (one in 0.1 s) publish twice: 60 Hz /joint_states (30 Hz: 36.5 Hz)
+    dt = config.TIME_STEP
+    times = dt * np.arange(1, int(round(400.0 / dt)) + 1)
+    schedule = RateSchedule(rate_hz, 0.0)
+    published = np.array([t for t in times if schedule.is_due(t, rate_hz)])
+    steps = set(np.round(np.diff(published[1:]) / dt).astype(int))   # the first comes at the first step
+    period_steps = 1.0 / (rate_hz * dt)
+    assert steps <= {math.floor(period_steps), math.ceil(period_steps)}, sorted(steps)
+    for start in range(0, 400, 25):
+        inside = (published >= start) & (published < start + 25)
+        assert abs(inside.sum() - 25 * rate_hz) <= 1, (start, inside.sum())
 
 
 def test_rate_schedule_applies_a_new_rate_from_the_last_publication():

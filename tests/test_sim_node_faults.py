@@ -25,7 +25,6 @@ from eyehand_sim.world import World
 SIM_NODE = pathlib.Path(sys.executable).parent / 'sim_node'
 WAIT_S = 60.0
 MAX_GAP_S = 0.050
-SCENE_RESET_S = 0.1           # what a scene reset may add to a gap (see the scene reset check)
 ACCEPTED, DONE, REJECTED = ArmControllerStatus.ACCEPTED, ArmControllerStatus.DONE, ArmControllerStatus.REJECTED
 
 
@@ -205,16 +204,14 @@ def test_joint_states_never_stall_on_big_valid_or_colliding_trajectories(watcher
     assert gap < bound, f'{gap * 1000:.1f} ms gap in /joint_states around a colliding trajectory'
     assert not w.status_of(2, (REJECTED, ArmControllerStatus.ABORTED))   # a rejected one leaves the running one be
     print(f'colliding: rejected after {took:.2f} s, longest gap {gap * 1000:.1f} ms')
-    # a scene reset rebuilds the world on the spin thread (about 25 ms for 30 objects)
+    # a scene of 30 objects is built between physics steps (at once it stalled them 25-33 ms, 85 ms loaded)
     t0 = time.time()
     w.pubs['/sim/scene_request'].publish(SceneRequest(seed=8))
     w.spin_until(lambda: any('scene reset: seed 8' in line for line in w.stderr), what='the scene reset')
     w.spin_until(lambda: time.time() > t0 + 1.0)
     gap = w.longest_gap(t0)
     print(f'scene reset: longest gap {gap * 1000:.1f} ms')
-    # a scene reset rebuilds the world on the physics thread (World.reset: 25-33 ms for 30 objects on this
-    # machine, idle): the evaluation's teleport, not a controller command; not yet under the 50 ms bound
-    assert gap < bound + SCENE_RESET_S, f'{gap * 1000:.1f} ms gap in /joint_states around a scene reset'
+    assert gap < bound, f'{gap * 1000:.1f} ms gap in /joint_states around a scene reset'
 
 
 @pytest.mark.processes

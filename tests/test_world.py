@@ -58,6 +58,24 @@ def test_reset_is_determined_by_the_seed(world):
     world.reset(0, num_objects=config.NUM_OBJECTS)
 
 
+def test_a_scene_built_in_slices_is_the_reset_scene_and_an_impossible_plan_leaves_the_world_be(world):
+    def scene():
+        return [(o['name'], o['colour'], o['shape'], tuple(np.round(o['position'], 9)), tuple(o['size']))
+                for o in world.ground_truth()]
+    world.reset(5, num_objects=20)
+    whole = scene()
+    world.reset(0, num_objects=3)
+    slices = world.build_scene(world.plan_scene(5, 20), bodies_per_slice=8)
+    sizes = []
+    for _ in slices:
+        sizes.append(len(world.ground_truth()))
+    assert sizes == [0, 8, 16] and scene() == whole and world.scene == (5, 20, None)
+    with pytest.raises(RuntimeError, match='without overlap'):
+        world.plan_scene(1, 500)
+    assert scene() == whole and world.num_objects == 20
+    world.reset(0, num_objects=config.NUM_OBJECTS)
+
+
 def test_joints_get_set_and_pan_tilt_clamping(world):
     world.reset(0)
     j = world.get_joints()

@@ -108,11 +108,12 @@ def _stamp_s(header):
 
 # What the driver keeps of a /sim/scene_state (10 Hz of 31 objects each): the whole messages, some hundred
 # Python objects apiece, were the bulk of what it allocated per trial
-SceneSample = collections.namedtuple('SceneSample', 'stamp_s seed brick_z objects')
+SceneSample = collections.namedtuple('SceneSample', 'stamp_s seed brick_z objects request_id')
 
 
 def scene_sample(msg):
-    return SceneSample(_stamp_s(msg.header), int(msg.seed), float(msg.brick_pose.position.z), len(msg.objects))
+    return SceneSample(_stamp_s(msg.header), int(msg.seed), float(msg.brick_pose.position.z), len(msg.objects),
+                       int(msg.request_id))
 
 
 def _inbox_qos(qos):
@@ -134,6 +135,8 @@ class TrialDriver(EyehandNode):
         super().__init__('eval_combined', **kwargs)
         self.goal_colour = goal_colour
         self.stop = stop
+        # scene request ids from a random start: a restarted driver's first id is not the last one's
+        self.request_id = int.from_bytes(os.urandom(4), 'little') % 0xFFFFFFFF
         self.liveness = liveness
         self.expected_nodes = tuple(nodes)
         self.scenes, self.foveations, self.grasps = [], [], []
@@ -324,14 +327,17 @@ class TrialDriver(EyehandNode):
             self.spin_once(0.05)
 
     def reset_scene(self, scene_seed, pose, num_objects, timeout_s):
+        """Request the scene and wait for the state that answers it: its request_id is this request's (a scene
+        state of the same seed published before the reset, in flight or periodic, does not answer it)."""
         before = len(self.scenes)
         x, y, yaw = (float(v) for v in pose)
+        self.request_id = self.request_id % 0xFFFFFFFF + 1
         request = SceneRequest(seed=int(scene_seed), num_objects=int(num_objects), place_brick=True,
-                               brick_x=x, brick_y=y, brick_yaw=yaw)
+                               brick_x=x, brick_y=y, brick_yaw=yaw, request_id=self.request_id)
         sent = [-math.inf]
 
         def fresh():
-            state = next((s for s in self.scenes[before:] if s.seed == int(scene_seed)), None)
+            state = next((s for s in self.scenes[before:] if s.request_id == request.request_id), None)
             if state is None and time.monotonic() - sent[0] >= SCENE_REQUEST_REPEAT_S:
                 if sent[0] > -math.inf:
                     self.get_logger().warning(f'no answer to scene request {scene_seed} in '

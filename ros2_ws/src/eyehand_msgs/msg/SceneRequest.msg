@@ -5,3 +5,4 @@ bool place_brick              # true: put the brick at brick_x, brick_y, brick_y
 float64 brick_x               # m, world frame
 float64 brick_y               # m
 float64 brick_yaw             # rad
+uint32 request_id             # echoed by the SceneState of the scene this makes (0: none given)

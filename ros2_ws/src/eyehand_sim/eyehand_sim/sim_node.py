@@ -133,6 +133,7 @@ FINGER_LIMITS = config.FINGER_TRAVEL
 MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
 START_TOLERANCE = 1e-3       # rad: a t = 0 first point this close to the posture is the start itself
 MAX_BURST_S = 0.02           # wall s of catch-up steps in one timer callback: commands are handled in between
+BODIES_PER_SLICE = 8         # of a scene built between physics steps: about 3 ms of createMultiBody
 MAX_BACKLOG_S = 0.25         # wall s of due steps kept; an older backlog is dropped, not burst through
 # Longest trajectory: rclpy takes about 9 ms to turn a 1,000-point message into Python objects on the
 # spin thread (0.87 s for 100,000), so a longer one is rejected from its serialised length alone.
@@ -467,8 +468,12 @@ def camera_info_msg(head, eye, frame_id):
 
 
 def _next_due(due, now, period):
-    """The next multiple of ``period`` after ``now`` on the grid through ``due`` (no bursts after a stall)."""
-    return due + period * (math.floor((now - due) / period + 1e-9) + 1)
+    """The next multiple of ``period`` after ``now`` on the grid through ``due`` (no bursts after a stall).
+
+    ``now`` may be a hair before ``due`` (is_due's 1e-9 s tolerance): without the max the grid point was
+    ``due`` itself, published again at the next step; where the steps' and the grid's rounding errors have
+    that sign (sim time 175 to 290 s at 240 steps/s) the default 50 Hz /joint_states came at 60 Hz."""
+    return due + period * (max(0, math.floor((now - due) / period + 1e-9)) + 1)
 
 
 def _period(rate_hz):
@@ -630,6 +635,8 @@ class SimNode(EyehandNode):
         self.path_stamp = None
         self.path_start = 0.0
         self.pending = None          # the trajectory whose collision check runs between physics steps
+        self.building = self.building_msg = None   # the scene being built between physics steps
+        self.scene_request_id = 0    # of the request that made the scene (SceneState.request_id)
         self.next_frame = None       # (stamp, eyes, world pose) waiting for the render process
         self.frames_dropped = 0
         self.log_throttle = LogThrottle()
@@ -743,7 +750,8 @@ class SimNode(EyehandNode):
             return
         self.cancel_check(f'replaced by trajectory {stamp_text(reader.stamp)} before its check finished')
         self.pending = PendingTrajectory(reader)
-        self.advance_check(time.perf_counter() + CHECK_SLICE_S)
+        if self.building is None:   # else checked once the scene is whole
+            self.advance_check(time.perf_counter() + CHECK_SLICE_S)
 
     def cancel_check(self, reason):
         if self.pending is not None:
@@ -822,7 +830,6 @@ class SimNode(EyehandNode):
 
     def on_scene_request(self, msg):
         brick = (float(msg.brick_x), float(msg.brick_y), float(msg.brick_yaw))
-        log = self.get_logger()
         if msg.place_brick:
             half = 0.5 * max(config.BRICK_SIZE[:2])
             on_table = (config.TABLE_X[0] + half <= brick[0] <= config.TABLE_X[1] - half
@@ -837,21 +844,35 @@ class SimNode(EyehandNode):
                         f'{MAX_SCENE_OBJECTS}')
             return
         num_objects = int(msg.num_objects) or self.num_objects
-        previous = (self.world.seed, self.world.num_objects)
-        self.cancel_check('scene reset before its check finished')
         try:
-            self.world.reset(int(msg.seed), num_objects, brick if msg.place_brick else None)
+            plan = self.world.plan_scene(int(msg.seed), num_objects, brick if msg.place_brick else None)
         except (RuntimeError, ValueError) as exc:
             self.report(SCENE_REQUEST_TOPIC, f'scene request rejected: {short_text(exc, 200)}; '
-                        f'restoring scene seed {previous[0]}')
-            self.world.reset(*previous)
-            self.abort_for_reset()
-            self.publish_scene_state()
+                        f'the scene stays seed {self.world.seed}')
             return
+        self.cancel_check('scene reset before its check finished')
+        # built in slices between physics steps (World.build_scene): rebuilt at once it stalled physics,
+        # /clock and /joint_states for 25-33 ms (85 ms seen on a loaded machine)
+        self.building = self.world.build_scene(plan, BODIES_PER_SLICE)
+        self.building_msg = msg
+        next(self.building)          # the world rebuilt with the arm and head at home: commands apply to it
         self.abort_for_reset()
-        log.info(f'scene reset: seed {msg.seed}, {num_objects} objects'
-                 + (f', brick at ({num(brick[0])}, {num(brick[1])}, {num(brick[2])})' if msg.place_brick else '')
-                 + ('' if self.world.lighting is None else f'; {self.world.lighting.describe()}'))
+
+    def build_slice(self):
+        """The scene being built: its next bodies; once it is whole, the scene state is published."""
+        try:
+            next(self.building)
+            return
+        except StopIteration:
+            pass
+        msg = self.building_msg
+        brick = (msg.brick_x, msg.brick_y, msg.brick_yaw)
+        self.building = self.building_msg = None
+        self.scene_request_id = int(msg.request_id)
+        self.get_logger().info(
+            f'scene reset: seed {msg.seed}, {self.world.num_objects} objects'
+            + (f', brick at ({num(brick[0])}, {num(brick[1])}, {num(brick[2])})' if msg.place_brick else '')
+            + ('' if self.world.lighting is None else f'; {self.world.lighting.describe()}'))
         self.publish_scene_state()
 
     def abort_for_reset(self):
@@ -873,12 +894,14 @@ class SimNode(EyehandNode):
                 f'physics falls behind physics_rate_hz {self.physics_rate_hz:g}: {self.pacer.dropped} steps '
                 f'dropped so far (sim time runs slower than asked)', throttle_duration_sec=10.0)
         end = now + MAX_BURST_S
+        if self.building is not None:
+            self.build_slice()
         for k in range(due):
             self.physics_step()
             self.pacer.done()
             if k + 1 < due and self.wall_s() > end:
                 break
-        if self.pending is not None:   # behind wall time: the smallest slice, physics comes first
+        if self.pending is not None and self.building is None:   # behind wall time: the smallest slice
             self.advance_check(time.perf_counter() + (CHECK_SLICE_S if due <= 1 else 0.0))
 
     def physics_step(self):
@@ -901,9 +924,11 @@ class SimNode(EyehandNode):
             self.check_goal()
         if self.joint_state_schedule.is_due(self.sim_time, self.param('joint_state_rate_hz')):
             self.publish_joint_states(stamp)
-        if self.image_schedule.is_due(self.sim_time, self.param('image_rate_hz')):
+        # a scene half built is neither shown nor reported (a frame is lost to a scene reset)
+        if self.image_schedule.is_due(self.sim_time, self.param('image_rate_hz')) and self.building is None:
             self.request_images(stamp)
-        if self.scene_state_schedule.is_due(self.sim_time, self.param('scene_state_rate_hz')):
+        if self.scene_state_schedule.is_due(self.sim_time, self.param('scene_state_rate_hz')) \
+                and self.building is None:
             self.publish_scene_state()
 
     def check_goal(self):
@@ -987,7 +1012,8 @@ class SimNode(EyehandNode):
             objects.append(ObjectState(name=obj['name'], colour=obj['colour'], shape=obj['shape'], pose=pose,
                                        size=np.asarray(obj['size'], dtype=float)))
         self.scene_pub.publish(SceneState(header=Header(stamp=self.sim_stamp(), frame_id='world'),
-                                          seed=int(self.world.seed), brick_pose=brick_pose, objects=objects))
+                                          seed=int(self.world.seed), request_id=self.scene_request_id,
+                                          brick_pose=brick_pose, objects=objects))
 
     def close_world(self):
         if self.renderer is not None:

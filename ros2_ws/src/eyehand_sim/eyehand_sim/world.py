@@ -171,28 +171,15 @@ class World:
         (or at ``brick_pose`` (x, y, yaw) when given), ``num_objects`` others over
         the whole table, none overlapping; arm at home, gripper open, head
         gazing at the table centre."""
-        if num_objects is not None:
-            self.num_objects = self._check_num_objects(num_objects)
+        for _ in self.build_scene(self.plan_scene(seed, num_objects, brick_pose)):
+            pass
+        return self
+
+    def plan_scene(self, seed, num_objects=None, brick_pose=None):
+        """Where :meth:`reset` puts what, drawn from ``seed`` without touching the world: a scene that cannot
+        be placed raises here (RuntimeError, ValueError) and the current one stays."""
+        num_objects = self.num_objects if num_objects is None else self._check_num_objects(num_objects)
         rng = generator(seed, 'scene')
-        # The whole world is rebuilt: removeBody frees neither the collision nor the visual shapes of a
-        # body (about 135 kB a scene of 31 objects, never returned; removeCollisionShape refuses a shape
-        # a removed body used), resetSimulation frees them all (about 9 ms more per reset).
-        self._pb(pb.resetSimulation)
-        self._objects = {}
-        self._build_static()
-        self._steps = 0
-        self._held = False
-        self.seed = int(seed)
-        self.scene = (self.seed, self.num_objects, None if brick_pose is None else tuple(float(v) for v in brick_pose))
-        self.lighting = self.robot.lighting(self.seed)
-        self._motor_rng = self.robot.noise_generator('motor', self.seed)
-        self._reading_rng = self.robot.noise_generator('joint_noise', self.seed)
-        self._render_counts = (None, {})
-
-        self._set_arm_state(config.ARM_HOME, config.GRIPPER_OPEN)
-        pan, tilt, _ = self.head.gaze_at((0.0, 0.0, 0.0))
-        self.set_pan_tilt(pan, tilt)
-
         placed = []   # (x, y, bounding radius)
         bx = rng.uniform(*config.REACHABLE_RECT_X)
         by = rng.uniform(*config.REACHABLE_RECT_Y)
@@ -200,14 +187,13 @@ class World:
         if brick_pose is not None:   # the other objects keep clear of the brick where it really is
             bx, by, byaw = (float(v) for v in brick_pose)
         sx, sy, sz = config.BRICK_SIZE
-        self._add_box(config.BRICK_NAME, 'red', config.BRICK_RGBA, (sx, sy, sz), config.BRICK_MASS, config.BRICK_FRICTION,
-                      bx, by, byaw)
+        bodies = [('box', config.BRICK_NAME, 'red', config.BRICK_RGBA, (sx, sy, sz), config.BRICK_MASS,
+                   config.BRICK_FRICTION, bx, by, byaw)]
         placed.append((bx, by, math.hypot(sx, sy) / 2))
-
         colours = list(config.OBJECT_COLOURS)
         order = rng.permutation(len(colours))
         lo, hi = config.OBJECT_SIZE_RANGE
-        for i in range(self.num_objects):
+        for i in range(num_objects):
             colour = colours[order[i % len(colours)]]
             shape = config.OBJECT_SHAPES[rng.integers(len(config.OBJECT_SHAPES))]
             height = rng.uniform(lo, hi)
@@ -217,17 +203,46 @@ class World:
                 d = rng.uniform(lo, hi)
                 size = (d, d, height)
             radius = math.hypot(size[0], size[1]) / 2
-            x, y = self._free_spot(rng, radius, placed)
+            x, y = self._free_spot(rng, radius, placed, num_objects)
             placed.append((x, y, radius))
             yaw = rng.uniform(-math.pi, math.pi)
-            name = f'object_{i:02d}'
-            if shape == 'box':
-                self._add_box(name, colour, config.OBJECT_COLOURS[colour], size, config.OBJECT_MASS, config.OBJECT_FRICTION, x, y, yaw)
-            else:
-                self._add_cylinder(name, colour, config.OBJECT_COLOURS[colour], size, x, y, yaw)
-        return self
+            bodies.append((shape, f'object_{i:02d}', colour, config.OBJECT_COLOURS[colour], size, config.OBJECT_MASS,
+                           config.OBJECT_FRICTION, x, y, yaw))
+        scene = (int(seed), num_objects, None if brick_pose is None else tuple(float(v) for v in brick_pose))
+        return scene, bodies
 
-    def _free_spot(self, rng, radius, placed, tries=2000):
+    def build_scene(self, plan, bodies_per_slice=None):
+        """Make the scene :meth:`plan_scene` drew, in slices: a generator that yields after the world is
+        rebuilt with the arm and head at home, and then after every ``bodies_per_slice`` bodies (all at once
+        when None). Between slices the world may be stepped; it holds the scene's first bodies only."""
+        (seed, num_objects, brick_pose), bodies = plan
+        # The whole world is rebuilt: removeBody frees neither the collision nor the visual shapes of a
+        # body (about 135 kB a scene of 31 objects, never returned; removeCollisionShape refuses a shape
+        # a removed body used), resetSimulation frees them all (about 9 ms more per reset).
+        self._pb(pb.resetSimulation)
+        self._objects = {}
+        self._build_static()
+        self._steps = 0
+        self._held = False
+        self.seed, self.num_objects = seed, num_objects
+        self.scene = (seed, num_objects, brick_pose)
+        self.lighting = self.robot.lighting(self.seed)
+        self._motor_rng = self.robot.noise_generator('motor', self.seed)
+        self._reading_rng = self.robot.noise_generator('joint_noise', self.seed)
+        self._render_counts = (None, {})
+
+        self._set_arm_state(config.ARM_HOME, config.GRIPPER_OPEN)
+        pan, tilt, _ = self.head.gaze_at((0.0, 0.0, 0.0))
+        self.set_pan_tilt(pan, tilt)
+        for i, (shape, name, colour, rgba, size, mass, friction, x, y, yaw) in enumerate(bodies):
+            if bodies_per_slice and i % bodies_per_slice == 0:
+                yield i
+            if shape == 'box':
+                self._add_box(name, colour, rgba, size, mass, friction, x, y, yaw)
+            else:
+                self._add_cylinder(name, colour, rgba, size, x, y, yaw)
+
+    def _free_spot(self, rng, radius, placed, num_objects, tries=2000):
         m = config.TABLE_MARGIN + radius
         for _ in range(tries):
             x = rng.uniform(config.TABLE_X[0] + m, config.TABLE_X[1] - m)
@@ -235,7 +250,7 @@ class World:
             if all(math.hypot(x - px, y - py) >= radius + pr + config.OBJECT_CLEARANCE for px, py, pr in placed):
                 return x, y
         raise RuntimeError(f'could not place object {len(placed)} without overlap after {tries} tries; '
-                           f'use fewer than {self.num_objects} objects')
+                           f'use fewer than {num_objects} objects')
 
     def _add_box(self, name, colour, rgba, size, mass, friction, x, y, yaw):
         half = [s / 2 for s in size]
