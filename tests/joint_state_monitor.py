@@ -14,6 +14,7 @@ import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from eyehand_common.interfaces import TOPICS
@@ -33,7 +34,11 @@ def main():
             out.write(f'{t:.6f} {stamp:.6f} {info.get("publication_sequence_number", -1)}\n')
             out.flush()
 
-    node.create_subscription(t.type, t.name, on_joint_states, t.qos)
+    # a deep history: a flood of /joint_states from the fault client pushed sim_node's samples out of a
+    # depth-10 one (the topic has one instance) before this process took them, which looked like gaps
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=t.qos.reliability,
+                     durability=t.qos.durability)
+    node.create_subscription(t.type, t.name, on_joint_states, qos)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     threading.Thread(target=lambda: (sys.stdin.read(), rclpy.try_shutdown()), daemon=True).start()

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from fault_client import CASES, FLOOD
+from fault_client import CASES, FAULT_FRAME, FLOOD
 
 pytestmark = [pytest.mark.catalogue, pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(900)]
 
@@ -74,8 +74,9 @@ class JointStateMonitor:
             return 'too few messages'
         ratio = (rows[-1][1] - rows[0][1]) / (rows[-1][0] - rows[0][0])
         seqs, stamps = [q for _, _, q in rows], [s for _, s, _ in rows]
-        return (f'sim time at {ratio:.3f} x wall, {len(rows) - len(set(seqs))} repeated sequence numbers, '
-                f'{len(rows) - len(set(stamps))} repeated stamps, sequence {seqs[0]}..{seqs[-1]}')
+        missing = seqs[-1] - seqs[0] + 1 - len(set(seqs))
+        return (f'sim time at {ratio:.3f} x wall, {len(rows) - len(set(seqs))} repeated and {missing} missing '
+                f'sequence numbers, {len(rows) - len(set(stamps))} repeated stamps, sequence {seqs[0]}..{seqs[-1]}')
 
     def steady(self, timeout_s):
         """Wait until the last 10 publications came at the nominal rate: no gap, and no catch-up burst after a
@@ -148,8 +149,6 @@ class Catalogue:
         if restarted:
             notes.append('restarted ' + ', '.join(restarted))
             self.pending_grasp = None
-        seed, pose = self.scene
-        self.driver.reset_scene(seed, pose, 0, 30.0)
         if self.pending_grasp is not None:
             try:
                 self.driver.wait(lambda: len(self.driver.grasps) > self.pending_grasp, 40.0,
@@ -162,6 +161,9 @@ class Catalogue:
             self.driver.wait(lambda: time.monotonic() - self.last_grasp_s() > 1.5, 40.0, 'no grasp result for 1.5 s')
         except Exception as exc:
             notes.append(str(exc))
+        # then the scene (after the grasps: one that ended in it would leave the brick in the gripper)
+        seed, pose = self.scene
+        self.driver.reset_scene(seed, pose, 0, 30.0)
         if not self.monitor.steady(3.0):
             notes.append('/joint_states not steady 3 s after the scene reset')
         return notes
@@ -186,7 +188,9 @@ class Catalogue:
 
         def result():
             try:
-                r = d.wait(lambda: next((f for f in d.foveations[before:] if f.goal_colour == 'red'), None),
+                # the fault client's own results (a flood of them still arriving) are not this goal's
+                r = d.wait(lambda: next((f for f in d.foveations[before:] if f.goal_colour == 'red'
+                                         and f.header.frame_id != FAULT_FRAME), None),
                            GOAL_TIMEOUT_S, 'foveation result for goal red')
             except Exception as exc:
                 return None, str(exc)
@@ -219,7 +223,7 @@ class Catalogue:
         if abs(rate - JOINT_STATE_HZ) > RATE_TOLERANCE * JOINT_STATE_HZ:
             failures.append(f'/joint_states at {rate:.1f} Hz ({self.monitor.explain(t0, t1)})')
         if gap >= MAX_GAP_S:
-            failures.append(f'/joint_states gap {gap * 1e3:.0f} ms')
+            failures.append(f'/joint_states gap {gap * 1e3:.0f} ms ({self.monitor.explain(t0, t1)})')
         logged = {}
         for n in NODES:
             lines = self.new_lines(n, offsets[n])

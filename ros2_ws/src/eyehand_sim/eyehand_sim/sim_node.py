@@ -31,8 +31,10 @@ Topic names, types and QoS come from eyehand_common.interfaces.TOPICS. Publishes
   trajectory's header.stamp, ``reason`` why it was rejected or aborted,
   header stamped with sim time.
 - ``/sim/scene_state`` (eyehand_msgs/SceneState, latched): ground truth of
-  every object at start-up, after each scene request and every
-  1 / ``scene_state_rate_hz`` s of sim time; read only by evaluation code.
+  every object at start-up, once a requested scene is built and every
+  1 / ``scene_state_rate_hz`` s of sim time (not while one is being built);
+  ``request_id`` is that of the request that made the scene; read only by
+  evaluation code.
 
 Subscribes:
 
@@ -71,7 +73,10 @@ Subscribes:
 - ``/sim/scene_request`` (eyehand_msgs/SceneRequest): a new scene from
   ``seed`` (``num_objects`` 0 = the node's ``num_objects``, at most
   MAX_SCENE_OBJECTS), optionally the brick at (brick_x, brick_y,
-  brick_yaw); the arm goes home.
+  brick_yaw); the arm goes home. The world is rebuilt at once and its
+  objects are added a few per physics step (BODIES_PER_SLICE), so physics,
+  /clock and /joint_states go on; a scene that cannot be placed is refused
+  and the current one stays.
 
 A message that is malformed or refused is dropped with one logged line
 (error; warning for a clamp) that names the topic and the defect: numbers
