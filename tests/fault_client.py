@@ -17,7 +17,7 @@ import numpy as np
 
 MB = 1 << 20
 FLOOD = 1000
-BEST_EFFORT_COPIES = 5   # of a single bad message on a best-effort topic (the stereo images)
+BEST_EFFORT_COPIES = 10  # of a single bad message on a best-effort topic (the stereo images), 0.2 s apart
 FAULT_FRAME = 'fault_client'   # frame_id of every header sent here: the test's /joint_states monitor skips them
 
 # expect: 'error' = at least one ERROR line in each of ``nodes``' logs; 'warn' = an ERROR or WARN line
@@ -277,7 +277,8 @@ def main():
             # lost (a 1 MB one in fragments often is), so a single one is sent BEST_EFFORT_COPIES times
             count, interval = case.count, 1.0 / 30 if case.during_goal else (1.0 / case.count if case.count > 1 else 0.0)
             if count == 1 and t.qos.reliability == ReliabilityPolicy.BEST_EFFORT:
-                count, interval = BEST_EFFORT_COPIES, 0.1
+                # 5 copies 0.1 s apart all failed to reach foveation_node once (1 MB encoding, a full run)
+                count, interval = BEST_EFFORT_COPIES, 0.2
             for i in range(count):
                 pub.publish(msg)
                 pause = start + (i + 1) * interval - time.monotonic()

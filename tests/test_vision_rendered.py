@@ -105,3 +105,24 @@ def test_reidentification_follows_the_target_not_its_look_alikes(world):
         assert np.hypot(*(new.left - truth_left)) < 1.5 and np.hypot(*(new.right - truth_right)) < 1.5
         checked += 1
     assert checked >= 6
+
+
+def test_rendered_foveation_on_a_true_robot_moves_the_head_by_commands_and_judges_with_the_true_cameras():
+    from eyehand_sim.true_robot import TrueRobot
+    _, sv = make_geometry()
+    samples = collect_geometric(40000, seed=21, progress=False)
+    model = FoveationController(n_hidden=30, epochs=800, random_state=0).fit(samples['X'], samples['Y'], sv)
+    robot = TrueRobot.draw(0)
+    world = World(gui=False, seed=3, num_objects=30, robot=robot)
+    try:
+        runner = RenderedFoveation(model, num_objects=30, world=world)
+        rng = np.random.default_rng(9)
+        results = [runner.trial(int(rng.integers(1000)), rng, 0.01) for _ in range(6)]
+        # the loop was given the encoders' pan/tilt: commanded angles plus reading noise, never exactly where
+        # the backlash and the motor error left the joint
+        reported = np.array(results[-1]['history'][-1][:2])
+        assert 0.0 < np.abs(reported - np.array(world.pan_tilt())).max() < np.radians(1.0)
+        assert sum(r['success'] for r in results) >= 4
+        assert all(r['ground_truth_success'] == r['success'] for r in results if r['success'])
+    finally:
+        world.close()

@@ -149,6 +149,81 @@ def collect_geometric(movements, seed=0, controller=None, noise=1.5, noise_floor
     return {'X': X, 'Y': Y, 'movements': int(movements), 'seconds': time.perf_counter() - start}
 
 
+def collect_sensor(movements, robot_seed, seed=0, controller=None, noise=1.5, noise_floor=(0.01, 0.01, 0.004),
+                   movement_range=MOVEMENT_RANGE, batch=50000, stream='train', progress=True,
+                   image_size=config.IMAGE_SIZE, input_size=INPUT_SIZE, sensor=None):
+    """:func:`collect_geometric`'s movements on the true robot ``robot_seed``, sensed through the simulator's
+    fast sensor mode (eyehand_sim.fast_sensor): the head is commanded through its backlash and motor error,
+    the learner is given the encoders' pan/tilt and the target centres the vision pipeline would report
+    (true cameras, the pipeline's centroid error and losses). A sample is (inputs from the reported pan/tilt
+    and the measured centres before) -> (the commanded change of pan and tilt, optimum vergence after the
+    movement from the measured centres - vergence before), kept iff the measured target moved towards the
+    centre of both input images. The start gaze is the experimenter's (the nominal gaze at a table point)."""
+    from eyehand_sim.fast_sensor import FastSensor
+    geom, sv = make_geometry(image_size, input_size)
+    sensor = FastSensor(robot_seed, image_size, seed=seed) if sensor is None else sensor
+    rng = generator(seed, stream)
+    w, h = sv.input_size
+    Xs, Ys = [], []
+    start = time.perf_counter()
+    done = 0
+    bar = tqdm(total=int(movements), desc=f'movements (robot {sensor.robot.name})', unit='mv',
+               disable=not progress, mininterval=0.5)
+
+    def view(points, physical, verg):
+        left, right, seen = sensor.observe(points, physical)
+        coords = sv.to_input(left, right, verg)
+        inside = seen & np.all([(c >= 0) & (c < lim) for c, lim in zip(coords, (w, w, h, h))], axis=0)
+        return left, right, coords, inside
+
+    def starts(n):
+        """n start situations with the target seen in both input images (as _draw_starts)."""
+        parts, need = [], n
+        while need > 0:
+            m = 2 * need + 16
+            pan, tilt, verg = random_start_gazes(rng, m, geom, sv)
+            points = random_table_points(rng, m)
+            c0 = np.stack([pan, tilt], axis=1)
+            play, physical = sensor.settle(c0)
+            _, _, before, seen = view(points, physical, verg)
+            idx = np.flatnonzero(seen)[:need]
+            parts.append((c0[idx], verg[idx], points[idx], play[idx], np.stack(before, axis=1)[idx]))
+            need -= len(idx)
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
+
+    while done < movements:
+        n = min(batch, int(movements) - done)
+        c0, verg, points, play, before = starts(n)
+        before = tuple(before.T)
+        seen_before = np.ones(n, dtype=bool)
+        r0 = sensor.read(c0)
+        if controller is None:
+            d = rng.uniform(-1.0, 1.0, (n, 3)) * np.asarray(movement_range)
+        else:
+            cp, ct, cv = controller.saccade(r0[:, 0], r0[:, 1], verg, *before)
+            a_pt = noise * np.hypot(cp, ct)
+            half = np.stack([a_pt + noise_floor[0], a_pt + noise_floor[1], noise * np.abs(cv) + noise_floor[2]], 1)
+            d = np.stack([cp, ct, cv], 1) + rng.uniform(-1.0, 1.0, (n, 3)) * half
+        c1 = np.stack(clip_gaze(c0[:, 0] + d[:, 0], c0[:, 1] + d[:, 1]), axis=1)
+        verg1 = sv.clamp(verg + d[:, 2])
+        _, physical1 = sensor.move(play, c1)
+        left1, right1, after, seen_after = view(points, physical1, verg1)
+        dl0, dr0 = centre_distances(sv, before)
+        dl1, dr1 = centre_distances(sv, after)
+        with np.errstate(invalid='ignore'):
+            accepted = seen_before & seen_after & (dl1 < dl0) & (dr1 < dr0)
+        X = controller_inputs(r0[:, 0], r0[:, 1], verg, *before)
+        Y = np.stack([c1[:, 0] - c0[:, 0], c1[:, 1] - c0[:, 1], sv.optimum_vergence(left1, right1) - verg], axis=1)
+        Xs.append(X[accepted])
+        Ys.append(Y[accepted])
+        done += n
+        bar.update(n)
+        bar.set_postfix(accepted=sum(len(x) for x in Xs))
+    bar.close()
+    return {'X': np.concatenate(Xs), 'Y': np.concatenate(Ys), 'movements': int(movements),
+            'seconds': time.perf_counter() - start}
+
+
 def save_samples(path, samples, **meta):
     return save_npz(path, KIND, VERSION, X=samples['X'], Y=samples['Y'], movements=np.asarray(samples['movements']),
                     **{k: np.asarray(v) for k, v in meta.items()})

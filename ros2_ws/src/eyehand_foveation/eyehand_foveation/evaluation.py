@@ -22,6 +22,7 @@ from tqdm import tqdm
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 from eyehand_sim import config
+from eyehand_sim.true_robot import robot_seed_arg
 
 from .collection import clip_gaze, make_geometry, random_table_points, target_view
 from .controller import FoveationController, default_model_path
@@ -68,7 +69,7 @@ def foveate_geometric(model, geom, sv, point, pan, tilt, verg, region, max_sacca
 
 
 def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False, progress=True,
-             image_size=config.IMAGE_SIZE):
+             image_size=config.IMAGE_SIZE, robot_seed='ideal'):
     geom, sv = make_geometry(image_size, model.vergence_geometry_.input_size)
     rng = generator(seed, 'eval')
     scene_rng = generator(seed, 'scene')
@@ -76,7 +77,7 @@ def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False
     runner = None
     if not geometric:
         from .rendered import RenderedFoveation
-        runner = RenderedFoveation(model, num_objects=objects, image_size=image_size)
+        runner = RenderedFoveation(model, num_objects=objects, image_size=image_size, robot_seed=robot_seed)
     start = time.perf_counter()
     for trial in tqdm(range(int(trials)), desc=f'trials ({"geometric" if geometric else "rendered"})',
                       disable=not progress, mininterval=0.5):
@@ -98,7 +99,7 @@ def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False
                'mean_saccades': float(sacc.mean()) if len(sacc) else float('nan'),
                'sd_saccades': float(sacc.std(ddof=1)) if len(sacc) > 1 else float('nan'),
                'region': float(region), 'seed': int(seed), 'objects': int(objects),
-               'path': 'geometric' if geometric else 'rendered',
+               'path': 'geometric' if geometric else 'rendered', 'robot_seed': str(robot_seed),
                'seconds': time.perf_counter() - start}
     # per trial, for eyehand_report: rendered trials add the gaze and the target's left/right input-image
     # position at every stereo pair (pan, tilt, vergence, x_left, x_right, y_left, y_right)
@@ -131,7 +132,11 @@ def main(argv=None):
     p.add_argument('--seed', type=int, default=0, help='evaluation seed (eval/scene streams)')
     p.add_argument('--objects', type=int, default=30)
     p.add_argument('--model', default=None, help=f'controller file (default {default_model_path()})')
-    p.add_argument('--geometric', action='store_true', help='camera model instead of rendered images')
+    p.add_argument('--geometric', action='store_true',
+                   help='the nominal camera model instead of rendered images (the ideal robot only)')
+    p.add_argument('--robot-seed', type=robot_seed_arg, default='ideal',
+                   help="the simulated robot of the rendered path: 'ideal' (the nominal model) or the seed of a "
+                        "true robot (camera calibration errors, backlash, motor error, noise)")
     p.add_argument('--json', default=None, help='write the summary as JSON here')
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
@@ -139,6 +144,8 @@ def main(argv=None):
         p.error('--trials and --objects must be >= 1 and --seed >= 0')
     if not 0.0 < a.region <= 1.0:
         p.error(f'--region must be in (0, 1], got {a.region}')
+    if a.geometric and a.robot_seed != 'ideal':
+        p.error('--geometric is the nominal camera model: it has no true robot (leave out --robot-seed)')
     path = a.model or default_model_path()
     try:
         model = FoveationController.load(path)
@@ -146,10 +153,10 @@ def main(argv=None):
         print(f'eval_foveation: {exc}', file=sys.stderr)
         return 2
     summary, results = evaluate(model, a.trials, a.region, a.seed, a.objects, a.geometric,
-                                progress=not a.no_progress)
+                                progress=not a.no_progress, robot_seed=a.robot_seed)
     print(f'foveation test: region {a.region:g} of the input image '
           f'(square of {2 * model.vergence_geometry_.centre_region_half_side(a.region):.1f} px), '
-          f'{a.objects} objects, seed {a.seed}, {summary["path"]} path, model {path}')
+          f'{a.objects} objects, seed {a.seed}, {summary["path"]} path, robot {a.robot_seed}, model {path}')
     print(table(summary))
     if 'ground_truth_successes' in summary:
         print(f'ground truth check (projected object centre inside the region at the end): '

@@ -21,19 +21,31 @@ from .collection import (MOVEMENT_RANGE, centre_distances, clip_gaze, make_geome
                          target_view)
 from .controller import controller_inputs
 from .saccade import SaccadeLoop
-from .vision import TargetNotFound, TargetVision
+from .vision import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
 
 
-def _world(num_objects, image_size, seed=0):
+def _world(num_objects, image_size, seed=0, robot_seed=None):
+    from eyehand_sim.true_robot import TrueRobot
     from eyehand_sim.world import World
-    return World(gui=False, seed=seed, num_objects=num_objects, image_size=image_size)
+    robot = TrueRobot.ideal() if robot_seed is None else TrueRobot.parse(str(robot_seed))
+    return World(gui=False, seed=seed, num_objects=num_objects, image_size=image_size, robot=robot)
+
+
+def _vision(world):
+    ideal = getattr(getattr(world, 'robot', None), 'is_ideal', True)
+    return TargetVision() if ideal else TargetVision(max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX)
 
 
 class _Scene:
-    """A simulator world plus the helpers both rendered tools need."""
+    """A simulator world plus the helpers both rendered tools need.
 
-    def __init__(self, num_objects, image_size, world=None, input_size=None):
-        self.world = _world(num_objects, image_size) if world is None else world
+    The experimenter's ground truth (which object is where, what the true cameras see) comes from the
+    world; what a controller is given is what the robot senses: rendered images and the encoders'
+    pan/tilt after a command through the head's backlash and motor error (:meth:`move`).
+    """
+
+    def __init__(self, num_objects, image_size, world=None, input_size=None, robot_seed=None):
+        self.world = _world(num_objects, image_size, robot_seed=robot_seed) if world is None else world
         if input_size is None:
             self.geom, self.sv = make_geometry(image_size)
         else:
@@ -51,11 +63,23 @@ class _Scene:
         self.world.set_pan_tilt(pan, tilt)
         return self.world.render_stereo()
 
-    def random_start(self, rng, known_colours):
-        """Gaze fixating a random table point with at least one object of a known colour in both input images."""
+    def move(self, pan, tilt):
+        """Command the head to (pan, tilt) and let it come to rest; returns the encoders' (pan, tilt)."""
+        self.world.command_pan_tilt(pan, tilt)
+        self.world.move_head(*self.world.head_target())
+        return self.world.reported_pan_tilt()
+
+    def random_start(self, rng, known_colours, command=False):
+        """Gaze fixating a random table point with at least one object of a known colour in both input images
+        (of the true cameras where the head really is, when ``command`` moves it there by :meth:`move`)."""
         for _ in range(1000):
             pan, tilt, verg = (float(v) for v in self.geom.gaze_at(random_table_points(rng, 1, 0.0, None)[0]))
-            _, _, _, visible = target_view(self.geom, self.sv, self.positions, pan, tilt, verg)
+            if command:
+                self.move(pan, tilt)
+                _, _, _, visible = target_view(self.true_head, self.sv, self.positions, *self.world.pan_tilt(),
+                                               verg)
+            else:
+                _, _, _, visible = target_view(self.geom, self.sv, self.positions, pan, tilt, verg)
             idx = [i for i in np.flatnonzero(visible) if self.colours[i] in known_colours]
             if idx:
                 return pan, tilt, verg, idx
@@ -66,14 +90,29 @@ class _Scene:
         right = self.geom.project(self.positions[i], pan, tilt, 'right')[0]
         return left, right
 
+    def seen(self, i):
+        """Camera pixels (left, right) of object ``i`` in the true cameras where the head really is."""
+        pan, tilt = self.world.pan_tilt()
+        return (self.true_head.project(self.positions[i], pan, tilt, 'left')[0][0],
+                self.true_head.project(self.positions[i], pan, tilt, 'right')[0][0])
+
+    @property
+    def true_head(self):
+        """The cameras the images come from (the world's nominal head where it has no true one)."""
+        return getattr(self.world, 'true_head', self.world.head)
+
 
 class RenderedFoveation:
+    """The foveation test on rendered images of the robot of ``robot_seed`` (None: the ideal one). The head
+    moves by commands (backlash and motor error included) and the saccade loop is given the encoders'
+    pan/tilt; the start gaze and the ground-truth check use the true cameras where the head really is."""
+
     def __init__(self, controller, num_objects=30, image_size=None, vision=None, world=None,
-                 max_saccades=10):
+                 max_saccades=10, robot_seed=None):
         size = tuple(controller.vergence_geometry_.camera_size) if image_size is None else tuple(image_size)
-        self.scene = _Scene(num_objects, size, world, controller.vergence_geometry_.input_size)
+        self.scene = _Scene(num_objects, size, world, controller.vergence_geometry_.input_size, robot_seed)
         self.controller = controller
-        self.vision = TargetVision() if vision is None else vision
+        self.vision = _vision(self.scene.world) if vision is None else vision
         self.max_saccades = max_saccades
 
     def close(self):
@@ -84,13 +123,14 @@ class RenderedFoveation:
     def trial(self, scene_seed, rng, region):
         s = self.scene
         s.reset(scene_seed)
-        pan, tilt, verg, visible = s.random_start(rng, self.vision.gate.colours)
+        pan, tilt, verg, visible = s.random_start(rng, self.vision.gate.colours, command=True)
         target = int(rng.choice(visible))
         colour = s.colours[target]
         loop = SaccadeLoop(self.controller, self.vision, region, self.max_saccades, geometry=s.geom)
-        hint, _ = s.project(target, pan, tilt)
+        hint, _ = s.seen(target)
         loop.start(colour, vergence=verg, hint_left=hint)
-        left, right = s.look(pan, tilt)
+        pan, tilt = s.world.reported_pan_tilt()
+        left, right = s.world.render_stereo()
         selected = None
         while True:
             step = loop.step(left, right, pan, tilt)
@@ -98,9 +138,9 @@ class RenderedFoveation:
                 selected = bool(np.hypot(*(loop.target.left - hint)) < 4.0)
             if step.done:
                 break
-            pan, tilt = step.command
-            left, right = s.look(pan, tilt)
-        gl, gr = s.project(target, pan, tilt)
+            pan, tilt = s.move(*step.command)
+            left, right = s.world.render_stereo()
+        gl, gr = s.seen(target)
         truth_ok = bool(s.sv.in_centre_region(gl, gr, loop.vergence, region))
         return {'success': step.success, 'saccades': step.result['saccade_count'], 'reason': step.reason,
                 'ground_truth_success': truth_ok and step.success, 'selected_target': bool(selected),
@@ -175,3 +215,60 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
     out['lost_after'] = lost_after
     out['movements'] = int(movements)
     return out
+
+
+def sensor_check(movements, robot_seed, seed=0, num_objects=30, image_size=(320, 240), movements_per_scene=10,
+                 movement_range=MOVEMENT_RANGE, world=None, vision=None, progress=True, stream='test'):
+    """The rendered pipeline against the truth, for the fast sensor mode (eyehand_sim.fast_sensor).
+
+    Random movements of the robot ``robot_seed`` (commands through its backlash and motor error) from a
+    random start with a target of a known colour in both input images; the target is selected in the
+    rendered pair before and re-identified in the pair after, as in :func:`collect_rendered`. Returns a
+    dict of arrays over the movements whose target was selected before: 'true' (m, 2, 2) the true
+    projections of the object centre after the movement (left, right; x, y camera px), 'measured' the same
+    from the vision core (NaN when lost), 'in_view' the true centre inside both camera images after,
+    'found' re-identified after, and the physical and commanded gazes ('physical', 'command', (m, 2)) and
+    target points ('points', (m, 3)) the fast sensor mode can be given the same movements with.
+    """
+    scene = _Scene(num_objects, image_size, world, robot_seed=robot_seed)
+    vision = _vision(scene.world) if vision is None else vision
+    rng = generator(seed, stream)
+    geom, sv = scene.geom, scene.sv
+    rows = {k: [] for k in ('true', 'measured', 'in_view', 'found', 'physical', 'command', 'points')}
+    w, h = image_size
+    for m in tqdm(range(int(movements)), desc='sensor check', disable=not progress, mininterval=0.5):
+        if m % movements_per_scene == 0:
+            scene.reset(int(rng.integers(2**31)))
+        pan, tilt, verg, visible = scene.random_start(rng, vision.gate.colours, command=True)
+        target = int(rng.choice(visible))
+        colour = scene.colours[target]
+        d = rng.uniform(-1.0, 1.0, 3) * np.asarray(movement_range)
+        pan1, tilt1 = (float(v) for v in clip_gaze(pan + d[0], tilt + d[1]))
+        r0 = scene.world.reported_pan_tilt()
+        left0, right0 = scene.world.render_stereo()
+        hint, _ = scene.seen(target)
+        try:
+            t0 = vision.select(left0, right0, colour, hint_left=hint)
+            if np.hypot(*(t0.left - hint)) > 4.0:
+                raise TargetNotFound('another object was selected')
+        except TargetNotFound:
+            continue
+        r1 = scene.move(pan1, tilt1)
+        left1, right1 = scene.world.render_stereo()
+        true = np.array(scene.seen(target))
+        try:
+            point = geom.triangulate(t0.left, t0.right, *r0)
+            predicted = (geom.project(point, *r1, 'left')[0], geom.project(point, *r1, 'right')[0])
+            t1 = vision.reidentify(left0, right0, t0, left1, right1, colour, predicted=predicted)
+            measured, found = np.array([t1.left, t1.right], dtype=float), True
+        except TargetNotFound:
+            measured, found = np.full((2, 2), np.nan), False
+        rows['true'].append(true)
+        rows['measured'].append(measured)
+        rows['in_view'].append(bool(np.all((true[:, 0] >= 0) & (true[:, 0] < w) & (true[:, 1] >= 0)
+                                           & (true[:, 1] < h))))
+        rows['found'].append(found)
+        rows['physical'].append(scene.world.pan_tilt())
+        rows['command'].append((pan1, tilt1))
+        rows['points'].append(scene.positions[target])
+    return {k: np.asarray(v, dtype=bool if k in ('in_view', 'found') else float) for k, v in rows.items()}

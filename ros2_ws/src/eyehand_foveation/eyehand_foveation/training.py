@@ -15,16 +15,29 @@ import numpy as np
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .collection import collect_geometric, make_geometry, save_samples
+from eyehand_sim.true_robot import robot_seed_arg
+
+from .collection import collect_geometric, collect_sensor, make_geometry, save_samples
 from .controller import FoveationController, default_model_path
 
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
-          refine_noise=1.5, refine_epochs=None, variant='irprop+', progress=True, log=print, init_model=None):
-    """Collect, train and refine; returns (controller, report dict, initial samples)."""
+          refine_noise=1.5, refine_epochs=None, variant='irprop+', progress=True, log=print, init_model=None,
+          robot_seed=None):
+    """Collect, train and refine; returns (controller, report dict, initial samples). ``robot_seed`` None
+    collects on the nominal camera model (collect_geometric), else on that true robot through the
+    simulator's fast sensor mode (collect_sensor)."""
     wall = time.perf_counter()
     _, sv = make_geometry()
-    samples = collect_geometric(movements, seed=seed, progress=progress)
+    if robot_seed is None:
+        collect = collect_geometric
+    else:
+        from eyehand_sim.fast_sensor import FastSensor
+        sensor = FastSensor(robot_seed, seed=seed)
+
+        def collect(n, **kwargs):
+            return collect_sensor(n, robot_seed, sensor=sensor, **kwargs)
+    samples = collect(movements, seed=seed, progress=progress)
     X, Y = samples['X'], samples['Y']
     log(f'collected {len(X)} samples from {movements} random movements in {samples["seconds"]:.1f} s')
     if len(X) < 10:
@@ -44,8 +57,8 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     rounds = []
     total_epochs = model.info_['epochs']
     for r in range(int(refine_rounds)):
-        extra = collect_geometric(refine_movements or movements, seed=seed * 1000 + r, controller=model,
-                                  noise=refine_noise, stream='refine', progress=progress)
+        extra = collect(refine_movements or movements, seed=seed * 1000 + r, controller=model,
+                        noise=refine_noise, stream='refine', progress=progress)
         X = np.concatenate([X, extra['X']])
         Y = np.concatenate([Y, extra['Y']])
         model.epochs = refine_epochs or epochs
@@ -60,9 +73,11 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     report = {'movements': int(movements), 'samples': int(len(X)), 'initial_samples': int(len(samples['X'])),
               'epochs': int(total_epochs), 'hidden': int(n_hidden), 'seed': int(seed), 'refine_rounds': int(refine_rounds),
               'refine_noise': float(refine_noise), 'training_error': float(model.info_['training_error']),
+              'robot_seed': 'nominal model' if robot_seed is None else str(robot_seed),
               'wall_time_s': time.perf_counter() - wall, 'rounds': rounds}
     model.info_.update({'samples': len(X), 'epochs': total_epochs, 'seed': seed, 'movements': movements,
                         'refine_rounds': refine_rounds, 'refine_noise': refine_noise,
+                        'collection': 'geometric' if robot_seed is None else f'fast sensor, robot {robot_seed}',
                         'wall_time_s': report['wall_time_s']})
     return model, report, samples
 
@@ -86,6 +101,10 @@ def main(argv=None):
     p.add_argument('--refine-from', default=None,
                    help='skip the initial training: refine this model (trained with the same --movements and --seed)')
     p.add_argument('--samples', default=None, help='also write the initial samples to this npz')
+    p.add_argument('--robot-seed', type=robot_seed_arg, default=None,
+                   help="collect on this robot ('ideal' or a true robot's seed) through the simulator's fast "
+                        "sensor mode: encoders and the vision pipeline's target centres (default: the nominal "
+                        "camera model's ground-truth projections)")
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
     for name in ('movements', 'epochs', 'hidden'):
@@ -102,7 +121,7 @@ def main(argv=None):
             return 2
     model, report, samples = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
                           a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress,
-                                   init_model=a.refine_from)
+                                   init_model=a.refine_from, robot_seed=a.robot_seed)
     if a.samples:
         save_samples(a.samples, samples, seed=a.seed)
     try:

@@ -298,6 +298,12 @@ class Target:
     area: tuple = (0, 0)  # pixels of the target's blob (left, right), to notice merged blobs
 
 
+# The true robots' cameras are not row-aligned (each camera's pitch and roll are off by tenths of a degree: up
+# to ~5 px of vertical disparity on robot seed 0), where the default of 2 px lost the brick after the first
+# saccade in 18 of 20 placements. A tolerance, not a correction.
+TRUE_ROBOT_ROW_TOLERANCE_PX = 6.0
+
+
 class TargetVision:
     """Selection and re-identification of the foveation target in a stereo pair.
 

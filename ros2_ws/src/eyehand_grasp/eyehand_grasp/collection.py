@@ -79,7 +79,7 @@ from eyehand_common.seeds import generator, seed_sequence
 from eyehand_sim import config
 from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
-from eyehand_sim.true_robot import TrueRobot
+from eyehand_sim.true_robot import TrueRobot, robot_seed_arg
 
 from .graspability import brick_yaw_for_grasp_yaw
 from .paths import default_foveation_model_path, default_patterns_path
@@ -96,10 +96,6 @@ GAZES = ('analytic', 'learned')
 FOVEATION_REGION = 0.0025      # the paper's tighter criterion
 MAX_SACCADES = 10
 BRICK_COLOUR = 'red'
-# The true cameras are not row-aligned (each camera's pitch and roll are off by tenths of a degree): the
-# target's rows differ by up to ~5 px between the images on robot seed 0, where the vision core's default
-# of 2 px lost it after the first saccade in 18 of 20 placements. A tolerance, not a correction.
-ROW_TOLERANCE_PX = 6.0
 SHAPE_THRESHOLD = 1.5
 ARM_HOME = np.array(config.ARM_HOME, dtype=float)
 BRICK_CENTRE_Z = config.BRICK_SIZE[2] / 2
@@ -107,11 +103,6 @@ FIXED_GAZE_POINT = (float(np.mean(config.REACHABLE_RECT_X)), float(np.mean(confi
 ARRAYS = ('pre_grasp_postures', 'grasp_postures', 'pan_tilt', 'shape', 'brick_pose', 'grasp_position',
           'grasp_yaw', 'branch', 'placement', 'executed')
 LEARNED_ARRAYS = ('target_offset', 'vergence', 'saccades')
-
-
-def robot_name(robot):
-    """'ideal' or the seed as text (file names, reports)."""
-    return 'ideal' if robot.is_ideal else str(robot.seed)
 
 
 def file_tag(path):
@@ -138,14 +129,14 @@ class LearnedGaze:
 
     def __init__(self, world, controller, start, region=FOVEATION_REGION, max_saccades=MAX_SACCADES,
                  vision=None, colour=BRICK_COLOUR):
-        from eyehand_foveation.vision import TargetVision
+        from eyehand_foveation.vision import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
         self.size = tuple(int(v) for v in controller.vergence_geometry_.camera_size)
         self.world = world
         self.controller = controller
         self.start = tuple(float(v) for v in start)
         self.region = region
         self.max_saccades = max_saccades
-        self.vision = TargetVision(max_row_difference_px=ROW_TOLERANCE_PX) if vision is None else vision
+        self.vision = TargetVision(max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX) if vision is None else vision
         self.colour = colour
 
     def _move(self, pan, tilt):
@@ -361,7 +352,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
         if robot_seed is None:
             robot = world_robot
         elif world_robot.seed != robot.seed:
-            raise ValueError(f'the given world is robot {robot_name(world_robot)}, asked for robot {robot_name(robot)}')
+            raise ValueError(f'the given world is robot {world_robot.name}, asked for robot {robot.name}')
     if gaze == 'learned' and foveation_controller is None:
         foveation_controller = load_foveation_model(foveation_model)
     rng = generator(seed, SPLITS[split])
@@ -375,7 +366,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
         collector = PatternCollector(world, mode, camera, image_size, gaze=gaze,
                                      foveation_controller=foveation_controller, region=region)
         with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot '
-                  f'{robot_name(robot)})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
+                  f'{robot.name})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
             while len(rows) < n_patterns:
                 if not collector.ideal:
                     # a scene per placement: a true robot's lighting differs between scenes
@@ -400,7 +391,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
                 image_size=np.array(image_size, dtype=int), shape_threshold=np.array(SHAPE_THRESHOLD),
                 placements=np.array(placements), skipped=np.array(json.dumps(skipped)),
                 seconds=np.array(time.perf_counter() - start), gaze=np.array(gaze),
-                robot_seed=np.array(robot_name(robot)))
+                robot_seed=np.array(robot.name))
     if gaze == 'learned':
         data.update(foveation_region=np.array(float(region)),
                     foveation_failures=np.array(sum(v for k, v in skipped.items() if k.startswith('foveation'))))
@@ -426,7 +417,7 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
         if float(region) != FOVEATION_REGION:
             tag += f'_c{float(region):g}'   # another centre region
     return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
-                                 robot_name(parse_robot(robot_seed)), tag)
+                                 parse_robot(robot_seed).name, tag)
 
 
 def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
@@ -451,14 +442,6 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
                             region=region)
     save_patterns(path, data)
     return data, path
-
-
-def robot_seed_arg(text):
-    """argparse type of --robot-seed: 'ideal' or a non-negative integer, kept as text."""
-    try:
-        return robot_name(TrueRobot.parse(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_gaze_arguments(parser):

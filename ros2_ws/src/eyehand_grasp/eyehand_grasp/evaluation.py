@@ -35,7 +35,7 @@ from eyehand_sim import robot_model as rm
 
 from .baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, add_gaze_arguments,
-                         load_foveation_model, parse_robot, patterns, resolve_camera, robot_name)
+                         load_foveation_model, parse_robot, patterns, resolve_camera)
 from .paths import default_foveation_model_path
 from .graspability import GraspabilityModel, orientation_error
 from .model import EyeArmModel, angles_to_postures, pattern_variables
@@ -103,7 +103,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             'test_patterns': int(len(test['grasp_postures'])), 'units': units, 'components': components,
             'mode': mode, 'camera': camera, 'gmr_components': gmr_components, 'mlp_hidden': list(mlp_hidden),
             'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER,
-            'gaze': gaze, 'robot_seed': robot_name(parse_robot(robot_seed)),
+            'gaze': gaze, 'robot_seed': parse_robot(robot_seed).name,
             'offset_inputs': bool(offset_inputs), **learned_info(train, test, foveation_model), **files}
 
 

@@ -117,6 +117,11 @@ class TrueRobot:
     def is_ideal(self):
         return self.seed is None
 
+    @property
+    def name(self):
+        """'ideal' or the seed as text (file names, reports, what --robot-seed takes)."""
+        return 'ideal' if self.is_ideal else str(self.seed)
+
     @classmethod
     def draw(cls, seed):
         """The true robot of ``seed`` (a non-negative int); the same seed always gives the same robot."""
@@ -175,6 +180,20 @@ class TrueRobot:
                      math.sin(elevation))
         return Lighting(float(gain), tuple(float(v) for v in direction))
 
+    def head_move(self, play, command, rng):
+        """The head's answer to a pan/tilt ``command`` (..., 2): the backlash's output ``play`` (..., 2, where
+        the last move left it) follows the command within the dead band, and the joint ends at the new play
+        plus a motor error (normal, motor_error_sd, cut at 3 sd) drawn from ``rng``. Returns (new play,
+        physical angles); the ideal robot's are the command."""
+        command = np.asarray(command, dtype=float)
+        if self.is_ideal:
+            return command.copy(), command.copy()
+        half = 0.5 * np.asarray(self.backlash)
+        limit = self.motor_error_sd and 3.0 * self.motor_error_sd
+        error = np.clip(rng.normal(0.0, 1.0, command.shape) * self.motor_error_sd, -limit, limit)
+        play = np.clip(play, command - half, command + half)
+        return play, play + error
+
     def noise_generator(self, *words):
         """A Generator of this robot's stream split by ``words``: reproducible per scene, step, eye."""
         return _stream(0 if self.seed is None else self.seed, *words)
@@ -201,3 +220,12 @@ class TrueRobot:
                      f'and light direction per scene')
         lines.append('  arm joint offsets ' + ', '.join(f'{deg(v):+.3f}' for v in self.arm_offsets) + ' deg')
         return '\n'.join(lines)
+
+
+def robot_seed_arg(text):
+    """argparse type of every command's --robot-seed: 'ideal' or a non-negative integer, kept as text."""
+    import argparse
+    try:
+        return TrueRobot.parse(text).name
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None

@@ -462,12 +462,9 @@ class World:
         if self.robot.is_ideal:
             target = command
         else:
-            half = 0.5 * np.array(self.robot.backlash)
-            limit = self.robot.motor_error_sd and 3.0 * self.robot.motor_error_sd
-            error = np.clip(self._motor_rng.normal(0.0, 1.0, 2) * self.robot.motor_error_sd, -limit, limit)
+            play, moved = self.robot.head_move(self._head_play, command, self._motor_rng)
             changed = command != np.array(self._head_command)
-            play = np.clip(self._head_play, command - half, command + half)
-            target = np.where(changed, play + error, self._head_target)
+            target = np.where(changed, moved, self._head_target)
             self._head_play = np.where(changed, play, self._head_play)
             target = np.array(self._clamp_head(*target))
         self._head_start = (np.array(self.pan_tilt()), self._reported_clean())
