@@ -148,15 +148,53 @@ class RenderedFoveation:
                 'history': loop.history, 'target_position': s.positions[target].tolist()}
 
 
+def _start(scene, vision, rng, movement_range):
+    """A random start with the target selected in the rendered pair, and a random movement from it:
+    (target index, colour, commanded start gaze, vergence, movement (3,), commanded gaze after, encoders'
+    pan/tilt, pair, the selected target or None when another object or nothing was selected)."""
+    pan, tilt, verg, visible = scene.random_start(rng, vision.gate.colours, command=True)
+    target = int(rng.choice(visible))
+    colour = scene.colours[target]
+    d = rng.uniform(-1.0, 1.0, 3) * np.asarray(movement_range)
+    command = tuple(float(v) for v in clip_gaze(pan + d[0], tilt + d[1]))
+    r0 = scene.world.reported_pan_tilt()
+    pair = scene.world.render_stereo()
+    hint, _ = scene.seen(target)
+    try:
+        t0 = vision.select(*pair, colour, hint_left=hint)
+        if np.hypot(*(t0.left - hint)) > 4.0:
+            raise TargetNotFound('another object was selected')
+    except TargetNotFound:
+        t0 = None
+    return target, colour, (pan, tilt), verg, d, command, r0, pair, t0
+
+
+def _after(scene, vision, colour, t0, pair, r0, command):
+    """The commanded movement, then the target re-identified in the new pair: (encoders' pan/tilt, the
+    re-identified target or None when lost)."""
+    geom = scene.geom
+    r1 = scene.move(*command)
+    pair1 = scene.world.render_stereo()
+    point = geom.triangulate(t0.left, t0.right, *r0)
+    predicted = (geom.project(point, *r1, 'left')[0], geom.project(point, *r1, 'right')[0])
+    try:
+        return r1, vision.reidentify(*pair, t0, *pair1, colour, predicted=predicted)
+    except TargetNotFound:
+        return r1, None
+
+
 def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), movements_per_scene=10,
-                     movement_range=MOVEMENT_RANGE, world=None, vision=None, progress=True, stream='train'):
+                     movement_range=MOVEMENT_RANGE, world=None, vision=None, progress=True, stream='train',
+                     robot_seed=None):
     """Rendered-path collection; returns dict of X, Y (rendered) and X_geometric, Y_geometric, accepted flags.
 
-    Movements whose target the vision core cannot find before (``lost_before``)
-    or after (``lost_after``) the movement are counted and skipped.
+    The head moves by commands (through the backlash and motor error of the robot ``robot_seed``, None:
+    the ideal one) and X holds the encoders' pan/tilt; Y the commanded change. Movements whose target the
+    vision core cannot find before (``lost_before``) or after (``lost_after``) the movement are counted
+    and skipped. X_geometric, Y_geometric: the nominal camera model's coordinates of the same movements.
     """
-    scene = _Scene(num_objects, image_size, world)
-    vision = TargetVision() if vision is None else vision
+    scene = _Scene(num_objects, image_size, world, robot_seed=robot_seed)
+    vision = _vision(scene.world) if vision is None else vision
     rng = generator(seed, stream)
     geom, sv = scene.geom, scene.sv
     rows = {k: [] for k in ('X', 'Y', 'Xg', 'Yg', 'after', 'after_geometric', 'accepted', 'accepted_geometric')}
@@ -164,27 +202,14 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
     for m in tqdm(range(int(movements)), desc='rendered movements', disable=not progress, mininterval=0.5):
         if m % movements_per_scene == 0:
             scene.reset(int(rng.integers(2**31)))
-        pan, tilt, verg, visible = scene.random_start(rng, vision.gate.colours)
-        target = int(rng.choice(visible))
-        colour = scene.colours[target]
-        d = rng.uniform(-1.0, 1.0, 3) * np.asarray(movement_range)
-        pan1, tilt1 = (float(v) for v in clip_gaze(pan + d[0], tilt + d[1]))
+        target, colour, (pan, tilt), verg, d, (pan1, tilt1), r0, pair, t0 = _start(scene, vision, rng,
+                                                                                 movement_range)
         verg1 = float(sv.clamp(verg + d[2]))
-        left0, right0 = scene.look(pan, tilt)
-        hint, _ = scene.project(target, pan, tilt)
-        try:
-            t0 = vision.select(left0, right0, colour, hint_left=hint)
-            if np.hypot(*(t0.left - hint)) > 4.0:
-                raise TargetNotFound('another object was selected')
-        except TargetNotFound:
+        if t0 is None:
             lost_before += 1
             continue
-        try:
-            left1, right1 = scene.look(pan1, tilt1)
-            point = geom.triangulate(t0.left, t0.right, pan, tilt)
-            predicted = (geom.project(point, pan1, tilt1, 'left')[0], geom.project(point, pan1, tilt1, 'right')[0])
-            t1 = vision.reidentify(left0, right0, t0, left1, right1, colour, predicted=predicted)
-        except TargetNotFound:
+        _, t1 = _after(scene, vision, colour, t0, pair, r0, (pan1, tilt1))
+        if t1 is None:
             # Mostly movements that took the target out of view: rejected in either path.
             lost_after += 1
             continue
@@ -196,7 +221,7 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
         dl0, dr0 = centre_distances(sv, before)
         dl1, dr1 = centre_distances(sv, after)
         rows['accepted'].append(bool(inside and dl1 < dl0 and dr1 < dr0))
-        rows['X'].append(controller_inputs(pan, tilt, verg, *before)[0])
+        rows['X'].append(controller_inputs(r0[0], r0[1], verg, *before)[0])
         rows['Y'].append([pan1 - pan, tilt1 - tilt, float(sv.optimum_vergence(t1.left, t1.right)) - verg])
         gl0, gr0 = scene.project(target, pan, tilt)
         gl1, gr1 = scene.project(target, pan1, tilt1)
@@ -239,36 +264,19 @@ def sensor_check(movements, robot_seed, seed=0, num_objects=30, image_size=(320,
     for m in tqdm(range(int(movements)), desc='sensor check', disable=not progress, mininterval=0.5):
         if m % movements_per_scene == 0:
             scene.reset(int(rng.integers(2**31)))
-        pan, tilt, verg, visible = scene.random_start(rng, vision.gate.colours, command=True)
-        target = int(rng.choice(visible))
-        colour = scene.colours[target]
-        d = rng.uniform(-1.0, 1.0, 3) * np.asarray(movement_range)
-        pan1, tilt1 = (float(v) for v in clip_gaze(pan + d[0], tilt + d[1]))
-        r0 = scene.world.reported_pan_tilt()
-        left0, right0 = scene.world.render_stereo()
-        hint, _ = scene.seen(target)
-        try:
-            t0 = vision.select(left0, right0, colour, hint_left=hint)
-            if np.hypot(*(t0.left - hint)) > 4.0:
-                raise TargetNotFound('another object was selected')
-        except TargetNotFound:
+        target, colour, _, _, _, command, r0, pair, t0 = _start(scene, vision, rng, movement_range)
+        if t0 is None:
             continue
-        r1 = scene.move(pan1, tilt1)
-        left1, right1 = scene.world.render_stereo()
+        _, t1 = _after(scene, vision, colour, t0, pair, r0, command)
         true = np.array(scene.seen(target))
-        try:
-            point = geom.triangulate(t0.left, t0.right, *r0)
-            predicted = (geom.project(point, *r1, 'left')[0], geom.project(point, *r1, 'right')[0])
-            t1 = vision.reidentify(left0, right0, t0, left1, right1, colour, predicted=predicted)
-            measured, found = np.array([t1.left, t1.right], dtype=float), True
-        except TargetNotFound:
-            measured, found = np.full((2, 2), np.nan), False
+        found = t1 is not None
+        measured = np.array([t1.left, t1.right], dtype=float) if found else np.full((2, 2), np.nan)
         rows['true'].append(true)
         rows['measured'].append(measured)
         rows['in_view'].append(bool(np.all((true[:, 0] >= 0) & (true[:, 0] < w) & (true[:, 1] >= 0)
                                            & (true[:, 1] < h))))
         rows['found'].append(found)
         rows['physical'].append(scene.world.pan_tilt())
-        rows['command'].append((pan1, tilt1))
+        rows['command'].append(command)
         rows['points'].append(scene.positions[target])
     return {k: np.asarray(v, dtype=bool if k in ('in_view', 'found') else float) for k, v in rows.items()}

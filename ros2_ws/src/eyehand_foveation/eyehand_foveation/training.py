@@ -17,13 +17,13 @@ from eyehand_common.seeds import generator
 
 from eyehand_sim.true_robot import robot_seed_arg
 
-from .collection import collect_geometric, collect_sensor, make_geometry, save_samples
+from .collection import collect_geometric, collect_sensor, load_samples, make_geometry, save_samples
 from .controller import FoveationController, default_model_path
 
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
           refine_noise=1.5, refine_epochs=None, variant='irprop+', progress=True, log=print, init_model=None,
-          robot_seed=None):
+          robot_seed=None, samples=None):
     """Collect, train and refine; returns (controller, report dict, initial samples). ``robot_seed`` None
     collects on the nominal camera model (collect_geometric), else on that true robot through the
     simulator's fast sensor mode (collect_sensor)."""
@@ -37,9 +37,13 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
 
         def collect(n, **kwargs):
             return collect_sensor(n, robot_seed, sensor=sensor, **kwargs)
-    samples = collect(movements, seed=seed, progress=progress)
+    if samples is None:
+        samples = collect(movements, seed=seed, progress=progress)
+        log(f'collected {len(samples["X"])} samples from {movements} random movements in {samples["seconds"]:.1f} s')
+    else:
+        movements = int(samples['movements'])
+        log(f'{len(samples["X"])} samples from {movements} movements given')
     X, Y = samples['X'], samples['Y']
-    log(f'collected {len(X)} samples from {movements} random movements in {samples["seconds"]:.1f} s')
     if len(X) < 10:
         raise RuntimeError(f'only {len(X)} samples accepted from {movements} movements; use more movements')
     if init_model is not None:
@@ -105,6 +109,8 @@ def main(argv=None):
                    help="collect on this robot ('ideal' or a true robot's seed) through the simulator's fast "
                         "sensor mode: encoders and the vision pipeline's target centres (default: the nominal "
                         "camera model's ground-truth projections)")
+    p.add_argument('--from-samples', default=None, metavar='NPZ',
+                   help='train on these samples (collect_foveation --output) instead of collecting')
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
     for name in ('movements', 'epochs', 'hidden'):
@@ -119,9 +125,16 @@ def main(argv=None):
         except ModelFileError as exc:
             print(f'train_foveation: --refine-from {exc}', file=sys.stderr)
             return 2
+    given = None
+    if a.from_samples is not None:
+        try:
+            given = load_samples(a.from_samples)
+        except ModelFileError as exc:
+            print(f'train_foveation: --from-samples {exc}', file=sys.stderr)
+            return 2
     model, report, samples = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
-                          a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress,
-                                   init_model=a.refine_from, robot_seed=a.robot_seed)
+                                   a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress,
+                                   init_model=a.refine_from, robot_seed=a.robot_seed, samples=given)
     if a.samples:
         save_samples(a.samples, samples, seed=a.seed)
     try:

@@ -107,6 +107,7 @@ refused: the node is the clock.
 """
 import array
 import dataclasses
+import gc
 import math
 import os
 import struct
@@ -137,6 +138,7 @@ EYES = ('left', 'right')
 FINGER_LIMITS = config.FINGER_TRAVEL
 MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
 START_TOLERANCE = 1e-3       # rad: a t = 0 first point this close to the posture is the start itself
+GC_PAUSE_LOG_S = 0.005       # a garbage collection this long is logged
 MAX_BURST_S = 0.02           # wall s of catch-up steps in one timer callback: commands are handled in between
 BODIES_PER_SLICE = 8         # of a scene built between physics steps: about 3 ms of createMultiBody
 MAX_BACKLOG_S = 0.25         # wall s of due steps kept; an older backlog is dropped, not burst through
@@ -674,6 +676,7 @@ class SimNode(EyehandNode):
         self.pacer = RealTimePacer(self.physics_rate_hz, self.wall_s())
         self.create_timer(1.0 / self.physics_rate_hz, self.on_physics_timer, clock=self.wall_clock)
         self.set_thread_priority()
+        self.watch_gc()
         self.get_logger().info(
             f'{self.world.head.width}x{self.world.head.height} images at {self.param("image_rate_hz"):g} Hz, '
             f'physics at {self.physics_rate_hz:g} steps/s, scene seed {self.seed}, {self.num_objects} objects')
@@ -681,6 +684,24 @@ class SimNode(EyehandNode):
             self.get_logger().info(line)
         if self.world.lighting is not None:
             self.get_logger().info(f'scene seed {self.seed} {self.world.lighting.describe()}')
+
+    def watch_gc(self):
+        """What exists after start-up (modules, rclpy, the world) is frozen out of the garbage collector's
+        scans: a generation-2 collection of it paused the physics thread 21 ms (in a fault catalogue run,
+        where gaps of 58-120 ms came with no command at all). Pauses that are still long are logged."""
+        gc.collect()
+        gc.freeze()
+        started = {}
+
+        def callback(phase, info):
+            if phase == 'start':
+                started['t'] = time.perf_counter()
+            elif 't' in started:
+                took = time.perf_counter() - started.pop('t')
+                if took > GC_PAUSE_LOG_S:
+                    self.get_logger().warning(f'garbage collection of generation {info["generation"]} paused '
+                                              f'physics {took * 1e3:.0f} ms ({info["collected"]} collected)')
+        gc.callbacks.append(callback)
 
     def set_thread_priority(self):
         """Physics, /clock and /joint_states before other processes' work: on 2 cores a flood of messages to the
