@@ -139,6 +139,7 @@ FINGER_LIMITS = config.FINGER_TRAVEL
 MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
 START_TOLERANCE = 1e-3       # rad: a t = 0 first point this close to the posture is the start itself
 GC_PAUSE_LOG_S = 0.005       # a garbage collection this long is logged
+STALL_LOG_S = 0.03           # a physics timer that comes this much after its last run is logged
 MAX_BURST_S = 0.02           # wall s of catch-up steps in one timer callback: commands are handled in between
 BODIES_PER_SLICE = 8         # of a scene built between physics steps: about 3 ms of createMultiBody
 MAX_BACKLOG_S = 0.25         # wall s of due steps kept; an older backlog is dropped, not burst through
@@ -644,6 +645,8 @@ class SimNode(EyehandNode):
         self.pending = None          # the trajectory whose collision check runs between physics steps
         self.building = self.building_msg = None   # the scene being built between physics steps
         self.scene_request_id = 0    # of the request that made the scene (SceneState.request_id)
+        self.last_timer_end = self.last_timer_took = 0.0   # perf_counter s: the physics timer's last run
+        self.callbacks_between = []  # (topic, s) of the subscription callbacks since
         self.next_frame = None       # (stamp, eyes, world pose) waiting for the render process
         self.frames_dropped = 0
         self.log_throttle = LogThrottle()
@@ -750,6 +753,7 @@ class SimNode(EyehandNode):
     def guarded(self, topic, callback):
         """``callback`` that logs, and does not raise, what a message makes go wrong (nothing a peer sends ends the node)."""
         def run(msg):
+            start = time.perf_counter()
             try:
                 callback(msg)
             except Exception as exc:   # a defect no check foresaw: the message is dropped, the node runs on
@@ -757,6 +761,7 @@ class SimNode(EyehandNode):
                     self.report(topic, f'message dropped: {type(exc).__name__}: {short_text(exc)}')
                 except Exception:
                     pass
+            self.callbacks_between.append((topic, time.perf_counter() - start))
         return run
 
     def reject_trajectory(self, stamp, reason):
@@ -911,6 +916,22 @@ class SimNode(EyehandNode):
     # ------------------------------------------------------------- physics
     def on_physics_timer(self):
         """Every physics step wall time says is due, for at most MAX_BURST_S of wall time."""
+        start = time.perf_counter()
+        since = start - self.last_timer_end
+        if since > STALL_LOG_S and self.last_timer_end > 0.0:
+            between = sorted(self.callbacks_between, key=lambda c: -c[1])[:3]
+            self.get_logger().warning(
+                f'physics timer ran {since * 1e3:.0f} ms after its last run ({self.last_timer_took * 1e3:.0f} ms long); '
+                f'{len(self.callbacks_between)} callbacks between, longest: '
+                + (', '.join(f'{t} {d * 1e3:.1f} ms' for t, d in between) or 'none'), throttle_duration_sec=1.0)
+        self.callbacks_between = []
+        try:
+            self._physics_timer()
+        finally:
+            self.last_timer_end = time.perf_counter()
+            self.last_timer_took = self.last_timer_end - start
+
+    def _physics_timer(self):
         self.collect_images()
         now = self.wall_s()
         dropped = self.pacer.dropped
