@@ -704,6 +704,7 @@ class SimNode(EyehandNode):
                 if took > GC_PAUSE_LOG_S:
                     self.get_logger().warning(f'garbage collection of generation {info["generation"]} paused '
                                               f'physics {took * 1e3:.0f} ms ({info["collected"]} collected)')
+        self.gc_callback = callback
         gc.callbacks.append(callback)
 
     def set_thread_priority(self):
@@ -1071,6 +1072,8 @@ class SimNode(EyehandNode):
             self.world = None
 
     def destroy_node(self):
+        if getattr(self, 'gc_callback', None) in gc.callbacks:   # the collections of shutting down are not physics'
+            gc.callbacks.remove(self.gc_callback)
         self.close_world()
         return super().destroy_node()
 
