@@ -123,24 +123,41 @@ def collect_geometric(movements, seed=0, controller=None, noise=1.5, noise_floor
     """
     geom, sv = make_geometry(image_size, input_size)
     rng = generator(seed, stream)
+
+    def one_batch(n):
+        pan, tilt, verg, points = _draw_starts(rng, n, geom, sv)
+        command = None
+        if controller is not None:
+            _, _, before, _ = target_view(geom, sv, points, pan, tilt, verg)
+            command = controller.saccade(pan, tilt, verg, *before)
+        d = _draw_movements(rng, n, command, movement_range, noise, noise_floor)
+        accepted, X, Y = evaluate_movements(geom, sv, points, pan, tilt, verg, d[:, 0], d[:, 1], d[:, 2])
+        return X[accepted], Y[accepted]
+    return _collect(movements, batch, 'movements', progress, one_batch)
+
+
+def _draw_movements(rng, n, command, movement_range, noise, noise_floor):
+    """n movements (n, 3): uniform in +-``movement_range``, or (refinement) ``command`` (cp, ct, cv) plus uniform
+    noise of half-width ``noise`` x |command| + ``noise_floor`` (pan and tilt share the norm of theirs)."""
+    if command is None:
+        return rng.uniform(-1.0, 1.0, (n, 3)) * np.asarray(movement_range)
+    cp, ct, cv = command
+    a_pt = noise * np.hypot(cp, ct)
+    half = np.stack([a_pt + noise_floor[0], a_pt + noise_floor[1], noise * np.abs(cv) + noise_floor[2]], 1)
+    return np.stack([cp, ct, cv], 1) + rng.uniform(-1.0, 1.0, (n, 3)) * half
+
+
+def _collect(movements, batch, desc, progress, one_batch):
+    """The accepted samples of ``movements`` movements made ``batch`` at a time by ``one_batch(n)`` -> (X, Y)."""
     Xs, Ys = [], []
     start = time.perf_counter()
     done = 0
-    bar = tqdm(total=int(movements), desc='movements', unit='mv', disable=not progress, mininterval=0.5)
+    bar = tqdm(total=int(movements), desc=desc, unit='mv', disable=not progress, mininterval=0.5)
     while done < movements:
         n = min(batch, int(movements) - done)
-        pan, tilt, verg, points = _draw_starts(rng, n, geom, sv)
-        if controller is None:
-            d = rng.uniform(-1.0, 1.0, (n, 3)) * np.asarray(movement_range)
-        else:
-            _, _, before, _ = target_view(geom, sv, points, pan, tilt, verg)
-            cp, ct, cv = controller.saccade(pan, tilt, verg, *before)
-            a_pt = noise * np.hypot(cp, ct)
-            half = np.stack([a_pt + noise_floor[0], a_pt + noise_floor[1], noise * np.abs(cv) + noise_floor[2]], 1)
-            d = np.stack([cp, ct, cv], 1) + rng.uniform(-1.0, 1.0, (n, 3)) * half
-        accepted, X, Y = evaluate_movements(geom, sv, points, pan, tilt, verg, d[:, 0], d[:, 1], d[:, 2])
-        Xs.append(X[accepted])
-        Ys.append(Y[accepted])
+        X, Y = one_batch(n)
+        Xs.append(X)
+        Ys.append(Y)
         done += n
         bar.update(n)
         bar.set_postfix(accepted=sum(len(x) for x in Xs))
@@ -165,11 +182,6 @@ def collect_sensor(movements, robot_seed, seed=0, controller=None, noise=1.5, no
     sensor = FastSensor(robot_seed, image_size, seed=seed) if sensor is None else sensor
     rng = generator(seed, stream)
     w, h = sv.input_size
-    Xs, Ys = [], []
-    start = time.perf_counter()
-    done = 0
-    bar = tqdm(total=int(movements), desc=f'movements (robot {sensor.robot.name})', unit='mv',
-               disable=not progress, mininterval=0.5)
 
     def view(points, physical, verg):
         left, right, seen = sensor.observe(points, physical)
@@ -192,19 +204,12 @@ def collect_sensor(movements, robot_seed, seed=0, controller=None, noise=1.5, no
             need -= len(idx)
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
 
-    while done < movements:
-        n = min(batch, int(movements) - done)
+    def one_batch(n):
         c0, verg, points, play, before = starts(n)
         before = tuple(before.T)
-        seen_before = np.ones(n, dtype=bool)
         r0 = sensor.read(c0)
-        if controller is None:
-            d = rng.uniform(-1.0, 1.0, (n, 3)) * np.asarray(movement_range)
-        else:
-            cp, ct, cv = controller.saccade(r0[:, 0], r0[:, 1], verg, *before)
-            a_pt = noise * np.hypot(cp, ct)
-            half = np.stack([a_pt + noise_floor[0], a_pt + noise_floor[1], noise * np.abs(cv) + noise_floor[2]], 1)
-            d = np.stack([cp, ct, cv], 1) + rng.uniform(-1.0, 1.0, (n, 3)) * half
+        command = None if controller is None else controller.saccade(r0[:, 0], r0[:, 1], verg, *before)
+        d = _draw_movements(rng, n, command, movement_range, noise, noise_floor)
         c1 = np.stack(clip_gaze(c0[:, 0] + d[:, 0], c0[:, 1] + d[:, 1]), axis=1)
         verg1 = sv.clamp(verg + d[:, 2])
         _, physical1 = sensor.move(play, c1)
@@ -212,17 +217,11 @@ def collect_sensor(movements, robot_seed, seed=0, controller=None, noise=1.5, no
         dl0, dr0 = centre_distances(sv, before)
         dl1, dr1 = centre_distances(sv, after)
         with np.errstate(invalid='ignore'):
-            accepted = seen_before & seen_after & (dl1 < dl0) & (dr1 < dr0)
+            accepted = seen_after & (dl1 < dl0) & (dr1 < dr0)   # seen before: every start is
         X = controller_inputs(r0[:, 0], r0[:, 1], verg, *before)
         Y = np.stack([c1[:, 0] - c0[:, 0], c1[:, 1] - c0[:, 1], sv.optimum_vergence(left1, right1) - verg], axis=1)
-        Xs.append(X[accepted])
-        Ys.append(Y[accepted])
-        done += n
-        bar.update(n)
-        bar.set_postfix(accepted=sum(len(x) for x in Xs))
-    bar.close()
-    return {'X': np.concatenate(Xs), 'Y': np.concatenate(Ys), 'movements': int(movements),
-            'seconds': time.perf_counter() - start}
+        return X[accepted], Y[accepted]
+    return _collect(movements, batch, f'movements (robot {sensor.robot.name})', progress, one_batch)
 
 
 def save_samples(path, samples, **meta):

@@ -258,7 +258,6 @@ def sensor_check(movements, robot_seed, seed=0, num_objects=30, image_size=(320,
     scene = _Scene(num_objects, image_size, world, robot_seed=robot_seed)
     vision = _vision(scene.world) if vision is None else vision
     rng = generator(seed, stream)
-    geom, sv = scene.geom, scene.sv
     rows = {k: [] for k in ('true', 'measured', 'in_view', 'found', 'physical', 'command', 'points')}
     w, h = image_size
     for m in tqdm(range(int(movements)), desc='sensor check', disable=not progress, mininterval=0.5):
