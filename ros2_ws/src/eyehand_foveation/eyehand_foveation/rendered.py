@@ -65,8 +65,7 @@ class _Scene:
 
     def move(self, pan, tilt):
         """Command the head to (pan, tilt) and let it come to rest; returns the encoders' (pan, tilt)."""
-        self.world.command_pan_tilt(pan, tilt)
-        self.world.move_head(*self.world.head_target())
+        self.world.saccade_to(pan, tilt)
         return self.world.reported_pan_tilt()
 
     def random_start(self, rng, known_colours, command=False):

@@ -139,24 +139,20 @@ class LearnedGaze:
         self.vision = TargetVision(max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX) if vision is None else vision
         self.colour = colour
 
-    def _move(self, pan, tilt):
-        self.world.command_pan_tilt(pan, tilt)
-        self.world.move_head(*self.world.head_target())
-
     def foveate(self):
         """(the loop's result dict, the left image at the end); result['success'] False with its reason
         when the brick was not foveated."""
         from eyehand_foveation.saccade import SaccadeLoop
         loop = SaccadeLoop(self.controller, self.vision, self.region, self.max_saccades)
         loop.start(self.colour)
-        self._move(*self.start)
+        self.world.saccade_to(*self.start)
         while True:
             pan, tilt = self.world.reported_pan_tilt()
             left, right = self.world.render_stereo(self.size)
             step = loop.step(left, right, pan, tilt)
             if step.done:
                 return step.result, left
-            self._move(*step.command)
+            self.world.saccade_to(*step.command)
 
     def target_offset(self, result):
         """(x left, y left, x right, y right) of the target in the input images, px from their centre."""

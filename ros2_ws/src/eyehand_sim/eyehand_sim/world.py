@@ -472,6 +472,11 @@ class World:
         self._head_target = target
         return float(target[0]), float(target[1])
 
+    def saccade_to(self, pan, tilt):
+        """Command the head to (pan, tilt) and let it come to rest where the command puts it (the offline
+        tools' move: sim_node drives the joint there step by step instead)."""
+        self.move_head(*self.command_pan_tilt(pan, tilt))
+
     def head_target(self):
         """The physical (pan, tilt) the last command sends the head to."""
         return float(self._head_target[0]), float(self._head_target[1])
