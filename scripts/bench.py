@@ -477,7 +477,7 @@ def table(results, sizes):
 
 def train_small_model(folder):
     """A small foveation controller, as tests/conftest.py's `models` fixture trains it."""
-    from eyehand_foveation.collection import collect_geometric, make_geometry
+    from eyehand_experiments.foveation_collection import collect_geometric, make_geometry
     from eyehand_foveation.controller import FoveationController
 
     _, sv = make_geometry()
@@ -739,7 +739,7 @@ def loglog_exponent(x, y):
 # ==================================================================================================
 
 def raw_render(seed, size, renders, label):
-    from eyehand_sim import config
+    from eyehand_description import config
     from eyehand_sim.world import World
 
     with World(seed=seed, num_objects=config.NUM_OBJECTS, image_size=size) as world:
@@ -751,7 +751,7 @@ def raw_render(seed, size, renders, label):
 
 
 def raw_physics(seed, steps):
-    from eyehand_sim import config
+    from eyehand_description import config
     from eyehand_sim.world import World
 
     with World(seed=seed, num_objects=config.NUM_OBJECTS) as world:
@@ -769,7 +769,7 @@ def node_run(seed, size, seconds, warm_s, params, label, images=True):
     from rclpy.executors import SingleThreadedExecutor
 
     from eyehand_common.interfaces import TOPICS, stamp_seconds
-    from eyehand_sim import config
+    from eyehand_description import config
 
     cmd = [console_script('sim_node'), '--ros-args', '-p', f'seed:={seed}', '-p', f'image_width:={size[0]}',
            '-p', f'image_height:={size[1]}'] + [a for k, v in params.items() for a in ('-p', f'{k}:={v}')]
@@ -845,7 +845,7 @@ def node_run(seed, size, seconds, warm_s, params, label, images=True):
 
 def project_rate(seed, n):
     from eyehand_common.seeds import generator
-    from eyehand_sim import config
+    from eyehand_description import config
     from eyehand_sim.camera_model import StereoHead
 
     head = StereoHead()
@@ -862,7 +862,7 @@ def ik_branches(seed, placements):
     import math
 
     from eyehand_common.seeds import generator
-    from eyehand_sim import config
+    from eyehand_description import config
     from eyehand_sim import robot_model as rm
     from eyehand_sim.world import World
 
@@ -899,7 +899,7 @@ def ik_branches(seed, placements):
 def run_sim(args):
     import rclpy
 
-    from eyehand_sim import config
+    from eyehand_description import config
 
     size = (320, 240)
     out = {'size': list(size), 'num_objects': config.NUM_OBJECTS, 'seed': args.seed,
@@ -962,12 +962,12 @@ def matmul_rate(repeats):
 class Grasp:
     """The paper's eye-arm data and its 160-unit model, fitted once per run (the fit part times it).
 
-    The patterns are the project's cached collections (``eyehand_grasp.collection.patterns``: 4,069 training
+    The patterns are the project's cached collections (``eyehand_experiments.grasp_collection.patterns``: 4,069 training
     patterns, fast mode, foveated camera, seed 0, and the held-out test set), collected and cached under data/
     first when missing (about 30 ms a pattern)."""
 
     def __init__(self, args):
-        from eyehand_grasp.collection import PAPER_PATTERNS
+        from eyehand_experiments.grasp_collection import PAPER_PATTERNS
         from eyehand_grasp.paths import default_patterns_path
 
         self.args = args
@@ -983,7 +983,7 @@ class Grasp:
         self.fit_wall_s = None
 
     def _patterns(self, n, split, seed):
-        from eyehand_grasp.collection import patterns
+        from eyehand_experiments.grasp_collection import patterns
         from eyehand_grasp.paths import default_patterns_path
 
         path = default_patterns_path(split, seed, n, 'fast', 'foveated')
@@ -1084,7 +1084,7 @@ def run_fit(args, grasp):
 
 
 def foveation_samples(args):
-    from eyehand_foveation.collection import collect_geometric
+    from eyehand_experiments.foveation_collection import collect_geometric
 
     s = collect_geometric(args.movements, seed=args.seed, progress=False)
     rng = np.random.default_rng(args.seed)
@@ -1168,7 +1168,7 @@ def jittered(data, n, seed):
 
 def run_scaling(args, grasp):
     from eyehand_common.seeds import generator
-    from eyehand_foveation.collection import collect_geometric
+    from eyehand_experiments.foveation_collection import collect_geometric
     from eyehand_grasp.abstract_rnn import AbstractRNN
     from eyehand_grasp.mppca import MixtureOfPPCA
     from eyehand_grasp.neural_gas import NeuralGas

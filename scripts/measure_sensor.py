@@ -3,7 +3,7 @@
 
     .venv/bin/python scripts/measure_sensor.py --robot-seed 0 --movements 400
 
-Random movements through the robot's backlash and motor error (eyehand_foveation.rendered.sensor_check);
+Random movements through the robot's backlash and motor error (eyehand_experiments.foveation_rendered.sensor_check);
 per re-identified target, the vision core's centre minus the true projection of the object centre (camera
 px), and the share of targets in view the re-identification lost.
 """
@@ -17,7 +17,7 @@ OUTLIER_PX = 2.0
 
 
 def main(argv=None):
-    from eyehand_foveation.rendered import sensor_check
+    from eyehand_experiments.foveation_rendered import sensor_check
     from eyehand_sim.true_robot import robot_seed_arg
 
     p = argparse.ArgumentParser(prog='measure_sensor.py', description=__doc__.split('\n\n')[0])

@@ -1,6 +1,6 @@
 """Soak run: the whole graph for N combined trials, watching every node's memory and open files.
 
-Starts sim_node, foveation_node and grasp_node (eyehand_grasp.combined.GraphProcesses; sim_node with
+Starts sim_node, foveation_node and grasp_node (eyehand_experiments.combined.GraphProcesses; sim_node with
 ``physics_rate_hz`` above real time where the machine allows: the simulator drops what it cannot step
 and says so in its log) and drives N trials with eval_combined's TrialDriver in this process. Every
 ``--sample-every`` trials it reads each node's resident memory (VmRSS in /proc/<pid>/status) and its open
@@ -138,7 +138,7 @@ def main(argv=None):
     from tqdm import tqdm
 
     from eyehand_common.node import StopRequest
-    from eyehand_grasp.combined import GraphError, GraphProcesses, TrialDriver, brick_poses, write_json
+    from eyehand_experiments.combined import GraphError, GraphProcesses, TrialDriver, brick_poses, write_json
 
     log_dir = Path(args.log_dir or ROOT / 'runs' / datetime.datetime.now().strftime('soak-%Y%m%d-%H%M%S'))
     graph = GraphProcesses(log_dir, args.foveation_model, args.grasp_model,

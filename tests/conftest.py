@@ -6,7 +6,8 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
-AMENT_PYTHON_PACKAGES = ('eyehand_common', 'eyehand_sim', 'eyehand_foveation', 'eyehand_grasp', 'eyehand_viz')
+AMENT_PYTHON_PACKAGES = ('eyehand_common', 'eyehand_description', 'eyehand_sim', 'eyehand_foveation', 'eyehand_grasp',
+                         'eyehand_experiments', 'eyehand_viz')
 VENV_BIN = pathlib.Path(sys.executable).parent
 
 # One ROS domain per test session, away from the default domain 0 where a
@@ -35,10 +36,10 @@ GRASP_UNITS = 80
 @pytest.fixture(scope='session')
 def models(tmp_path_factory):
     """A foveation controller and an eye-arm model small enough to train in the test (tens of seconds)."""
-    from eyehand_foveation.collection import collect_geometric, make_geometry
+    from eyehand_experiments.foveation_collection import collect_geometric, make_geometry
     from eyehand_foveation.controller import FoveationController
-    from eyehand_grasp.collection import collect_patterns
-    from eyehand_grasp.training import train
+    from eyehand_experiments.grasp_collection import collect_patterns
+    from eyehand_experiments.grasp_training import train
 
     folder = tmp_path_factory.mktemp('graph_models')
     _, sv = make_geometry()

@@ -32,12 +32,12 @@ BOTH = ('foveation_node', 'grasp_node')
 
 
 def _arm_names():
-    from eyehand_sim import config
+    from eyehand_description import config
     return list(config.ARM_JOINTS)
 
 
 def _home():
-    from eyehand_sim import config
+    from eyehand_description import config
     return [float(v) for v in config.ARM_HOME]
 
 
@@ -98,7 +98,7 @@ def _scene(**fields):
 
 
 def _image(encoding='rgb8', width=None, height=None, step=None, data_len=None, frame_id=FAULT_FRAME):
-    from eyehand_sim import config
+    from eyehand_description import config
     from sensor_msgs.msg import Image
     from std_msgs.msg import Header
     w = config.IMAGE_SIZE[0] if width is None else width
@@ -112,7 +112,7 @@ def _image(encoding='rgb8', width=None, height=None, step=None, data_len=None, f
 
 
 def _images(kind):
-    from eyehand_sim import config
+    from eyehand_description import config
     w, h = config.IMAGE_SIZE
     return {'16UC1': lambda: _image('16UC1'),
             'bgr8': lambda: _image('bgr8'),
@@ -132,7 +132,7 @@ def _joint_state(names, positions, velocity=None):
 
 
 def _js(kind):
-    from eyehand_sim import config
+    from eyehand_description import config
     names = list(config.JOINT_NAMES)
     good = [0.0] * len(names)
     pan = names.index(config.PAN_JOINT)

@@ -18,7 +18,7 @@ def wait_for(condition, timeout_s=10.0, spin=None, interval_s=0.01):
 
 
 def drive_graph(graph, command, env, timeout_s, nodes, log_dir, when_started=None):
-    """Start ``graph`` (eyehand_grasp.combined.GraphProcesses), run the driver ``command`` against it, stop it.
+    """Start ``graph`` (eyehand_experiments.combined.GraphProcesses), run the driver ``command`` against it, stop it.
 
     ``when_started()`` runs between the two. The graph is stopped and each node's log tail printed whatever
     happens. Returns (driver return code, driver output, {node: exit code}).

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from eyehand_common.seeds import generator
-from eyehand_sim import config
+from eyehand_description import config
 from eyehand_sim.camera_model import StereoHead, head_rotation
 
 

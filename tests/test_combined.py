@@ -15,8 +15,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header, String
 
 from eyehand_common.interfaces import TOPICS, time_msg
-from eyehand_grasp import combined
-from eyehand_sim import config
+from eyehand_experiments import combined
+from eyehand_description import config
 
 
 def test_brick_poses_are_seeded_in_the_reachable_region_and_do_not_depend_on_the_trial_count():

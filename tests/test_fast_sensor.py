@@ -3,8 +3,8 @@ rendered pipeline on the same movements (issue 11, item 3)."""
 import numpy as np
 import pytest
 
-from eyehand_foveation.collection import collect_geometric, collect_sensor
-from eyehand_sim import config
+from eyehand_experiments.foveation_collection import collect_geometric, collect_sensor
+from eyehand_description import config
 from eyehand_sim.fast_sensor import CENTROID_BIAS_PX, CENTROID_NOISE_PX, LOST_RATE, FastSensor
 from eyehand_sim.true_robot import TrueRobot
 from eyehand_sim.world import World
@@ -46,7 +46,7 @@ def test_on_the_ideal_robot_without_noise_the_sensor_collection_is_the_geometric
 
 @pytest.mark.slow
 def test_the_fast_sensor_mode_agrees_with_the_rendered_pipeline_on_the_same_movements():
-    from eyehand_foveation.rendered import sensor_check
+    from eyehand_experiments.foveation_rendered import sensor_check
     world = World(gui=False, seed=0, num_objects=30, robot=TrueRobot.draw(0))
     try:
         s = sensor_check(60, '0', seed=11, world=world, progress=False)

@@ -125,7 +125,7 @@ class Catalogue:
             return f.read().decode('utf-8', 'replace').splitlines()
 
     def restart_dead(self):
-        from eyehand_grasp.combined import NODES
+        from eyehand_experiments.combined import NODES
         restarted = []
         for name in NODES:
             p = self.graph.procs[name]
@@ -200,7 +200,7 @@ class Catalogue:
         return result
 
     def run(self, name):
-        from eyehand_grasp.combined import NODES
+        from eyehand_experiments.combined import NODES
         case = CASES[name]
         failures = []
         notes = self.prepare()
@@ -291,7 +291,7 @@ def summary_table(results):
 
 @pytest.fixture(scope='module')
 def catalogue(ros, models, tmp_path_factory, request):
-    from eyehand_grasp.combined import GraphProcesses, TrialDriver, brick_poses
+    from eyehand_experiments.combined import GraphProcesses, TrialDriver, brick_poses
 
     log_dir = tmp_path_factory.mktemp('fault_catalogue')
     fov_path, grasp_path = models

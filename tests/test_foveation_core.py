@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from eyehand_common.io import ModelFileError, save_npz
-from eyehand_foveation.collection import collect_geometric, evaluate_movements, make_geometry, target_view
+from eyehand_experiments.foveation_collection import collect_geometric, evaluate_movements, make_geometry, target_view
 from eyehand_foveation.controller import FoveationController
-from eyehand_foveation.evaluation import evaluate, foveate_geometric
+from eyehand_experiments.foveation_evaluation import evaluate, foveate_geometric
 from eyehand_sim.camera_model import StereoHead
 
 
@@ -128,7 +128,7 @@ def test_model_file_round_trip_and_clear_errors(tmp_path, small_model):
 
 def _gain(model, geom, sv, seed=0, n=400):
     """Least-squares slope of the commanded pan/tilt change against the exact one (1 = no bias)."""
-    from eyehand_foveation.collection import _draw_starts
+    from eyehand_experiments.foveation_collection import _draw_starts
     rng = np.random.default_rng(seed)
     pan, tilt, verg, points = _draw_starts(rng, n, geom, sv)
     _, _, coords, _ = target_view(geom, sv, points, pan, tilt, verg)
@@ -162,8 +162,9 @@ def test_refinement_removes_a_controller_bias(geometry):
 
 
 def test_collect_and_train_commands_write_loadable_files(tmp_path, capsys):
-    from eyehand_foveation.collection import load_samples, main as collect_main
-    from eyehand_foveation.training import main as train_main
+    from eyehand_experiments.collect_foveation import main as collect_main
+    from eyehand_experiments.foveation_collection import load_samples
+    from eyehand_experiments.foveation_training import main as train_main
     assert collect_main(['--movements', '5000', '--seed', '2', '--output', str(tmp_path / 's.npz'),
                          '--no-progress']) == 0
     d = load_samples(tmp_path / 's.npz')
@@ -178,7 +179,7 @@ def test_collect_and_train_commands_write_loadable_files(tmp_path, capsys):
 
 def test_eval_command_names_a_damaged_model_and_writes_json(tmp_path, capsys, small_model):
     import json
-    from eyehand_foveation.evaluation import main as eval_main
+    from eyehand_experiments.foveation_evaluation import main as eval_main
     bad = tmp_path / 'bad.npz'
     bad.write_bytes(b'\x00' * 64)
     assert eval_main(['--model', str(bad), '--geometric', '--trials', '3', '--no-progress']) == 2

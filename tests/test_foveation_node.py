@@ -13,7 +13,7 @@ from eyehand_common.images import from_image_msg, to_image_msg
 from eyehand_common.interfaces import TOPICS, time_msg
 from eyehand_common.io import ModelFileError
 from eyehand_common.node import ParameterError
-from eyehand_foveation.collection import collect_geometric, make_geometry
+from eyehand_experiments.foveation_collection import collect_geometric, make_geometry
 from eyehand_foveation.controller import FoveationController
 from eyehand_foveation.node import FoveationNode
 from eyehand_sim.world import World

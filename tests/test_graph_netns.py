@@ -12,8 +12,8 @@ import pytest
 
 import netns
 from conftest import VENV_BIN
-from eyehand_grasp.combined import NODES, GraphProcesses
-from eyehand_sim import config
+from eyehand_experiments.combined import NODES, GraphProcesses
+from eyehand_description import config
 from helpers import drive_graph
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(420)]

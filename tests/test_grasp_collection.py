@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from eyehand_common.io import ModelFileError
-from eyehand_grasp.collection import collect_patterns, load_patterns, postures_for, save_patterns
-from eyehand_grasp.graspability import orientation_error
-from eyehand_sim import config
+from eyehand_experiments.grasp_collection import collect_patterns, load_patterns, postures_for, save_patterns
+from eyehand_experiments.graspability import orientation_error
+from eyehand_description import config, joints
 from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
 
@@ -31,7 +31,7 @@ def test_postures_reach_grasp_and_pre_grasp_poses():
     options = postures_for(position, 2.0)
     assert len(options) >= 2
     for pre, grasp in options.values():
-        assert rm.within_limits(pre) and rm.within_limits(grasp)
+        assert joints.within_limits(pre) and joints.within_limits(grasp)
         dp, da = rm.pose_error(rm.forward_kinematics(grasp), rm.grasp_pose(position, 2.0))
         assert dp < 1e-6 and da < 1e-6
         dp, da = rm.pose_error(rm.forward_kinematics(pre), rm.grasp_pose(position + [0, 0, 0.06], 2.0))
@@ -57,7 +57,7 @@ def test_two_different_ik_solutions_per_placement_with_one_view(data):
         rows = np.flatnonzero(data['placement'] == p)
         assert len(rows) == 2
         a, b = data['grasp_postures'][rows]
-        assert np.abs(rm.wrap_angle(a - b)).max() > 0.1
+        assert np.abs(joints.wrap_angle(a - b)).max() > 0.1
         assert data['branch'][rows[0]] != data['branch'][rows[1]]
         assert data['executed'][rows].tolist() == [True, False]
         assert np.array_equal(data['shape'][rows[0]], data['shape'][rows[1]])
@@ -101,7 +101,7 @@ def test_faithful_mode_executes_the_sequence(world):
 
 
 def test_rendered_brick_orientations_give_distinct_shape_features(world):
-    from eyehand_grasp.collection import FIXED_GAZE_POINT
+    from eyehand_experiments.grasp_collection import FIXED_GAZE_POINT
     from eyehand_grasp.shape_features import shape_features
     world.set_joints(dict(zip(config.ARM_JOINTS, config.ARM_HOME)))
     world.set_pan_tilt(*StereoHead().gaze_at(FIXED_GAZE_POINT)[:2])
@@ -183,7 +183,7 @@ def test_learned_gaze_stores_the_reported_pan_tilt(learned):
 
 
 def test_true_robot_brick_lies_where_the_physical_gripper_releases_it(learned):
-    from eyehand_grasp.evaluation import grasp_errors, physical_offsets
+    from eyehand_experiments.grasp_evaluation import grasp_errors, physical_offsets
     from eyehand_sim.true_robot import TrueRobot
     data, _ = learned
     offsets = physical_offsets(data)
@@ -220,7 +220,7 @@ def test_offset_inputs_model_learns_from_the_offsets(tmp_path, learned):
 
 def test_failed_foveation_skips_the_placement_with_its_reason(true_world, foveation_controller):
     from eyehand_common.seeds import generator
-    from eyehand_grasp.collection import PatternCollector
+    from eyehand_experiments.grasp_collection import PatternCollector
     collector = PatternCollector(true_world, camera='foveated', gaze='learned',
                                  foveation_controller=foveation_controller, region=1e-6)
     collector.learned.max_saccades = 1
@@ -233,7 +233,7 @@ def test_failed_foveation_skips_the_placement_with_its_reason(true_world, foveat
 
 
 def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
-    from eyehand_grasp.collection import file_tag, patterns_path
+    from eyehand_experiments.grasp_collection import file_tag, patterns_path
     from eyehand_grasp.paths import default_patterns_path
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
     assert default_patterns_path('train', 0, 10).name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
@@ -261,7 +261,7 @@ def test_bad_foveation_model_is_one_line_and_exit_2(tmp_path, monkeypatch, capsy
 
 
 def test_bad_robot_seed_is_refused(capsys):
-    from eyehand_grasp.collection import main
+    from eyehand_experiments.grasp_collection import main
     with pytest.raises(SystemExit) as exc:
         main(['--robot-seed', 'bogus'])
     assert exc.value.code == 2

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from eyehand_grasp.graspability import GraspabilityModel, boxes_intersect, orientation_error
-from eyehand_sim import config
+from eyehand_experiments.graspability import GraspabilityModel, boxes_intersect, orientation_error
+from eyehand_description import config
 from eyehand_sim import robot_model as rm
 
 BRICK_Z = config.BRICK_SIZE[2] / 2

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from eyehand_common.io import ModelFileError
-from eyehand_grasp.collection import collect_patterns
-from eyehand_grasp.evaluation import evaluate_data, format_table, PAPER
+from eyehand_experiments.grasp_collection import collect_patterns
+from eyehand_experiments.grasp_evaluation import evaluate_data, format_table, PAPER
 from eyehand_grasp.model import EyeArmModel
-from eyehand_sim import config
+from eyehand_description import config
 from eyehand_sim.camera_model import StereoHead
 
 
@@ -94,7 +94,7 @@ def test_predict_postures_save_load_and_image_checks(small_sets, tmp_path):
     with pytest.raises(ValueError, match='160 x 120 px, the model was trained on 320 x 240'):
         model.predict_postures(pan, tilt, image[::2, ::2])
     with pytest.raises(ModelFileError, match='m.npz'):
-        from eyehand_grasp.collection import load_patterns
+        from eyehand_experiments.grasp_collection import load_patterns
         load_patterns(path)
     with pytest.raises(RuntimeError, match='not fitted'):
         EyeArmModel().predict_postures(0.0, 0.0, image)

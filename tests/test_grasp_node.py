@@ -13,7 +13,8 @@ from eyehand_common.interfaces import time_msg
 from eyehand_common.replay import compare_streams, run_step
 from eyehand_foveation.vision import SoftwareVergence
 from eyehand_grasp import grasp_node as gn
-from eyehand_sim import config
+from eyehand_grasp.model import EyeArmModel
+from eyehand_description import config, joints
 from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
 
@@ -28,8 +29,8 @@ def _header(t):
 @pytest.fixture(scope='module')
 def scene(tmp_path_factory):
     """A tiny eye-arm model (seconds) and a left image of the brick at the foveating gaze."""
-    from eyehand_grasp.collection import collect_patterns
-    from eyehand_grasp.training import train
+    from eyehand_experiments.grasp_collection import collect_patterns
+    from eyehand_experiments.grasp_training import train
     from eyehand_sim.camera_model import StereoHead
     from eyehand_sim.world import World
 
@@ -134,7 +135,7 @@ def test_successful_grasp_sends_one_trajectory_closes_lifts_and_reports(scene):
     # linear joint paths at the velocity limit: the slowest joint sets each segment's time
     expected = np.max(np.abs(np.asarray(plan.pre_grasp_posture) - config.ARM_HOME)) / config.ARM_MAX_VELOCITY
     assert times[0] == pytest.approx(max(0.1, expected), rel=1e-6)
-    assert rm.within_limits(plan.grasp_posture) and 0 <= plan.winning_unit < 8
+    assert joints.within_limits(plan.grasp_posture) and 0 <= plan.winning_unit < 8
     assert math.isfinite(plan.recall_distance)
     # the grasp posture reaches down towards the table, the pre-grasp 6 cm above it
     T_pre, T_grasp = rm.forward_kinematics(np.array([plan.pre_grasp_posture, plan.grasp_posture]))
@@ -157,7 +158,8 @@ def test_successful_grasp_sends_one_trajectory_closes_lifts_and_reports(scene):
     assert [t for t, _ in got] == [gn.GRASP_RESULT]
     result = got[0][1]
     assert result.success and result.outcome == 'grasped'
-    assert result.lift_height == pytest.approx(T_pre[2, 3] - T_grasp[2, 3])
+    # the lift is the way back to the recalled pre-grasp posture: its nominal height, not a measurement
+    assert result.lift_height == pytest.approx(config.PRE_GRASP_HEIGHT)
     np.testing.assert_allclose(result.plan.grasp_posture, plan.grasp_posture)
     assert d.step.phase == 'idle'
 
@@ -339,7 +341,7 @@ def test_commands_stay_inside_the_joint_limits(scene, monkeypatch):
     d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
     got = dict(d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image'])))
     sent = np.array([p.positions for p in got[gn.ARM_TRAJECTORY].points])
-    lo, hi = rm.JOINT_LIMITS[:, 0] + gn.LIMIT_MARGIN_RAD, rm.JOINT_LIMITS[:, 1] - gn.LIMIT_MARGIN_RAD
+    lo, hi = joints.JOINT_LIMITS[:, 0] + gn.LIMIT_MARGIN_RAD, joints.JOINT_LIMITS[:, 1] - gn.LIMIT_MARGIN_RAD
     assert np.all(sent >= lo - 1e-12) and np.all(sent <= hi + 1e-12)
     np.testing.assert_allclose(sent[:, 3], -math.pi + gn.LIMIT_MARGIN_RAD)
     np.testing.assert_allclose(got[gn.GRASP_PLAN].grasp_posture, sent[1])
@@ -366,41 +368,22 @@ def test_a_message_that_breaks_the_sequence_ends_the_attempt_not_the_step(scene,
     assert d.step.phase == 'image'
 
 
-def test_foveated_gaze_puts_the_target_on_the_line_of_sight():
-    point = np.array([0.07, -0.23, 0.012])
-    exact_pan, exact_tilt, vergence = HEAD.gaze_at(point)
-    for d_pan, d_tilt in ((0.0, 0.0), (0.012, -0.008), (-0.02, 0.015)):
-        pan, tilt = exact_pan + d_pan, exact_tilt + d_tilt
-        left, right = input_coordinates(point, pan, tilt, vergence)
-        got = gn.foveated_gaze(HEAD, pan, tilt, vergence, left, right, INPUT_SIZE)
-        np.testing.assert_allclose(got, (exact_pan, exact_tilt), atol=1e-9)
-
-
-def test_the_recall_uses_the_corrected_gaze_unless_told_otherwise(scene):
+def test_the_recall_takes_the_foveated_pan_tilt_as_it_is(scene):
+    """No camera model corrects the gaze (issue 11): the target's remaining offset changes nothing."""
     point = np.array([0.05, -0.22, config.BRICK_SIZE[2] / 2])    # where the scene's brick lies
     off_pan, off_tilt = scene['pan'] + 0.015, scene['tilt'] - 0.01
     _, _, vergence = HEAD.gaze_at(point)
-    plans = {}
-    for correction in (True, False):
-        d = Driver(gn.GraspSequence(scene['model'], gaze_correction=correction))
+    plans = []
+    for target in (point, None):    # the target off the line of sight, and reported on it
+        d = Driver(gn.GraspSequence(scene['model']))
         d.joints()
-        d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, off_pan, off_tilt, target=point, vergence=vergence))
-        plans[correction] = dict(d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image'])))[gn.GRASP_PLAN]
-    exact = Driver(gn.GraspSequence(scene['model'], gaze_correction=False))
-    exact.joints()
-    exact.feed(gn.FOVEATION_RESULT, foveation_result(exact.t, scene['pan'], scene['tilt']))
-    plan = dict(exact.feed(gn.LEFT_IMAGE, left_image(exact.t, scene['image'])))[gn.GRASP_PLAN]
-    np.testing.assert_allclose(plans[True].grasp_posture, plan.grasp_posture, atol=1e-6)
-    assert not np.allclose(plans[False].grasp_posture, plan.grasp_posture, atol=1e-3)
-
-
-def test_a_target_far_off_the_line_of_sight_is_refused(scene):
-    d = Driver(gn.GraspSequence(scene['model']))
-    d.joints()
-    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'] + 0.2, scene['tilt'],
-                                                 target=[0.05, -0.22, 0.012], vergence=0.1))
-    result = failure_of(d)
-    assert result.outcome == 'rejected' and 'off the line of sight' in result.reason
+        d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, off_pan, off_tilt, target=target, vergence=vergence))
+        plans.append(dict(d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image'])))[gn.GRASP_PLAN])
+    np.testing.assert_array_equal(plans[0].grasp_posture, plans[1].grasp_posture)
+    model = EyeArmModel.load(scene['model'])
+    np.testing.assert_allclose(plans[0].grasp_posture, gn.nearest_postures(*model.predict_postures(
+        off_pan, off_tilt, scene['image'])[:2])[1], atol=1e-9)
+    assert not hasattr(gn, 'foveated_gaze')
 
 
 def test_the_descent_takes_the_short_way_round():

@@ -64,8 +64,8 @@ TALKER = textwrap.dedent('''
 
 @pytest.fixture(scope='module')
 def tiny_model(tmp_path_factory):
-    from eyehand_grasp.collection import collect_patterns
-    from eyehand_grasp.training import train
+    from eyehand_experiments.grasp_collection import collect_patterns
+    from eyehand_experiments.grasp_training import train
 
     data = collect_patterns(60, seed=3, camera='foveated', progress=False)
     path = tmp_path_factory.mktemp('grasp_process') / 'tiny_model.npz'
@@ -77,7 +77,7 @@ def test_bad_input_gives_failure_results_and_the_node_keeps_running(tmp_path, ti
     env = dict(os.environ, PYTHONUNBUFFERED='1')   # ROS_DOMAIN_ID: this session's (conftest)
     log = open(tmp_path / 'grasp_node.log', 'wb')
     node = subprocess.Popen([str(VENV_BIN / 'grasp_node'), '--ros-args', '-p', f'model_path:={tiny_model}',
-                             '-p', 'attempt_wall_timeout_s:=3.0', '-p', 'gaze_correction:=false'],
+                             '-p', 'attempt_wall_timeout_s:=3.0'],
                             stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
     try:
         talker = subprocess.run([sys.executable, '-c', TALKER], env=env, capture_output=True, text=True, timeout=90)

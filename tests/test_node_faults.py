@@ -42,10 +42,10 @@ class Log:
 @pytest.fixture(scope='module')
 def tiny_models(tmp_path_factory):
     """A foveation controller and an eye-arm model trained in a few seconds: the good files to damage."""
-    from eyehand_foveation.collection import collect_geometric, make_geometry
+    from eyehand_experiments.foveation_collection import collect_geometric, make_geometry
     from eyehand_foveation.controller import FoveationController
-    from eyehand_grasp.collection import collect_patterns
-    from eyehand_grasp.training import train
+    from eyehand_experiments.grasp_collection import collect_patterns
+    from eyehand_experiments.grasp_training import train
 
     folder = tmp_path_factory.mktemp('tiny_models')
     _, sv = make_geometry()
@@ -207,8 +207,8 @@ def test_a_node_with_a_bad_model_file_exits_1_with_one_line(tiny_models, tmp_pat
 
 
 def test_the_evaluation_and_training_commands_say_it_in_one_line(tiny_models, tmp_path, capsys):
-    from eyehand_foveation import evaluation, training
-    from eyehand_grasp import training as grasp_training
+    from eyehand_experiments import foveation_evaluation as evaluation, foveation_training as training
+    from eyehand_experiments import grasp_training
 
     for case, (path, reason) in bad_files(tiny_models['foveation'], 'foveation', tmp_path / 'f').items():
         assert evaluation.main(['--model', path, '--trials', '1', '--no-progress']) == 2, case
@@ -227,7 +227,7 @@ def test_the_evaluation_and_training_commands_say_it_in_one_line(tiny_models, tm
 
 
 def test_eval_grasp_says_a_damaged_cached_patterns_file_in_one_line(tmp_path, monkeypatch, capsys):
-    from eyehand_grasp import evaluation
+    from eyehand_experiments import grasp_evaluation as evaluation
     from eyehand_grasp.paths import default_patterns_path
 
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))

@@ -33,8 +33,11 @@ def test_ament_python_layout(package):
 CONSOLE_SCRIPTS = {
     'eyehand_common': ['eyehand_record', 'eyehand_replay', 'eyehand_report'],
     'eyehand_sim': ['sim_node'],
-    'eyehand_foveation': ['collect_foveation', 'eval_foveation', 'foveation_node', 'train_foveation'],
-    'eyehand_grasp': ['collect_grasp', 'eval_combined', 'eval_grasp', 'grasp_node', 'train_grasp'],
+    'eyehand_description': [],
+    'eyehand_foveation': ['foveation_node'],
+    'eyehand_grasp': ['grasp_node'],
+    'eyehand_experiments': ['collect_foveation', 'collect_grasp', 'eval_combined', 'eval_foveation', 'eval_grasp',
+                            'train_foveation', 'train_grasp'],
     'eyehand_viz': ['eyehand_viz'],
 }
 REPLAY_STEPS = {'foveation': 'eyehand_foveation.node:replay_step', 'grasp': 'eyehand_grasp.grasp_node:replay_step'}
@@ -65,7 +68,8 @@ def test_manifest_declares_every_ros_package_the_code_imports(package):
     declared = {e.text for e in manifest.findall('exec_depend')}
     missing = ros_imports(package) - declared
     assert not missing, f'{package}/package.xml lacks <exec_depend> on {", ".join(sorted(missing))}'
-    assert 'rclpy' in declared
+    if package != 'eyehand_description':   # the nominal robot is data and plain Python: no ROS client
+        assert 'rclpy' in declared
     description = manifest.findtext('description')
     assert description and description.strip() == description, description
     assert description == metadata.metadata(package)['Summary'] or metadata.metadata(package)['Summary'] in (

@@ -13,7 +13,7 @@ from eyehand_common.replay import compare_messages, main as replay_main, replay
 from eyehand_foveation.controller import FoveationController
 from eyehand_foveation.node import PAN_TILT_COMMANDS, RESULT as FOVEATION_RESULT
 from eyehand_foveation.node import replay_step as foveation_step
-from eyehand_grasp.combined import NODES, GraphProcesses
+from eyehand_experiments.combined import NODES, GraphProcesses
 from helpers import drive_graph
 from eyehand_grasp.grasp_node import ARM_TRAJECTORY, GRASP_PLAN, GRASP_RESULT, GRIPPER_COMMANDS
 from eyehand_grasp.grasp_node import replay_step as grasp_step
@@ -30,12 +30,12 @@ GRASP_UNITS = 20
 
 @pytest.fixture(scope='module')
 def grasp_data():
-    from eyehand_grasp.collection import collect_patterns
+    from eyehand_experiments.grasp_collection import collect_patterns
     return collect_patterns(GRASP_PATTERNS, seed=7, camera='foveated', progress=False)
 
 
 def _grasp_model(data, path, seed):
-    from eyehand_grasp.training import train
+    from eyehand_experiments.grasp_training import train
     return str(train(data, units=GRASP_UNITS, components=3, seed=seed, ng_steps_per_sample=10,
                      em_max_iter=50).save(path))
 
@@ -119,7 +119,7 @@ def test_a_perturbed_model_or_changed_parameter_is_caught(episode, grasp_data):
     assert not report.ok and any(m.topic == FOVEATION_RESULT for m in report.mismatches), report.summary()
 
     other = _grasp_model(grasp_data, episode['folder'] / 'other_eye_arm_model.npz', seed=8)
-    for step in (grasp_step(other), grasp_step(episode['grasp_model'], gaze_correction=False)):
+    for step in (grasp_step(other),):
         report = replay(grasp_bag, [step])
         assert not report.ok
         assert any(m.topic == GRASP_PLAN and m.field.startswith('grasp_posture') for m in report.mismatches), \

@@ -119,7 +119,7 @@ def test_report_of_one_json_goes_beside_it_by_default(eval_outputs, tmp_path):
 
 def combined_results(path):
     """An eval_combined results file, made by its own summarise() from two trial records of its format."""
-    from eyehand_grasp.combined import summarise, write_json
+    from eyehand_experiments.combined import summarise, write_json
 
     def record(i, saccades, outcome):
         grasped = outcome == 'grasped'

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from eyehand_common.seeds import generator
-from eyehand_sim import config
+from eyehand_description import config
 from eyehand_sim import robot_model as rm
 
 POS_TOL_M = 1e-5          # 0.01 mm
@@ -154,7 +154,7 @@ def test_within_limits_and_home_posture():
 
 def test_forward_kinematics_agrees_with_pybullet_link_poses():
     pb = pytest.importorskip('pybullet')
-    from eyehand_sim import urdf_model
+    from eyehand_description import urdf_model
     client = pb.connect(pb.DIRECT)
     try:
         arm = pb.loadURDF(urdf_model.ARM_URDF, config.ARM_BASE_XYZ, useFixedBase=True, physicsClientId=client)
@@ -180,11 +180,11 @@ def test_forward_kinematics_agrees_with_pybullet_link_poses():
 
 
 def test_shipped_urdfs_are_generated_from_the_config():
-    from eyehand_sim import urdf_model
+    from eyehand_description import urdf_model
     with open(urdf_model.ARM_URDF) as f:
-        assert f.read() == urdf_model.arm_urdf(), 'run: python -m eyehand_sim.urdf_model'
+        assert f.read() == urdf_model.arm_urdf(), 'run: python -m eyehand_description.urdf_model'
     with open(urdf_model.HEAD_URDF) as f:
-        assert f.read() == urdf_model.head_urdf(), 'run: python -m eyehand_sim.urdf_model'
+        assert f.read() == urdf_model.head_urdf(), 'run: python -m eyehand_description.urdf_model'
 
 
 def test_branch_codes_name_the_arm_configuration():

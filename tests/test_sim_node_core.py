@@ -8,7 +8,7 @@ import pytest
 
 from builtin_interfaces.msg import Time
 
-from eyehand_sim import config
+from eyehand_description import config, joints
 from eyehand_sim.sim_node import (
     ARM_JOINTS, MAX_JOINT_NAMES, CommandRejected, RateSchedule, RealTimePacer, TrajectoryReader, _next_due,
     camera_info_msg, num, parse_gripper, parse_pan_tilt, parse_trajectory, short_text, stamp_text, step_towards,
@@ -211,7 +211,7 @@ def test_a_start_a_hair_past_a_limit_gives_a_path_inside_the_limits():
     start = np.array([0.0, 0.5, 1.0, -math.pi - 1e-6, 0.3, math.pi + 1e-6])
     path = parse_trajectory(ARM_JOINTS, [(A, 1.0)], start)
     for t in np.linspace(0.0, 1.0, 11):
-        assert robot_model.within_limits(path.sample(t)[0])
+        assert joints.within_limits(path.sample(t)[0])
 
 
 def test_an_eye_nobody_subscribes_to_is_not_rendered_and_the_render_process_draws_the_world(ros):

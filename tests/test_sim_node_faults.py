@@ -18,7 +18,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from eyehand_common.interfaces import TOPICS
 from eyehand_common.messages import serialize
 from eyehand_msgs.msg import ArmControllerStatus, SceneRequest
-from eyehand_sim import config
+from eyehand_description import config
 from eyehand_sim.sim_node import ARM_JOINTS, LOG_BURST, MAX_LOG_CHARS, MAX_TRAJECTORY_POINTS, LogThrottle
 from eyehand_sim.world import World
 

@@ -16,7 +16,7 @@ import tempfile
 import pytest
 
 from conftest import ROOT, VENV_BIN
-from eyehand_grasp.combined import NODES, GraphProcesses
+from eyehand_experiments.combined import NODES, GraphProcesses
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(420)]
 

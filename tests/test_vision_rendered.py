@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from eyehand_foveation.collection import collect_geometric, make_geometry
+from eyehand_experiments.foveation_collection import collect_geometric, make_geometry
 from eyehand_foveation.controller import FoveationController
-from eyehand_foveation.rendered import RenderedFoveation, collect_rendered
+from eyehand_experiments.foveation_rendered import RenderedFoveation, collect_rendered
 from eyehand_foveation.vision import ColourGate, TargetVision, blobs
-from eyehand_sim import config
+from eyehand_description import config
 from eyehand_sim.world import World
 
 pytestmark = pytest.mark.slow

@@ -125,7 +125,7 @@ def entity_ids(update):
 
 def test_live_view_of_sim_node_decoded_by_a_foxglove_client():
     _need_node()
-    from eyehand_sim import config
+    from eyehand_description import config
     from eyehand_foveation.controller import INPUT_SIZE
 
     sim = Process([VENV_BIN / 'sim_node', '--ros-args', '-p', 'num_objects:=5'])
@@ -203,7 +203,7 @@ def _bag(path):
     from eyehand_common.bag import BagRecorder
     from eyehand_common.images import to_image_msg
     from eyehand_common.interfaces import TOPICS
-    from eyehand_sim import config
+    from eyehand_description import config
 
     def header(t, frame=''):
         return Header(stamp=Time(sec=int(t), nanosec=int(round((t % 1) * 1e9))), frame_id=frame)
@@ -249,7 +249,7 @@ def _bag(path):
 
 def test_bag_replay_serves_the_same_channels(tmp_path):
     _need_node()
-    from eyehand_sim import config
+    from eyehand_description import config
 
     _bag(tmp_path / 'bag')
     viz = client = None

@@ -20,10 +20,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'train_foveation = eyehand_foveation.training:main',
-            'eval_foveation = eyehand_foveation.evaluation:main',
             'foveation_node = eyehand_foveation.node:main',
-            'collect_foveation = eyehand_foveation.collection:main',
         ],
         'eyehand.replay_steps': [
             'foveation = eyehand_foveation.node:replay_step',

@@ -20,11 +20,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'collect_grasp = eyehand_grasp.collection:main',
-            'train_grasp = eyehand_grasp.training:main',
-            'eval_grasp = eyehand_grasp.evaluation:main',
             'grasp_node = eyehand_grasp.grasp_node:main',
-            'eval_combined = eyehand_grasp.combined:main',
         ],
         'eyehand.replay_steps': [
             'grasp = eyehand_grasp.grasp_node:replay_step',

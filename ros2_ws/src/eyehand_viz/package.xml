@@ -12,7 +12,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>eyehand_msgs</exec_depend>
   <exec_depend>eyehand_common</exec_depend>
-  <exec_depend>eyehand_sim</exec_depend>
+  <exec_depend>eyehand_description</exec_depend>
   <exec_depend>eyehand_foveation</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- foxglove-sdk (PyPI, pinned in requirements.txt); no rosdep key -->

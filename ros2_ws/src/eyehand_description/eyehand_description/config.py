@@ -9,7 +9,7 @@ the table's -y edge and reaches over it.
 Arm: a PUMA-like elbow manipulator without offsets, base yaw (1), shoulder
 pitch (2), elbow pitch (3), spherical wrist roll-pitch-roll (4, 5, 6), then a
 two-finger parallel gripper. With all joints at zero the arm points straight
-up. Kinematics (also written into the URDF by ``eyehand_sim.urdf_model``)::
+up. Kinematics (also written into the URDF by ``eyehand_description.urdf_model``)::
 
     world_from_grasp = Trans(ARM_BASE_XYZ) Tz(SHOULDER_HEIGHT) Rz(q1) Ry(q2)
                        Tz(UPPER_ARM_LENGTH) Ry(q3) Tz(FOREARM_LENGTH)

@@ -46,7 +46,7 @@ from std_msgs.msg import String
 from eyehand_common.interfaces import TOPICS, stamp_seconds
 from eyehand_common.node import EyehandNode, StopRequest
 from eyehand_common.seeds import generator
-from eyehand_sim import config
+from eyehand_description import config
 
 SCENE_REQUEST = '/sim/scene_request'
 SCENE_STATE = '/sim/scene_state'

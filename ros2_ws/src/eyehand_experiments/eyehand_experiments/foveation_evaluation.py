@@ -21,11 +21,11 @@ from tqdm import tqdm
 
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
-from eyehand_sim import config
+from eyehand_description import config
 from eyehand_sim.true_robot import robot_seed_arg
 
-from .collection import clip_gaze, make_geometry, random_table_points, target_view
-from .controller import FoveationController, default_model_path
+from .foveation_collection import clip_gaze, make_geometry, random_table_points, target_view
+from eyehand_foveation.controller import FoveationController, default_model_path
 
 MAX_SACCADES = 10
 PAPER = {0.01: (99, 2.05, 1.42), 0.0025: (69, 3.61, 2.19)}
@@ -76,7 +76,7 @@ def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False
     results = []
     runner = None
     if not geometric:
-        from .rendered import RenderedFoveation
+        from .foveation_rendered import RenderedFoveation
         runner = RenderedFoveation(model, num_objects=objects, image_size=image_size, robot_seed=robot_seed)
     start = time.perf_counter()
     for trial in tqdm(range(int(trials)), desc=f'trials ({"geometric" if geometric else "rendered"})',

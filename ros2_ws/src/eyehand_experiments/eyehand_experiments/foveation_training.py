@@ -17,8 +17,8 @@ from eyehand_common.seeds import generator
 
 from eyehand_sim.true_robot import robot_seed_arg
 
-from .collection import collect_geometric, collect_sensor, load_samples, make_geometry, save_samples
-from .controller import FoveationController, default_model_path
+from .foveation_collection import collect_geometric, collect_sensor, load_samples, make_geometry, save_samples
+from eyehand_foveation.controller import FoveationController, default_model_path
 
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,

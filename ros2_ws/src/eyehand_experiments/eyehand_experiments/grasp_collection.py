@@ -76,14 +76,14 @@ from tqdm import tqdm
 
 from eyehand_common.io import load_npz, save_npz
 from eyehand_common.seeds import generator, seed_sequence
-from eyehand_sim import config
+from eyehand_description import config, joints
 from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
 from eyehand_sim.true_robot import TrueRobot, robot_seed_arg
 
 from .graspability import brick_yaw_for_grasp_yaw
-from .paths import default_foveation_model_path, default_patterns_path
-from .shape_features import shape_features
+from eyehand_grasp.paths import default_foveation_model_path, default_patterns_path
+from eyehand_grasp.shape_features import shape_features
 
 KIND = 'grasp_patterns'
 VERSION = 1
@@ -176,8 +176,8 @@ def postures_for(position, yaw):
     for b, q in zip(branches.tolist(), grasp):
         if b not in pre_by_branch:
             continue
-        p = q + rm.wrap_angle(pre_by_branch[b] - q)
-        if rm.within_limits(p):
+        p = q + joints.wrap_angle(pre_by_branch[b] - q)
+        if joints.within_limits(p):
             out[b] = (p, q)
     return out
 

@@ -8,12 +8,12 @@ and its output dimensions are decoded the same way.  Forward kinematics of
 the decoded grasp posture is compared with the grasp the test pattern was
 made from: mean absolute error in x and y on the table and z vertical (mm),
 gripper yaw error modulo the brick's 180 deg symmetry (deg), and the share
-of trials the geometric model (:mod:`eyehand_grasp.graspability`) calls
+of trials the geometric model (:mod:`eyehand_experiments.graspability`) calls
 graspable.  Model fitting draws from ``generator(train_seed, 'init')``.
 
 ``--gaze learned`` collects train and test patterns with the learned gaze
 (the trained foveation controller foveates the brick; see
-:mod:`eyehand_grasp.collection`), ``--robot-seed S`` on a true robot, and
+:mod:`eyehand_experiments.grasp_collection`), ``--robot-seed S`` on a true robot, and
 ``--offset-inputs`` adds the target's remaining image offsets as model
 inputs.  On a true robot the errors are those of the PHYSICAL arm: forward
 kinematics of the recalled (commanded) posture plus the robot's joint
@@ -33,12 +33,12 @@ from eyehand_common.io import ModelFileError, save_json, save_npz
 from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
-from .baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
-from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, add_gaze_arguments,
+from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
+from .grasp_collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, add_gaze_arguments,
                          load_foveation_model, parse_robot, patterns, resolve_camera)
-from .paths import default_foveation_model_path
+from eyehand_grasp.paths import default_foveation_model_path
 from .graspability import GraspabilityModel, orientation_error
-from .model import EyeArmModel, angles_to_postures, pattern_variables
+from eyehand_grasp.model import EyeArmModel, angles_to_postures, pattern_variables
 
 PAPER = {  # the paper's rows (Results): None = not reported
     'abstract_rnn': {'error_x_mm': 3.5, 'error_y_mm': 4.2, 'error_z_mm': 1.6, 'orientation_error_deg': 2.9,

@@ -5,7 +5,7 @@ cached file for (``--seed``, ``--patterns``, ``--mode``, ``--camera``) under
 ``data/``, collected first when missing.  Fitting draws from
 ``generator(seed, 'init')``.  ``--gaze learned`` / ``--robot-seed S`` /
 ``--foveation-model PATH`` select (and collect when missing) the learned-gaze
-patterns of a true robot (:mod:`eyehand_grasp.collection`);
+patterns of a true robot (:mod:`eyehand_experiments.grasp_collection`);
 ``--offset-inputs`` fits a model that takes the target's remaining image
 offsets as inputs too.
 """
@@ -16,10 +16,10 @@ import time
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, load_foveation_model, load_patterns,
+from .grasp_collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, load_foveation_model, load_patterns,
                          patterns, resolve_camera)
-from .model import EyeArmModel
-from .paths import default_model_path
+from eyehand_grasp.model import EyeArmModel
+from eyehand_grasp.paths import default_model_path
 
 
 def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False):

@@ -3,7 +3,7 @@
 The gripper pose comes from forward kinematics of the grasp posture
 (``world_from_grasp``: x = finger-closing axis, y = finger width, z =
 approach).  Fingers and brick are boxes with the sizes of
-:mod:`eyehand_sim.config`: each open finger pad is FINGER_THICKNESS along x
+:mod:`eyehand_description.config`: each open finger pad is FINGER_THICKNESS along x
 with its inner face GRIPPER_OPEN from the grasp point, FINGER_WIDTH along y,
 and spans FINGER_PAD_LENGTH along z centred on the grasp point (the pad
 region; the finger continues FINGER_LENGTH - pad back towards the palm).  The
@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from eyehand_sim import config
+from eyehand_description import config
 
 BRICK_SIZE = np.array(config.BRICK_SIZE, dtype=float)
 

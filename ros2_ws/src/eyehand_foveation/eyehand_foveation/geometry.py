@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from eyehand_sim import config
+from eyehand_description import config
 
 EYES = ('left', 'right')
 

@@ -9,9 +9,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .collection import clip_gaze
+from eyehand_description import config
+
 from .geometry import HeadGeometry
 from .vision import TargetNotFound, TargetVision, check_image
+
+
+def clip_gaze(pan, tilt):
+    """(pan, tilt) clipped to the head's joint limits."""
+    return np.clip(pan, *config.PAN_LIMITS), np.clip(tilt, *config.TILT_LIMITS)
 
 
 @dataclass

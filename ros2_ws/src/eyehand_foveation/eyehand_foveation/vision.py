@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from eyehand_description import config
+
 
 class TargetNotFound(RuntimeError):
     """No object of the goal colour (or no match for the target) in view."""
@@ -43,7 +45,7 @@ def _hue_deg(rgb):
 
 def default_palette():
     """Colour names of the simulated scene: the brick's red and the other objects' colours."""
-    from eyehand_sim import config
+    from eyehand_description import config
     palette = {'red': config.BRICK_RGBA}
     palette.update(config.OBJECT_COLOURS)
     return palette

@@ -1,8 +1,8 @@
 """``grasp_node``: foveated brick -> recalled postures -> grasp and lift in the arm controller.
 
 On a successful ``/foveation/result`` (eyehand_msgs/FoveationResult) for
-the brick's colour, the node corrects the gaze by the target's remaining
-offset in the input images (:func:`foveated_gaze`), takes the first left
+the brick's colour, the node takes the foveated pan/tilt as it is (the
+paper's input: no camera model corrects it), takes the first left
 camera image stamped at or after the result (the head rests at the
 foveated gaze), recalls the pre-grasp and grasp postures with the abstract RNN
 (:class:`eyehand_grasp.model.EyeArmModel`), publishes them on
@@ -11,7 +11,7 @@ pre-grasp -> grasp (linear joint paths) on ``/arm_controller/joint_trajectory``.
 When the controller reports the trajectory done on ``/arm_controller/status``
 (eyehand_msgs/ArmControllerStatus DONE whose ``trajectory_stamp`` is the
 trajectory's header stamp) it closes the gripper
-(``/gripper_controller/commands``), waits for the fingers, lifts back to the pre-grasp posture and publishes one
+(``/gripper_controller/commands``), waits for the fingers, lifts back to the recalled pre-grasp posture and publishes one
 eyehand_msgs/GraspResult on ``/grasp/result``. Every failure (a failed or
 malformed foveation result, a rejected trajectory, a timeout on the
 joint-state clock or on the wall clock, a restarted simulator) is logged and
@@ -45,9 +45,8 @@ from eyehand_common.interfaces import stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
 from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
 from eyehand_common.replay import ClockRestart, DropLog, attach_step, short_text, step_recorder
-from eyehand_sim import config
-from eyehand_sim import robot_model
-from eyehand_sim.camera_model import StereoHead
+from eyehand_description import config
+from eyehand_description import joints
 
 from .model import EyeArmModel
 from .paths import default_model_path
@@ -70,8 +69,9 @@ LIMIT_MARGIN_RAD = 0.01
 # fingers that moved in by this much and then by less than FINGERS_STILL_M between two joint states
 FINGERS_MOVED_M = 0.002
 FINGERS_STILL_M = 2e-5
-# a foveated target lies a few pixels (a degree or so) off the line of sight; more means a bad result
-MAX_GAZE_CORRECTION_RAD = math.radians(5.0)
+# The lift goes back to the recalled pre-grasp posture, which the training sequences put this far above the
+# grasp: the result reports that height (the node has no kinematic model to measure the lift with).
+LIFT_HEIGHT_M = config.PRE_GRASP_HEIGHT
 
 
 STATUS_WORDS = {ArmControllerStatus.ACCEPTED: 'accepted', ArmControllerStatus.DONE: 'done',
@@ -108,9 +108,9 @@ def nearest_postures(pre_grasp, grasp):
     and +3.13 after the descent, and the linear joint path between them would spin the fingers a
     full turn around the brick. The data collection pairs the postures the same way.
     """
-    inner = robot_model.JOINT_LIMITS + [LIMIT_MARGIN_RAD, -LIMIT_MARGIN_RAD]
+    inner = joints.JOINT_LIMITS + [LIMIT_MARGIN_RAD, -LIMIT_MARGIN_RAD]
     pre = np.clip(pre_grasp, inner[:, 0], inner[:, 1])
-    near = pre + robot_model.wrap_angle(np.asarray(grasp, dtype=float) - pre)
+    near = pre + joints.wrap_angle(np.asarray(grasp, dtype=float) - pre)
     # a joint whose nearest turn leaves the limits (by more than a wrist roll at +-pi) keeps its value
     fits = (near >= inner[:, 0] - 2 * LIMIT_MARGIN_RAD) & (near <= inner[:, 1] + 2 * LIMIT_MARGIN_RAD)
     grasp = np.clip(np.where(fits, near, grasp), inner[:, 0], inner[:, 1])
@@ -128,34 +128,6 @@ def joint_trajectory(postures, start, header, max_velocity=config.ARM_MAX_VELOCI
         previous = q
     return JointTrajectory(header=header, joint_names=list(config.ARM_JOINTS), points=points)
 
-
-def foveated_gaze(head, pan, tilt, vergence, target_left, target_right, input_size):
-    """(pan, tilt) that put the foveated target exactly on the line of sight.
-
-    The foveation stops once the target is inside the centre region (0.25 % of
-    the input image: up to 5 px, about 2 cm on the table, off centre), but
-    the eye-arm model was trained on the gaze that fixates the brick exactly.
-    The target's input-image coordinates of the FoveationResult are turned
-    into camera pixels with eyehand_foveation's software-vergence convention
-    (input regions of ``input_size`` centred on the principal point, shifted
-    by +-fx tan(vergence / 2)), triangulated, and gazed at.
-    """
-    w, h = input_size
-    shift = head.focal_px * math.tan(vergence / 2.0)
-    left = np.array([[target_left[0] + head.cx + shift - w / 2.0, target_left[1] + head.cy - h / 2.0]])
-    right = np.array([[target_right[0] + head.cx - shift - w / 2.0, target_right[1] + head.cy - h / 2.0]])
-    o1, d1 = (v[0] for v in head.back_project(left, pan, tilt, 'left'))
-    o2, d2 = (v[0] for v in head.back_project(right, pan, tilt, 'right'))
-    # midpoint of the shortest segment between the two rays
-    b = float(d1 @ d2)
-    w0 = o1 - o2
-    denom = 1.0 - b * b
-    if denom < 1e-12:
-        raise ValueError('the two lines of sight are parallel: no depth for the target')
-    t1 = (b * float(d2 @ w0) - float(d1 @ w0)) / denom
-    t2 = (float(d2 @ w0) - b * float(d1 @ w0)) / denom
-    point = 0.5 * ((o1 + t1 * d1) + (o2 + t2 * d2))
-    return head.gaze_at(point)[:2]
 
 
 class GraspSequence:
@@ -186,7 +158,7 @@ class GraspSequence:
 
     def __init__(self, model_path=None, target_colour='red', gripper_close_s=2.0,
                  image_timeout_s=2.0, motion_timeout_s=30.0, held_min_opening=HELD_MIN_OPENING,
-                 max_velocity=config.ARM_MAX_VELOCITY, gaze_correction=True, logger=None,
+                 max_velocity=config.ARM_MAX_VELOCITY, logger=None,
                  clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.target_colour = target_colour
@@ -195,8 +167,6 @@ class GraspSequence:
         self.motion_timeout_s = float(motion_timeout_s)
         self.held_min_opening = float(held_min_opening)
         self.max_velocity = float(max_velocity)
-        self.gaze_correction = bool(gaze_correction)
-        self.head = StereoHead()
         self.logger = logger
         self.drop = DropLog(logger, self.name)
         self.jump_tolerance = float(clock_jump_tolerance_s)
@@ -348,12 +318,6 @@ class GraspSequence:
         if self.arm is None:
             return self._finish(a, False, 'rejected', f'no arm joint state on {JOINT_STATES} yet')
         a.update(pan=gaze[0], tilt=gaze[1], after=_stamp_s(msg.header), since=self.clock)
-        if self.gaze_correction:
-            try:
-                a['pan'], a['tilt'] = self._corrected_gaze(msg)
-            except ValueError as exc:
-                return self._finish(a, False, 'rejected', f'foveation result unusable for the gaze '
-                                                          f'correction: {exc}')
         self.attempt = a
         self.attempts += 1
         self.phase = 'image'
@@ -361,19 +325,6 @@ class GraspSequence:
             if _stamp_s(image.header) >= a['after']:
                 return self._recall(image)
         return []
-
-    def _corrected_gaze(self, msg):
-        image = msg.foveated_image
-        target = np.concatenate([np.asarray(msg.target_left, dtype=float), np.asarray(msg.target_right, dtype=float)])
-        if not (np.all(np.isfinite(target)) and math.isfinite(msg.vergence) and image.width > 0 and image.height > 0):
-            raise ValueError(f'target {target.tolist()}, vergence {msg.vergence}, foveated image '
-                             f'{image.width} x {image.height}')
-        pan, tilt = foveated_gaze(self.head, float(msg.pan), float(msg.tilt), float(msg.vergence), target[:2],
-                                  target[2:], (int(image.width), int(image.height)))
-        if max(abs(pan - msg.pan), abs(tilt - msg.tilt)) > MAX_GAZE_CORRECTION_RAD:
-            raise ValueError(f'the target is {math.degrees(abs(pan - msg.pan)):.1f} deg (pan), '
-                             f'{math.degrees(abs(tilt - msg.tilt)):.1f} deg (tilt) off the line of sight')
-        return pan, tilt
 
     def _refuse(self, a, outcome, reason):
         # a refused request must not end the attempt in progress
@@ -402,7 +353,7 @@ class GraspSequence:
         a.update(pre_grasp=pre, grasp=grasp, recall_distance=distance, winning_unit=unit)
         if not (np.all(np.isfinite(pre)) and np.all(np.isfinite(grasp)) and math.isfinite(distance)):
             return self._finish(a, False, 'recall_failed', 'the abstract RNN recalled non-finite postures')
-        if not (robot_model.within_limits(pre) and robot_model.within_limits(grasp)):
+        if not (joints.within_limits(pre) and joints.within_limits(grasp)):
             return self._finish(a, False, 'recall_failed', 'recalled postures outside the joint limits')
         pre, grasp = nearest_postures(pre, grasp)
         a.update(pre_grasp=pre, grasp=grasp)
@@ -446,8 +397,7 @@ class GraspSequence:
         a['opening_after_lift'] = self.opening
         held = self.opening is not None and self.opening >= self.held_min_opening
         if held:
-            lift = float(robot_model.forward_kinematics(a['pre_grasp'])[2, 3]
-                         - robot_model.forward_kinematics(a['grasp'])[2, 3])
+            lift = LIFT_HEIGHT_M
             # stamped when the controller saw the arm up (its status stamp): the planned end was too early
             # when the trajectory reached the controller late, and the arrival time differs in a replay
             return self._finish(a, True, 'grasped', '', lift, t=_stamp_s(msg.header))
@@ -486,10 +436,10 @@ class GraspSequence:
 
 
 def replay_step(model_path=None, target_colour='red', gripper_close_s=2.0, image_timeout_s=2.0,
-                motion_timeout_s=30.0, gaze_correction=True, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
+                motion_timeout_s=30.0, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
     """The grasp node's core step, for ``eyehand_replay --step eyehand_grasp.grasp_node:replay_step``."""
     return GraspSequence(model_path, target_colour, gripper_close_s, image_timeout_s, motion_timeout_s,
-                         gaze_correction=gaze_correction, clock_jump_tolerance_s=clock_jump_tolerance_s,
+                         clock_jump_tolerance_s=clock_jump_tolerance_s,
                          clock_jump_confirm_s=clock_jump_confirm_s)
 
 
@@ -514,9 +464,6 @@ class GraspNode(EyehandNode):
                                    'the foveation result (s, joint-state clock)', check=positive)
             motion_s = self.declare('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within '
                                     'this time (s, joint-state clock)', check=positive)
-            correction = self.declare('gaze_correction', True, 'Correct the foveated gaze by the target\'s '
-                                      'remaining offset from the input-image centres before the recall (false: the '
-                                      'paper\'s plain pan/tilt)')
             self.wall_timeout = self.declare('attempt_wall_timeout_s', 120.0, 'Fail a grasp attempt that has no '
                                              'result after this much wall-clock time (s), whatever the inputs and '
                                              'their clock', check=positive)
@@ -528,7 +475,7 @@ class GraspNode(EyehandNode):
             bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
                                     'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
             self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
-                                      gaze_correction=correction, logger=self.get_logger(),
+                                      logger=self.get_logger(),
                                       clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm)
             try:
                 self.step._model()

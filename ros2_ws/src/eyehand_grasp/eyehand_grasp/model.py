@@ -25,7 +25,7 @@ import numpy as np
 
 from eyehand_common.io import ModelFileError, load_npz, save_npz
 from eyehand_common.seeds import check_random_state
-from eyehand_sim import robot_model
+from eyehand_description import joints
 
 from .abstract_rnn import AbstractRNN
 from .coding import PatternCoder
@@ -37,8 +37,8 @@ MODEL_VERSION = 1
 
 def angles_to_postures(angles):
     """(n, 12) decoded angles -> wrapped and clipped pre-grasp (n, 6) and grasp (n, 6) postures."""
-    angles = robot_model.wrap_angle(angles)
-    limits = robot_model.JOINT_LIMITS
+    angles = joints.wrap_angle(angles)
+    limits = joints.JOINT_LIMITS
     pre = np.clip(angles[:, :6], limits[:, 0], limits[:, 1])
     grasp = np.clip(angles[:, 6:], limits[:, 0], limits[:, 1])
     return pre, grasp
@@ -72,7 +72,7 @@ class EyeArmModel:
         self.random_state = random_state
 
     def fit(self, data):
-        """Fit on a grasp_patterns data dict (see :mod:`eyehand_grasp.collection`)."""
+        """Fit on a grasp_patterns data dict (see :mod:`eyehand_experiments.grasp_collection`)."""
         variables = pattern_variables(data, self.offset_inputs)
         self.coder_ = PatternCoder(n_extra=len(OFFSET_NAMES) if self.offset_inputs else 0).fit(variables,
                                                                                                 data['shape'])

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from . import config
+from eyehand_description import config
 
 EYES = ('left', 'right')
 # head (x forward, y left, z up) from optical (x right, y down, z forward)

@@ -12,14 +12,14 @@ movements at once, what the learner would get from the true robot:
   with the pipeline's failure rate.
 
 The two pipeline statistics are measured on rendered images of the true
-robot (``eyehand_foveation.rendered.sensor_check``: the vision core's
+robot (``eyehand_experiments.foveation_rendered.sensor_check``: the vision core's
 selected blob centre against the true projection of the object's centre);
 ``tests/test_fast_sensor.py`` checks this mode against the rendered
 pipeline on the same movements. Plain numpy, no PyBullet.
 """
 import numpy as np
 
-from . import config
+from eyehand_description import config
 from .true_robot import TrueRobot
 
 # Measured with scripts/measure_sensor.py --robot-seed S --movements 1000 for S = 0, 1, 2 (2026-12-15): the

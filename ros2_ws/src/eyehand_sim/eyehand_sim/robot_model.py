@@ -1,7 +1,7 @@
 """Kinematics of the arm: forward kinematics and analytic inverse kinematics.
 
 Plain numpy, no ROS and no PyBullet. The chain is the one written in
-:mod:`eyehand_sim.config`; poses are 4 x 4 homogeneous ``world_from_grasp``
+:mod:`eyehand_description.config`; poses are 4 x 4 homogeneous ``world_from_grasp``
 matrices (grasp frame: z = approach, x = finger-closing axis).
 
 Inverse kinematics returns every solution within the joint limits, up to 8:
@@ -12,10 +12,9 @@ import math
 
 import numpy as np
 
-from . import config
-
-JOINT_LIMITS = np.array(config.ARM_JOINT_LIMITS, dtype=float)  # (6, 2)
-NUM_JOINTS = 6
+from eyehand_description import config
+from eyehand_description.joints import within_limits, wrap_angle
+from eyehand_description.joints import check_joints as _check_joints
 BRANCH_NAMES = tuple(f'shoulder_{"back" if b & 4 else "front"}-elbow_{"down" if b & 2 else "up"}-wrist_{"flip" if b & 1 else "noflip"}'
                      for b in range(8))
 
@@ -50,13 +49,6 @@ def _rot_y(a):
     return out
 
 
-def _check_joints(q):
-    q = np.asarray(q, dtype=float)
-    if q.ndim not in (1, 2) or q.shape[-1] != NUM_JOINTS:
-        raise ValueError(f'joint vector must have shape (6,) or (n, 6), got {q.shape}: '
-                         f'{q.shape[-1] if q.ndim else 0} joints, expected {NUM_JOINTS}')
-    return q
-
 
 def _check_pose(T):
     T = np.asarray(T, dtype=float)
@@ -64,17 +56,6 @@ def _check_pose(T):
         raise ValueError(f'pose must be a 4 x 4 homogeneous matrix, got shape {T.shape}')
     return T
 
-
-def wrap_angle(a):
-    """Angles wrapped into [-pi, pi)."""
-    return (np.asarray(a, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def within_limits(q, tol=1e-9):
-    """True where every joint of q ((6,) or (n, 6)) lies within JOINT_LIMITS."""
-    q = _check_joints(q)
-    ok = (q >= JOINT_LIMITS[:, 0] - tol) & (q <= JOINT_LIMITS[:, 1] + tol)
-    return bool(ok.all()) if q.ndim == 1 else ok.all(axis=1)
 
 
 def wrist_centre(q):

@@ -126,11 +126,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Header
 
-from . import config
+from eyehand_description import config, joints
 from . import robot_model
 from .renderer import RenderError, RenderProcess
 from .true_robot import TrueRobot
-from .urdf_model import OPTICAL_FRAMES
+from eyehand_description.urdf_model import OPTICAL_FRAMES
 
 ARM_JOINTS = config.ARM_JOINTS
 JOINT_STATE_NAMES = config.JOINT_NAMES
@@ -254,7 +254,7 @@ def _fmt_deg(rad):
 
 
 def parse_trajectory(joint_names, points, start, max_velocity=config.ARM_MAX_VELOCITY,
-                     limits=robot_model.JOINT_LIMITS):
+                     limits=joints.JOINT_LIMITS):
     """The :class:`JointPath` of a trajectory from ``start``, or CommandRejected.
 
     ``joint_names``: the trajectory's names (the six arm joints in any

@@ -40,7 +40,7 @@ import numpy as np
 
 from eyehand_common.seeds import generator, seed_sequence
 
-from . import config
+from eyehand_description import config
 from .camera_model import EYES, EyeCalibration, StereoHead
 
 _d = math.radians

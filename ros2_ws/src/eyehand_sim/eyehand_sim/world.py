@@ -28,9 +28,9 @@ import pybullet as pb
 
 from eyehand_common.seeds import generator
 
-from . import config
+from eyehand_description import config, joints
 from . import robot_model
-from . import urdf_model
+from eyehand_description import urdf_model
 from .camera_model import EYES, StereoHead
 from .true_robot import TrueRobot, normal_noise
 
@@ -69,7 +69,7 @@ def _pose_matrix(position, quaternion):
 
 def _checked_posture(q):
     q = np.asarray(q, dtype=float).reshape(6)
-    if not robot_model.within_limits(q):
+    if not joints.within_limits(q):
         raise ValueError(f'target posture {np.round(q, 4).tolist()} is outside the joint limits')
     return q
 

@@ -1,10 +1,10 @@
-"""The robot as the viewer draws it: the URDFs of eyehand_sim, forward kinematics from joint positions.
+"""The robot as the viewer draws it: the URDFs of eyehand_description, forward kinematics from joint positions.
 
 No ROS and no simulator here: the URDF files (what PyBullet and ROS tools
 load) are parsed with the standard library, and a link's pose is the product
 of its joints' origin and motion transforms, as robot_state_publisher
 computes it. The arm and the head are joined under one ``world`` frame at
-the places where the simulator puts them (``eyehand_sim.config``).
+the places where the simulator puts them (``eyehand_description.config``).
 """
 import dataclasses
 import math
@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from eyehand_sim import config, urdf_model
+from eyehand_description import config, urdf_model
 
 WORLD = 'world'
 

@@ -1,0 +1,1 @@
+"""The nominal robot of the eye-hand setup, what the simulator and the learners may both know: joint names and limits, nominal geometry, image size, colours, table and reach rectangles (config), and the URDFs of the arm and the pan-tilt head written from it."""

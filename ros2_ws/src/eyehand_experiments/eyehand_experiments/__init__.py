@@ -1,0 +1,1 @@
+"""Experiments: the learners on the simulated robot, judged by ground truth. Foveation and eye-arm data collection (geometric, fast sensor, rendered, learned gaze), training with collection and refinement, evaluation, graspability, and the combined experiment driver eval_combined."""
