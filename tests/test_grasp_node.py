@@ -335,7 +335,7 @@ def test_commands_stay_inside_the_joint_limits(scene, monkeypatch):
     step = gn.GraspSequence(scene['model'])
     step._model()
     at_limit = np.array([0.1, -0.5, 1.0, -math.pi, 0.2, math.pi])
-    monkeypatch.setattr(step.model, 'predict_postures', lambda pan, tilt, image: (at_limit, at_limit, 0.5, 3))
+    monkeypatch.setattr(step.model, 'predict_postures', lambda pan, tilt, image, **kw: (at_limit, at_limit, 0.5, 3))
     d = Driver(step)
     d.joints()
     d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
@@ -351,7 +351,7 @@ def test_a_message_that_breaks_the_sequence_ends_the_attempt_not_the_step(scene,
     step = gn.GraspSequence(scene['model'])
     step._model()
 
-    def broken(pan, tilt, image):
+    def broken(pan, tilt, image, **kw):
         raise RuntimeError('singular covariance')
 
     monkeypatch.setattr(step.model, 'predict_postures', broken)
@@ -466,3 +466,20 @@ def test_expire_ends_the_attempt_in_flight_and_replays_from_its_message(scene):
     assert d.feed(gn.EXPIRE, String(data='no result within 120 s of wall-clock time'))[0][1].outcome == 'timeout'
     assert d.step.phase == 'idle' and d.feed(gn.EXPIRE, String(data='late')) == []
     assert gn.EXPIRE in gn.GraspSequence.inputs and gn.EXPIRE in gn.GraspSequence.internal_inputs
+
+
+def test_the_target_colour_chooses_the_shape_features_colour_gate(scene):
+    """A green brick grasped with target_colour green is recalled as the red one with red (same pose)."""
+    plans = {}
+    for colour, image in (('red', scene['image']), ('green', np.ascontiguousarray(scene['image'][..., [1, 0, 2]]))):
+        d = Driver(gn.GraspSequence(scene['model'], target_colour=colour))
+        d.joints()
+        d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt'], colour=colour))
+        plans[colour] = dict(d.feed(gn.LEFT_IMAGE, left_image(d.t, image)))[gn.GRASP_PLAN]
+    np.testing.assert_allclose(plans['green'].grasp_posture, plans['red'].grasp_posture, atol=1e-9)
+    np.testing.assert_allclose(plans['green'].recall_distance, plans['red'].recall_distance, rtol=1e-6)
+    d = Driver(gn.GraspSequence(scene['model'], target_colour='red'))   # the red gate sees no green brick
+    d.joints()
+    d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
+    d.feed(gn.LEFT_IMAGE, left_image(d.t, np.ascontiguousarray(scene['image'][..., [1, 0, 2]])))
+    assert d.step.attempt['recall_distance'] != pytest.approx(plans['red'].recall_distance, rel=1e-3)

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from eyehand_grasp.shape_features import red_filter, shape_features
+from eyehand_grasp.shape_features import colour_filter, shape_features
 
 
 def _brick_image(angle_deg, centre=(160, 120), size=(60, 20), colour=(220, 15, 15), clutter=True):
@@ -18,9 +18,31 @@ def _brick_image(angle_deg, centre=(160, 120), size=(60, 20), colour=(220, 15, 1
 
 def test_red_filter_keeps_only_red():
     image = _brick_image(0)
-    red = red_filter(image)
+    red = colour_filter(image, 'red')
     assert red[120, 160] > 0.7
     assert red[40, 45] == 0 and red[190, 270] == 0 and red[50, 275] == 0
+    green = colour_filter(image, 'green')
+    assert green[40, 45] > 0.7 and green[120, 160] == 0
+
+
+def test_shape_features_follow_the_goal_colour():
+    """A green brick seen with the goal colour green gives the features a red brick gives with red (the same
+    pose, the image recoloured by swapping red and green), and the red filter ignores the green brick."""
+    red_brick = _brick_image(30, colour=(220, 15, 15), clutter=False)
+    green_brick = np.ascontiguousarray(red_brick[..., [1, 0, 2]])
+    red = shape_features(red_brick, colour='red')
+    assert red.sum() > 0
+    np.testing.assert_allclose(shape_features(green_brick, colour='green'), red, rtol=1e-6)
+    assert shape_features(green_brick, colour='red').sum() == 0
+    assert shape_features(red_brick, colour='green').sum() == 0
+    # with another object beside it, the goal colour picks which one is described
+    both = _brick_image(30, colour=(220, 15, 15), clutter=False)
+    box = cv2.boxPoints(((80, 60), (60, 20), 100.0)).astype(np.int32)
+    cv2.fillConvexPoly(both, box, (15, 220, 15))
+    np.testing.assert_allclose(shape_features(both, colour='red'), red, rtol=1e-6)
+    assert np.abs(shape_features(both, colour='green') - red).sum() > 0.3 * red.sum()
+    with pytest.raises(ValueError, match='unknown colour'):
+        shape_features(red_brick, colour='scarlet')
 
 
 def test_features_distinguish_brick_orientations():

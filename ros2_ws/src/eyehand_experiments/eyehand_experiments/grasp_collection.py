@@ -252,7 +252,7 @@ class PatternCollector:
         result, left = self.learned.foveate()
         if not result['success']:
             return result, None, None
-        return result, shape_features(left, self.shape_threshold), self.learned.target_offset(result)
+        return result, shape_features(left, self.shape_threshold, BRICK_COLOUR), self.learned.target_offset(result)
 
     def view(self, brick_xyz):
         """(pan, tilt) foveating the brick and the shape features of the left image."""
@@ -261,7 +261,7 @@ class PatternCollector:
         self.world.set_joints(self._joints(ARM_HOME))
         self.world.set_pan_tilt(*look)
         image = self.world.render('left', self.image_size)
-        return (pan, tilt), shape_features(image, self.shape_threshold)
+        return (pan, tilt), shape_features(image, self.shape_threshold, BRICK_COLOUR)
 
     def placement(self, rng):
         """One placement: a list of 0 or 2 pattern dicts, and why it was skipped (or None)."""

@@ -45,8 +45,8 @@ from eyehand_common.interfaces import stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
 from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
 from eyehand_common.replay import ClockRestart, DropLog, attach_step, short_text, step_recorder
-from eyehand_description import config
-from eyehand_description import joints
+from eyehand_description import config, joints
+from eyehand_foveation.vision import ColourGate
 
 from .model import EyeArmModel
 from .paths import default_model_path
@@ -347,7 +347,8 @@ class GraspSequence:
             if msg.encoding != 'rgb8':
                 raise ValueError(f'encoding {msg.encoding!r}, expected rgb8')
             image = from_image_msg(msg)
-            pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], image)
+            pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], image,
+                                                                         colour=self.target_colour)
         except ValueError as exc:
             return self._finish(a, False, 'rejected', f'left image refused: {exc}')
         a.update(pre_grasp=pre, grasp=grasp, recall_distance=distance, winning_unit=unit)
@@ -443,6 +444,11 @@ def replay_step(model_path=None, target_colour='red', gripper_close_s=2.0, image
                          clock_jump_confirm_s=clock_jump_confirm_s)
 
 
+def _known_colour(value):
+    colours = ColourGate().colours
+    return None if value.strip() in colours else f'unknown colour {value!r}; known colours: {", ".join(colours)}'
+
+
 class GraspNode(EyehandNode):
     """The grasp sequence on topics: :class:`GraspSequence` attached to the contract's topics.
 
@@ -457,7 +463,8 @@ class GraspNode(EyehandNode):
             model_path = self.declare('model_path', '', f'Eye-arm model file (empty: {default_model_path()}; '
                                                         f'$EYEHAND_DATA_DIR overrides the folder)')
             colour = self.declare('target_colour', 'red', 'Goal colour of the brick: foveation results for it '
-                                  'are grasped', check=lambda v: None if v.strip() else 'must not be empty')
+                                  'are grasped, and it chooses the colour gate of the shape features',
+                                  check=_known_colour)
             close_s = self.declare('gripper_close_s', 2.0, 'Longest wait for the closing fingers to stop before '
                                    'the lift (s)', check=positive)
             image_s = self.declare('image_timeout_s', 2.0, 'Fail when no left image comes within this time after '

@@ -101,18 +101,20 @@ class EyeArmModel:
         pre, grasp = angles_to_postures(self.coder_.decode_angles(outputs))
         return pre, grasp, distance, unit
 
-    def shape_of(self, left_image):
+    def shape_of(self, left_image, colour='red'):
+        """Shape features of the ``colour`` object (the goal colour chooses the colour gate)."""
         self._check_fitted()
         image = np.asarray(left_image)
         width, height = self.image_settings_['image_size']
         if image.ndim != 3 or image.shape[:2] != (height, width):
             raise ValueError(f'left image is {image.shape[1] if image.ndim > 1 else "?"} x {image.shape[0]} px, '
                              f'the model was trained on {width} x {height} px images')
-        return shape_features(image, self.image_settings_['shape_threshold'])
+        return shape_features(image, self.image_settings_['shape_threshold'], colour)
 
-    def predict_postures(self, pan, tilt, left_image, offsets=None):
-        """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view."""
-        shape = self.shape_of(left_image)
+    def predict_postures(self, pan, tilt, left_image, offsets=None, colour='red'):
+        """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view of the
+        ``colour`` brick."""
+        shape = self.shape_of(left_image, colour)
         extra = None if offsets is None else np.asarray(offsets, dtype=float).reshape(1, -1)
         pre, grasp, distance, unit = self.recall(np.array([[pan, tilt]], dtype=float), shape[None], extra)
         return pre[0], grasp[0], float(distance[0]), int(unit[0])

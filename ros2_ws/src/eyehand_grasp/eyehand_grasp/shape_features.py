@@ -1,14 +1,20 @@
 """Shape pre-processing of the left camera image (paper, figure 4).
 
-red filter -> binomial filter -> four compass edge filters (0, 45, 90 and
-135 deg) -> threshold -> number of active edge pixels per orientation.
-The four counts are the shape part of the 60-d pattern; how they are
-distributed over the orientations tells the brick's orientation in the
-image.  The red brick is the only red object, so the red filter removes
-everything else.
+colour filter of the goal colour -> binomial filter -> four compass edge
+filters (0, 45, 90 and 135 deg) -> threshold -> number of active edge pixels
+per orientation. The four counts are the shape part of the 60-d pattern; how
+they are distributed over the orientations tells the brick's orientation in
+the image. The brick is the only object of its colour (red in the paper), so
+the colour filter removes everything else. The filter's colour gate is the
+foveation vision's (:class:`eyehand_foveation.vision.ColourGate`): the
+grasp node's ``target_colour`` chooses it.
 """
+import functools
+
 import cv2
 import numpy as np
+
+from eyehand_foveation.vision import ColourGate
 
 # 5x5 binomial kernel (rows of Pascal's triangle), normalised
 _BINOMIAL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16.0
@@ -22,37 +28,48 @@ _COMPASS = {
     135: np.array([[0, 3, 3], [-3, 0, 3], [-3, -3, 0]], dtype=np.float32),
 }
 ORIENTATIONS_DEG = tuple(_COMPASS)
+_REACH = len(_BINOMIAL) // 2   # pixels the binomial filter spreads an edge
 
 
-def red_filter(image_rgb):
-    """Redness in [0, 1]: how much the red channel exceeds the larger of green and blue."""
+@functools.lru_cache(maxsize=1)
+def _default_gate():
+    return ColourGate()
+
+
+def colour_filter(image_rgb, colour='red', gate=None):
+    """Strength of the goal colour in [0, 1]: each pixel's chroma (max - min of R, G, B) where the colour gate
+    accepts ``colour`` (``gate``: the foveation vision's default ColourGate), zero elsewhere. The gate's mask is
+    widened by the binomial filter's reach, so that the blended rim of the brick, too pale for the gate, still
+    shades its edges as it does the red filter's of the paper (for the red brick on the grey table, chroma is
+    its redness R - max(G, B), green and blue being equal there)."""
     image = np.asarray(image_rgb)
-    if image.ndim != 3 or image.shape[2] < 3:
-        raise ValueError(f'expected an RGB image of shape (h, w, 3), got shape {image.shape}')
-    rgb = image[..., :3].astype(np.float32)
-    if image.dtype == np.uint8:
-        rgb /= 255.0
-    return np.clip(rgb[..., 0] - np.maximum(rgb[..., 1], rgb[..., 2]), 0.0, 1.0)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise ValueError(f'expected an RGB uint8 image of shape (h, w, 3), got shape {image.shape} dtype {image.dtype}')
+    mask = (_default_gate() if gate is None else gate).mask(image, colour)
+    mask = cv2.dilate(mask, np.ones((2 * _REACH + 1, 2 * _REACH + 1), np.uint8))
+    rgb = image.astype(np.float32) / 255.0
+    chroma = rgb.max(axis=2) - rgb.min(axis=2)
+    return np.where(mask > 0, chroma, np.float32(0.0))
 
 
-def edge_maps(image_rgb):
-    """(4, h, w) absolute compass-filter responses of the smoothed red image."""
-    red = red_filter(image_rgb)
-    smooth = cv2.sepFilter2D(red, cv2.CV_32F, _BINOMIAL, _BINOMIAL, borderType=cv2.BORDER_REPLICATE)
+def edge_maps(image_rgb, colour='red', gate=None):
+    """(4, h, w) absolute compass-filter responses of the smoothed colour-filtered image."""
+    strength = colour_filter(image_rgb, colour, gate)
+    smooth = cv2.sepFilter2D(strength, cv2.CV_32F, _BINOMIAL, _BINOMIAL, borderType=cv2.BORDER_REPLICATE)
     return np.stack([np.abs(cv2.filter2D(smooth, cv2.CV_32F, k, borderType=cv2.BORDER_REPLICATE))
                      for k in _COMPASS.values()])
 
 
-def shape_features(image_rgb, threshold=1.5):
-    """Four orientation values (0, 45, 90, 135 deg) of an RGB image.
+def shape_features(image_rgb, threshold=1.5, colour='red', gate=None):
+    """Four orientation values (0, 45, 90, 135 deg) of the ``colour`` object in an RGB image.
 
     Pixels whose compass response exceeds ``threshold`` are the active edge
     pixels of that direction; the value is the summed response over them.
-    (A step edge answers 9 x its redness contrast in its own direction and
+    (A step edge answers 9 x its colour contrast in its own direction and
     6 x in the two neighbouring ones, so the ratios of the four sums vary
     smoothly with the edge angle; counting only the strongest direction per
     pixel would lose that and make 15 and 165 deg look alike.)  1.5 keeps
-    edges of a brick whose redness is at least about 0.2 after smoothing.
+    edges of a brick whose colour strength is at least about 0.2 after smoothing.
     """
-    maps = edge_maps(image_rgb)
+    maps = edge_maps(image_rgb, colour, gate)
     return np.where(maps > threshold, maps, 0.0).reshape(4, -1).sum(1).astype(float)
