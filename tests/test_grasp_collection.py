@@ -246,8 +246,8 @@ def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
 @pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])
 def test_bad_foveation_model_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, command):
     import importlib
-    module = {'collect_grasp': 'collection', 'train_grasp': 'training', 'eval_grasp': 'evaluation'}[command]
-    main = importlib.import_module(f'eyehand_grasp.{module}').main
+    module = {'collect_grasp': 'grasp_collection', 'train_grasp': 'grasp_training', 'eval_grasp': 'grasp_evaluation'}[command]
+    main = importlib.import_module(f'eyehand_experiments.{module}').main
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
     bad = tmp_path / 'damaged.npz'
     bad.write_bytes(b'not a zip file')

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from eyehand_common.seeds import generator
-from eyehand_description import config
+from eyehand_description import config, joints
 from eyehand_sim import robot_model as rm
 
 POS_TOL_M = 1e-5          # 0.01 mm
@@ -12,7 +12,7 @@ ANG_TOL_RAD = math.radians(0.01)
 
 
 def random_joints(rng, n):
-    return rng.uniform(rm.JOINT_LIMITS[:, 0], rm.JOINT_LIMITS[:, 1], size=(n, 6))
+    return rng.uniform(joints.JOINT_LIMITS[:, 0], joints.JOINT_LIMITS[:, 1], size=(n, 6))
 
 
 def test_forward_kinematics_shapes_and_zero_posture():
@@ -45,11 +45,11 @@ def test_ik_round_trip_over_1000_random_reachable_poses():
         sols = rm.inverse_kinematics(T[i])
         counts.append(len(sols))
         assert len(sols) >= 1
-        assert rm.within_limits(sols).all()
+        assert joints.within_limits(sols).all()
         dp, da = rm.pose_error(rm.forward_kinematics(sols), T[i])
         assert dp.max() < POS_TOL_M and da.max() < ANG_TOL_RAD, (i, dp.max(), da.max())
         # the posture that produced the pose is one of the solutions
-        assert np.min(np.max(np.abs(rm.wrap_angle(sols - q[i])), axis=1)) < 1e-7
+        assert np.min(np.max(np.abs(joints.wrap_angle(sols - q[i])), axis=1)) < 1e-7
     assert max(counts) == 8 and len(set(counts)) > 1  # limits cut some branches, not all
 
 
@@ -68,7 +68,7 @@ def test_ik_down_round_trip_and_several_branches_on_the_grasp_rectangle():
             assert dp.max() < POS_TOL_M and da.max() < ANG_TOL_RAD
             T = rm.forward_kinematics(sols)
             np.testing.assert_allclose(T[:, :3, 2], np.tile([0.0, 0.0, -1.0], (len(sols), 1)), atol=1e-9)
-            assert np.allclose(rm.wrap_angle(np.array([rm.grasp_yaw(t) for t in T]) - a + 1.0), 1.0)
+            assert np.allclose(joints.wrap_angle(np.array([rm.grasp_yaw(t) for t in T]) - a + 1.0), 1.0)
 
 
 def _numerical_ik(T_targets, starts, iterations=40):
@@ -98,17 +98,17 @@ def _numerical_ik(T_targets, starts, iterations=40):
         A = np.swapaxes(J, 1, 2) @ J + 1e-8 * np.eye(6)
         step = np.linalg.solve(A, (np.swapaxes(J, 1, 2) @ e[:, :, None]))[:, :, 0]
         step *= np.minimum(1.0, 1.0 / np.maximum(np.linalg.norm(step, axis=1, keepdims=True), 1e-12))
-        q = rm.wrap_angle(q + step)
+        q = joints.wrap_angle(q + step)
     dp, da = rm.pose_error(rm.forward_kinematics(q), target)
     ok = (dp < 1e-9) & (da < 1e-9)
     out = []
     for i in range(m):
         sel = slice(i * s, (i + 1) * s)
         qi = q[sel][ok[sel]]
-        qi = qi[rm.within_limits(qi)] if len(qi) else qi
+        qi = qi[joints.within_limits(qi)] if len(qi) else qi
         unique = []
         for cand in qi:
-            if not any(np.max(np.abs(rm.wrap_angle(cand - u))) < 1e-5 for u in unique):
+            if not any(np.max(np.abs(joints.wrap_angle(cand - u))) < 1e-5 for u in unique):
                 unique.append(cand)
         out.append(np.array(unique).reshape(-1, 6))
     return out
@@ -127,7 +127,7 @@ def test_solution_count_matches_brute_force_numerical_search():
         ana = rm.inverse_kinematics(T)
         assert len(num) == len(ana), (len(num), len(ana))
         for cand in num:
-            assert np.min(np.max(np.abs(rm.wrap_angle(ana - cand)), axis=1)) < 1e-5
+            assert np.min(np.max(np.abs(joints.wrap_angle(ana - cand)), axis=1)) < 1e-5
 
 
 def test_unreachable_pose_has_no_solution():
@@ -145,11 +145,11 @@ def test_grasp_pose_faces_down_with_closing_axis_at_yaw():
 
 
 def test_within_limits_and_home_posture():
-    assert rm.within_limits(np.array(config.ARM_HOME))
+    assert joints.within_limits(np.array(config.ARM_HOME))
     q = np.zeros((3, 6))
     q[1, 4] = math.radians(140)   # past the wrist-pitch limit
     q[2, 0] = -math.radians(175)
-    np.testing.assert_array_equal(rm.within_limits(q), [True, False, False])
+    np.testing.assert_array_equal(joints.within_limits(q), [True, False, False])
 
 
 def test_forward_kinematics_agrees_with_pybullet_link_poses():

@@ -20,7 +20,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from eyehand_common.images import from_image_msg
 from eyehand_common.interfaces import TOPICS, stamp_seconds
 from eyehand_msgs.msg import ArmControllerStatus, SceneRequest
-from eyehand_sim import config, robot_model
+from eyehand_description import config
+from eyehand_sim import robot_model
 from eyehand_sim.camera_model import StereoHead
 from eyehand_sim.sim_node import ARM_JOINTS, JOINT_STATE_NAMES
 

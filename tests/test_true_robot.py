@@ -8,7 +8,7 @@ import pytest
 pb = pytest.importorskip('pybullet')
 
 from eyehand_common.seeds import generator  # noqa: E402
-from eyehand_sim import config  # noqa: E402
+from eyehand_description import config  # noqa: E402
 from eyehand_sim import robot_model as rm  # noqa: E402
 from eyehand_sim.camera_model import EYES, StereoHead  # noqa: E402
 from eyehand_sim.true_robot import MAGNITUDES, TrueRobot  # noqa: E402

@@ -305,7 +305,8 @@ def test_a_bad_start_is_one_line(tmp_path):
 
 
 def test_forward_kinematics_of_the_urdf_match_the_robot_model():
-    from eyehand_sim import config, robot_model
+    from eyehand_description import config
+    from eyehand_sim import robot_model
     from eyehand_viz.robot import eyehand_robot
 
     robot = eyehand_robot()

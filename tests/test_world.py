@@ -6,7 +6,7 @@ import pytest
 
 pb = pytest.importorskip('pybullet')
 
-from eyehand_sim import config  # noqa: E402
+from eyehand_description import config  # noqa: E402
 from eyehand_sim import robot_model as rm  # noqa: E402
 from eyehand_sim.world import World  # noqa: E402
 

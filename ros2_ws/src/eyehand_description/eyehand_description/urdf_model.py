@@ -1,6 +1,6 @@
 """URDF of the arm and of the pan-tilt head, written from :mod:`eyehand_description.config`.
 
-The package ships the result in ``eyehand_sim/urdf/`` (what PyBullet and ROS
+The package ships the result in ``eyehand_description/urdf/`` (what PyBullet and ROS
 tools load); ``python -m eyehand_description.urdf_model`` rewrites those files after a
 change to the config, and a test checks that they are up to date.
 """
@@ -94,7 +94,7 @@ def arm_urdf():
     effort, vel = config.ARM_MAX_TORQUE, 2 * config.ARM_MAX_VELOCITY
     t, w, fl = config.FINGER_THICKNESS, config.FINGER_WIDTH, config.FINGER_LENGTH
     out = ['<?xml version="1.0"?>',
-           '<!-- Generated from eyehand_sim/config.py by "python -m eyehand_description.urdf_model"; do not edit. -->',
+           '<!-- Generated from eyehand_description/config.py by "python -m eyehand_description.urdf_model"; do not edit. -->',
            '<robot name="eyehand_arm">',
            _materials(('arm', config.ARM_RGBA), ('gripper', config.GRIPPER_RGBA)),
            _link('base_link', 20.0, [('cylinder', (config.PEDESTAL_RADIUS, ped_len), (0, 0, -ped_len / 2), (0, 0, 0))], 'arm'),
@@ -144,7 +144,7 @@ def head_urdf():
     half_pi = math.pi / 2
     housing = (0.04, 0.035, 0.035)
     out = ['<?xml version="1.0"?>',
-           '<!-- Generated from eyehand_sim/config.py by "python -m eyehand_description.urdf_model"; do not edit. -->',
+           '<!-- Generated from eyehand_description/config.py by "python -m eyehand_description.urdf_model"; do not edit. -->',
            '<robot name="eyehand_head">',
            _materials(('head', config.HEAD_RGBA)),
            _link('head_base_link', 10.0, [('cylinder', (config.HEAD_POST_RADIUS, post_len), (0, 0, post_top - post_len / 2), (0, 0, 0))], 'head'),

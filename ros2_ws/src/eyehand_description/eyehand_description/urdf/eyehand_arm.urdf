@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Generated from eyehand_sim/config.py by "python -m eyehand_sim.urdf_model"; do not edit. -->
+<!-- Generated from eyehand_description/config.py by "python -m eyehand_description.urdf_model"; do not edit. -->
 <robot name="eyehand_arm">
   <material name="arm"><color rgba="0.85 0.85 0.8 1"/></material>
   <material name="gripper"><color rgba="0.15 0.15 0.15 1"/></material>

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Generated from eyehand_sim/config.py by "python -m eyehand_sim.urdf_model"; do not edit. -->
+<!-- Generated from eyehand_description/config.py by "python -m eyehand_description.urdf_model"; do not edit. -->
 <robot name="eyehand_head">
   <material name="head"><color rgba="0.2 0.2 0.25 1"/></material>
   <link name="head_base_link">
