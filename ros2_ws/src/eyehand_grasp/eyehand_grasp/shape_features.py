@@ -9,6 +9,7 @@ the colour filter removes everything else. The filter's colour gate is the
 foveation vision's (:class:`eyehand_foveation.vision.ColourGate`): the
 grasp node's ``target_colour`` chooses it.
 """
+import copy
 import functools
 
 import cv2
@@ -38,15 +39,19 @@ def _default_gate():
 
 def colour_filter(image_rgb, colour='red', gate=None):
     """Strength of the goal colour in [0, 1]: each pixel's chroma (max - min of R, G, B) where the colour gate
-    accepts ``colour`` (``gate``: the foveation vision's default ColourGate), zero elsewhere. The gate's mask is
-    widened by the binomial filter's reach, so that the blended rim of the brick, too pale for the gate, still
-    shades its edges as it does the red filter's of the paper (for the red brick on the grey table, chroma is
-    its redness R - max(G, B), green and blue being equal there)."""
+    accepts ``colour`` (``gate``: the foveation vision's default ColourGate), zero elsewhere. Within the binomial
+    filter's reach of those pixels the gate's hue window alone decides (no saturation or value minimum), so that
+    the blended rim of the brick, too pale for the gate, still shades its edges as in the red filter of the paper
+    (for the red brick on the grey table, chroma is its redness R - max(G, B), green and blue being equal there),
+    while a neighbour of another colour stays out."""
     image = np.asarray(image_rgb)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f'expected an RGB uint8 image of shape (h, w, 3), got shape {image.shape} dtype {image.dtype}')
-    mask = (_default_gate() if gate is None else gate).mask(image, colour)
-    mask = cv2.dilate(mask, np.ones((2 * _REACH + 1, 2 * _REACH + 1), np.uint8))
+    gate = _default_gate() if gate is None else gate
+    near = cv2.dilate(gate.mask(image, colour), np.ones((2 * _REACH + 1, 2 * _REACH + 1), np.uint8))
+    hue_only = copy.copy(gate)
+    hue_only.min_saturation = hue_only.min_value = 0.0
+    mask = near & hue_only.mask(image, colour)
     rgb = image.astype(np.float32) / 255.0
     chroma = rgb.max(axis=2) - rgb.min(axis=2)
     return np.where(mask > 0, chroma, np.float32(0.0))
