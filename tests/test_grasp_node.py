@@ -471,15 +471,20 @@ def test_expire_ends_the_attempt_in_flight_and_replays_from_its_message(scene):
 def test_the_target_colour_chooses_the_shape_features_colour_gate(scene):
     """A green brick grasped with target_colour green is recalled as the red one with red (same pose)."""
     plans = {}
-    for colour, image in (('red', scene['image']), ('green', np.ascontiguousarray(scene['image'][..., [1, 0, 2]]))):
+    from test_grasp_shape_features import recoloured
+    from eyehand_foveation.vision import ColourGate
+    green = recoloured(scene['image'], ColourGate().hues_['green'])
+    for colour, image in (('red', scene['image']), ('green', green)):
         d = Driver(gn.GraspSequence(scene['model'], target_colour=colour))
         d.joints()
         d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt'], colour=colour))
         plans[colour] = dict(d.feed(gn.LEFT_IMAGE, left_image(d.t, image)))[gn.GRASP_PLAN]
-    np.testing.assert_allclose(plans['green'].grasp_posture, plans['red'].grasp_posture, atol=1e-9)
-    np.testing.assert_allclose(plans['green'].recall_distance, plans['red'].recall_distance, rtol=1e-6)
+    model = EyeArmModel.load(scene['model'])
+    np.testing.assert_allclose(model.shape_of(green, 'green'), model.shape_of(scene['image'], 'red'), rtol=0.01)
+    np.testing.assert_allclose(plans['green'].grasp_posture, plans['red'].grasp_posture, atol=0.01)
     d = Driver(gn.GraspSequence(scene['model'], target_colour='red'))   # the red gate sees no green brick
     d.joints()
     d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
-    d.feed(gn.LEFT_IMAGE, left_image(d.t, np.ascontiguousarray(scene['image'][..., [1, 0, 2]])))
+    d.feed(gn.LEFT_IMAGE, left_image(d.t, green))
     assert d.step.attempt['recall_distance'] != pytest.approx(plans['red'].recall_distance, rel=1e-3)
+    assert not model.shape_of(green, 'red').any()

@@ -2,6 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
+from eyehand_foveation.vision import ColourGate
 from eyehand_grasp.shape_features import colour_filter, shape_features
 
 
@@ -22,27 +23,57 @@ def test_red_filter_keeps_only_red():
     assert red[120, 160] > 0.7
     assert red[40, 45] == 0 and red[190, 270] == 0 and red[50, 275] == 0
     green = colour_filter(image, 'green')
-    assert green[40, 45] > 0.7 and green[120, 160] == 0
+    assert green[40, 45] > 0.6 and green[120, 160] == 0
+
+
+def recoloured(image, hue_deg):
+    """The image with its red pixels turned to ``hue_deg`` (HSV hue rotation; saturation and value kept)."""
+    hsv = cv2.cvtColor(image.astype(np.float32) / 255.0, cv2.COLOR_RGB2HSV)
+    red = (hsv[..., 1] > 0.02) & ((hsv[..., 0] < 30) | (hsv[..., 0] > 330))
+    hsv[..., 0] = np.where(red, (hsv[..., 0] + hue_deg) % 360.0, hsv[..., 0])
+    return np.clip(np.round(cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB) * 255.0), 0, 255).astype(np.uint8)
 
 
 def test_shape_features_follow_the_goal_colour():
     """A green brick seen with the goal colour green gives the features a red brick gives with red (the same
-    pose, the image recoloured by swapping red and green), and the red filter ignores the green brick."""
+    pose, the image recoloured), and the red filter ignores the green brick."""
     red_brick = _brick_image(30, colour=(220, 15, 15), clutter=False)
-    green_brick = np.ascontiguousarray(red_brick[..., [1, 0, 2]])
+    green_hue = ColourGate().hues_['green']
+    green_brick = recoloured(red_brick, green_hue)
     red = shape_features(red_brick, colour='red')
     assert red.sum() > 0
-    np.testing.assert_allclose(shape_features(green_brick, colour='green'), red, rtol=1e-6)
+    # the same measure turned round the colour circle: equal up to the recoloured image's rounding to uint8
+    np.testing.assert_allclose(shape_features(green_brick, colour='green'), red, rtol=0.01)
     assert shape_features(green_brick, colour='red').sum() == 0
     assert shape_features(red_brick, colour='green').sum() == 0
+    # exactly equal where the green of the palette is the red with two channels swapped
+    palette = {'red': (1.0, 0.0, 0.0, 1.0), 'green': (0.0, 1.0, 0.0, 1.0), 'blue': (0.0, 0.0, 1.0, 1.0)}
+    swapped = np.ascontiguousarray(red_brick[..., [1, 0, 2]])
+    gate = ColourGate(palette)
+    np.testing.assert_allclose(shape_features(swapped, colour='green', gate=gate),
+                               shape_features(red_brick, colour='red', gate=gate), rtol=1e-6)
     # with another object beside it, the goal colour picks which one is described
-    both = _brick_image(30, colour=(220, 15, 15), clutter=False)
+    both = red_brick.copy()
     box = cv2.boxPoints(((80, 60), (60, 20), 100.0)).astype(np.int32)
     cv2.fillConvexPoly(both, box, (15, 220, 15))
     np.testing.assert_allclose(shape_features(both, colour='red'), red, rtol=1e-6)
     assert np.abs(shape_features(both, colour='green') - red).sum() > 0.3 * red.sum()
     with pytest.raises(ValueError, match='unknown colour'):
         shape_features(red_brick, colour='scarlet')
+
+
+def test_the_red_filter_of_the_paper_is_the_red_case():
+    """For red the colour strength is the paper's red filter, R - max(G, B), near the gated pixels."""
+    image = _brick_image(20)
+    rng = np.random.default_rng(1)
+    noisy = np.clip(image + rng.normal(0, 3, image.shape), 0, 255).astype(np.uint8)
+    for im in (image, noisy):
+        rgb = im.astype(np.float32) / 255.0
+        redness = np.clip(rgb[..., 0] - np.maximum(rgb[..., 1], rgb[..., 2]), 0.0, 1.0)
+        strength = colour_filter(im, 'red')
+        near = strength > 0
+        assert near.sum() > 500
+        np.testing.assert_allclose(strength[near], redness[near], atol=1e-6)
 
 
 def test_features_distinguish_brick_orientations():

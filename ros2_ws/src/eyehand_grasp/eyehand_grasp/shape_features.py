@@ -9,7 +9,6 @@ the colour filter removes everything else. The filter's colour gate is the
 foveation vision's (:class:`eyehand_foveation.vision.ColourGate`): the
 grasp node's ``target_colour`` chooses it.
 """
-import copy
 import functools
 
 import cv2
@@ -38,23 +37,30 @@ def _default_gate():
 
 
 def colour_filter(image_rgb, colour='red', gate=None):
-    """Strength of the goal colour in [0, 1]: each pixel's chroma (max - min of R, G, B) where the colour gate
-    accepts ``colour`` (``gate``: the foveation vision's default ColourGate), zero elsewhere. Within the binomial
-    filter's reach of those pixels the gate's hue window alone decides (no saturation or value minimum), so that
-    the blended rim of the brick, too pale for the gate, still shades its edges as in the red filter of the paper
-    (for the red brick on the grey table, chroma is its redness R - max(G, B), green and blue being equal there),
-    while a neighbour of another colour stays out."""
+    """Strength of the goal colour in [0, 1], near where the colour gate accepts it (``gate``: the foveation
+    vision's default ColourGate), zero elsewhere. The strength is the pixel's chroma C (max - min of R, G, B)
+    times 1 - d / 60 deg, d the distance of its hue from the colour's palette hue: for red (hue 0) that is the red
+    filter of the paper, R - max(G, B), and for any hue the same measure turned round the colour circle. "Near"
+    is within the binomial filter's reach of the gate's mask, so that the blended rim of the brick, too pale for
+    the gate, still shades its edges while an object of another colour elsewhere adds nothing."""
     image = np.asarray(image_rgb)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f'expected an RGB uint8 image of shape (h, w, 3), got shape {image.shape} dtype {image.dtype}')
     gate = _default_gate() if gate is None else gate
-    near = cv2.dilate(gate.mask(image, colour), np.ones((2 * _REACH + 1, 2 * _REACH + 1), np.uint8))
-    hue_only = copy.copy(gate)
-    hue_only.min_saturation = hue_only.min_value = 0.0
-    mask = near & hue_only.mask(image, colour)
+    near = cv2.dilate(gate.mask(image, colour), np.ones((2 * _REACH + 1, 2 * _REACH + 1), np.uint8)) > 0
     rgb = image.astype(np.float32) / 255.0
-    chroma = rgb.max(axis=2) - rgb.min(axis=2)
-    return np.where(mask > 0, chroma, np.float32(0.0))
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    top, bottom = rgb.max(axis=2), rgb.min(axis=2)
+    chroma = top - bottom
+    hue = gate.hues_[colour]
+    if hue is None:     # an achromatic goal (white): its brightness where the gate accepts it
+        return np.where(near, bottom, np.float32(0.0))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        h = np.where(top == r, 60.0 * (g - b) / chroma,
+                     np.where(top == g, 60.0 * (b - r) / chroma + 120.0, 60.0 * (r - g) / chroma + 240.0))
+    d = np.abs((np.nan_to_num(h) - hue + 180.0) % 360.0 - 180.0).astype(np.float32)
+    strength = np.where(d == 0, chroma, chroma * np.clip(1.0 - d / np.float32(60.0), 0.0, 1.0))
+    return np.where(near & (chroma > 0), strength, np.float32(0.0)).astype(np.float32)
 
 
 def edge_maps(image_rgb, colour='red', gate=None):
