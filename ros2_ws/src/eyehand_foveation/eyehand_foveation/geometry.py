@@ -1,7 +1,8 @@
-"""Batched stereo-head geometry for mass data collection (the fast geometric path).
+"""The nominal stereo-head geometry, batched: the harness's geometric collection and evaluation use it, and
+the saccade loop's efference copy (the one run-time use in a learner, named in the README).
 
-The same pinhole model as ``eyehand_sim.camera_model.StereoHead`` (checked
-against it in the tests), written for arrays of gazes and points at once:
+The same pinhole model as the simulator's nominal ``StereoHead`` (checked
+against it in the tests), from eyehand_description's constants, written for arrays of gazes and points at once:
 pan about world z, tilt about the pan-rotated y (positive tilt looks
 down), both axes through ``HEAD_PIVOT_XYZ``; two parallel cameras
 ``STEREO_BASELINE`` apart along the head's y axis (left eye at +y) and

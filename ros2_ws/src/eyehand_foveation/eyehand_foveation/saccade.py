@@ -105,7 +105,8 @@ class SaccadeLoop:
         dp, dt, dv = (float(v[0]) for v in self.controller.saccade(pan, tilt, self.vergence, xl, xr, yl, yr))
         new_pan, new_tilt = (float(v) for v in clip_gaze(pan + dp, tilt + dt))
         # Efference copy: where the target should appear after the saccade (stereo depth from its
-        # disparity), the centre of the correlation search.
+        # disparity), the centre of the correlation search. The nominal head model: the one run-time use of
+        # camera geometry in the learners (README, "What the learners are told").
         point = self.geometry.triangulate(self.target.left, self.target.right, pan, tilt)
         self.predicted = (self.geometry.project(point, new_pan, new_tilt, 'left')[0],
                           self.geometry.project(point, new_pan, new_tilt, 'right')[0])

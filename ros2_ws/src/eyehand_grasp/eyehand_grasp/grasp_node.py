@@ -129,7 +129,6 @@ def joint_trajectory(postures, start, header, max_velocity=config.ARM_MAX_VELOCI
     return JointTrajectory(header=header, joint_names=list(config.ARM_JOINTS), points=points)
 
 
-
 class GraspSequence:
     """The grasp node's work as a core step (see :mod:`eyehand_common.replay`).
 
