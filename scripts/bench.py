@@ -482,7 +482,7 @@ def train_small_model(folder):
 
     _, sv = make_geometry()
     s = collect_geometric(150000, seed=5, progress=False)
-    fov = FoveationController(n_hidden=30, epochs=1000, random_state=0).fit(s['X'], s['Y'], sv)
+    fov = FoveationController(n_hidden=30, epochs=1000, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'])
     return str(fov.save(os.path.join(folder, 'foveation_controller.npz')))
 
 
@@ -1196,8 +1196,9 @@ def run_scaling(args, grasp):
         P = jittered(X, n, args.seed)
         rng = generator(args.seed, 'init')
         (ng, ng_s, _) = timed(lambda: NeuralGas(160, steps_per_sample=args.ng_steps, random_state=rng).fit(P))
-        mix = MixtureOfPPCA(160, 3, max_iter=min(args.em_iter, args.scaling_em_iter), tol=1e-5, random_state=rng)
-        (_, em_s, _) = timed(lambda: mix.fit(P, initial_means=ng.cluster_centers_))
+        mix = MixtureOfPPCA(160, 3, max_iter=min(args.em_iter, args.scaling_em_iter), tol=1e-5,
+                            means_init=ng.cluster_centers_, random_state=rng)
+        (_, em_s, _) = timed(lambda: mix.fit(P))
         out['fit_patterns'].append({'patterns': n, 'resampled': n > len(X), 'neural_gas_s': ng_s, 'em_s': em_s,
                                     'em_iterations': int(mix.n_iter_), 'em_s_per_iteration': em_s / max(mix.n_iter_, 1),
                                     'seconds': ng_s + em_s})

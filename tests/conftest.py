@@ -43,7 +43,7 @@ def models(tmp_path_factory):
     folder = tmp_path_factory.mktemp('graph_models')
     _, sv = make_geometry()
     s = collect_geometric(150000, seed=5, progress=False)
-    fov = FoveationController(n_hidden=30, epochs=1000, random_state=0).fit(s['X'], s['Y'], sv)
+    fov = FoveationController(n_hidden=30, epochs=1000, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'])
     fov_path = fov.save(folder / 'foveation_controller.npz')
     data = collect_patterns(GRASP_PATTERNS, seed=5, camera='foveated', progress=False)
     grasp_path = train(data, units=GRASP_UNITS, components=3, seed=5, ng_steps_per_sample=20,

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from scipy.optimize import minimize
+from sklearn.exceptions import NotFittedError
 
 from eyehand_grasp.abstract_rnn import AbstractRNN
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
@@ -93,7 +94,7 @@ def test_same_seed_same_model():
 
 
 def test_errors():
-    with pytest.raises(RuntimeError, match='not fitted'):
+    with pytest.raises(NotFittedError):
         AbstractRNN([0]).recall(np.zeros((1, 1)))
     X = _two_branches(np.random.default_rng(5), n=100)
     rnn = AbstractRNN([0], n_units=4, n_principal=1, random_state=0).fit(X)

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 
 from eyehand_grasp.coding import PatternCoder, PopulationCode
 
@@ -61,5 +62,5 @@ def test_pattern_coder_60_dims_unit_variance_and_round_trip():
 
 
 def test_pattern_coder_unfitted_is_a_clear_error():
-    with pytest.raises(RuntimeError, match='not fitted'):
+    with pytest.raises(NotFittedError):
         PatternCoder().encode(np.zeros((1, 14)), np.zeros((1, 4)))

@@ -19,7 +19,7 @@ def small_model():
     """A small controller trained quickly (40,000 movements, 800 epochs)."""
     _, sv = make_geometry()
     s = collect_geometric(40000, seed=11, progress=False)
-    return FoveationController(n_hidden=30, epochs=800, random_state=0).fit(s['X'], s['Y'], sv)
+    return FoveationController(n_hidden=30, epochs=800, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'])
 
 
 def test_batched_geometry_matches_the_simulator_camera_model(geometry):
@@ -104,7 +104,7 @@ def test_evaluation_summary_and_untrained_guess_fails(small_model):
     # A controller fitted to zero saccades never moves: only lucky starts succeed.
     _, sv = make_geometry()
     X = np.random.default_rng(0).normal(size=(50, 6))
-    lazy = FoveationController(n_hidden=3, epochs=5, random_state=0).fit(X, np.zeros((50, 3)), sv)
+    lazy = FoveationController(n_hidden=3, epochs=5, random_state=0, vergence_geometry=sv).fit(X, np.zeros((50, 3)))
     lazy_summary, _ = evaluate(lazy, trials=20, region=0.01, seed=2, objects=30, geometric=True, progress=False)
     assert lazy_summary['successes'] <= 2
 
@@ -145,19 +145,19 @@ def test_refinement_removes_a_controller_bias(geometry):
     command reaches 0..1.25 of the way to the target, whose mean 0.625 then becomes the new gain, ..."""
     geom, sv = geometry
     s = collect_geometric(40000, seed=11, progress=False)
-    model = FoveationController(n_hidden=30, epochs=600, random_state=0).fit(s['X'], s['Y'] * [0.5, 0.5, 1.0], sv)
+    model = FoveationController(n_hidden=30, epochs=600, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'] * [0.5, 0.5, 1.0])
     gains = [_gain(model, geom, sv)]
     assert abs(gains[0] - 0.5) < 0.08
     biased = model
     for r in range(3):
         extra = collect_geometric(40000, seed=12 + r, controller=model, noise=1.5, stream='refine', progress=False)
-        model = FoveationController(n_hidden=30, epochs=600, random_state=0).fit(extra['X'], extra['Y'], sv)
+        model = FoveationController(n_hidden=30, epochs=600, random_state=0, vergence_geometry=sv).fit(extra['X'], extra['Y'])
         gains.append(_gain(model, geom, sv))
     assert gains[1] > gains[0] + 0.07 and gains[2] > gains[1] + 0.07, gains
     assert abs(gains[-1] - 1.0) < 0.1, gains
     # with noise too small to reach past the target the bias stays
     timid = collect_geometric(40000, seed=12, controller=biased, noise=0.2, stream='refine', progress=False)
-    kept = FoveationController(n_hidden=30, epochs=600, random_state=0).fit(timid['X'], timid['Y'], sv)
+    kept = FoveationController(n_hidden=30, epochs=600, random_state=0, vergence_geometry=sv).fit(timid['X'], timid['Y'])
     assert _gain(kept, geom, sv) < 0.65
 
 

@@ -35,7 +35,7 @@ def _sub(node, name, callback):
 def model_path(tmp_path_factory):
     _, sv = make_geometry()
     s = collect_geometric(40000, seed=31, progress=False)
-    model = FoveationController(n_hidden=30, epochs=800, random_state=0).fit(s['X'], s['Y'], sv)
+    model = FoveationController(n_hidden=30, epochs=800, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'])
     return str(model.save(tmp_path_factory.mktemp('fov') / 'fov.npz'))
 
 

@@ -9,6 +9,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 
 from eyehand_common.io import ModelFileError
 from eyehand_grasp.collection import collect_patterns
@@ -96,5 +97,5 @@ def test_predict_postures_save_load_and_image_checks(small_sets, tmp_path):
     with pytest.raises(ModelFileError, match='m.npz'):
         from eyehand_grasp.collection import load_patterns
         load_patterns(path)
-    with pytest.raises(RuntimeError, match='not fitted'):
+    with pytest.raises(NotFittedError):
         EyeArmModel().predict_postures(0.0, 0.0, image)

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 
 from eyehand_grasp.mppca import MixtureOfPPCA
 
@@ -31,7 +32,7 @@ def test_planted_low_dimensional_mixture_is_recovered():
     rng = np.random.default_rng(4)
     means, bases, X = _planted(rng)
     start = means + rng.normal(0, 2.0, means.shape)
-    m = MixtureOfPPCA(3, 2, max_iter=200, min_variance=1e-6).fit(X, initial_means=start)
+    m = MixtureOfPPCA(3, 2, max_iter=200, min_variance=1e-6, means_init=start).fit(X)
     order = np.linalg.norm(means[:, None] - m.means_[None], axis=-1).argmin(1)
     assert sorted(order) == [0, 1, 2]
     for j, u in enumerate(order):
@@ -59,6 +60,6 @@ def test_errors():
     with pytest.raises(ValueError, match='n_principal'):
         MixtureOfPPCA(2, 5).fit(np.zeros((10, 5)))
     with pytest.raises(ValueError, match=r'shape \(3, 4\), expected \(2, 4\)'):
-        MixtureOfPPCA(2, 1).fit(np.random.default_rng(0).normal(size=(10, 4)), initial_means=np.zeros((3, 4)))
-    with pytest.raises(RuntimeError, match='not fitted'):
+        MixtureOfPPCA(2, 1, means_init=np.zeros((3, 4))).fit(np.random.default_rng(0).normal(size=(10, 4)))
+    with pytest.raises(NotFittedError):
         MixtureOfPPCA(2, 1).score(np.zeros((1, 4)))

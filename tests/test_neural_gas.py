@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 
 from eyehand_grasp.neural_gas import NeuralGas
 
@@ -41,5 +42,5 @@ def test_errors():
     ng = NeuralGas(3, steps_per_sample=1, random_state=0).fit(np.random.default_rng(0).normal(size=(20, 4)))
     with pytest.raises(ValueError, match='got 3 features, expected 4'):
         ng.predict(np.zeros((1, 3)))
-    with pytest.raises(RuntimeError, match='not fitted'):
+    with pytest.raises(NotFittedError):
         NeuralGas(3).predict(np.zeros((1, 3)))

@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 
 from eyehand_common.io import ModelFileError, save_npz
-from eyehand_foveation.rprop import NotFittedError, RpropMLP
+from eyehand_foveation.rprop import RpropMLP
 
 
 def _smooth_problem(n=2000, seed=0):

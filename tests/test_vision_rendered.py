@@ -65,7 +65,7 @@ def test_rendered_and_geometric_collection_agree_within_one_pixel(world):
 def test_short_closed_loop_foveation_on_rendered_images(world):
     _, sv = make_geometry()
     samples = collect_geometric(40000, seed=21, progress=False)
-    model = FoveationController(n_hidden=30, epochs=800, random_state=0).fit(samples['X'], samples['Y'], sv)
+    model = FoveationController(n_hidden=30, epochs=800, random_state=0, vergence_geometry=sv).fit(samples['X'], samples['Y'])
     runner = RenderedFoveation(model, num_objects=30, world=world)
     rng = np.random.default_rng(9)
     results = [runner.trial(int(rng.integers(1000)), rng, 0.01) for _ in range(6)]
@@ -111,7 +111,7 @@ def test_rendered_foveation_on_a_true_robot_moves_the_head_by_commands_and_judge
     from eyehand_sim.true_robot import TrueRobot
     _, sv = make_geometry()
     samples = collect_geometric(40000, seed=21, progress=False)
-    model = FoveationController(n_hidden=30, epochs=800, random_state=0).fit(samples['X'], samples['Y'], sv)
+    model = FoveationController(n_hidden=30, epochs=800, random_state=0, vergence_geometry=sv).fit(samples['X'], samples['Y'])
     robot = TrueRobot.draw(0)
     world = World(gui=False, seed=3, num_objects=30, robot=robot)
     try:

@@ -9,6 +9,9 @@ import os
 
 import numpy as np
 
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
+
 from eyehand_common.io import ModelFileError, load_npz, save_npz
 
 from .rprop import RpropMLP
@@ -42,35 +45,42 @@ def controller_inputs(pan, tilt, vergence, x_left, x_right, y_left, y_right):
     return np.stack([c.ravel() for c in cols], axis=1)
 
 
-class FoveationController:
-    """The MLP plus the software-vergence geometry it was trained with."""
+class FoveationController(BaseEstimator):
+    """The MLP plus the software-vergence geometry (``SoftwareVergence``) of its input images.
 
-    def __init__(self, n_hidden=30, epochs=12000, variant='irprop+', random_state=None, progress=False):
+    With ``warm_start=True`` a fitted controller continues training from its weights.
+    """
+
+    def __init__(self, vergence_geometry=None, n_hidden=30, epochs=12000, variant='irprop+', random_state=None,
+                 progress=False, warm_start=False):
+        self.vergence_geometry = vergence_geometry
         self.n_hidden = n_hidden
         self.epochs = epochs
         self.variant = variant
         self.random_state = random_state
         self.progress = progress
+        self.warm_start = warm_start
 
-    def fit(self, X, y, vergence_geometry, warm_start=False):
+    def fit(self, X, y):
+        if self.vergence_geometry is None:
+            raise ValueError('FoveationController needs vergence_geometry (the SoftwareVergence of its input '
+                             'images) to be fitted')
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != len(INPUT_NAMES):
             raise ValueError(f'got {X.shape[-1] if X.ndim else 0} features, expected {len(INPUT_NAMES)}')
-        if warm_start and hasattr(self, 'mlp_'):
-            self.mlp_.epochs = self.epochs
-            self.mlp_.progress = self.progress
-            self.mlp_.fit(X, y, warm_start=True)
+        if self.warm_start and hasattr(self, 'mlp_'):
+            self.mlp_.set_params(epochs=self.epochs, progress=self.progress, warm_start=True)
+            self.mlp_.fit(X, y)
         else:
             self.mlp_ = RpropMLP(n_hidden=self.n_hidden, epochs=self.epochs, variant=self.variant,
                                  random_state=self.random_state, progress=self.progress).fit(X, y)
-        self.vergence_geometry_ = vergence_geometry
+        self.vergence_geometry_ = self.vergence_geometry
         self.info_ = {'training_error': self.mlp_.training_error_, 'epochs': self.mlp_.n_epochs_,
                       'training_time_s': self.mlp_.training_time_s_, 'samples': len(X)}
         return self
 
     def _check_fitted(self):
-        if not hasattr(self, 'mlp_'):
-            raise RuntimeError('this FoveationController is not fitted yet: call fit or load a model first')
+        check_is_fitted(self, 'mlp_')
 
     def predict(self, X):
         self._check_fitted()
@@ -106,7 +116,7 @@ class FoveationController:
         except (KeyError, ValueError, TypeError, IndexError, OverflowError) as exc:
             raise ModelFileError(f'{path}: damaged {KIND!r} file ({" ".join(str(exc).split())[:80]}); make a good '
                                  f'one with: {remedy}') from None
-        model = cls(n_hidden=mlp.W1_.shape[1])
+        model = cls(vergence_geometry=geometry, n_hidden=mlp.W1_.shape[1])
         model.mlp_ = mlp
         model.vergence_geometry_ = geometry
         model.info_ = {k[5:]: arrays[k].item() if arrays[k].ndim == 0 else arrays[k]

@@ -12,6 +12,8 @@ weights.
 import time
 
 import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
 from tqdm import tqdm
 
 from eyehand_common.io import load_npz, save_npz
@@ -22,11 +24,7 @@ _CHUNK = 4096
 _STATE = ('x_mean_', 'x_scale_', 'y_mean_', 'y_scale_', 'W1_', 'b1_', 'W2_', 'b2_')
 
 
-class NotFittedError(RuntimeError):
-    pass
-
-
-class RpropMLP:
+class RpropMLP(BaseEstimator):
     """``n_inputs`` -> ``n_hidden`` tanh -> ``n_outputs`` linear, fit by Rprop.
 
     The error minimised is the mean squared error on standardised outputs,
@@ -35,7 +33,7 @@ class RpropMLP:
 
     def __init__(self, n_hidden=30, epochs=12000, variant='irprop+', eta_plus=1.2, eta_minus=0.5,
                  delta_init=0.01, delta_min=1e-8, delta_max=1.0, tol=0.0, random_state=None,
-                 dtype='float32', progress=False):
+                 dtype='float32', progress=False, warm_start=False):
         self.n_hidden = n_hidden
         self.epochs = epochs
         self.variant = variant
@@ -48,11 +46,11 @@ class RpropMLP:
         self.random_state = random_state
         self.dtype = dtype
         self.progress = progress
+        self.warm_start = warm_start
 
     # -- shapes and state -------------------------------------------------
     def _check_fitted(self):
-        if not hasattr(self, 'W1_'):
-            raise NotFittedError('this RpropMLP is not fitted yet: call fit(X, y) or load a model first')
+        check_is_fitted(self, 'W1_')
 
     def _check_X(self, X, n_expected=None):
         X = np.asarray(X, dtype=float)
@@ -131,12 +129,13 @@ class RpropMLP:
         b2 = np.zeros(n_out)
         return np.concatenate([W1.ravel(), b1, W2.ravel(), b2])
 
-    def fit(self, X, y, warm_start=False):
+    def fit(self, X, y):
         """Train on ``X`` (n, n_inputs) and ``y`` (n, n_outputs); returns ``self``.
 
         With ``warm_start=True`` a fitted network continues from its weights
         and keeps its scaling.
         """
+        warm_start = self.warm_start
         if self.variant not in VARIANTS:
             raise ValueError(f'unknown Rprop variant {self.variant!r}; one of {", ".join(VARIANTS)}')
         if int(self.n_hidden) < 1 or int(self.epochs) < 0:

@@ -55,7 +55,8 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
         model.info_['epochs'] = base_epochs
     else:
         model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant,
-                                    random_state=generator(seed, 'init'), progress=progress).fit(X, Y, sv)
+                                    random_state=generator(seed, 'init'), progress=progress,
+                                    vergence_geometry=sv).fit(X, Y)
         log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
             f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
     rounds = []
@@ -65,9 +66,8 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
                         noise=refine_noise, stream='refine', progress=progress)
         X = np.concatenate([X, extra['X']])
         Y = np.concatenate([Y, extra['Y']])
-        model.epochs = refine_epochs or epochs
-        model.progress = progress
-        model.fit(X, Y, sv, warm_start=True)
+        model.set_params(epochs=refine_epochs or epochs, progress=progress, warm_start=True, vergence_geometry=sv)
+        model.fit(X, Y)
         total_epochs += model.info_['epochs']
         rounds.append({'round': r + 1, 'new_samples': len(extra['X']), 'samples': len(X),
                        'training_error': model.info_['training_error']})

@@ -33,6 +33,8 @@ C_j,OI C_j,II^-1 are computed once after fitting; recall is vectorised over
 units and queries.
 """
 import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
 
 from eyehand_common.seeds import check_random_state
 
@@ -40,7 +42,7 @@ from .mppca import MixtureOfPPCA
 from .neural_gas import NeuralGas
 
 
-class AbstractRNN:
+class AbstractRNN(BaseEstimator):
     """Neural Gas + mixture of PPCA + recall with ``input_columns`` clamped.
 
     ``input_columns`` are the pattern columns that are clamped in recall
@@ -67,8 +69,8 @@ class AbstractRNN:
         self.neural_gas_ = NeuralGas(self.n_units, steps_per_sample=self.ng_steps_per_sample,
                                      random_state=rng).fit(X)
         self.mixture_ = MixtureOfPPCA(self.n_units, self.n_principal, max_iter=self.em_max_iter, tol=self.em_tol,
-                                      min_variance=self.min_variance, random_state=rng)
-        self.mixture_.fit(X, initial_means=self.neural_gas_.cluster_centers_)
+                                      min_variance=self.min_variance, means_init=self.neural_gas_.cluster_centers_,
+                                      random_state=rng).fit(X)
         self._set_density(self.mixture_.means_, self.mixture_.components_, self.mixture_.eigenvalues_,
                           self.mixture_.noise_variance_)
         return self
@@ -104,8 +106,7 @@ class AbstractRNN:
         self._energy_offset = (gc * c).sum(1) + self.log_det_
 
     def _check_queries(self, query_inputs):
-        if not hasattr(self, 'input_precision_'):
-            raise RuntimeError('AbstractRNN is not fitted yet; call fit(X) first')
+        check_is_fitted(self, 'input_precision_')
         Q = np.asarray(query_inputs, dtype=float)
         if Q.ndim == 1:
             Q = Q[None]
@@ -156,8 +157,7 @@ class AbstractRNN:
 
     # -- persistence (arrays for eyehand_common.io) ----------------------
     def to_arrays(self, prefix='rnn_'):
-        if not hasattr(self, 'means_'):
-            raise RuntimeError('AbstractRNN is not fitted yet; nothing to save')
+        check_is_fitted(self, 'means_')
         return {prefix + 'input_columns': self.input_columns_, prefix + 'means': self.means_,
                 prefix + 'components': self.components_, prefix + 'eigenvalues': self.eigenvalues_,
                 prefix + 'noise_variance': self.noise_variance_}

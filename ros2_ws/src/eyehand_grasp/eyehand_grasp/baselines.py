@@ -15,14 +15,16 @@ the output dimensions, like :meth:`AbstractRNN.predict`.
 """
 import numpy as np
 from scipy.special import logsumexp
+from sklearn.base import BaseEstimator
 from sklearn.mixture import GaussianMixture
 from sklearn.neighbors import KDTree
 from sklearn.neural_network import MLPRegressor
+from sklearn.utils.validation import check_is_fitted
 
 from eyehand_common.seeds import check_random_state
 
 
-class _Partitioned:
+class _Partitioned(BaseEstimator):
     def _split(self, X):
         X = np.asarray(X, dtype=float)
         if X.ndim != 2:
@@ -36,8 +38,7 @@ class _Partitioned:
         return X[:, inputs], X[:, self.output_columns_]
 
     def _check_queries(self, Q):
-        if not hasattr(self, 'input_columns_'):
-            raise RuntimeError(f'{type(self).__name__} is not fitted yet; call fit(X) first')
+        check_is_fitted(self, 'input_columns_')
         Q = np.asarray(Q, dtype=float)
         if Q.ndim == 1:
             Q = Q[None]

@@ -34,6 +34,8 @@ the 60 dimensions is then divided by its standard deviation over the
 training patterns (``scale_``), as in the paper.
 """
 import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
 
 NEURONS_PER_VARIABLE = 4
 
@@ -109,7 +111,7 @@ class PopulationCode:
         return values
 
 
-class PatternCoder:
+class PatternCoder(BaseEstimator):
     """The 60-d pattern: 14 coded variables (56 values) + 4 shape values, unit variance.
 
     Column layout of the raw variables (``fit``/``encode`` input, n x (14 + n_extra)):
@@ -161,8 +163,7 @@ class PatternCoder:
         return self
 
     def _check_fitted(self):
-        if not hasattr(self, 'scale_'):
-            raise RuntimeError('PatternCoder is not fitted yet; call fit(variables, shape) first')
+        check_is_fitted(self, 'scale_')
 
     def _raw(self, variables, shape):
         return np.hstack([self.code_.encode(variables), shape])

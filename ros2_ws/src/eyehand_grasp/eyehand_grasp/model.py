@@ -22,6 +22,8 @@ import json
 import os
 
 import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
 
 from eyehand_common.io import ModelFileError, load_npz, save_npz
 from eyehand_common.seeds import check_random_state
@@ -59,7 +61,7 @@ def pattern_variables(data, offset_inputs=False):
     return np.hstack(columns)
 
 
-class EyeArmModel:
+class EyeArmModel(BaseEstimator):
     def __init__(self, n_units=160, n_principal=3, ng_steps_per_sample=20, em_max_iter=100, em_tol=1e-5,
                  min_variance=1e-4, offset_inputs=False, random_state=None):
         self.n_units = n_units
@@ -87,8 +89,7 @@ class EyeArmModel:
         return self
 
     def _check_fitted(self):
-        if not hasattr(self, 'rnn_'):
-            raise RuntimeError('EyeArmModel is not fitted yet; call fit(data) or EyeArmModel.load(path)')
+        check_is_fitted(self, 'rnn_')
 
     def query_inputs(self, pan_tilt, shape, offsets=None):
         self._check_fitted()
@@ -97,7 +98,8 @@ class EyeArmModel:
     def recall(self, pan_tilt, shape, offsets=None):
         """Batched recall: (n, 2) pan/tilt, (n, 4) shape (and (n, 4) target offsets for a model with offset
         inputs) -> pre-grasp (n, 6), grasp (n, 6), distance, unit."""
-        outputs, distance, unit = self.rnn_.recall(self.query_inputs(pan_tilt, shape, offsets))
+        queries = self.query_inputs(pan_tilt, shape, offsets)
+        outputs, distance, unit = self.rnn_.recall(queries)
         pre, grasp = angles_to_postures(self.coder_.decode_angles(outputs))
         return pre, grasp, distance, unit
 

@@ -27,27 +27,30 @@ abstract RNN): each pattern is assigned to its nearest centre and every
 unit's PPCA is fitted to its patterns around that centre.
 """
 import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
 
 from eyehand_common.seeds import check_random_state
 
 _LOG_2PI = np.log(2 * np.pi)
 
 
-class MixtureOfPPCA:
+class MixtureOfPPCA(BaseEstimator):
     def __init__(self, n_components=160, n_principal=3, max_iter=100, tol=1e-5, min_variance=1e-4,
-                 random_state=None):
+                 means_init=None, random_state=None):
         self.n_components = n_components
         self.n_principal = n_principal
         self.max_iter = max_iter
         self.tol = tol
         self.min_variance = min_variance
+        self.means_init = means_init
         self.random_state = random_state
 
     # -- fitting ---------------------------------------------------------
-    def fit(self, X, initial_means=None):
-        """Fit to patterns ``X`` (n, d), starting from ``initial_means`` (K, d).
+    def fit(self, X):
+        """Fit to patterns ``X`` (n, d), starting from ``means_init`` (K, d).
 
-        Without ``initial_means`` the start is ``n_components`` patterns drawn
+        Without ``means_init`` the start is ``n_components`` patterns drawn
         at random (``random_state``).
         """
         X = np.asarray(X, dtype=float)
@@ -56,6 +59,7 @@ class MixtureOfPPCA:
         n, d = X.shape
         if not 0 < self.n_principal < d:
             raise ValueError(f'n_principal must be in 1..{d - 1} for {d} features, got {self.n_principal}')
+        initial_means = self.means_init
         if initial_means is None:
             rng = check_random_state(self.random_state)
             if n < self.n_components:
@@ -63,7 +67,7 @@ class MixtureOfPPCA:
             initial_means = X[rng.choice(n, self.n_components, replace=False)]
         means = np.array(initial_means, dtype=float)
         if means.shape != (self.n_components, d):
-            raise ValueError(f'initial_means has shape {means.shape}, expected ({self.n_components}, {d})')
+            raise ValueError(f'means_init has shape {means.shape}, expected ({self.n_components}, {d})')
         self.n_features_in_ = d
         d2 = _chunked_sq_dist(X, means)
         resp = np.zeros((n, self.n_components))
@@ -110,8 +114,7 @@ class MixtureOfPPCA:
         self.noise_variance_ = s2
 
     def _check(self, X):
-        if not hasattr(self, 'means_'):
-            raise RuntimeError('MixtureOfPPCA is not fitted yet; call fit(X) first')
+        check_is_fitted(self, 'means_')
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None]

@@ -9,11 +9,13 @@ with eps(t) = eps_i (eps_f / eps_i)^(t / t_max) and
 lambda(t) = lambda_i (lambda_f / lambda_i)^(t / t_max).
 """
 import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
 
 from eyehand_common.seeds import check_random_state
 
 
-class NeuralGas:
+class NeuralGas(BaseEstimator):
     """Online Neural Gas.
 
     ``max_steps`` defaults to ``steps_per_sample`` x the number of patterns;
@@ -61,8 +63,7 @@ class NeuralGas:
         return self
 
     def _check(self, X):
-        if not hasattr(self, 'cluster_centers_'):
-            raise RuntimeError('NeuralGas is not fitted yet; call fit(X) first')
+        check_is_fitted(self, 'cluster_centers_')
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_features_in_:
             raise ValueError(f'got {X.shape[-1]} features, expected {self.n_features_in_}')
