@@ -142,6 +142,43 @@ def watcher(ros):
         reader.join(timeout=5)
 
 
+def _shared_memory_segments(pid):
+    """Sizes of the Fast DDS shared-memory segments process ``pid`` has mapped (not its ports)."""
+    sizes = {}
+    with open(f'/proc/{pid}/maps') as f:
+        for line in f:
+            path = line.split()[-1]
+            if path.startswith('/dev/shm/fastrtps_') and '_port' not in path and os.path.exists(path):
+                sizes[path] = os.path.getsize(path)
+    return sorted(sizes.values())
+
+
+def test_sim_node_takes_a_shared_memory_segment_that_holds_seconds_of_images(watcher):
+    """Fast DDS's default segment (512 KiB) holds two 320x240 stereo images. A reader busy with a sample holds
+    its buffer, so with a few subscribers kept from running on a loaded machine sim_node's next write, even
+    of /clock, waited for one: a fault catalogue run caught physics in ``publish`` 45 ms and more (the
+    /joint_states gaps of 57-120 ms). sim_node's own profile (fastdds_profile.xml) makes it 16 MiB."""
+    assert any('16 MiB shared-memory segment' in line for line in watcher.stderr), ''.join(watcher.stderr[-20:])
+    sizes = _shared_memory_segments(watcher.proc.pid)
+    assert sizes and max(sizes) >= 16 * 2**20, sizes
+
+
+def test_the_middleware_profile_yields_to_the_users_own(tmp_path):
+    from eyehand_sim.sim_node import FASTDDS_PROFILE, middleware_profile
+
+    env = {}
+    assert middleware_profile(env, cwd='/nonexistent')[0] == FASTDDS_PROFILE
+    assert env == {'FASTRTPS_DEFAULT_PROFILES_FILE': FASTDDS_PROFILE} and os.path.exists(FASTDDS_PROFILE)
+    for mine in ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}, {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'},
+                 {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}):
+        env = dict(mine)
+        profile, note = middleware_profile(env, cwd='/nonexistent')
+        assert profile is None and env == mine and note
+    (tmp_path / 'DEFAULT_FASTRTPS_PROFILES.xml').write_text('<dds/>')
+    env = {}
+    assert middleware_profile(env, cwd=str(tmp_path))[0] is None and env == {}
+
+
 def _trajectory(sec, postures, dt=0.01):
     points = [JointTrajectoryPoint(positions=[float(v) for v in q],
                                    time_from_start=Duration(sec=int((k + 1) * dt),

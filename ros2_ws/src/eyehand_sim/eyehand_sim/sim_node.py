@@ -104,9 +104,19 @@ description and range. The rates, speeds and tolerances can be set while
 the node runs (``ros2 param set``) and take effect at once; image size,
 physics rate, seed, num_objects, robot_seed and gui are read-only. ``use_sim_time`` is
 refused: the node is the clock.
+
+Middleware: on Fast DDS (Jazzy's default) the node's participant takes
+``fastdds_profile.xml`` beside this module: Fast DDS's own transports with a
+16 MiB shared-memory segment instead of 512 KiB (two stereo images), so that
+image subscribers busy on a loaded machine never make a write wait for a free
+buffer (physics, /clock and /joint_states stalled 57-120 ms). A Fast DDS
+configuration of your own (FASTRTPS_DEFAULT_PROFILES_FILE,
+FASTDDS_BUILTIN_TRANSPORTS, DEFAULT_FASTRTPS_PROFILES.xml in the working
+directory) is kept; the start-up log says which applies.
 """
 import array
 import dataclasses
+import functools
 import gc
 import math
 import os
@@ -561,8 +571,9 @@ class PendingTrajectory:
 class SimNode(EyehandNode):
     """The world as an rclpy node (see the module docstring)."""
 
-    def __init__(self):
+    def __init__(self, middleware_note=''):
         super().__init__('sim_node')
+        self.middleware_note = middleware_note
         self.world = None
         self.renderer = None
         steps_per_s = 1.0 / config.TIME_STEP
@@ -683,6 +694,8 @@ class SimNode(EyehandNode):
         self.get_logger().info(
             f'{self.world.head.width}x{self.world.head.height} images at {self.param("image_rate_hz"):g} Hz, '
             f'physics at {self.physics_rate_hz:g} steps/s, scene seed {self.seed}, {self.num_objects} objects')
+        if self.middleware_note:
+            self.get_logger().info(self.middleware_note)
         for line in self.world.robot.describe().splitlines():
             self.get_logger().info(line)
         if self.world.lighting is not None:
@@ -1078,8 +1091,33 @@ class SimNode(EyehandNode):
         return super().destroy_node()
 
 
+FASTDDS_PROFILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'fastdds_profile.xml')
+FASTDDS_SETTINGS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_BUILTIN_TRANSPORTS')
+
+
+def middleware_profile(environ=os.environ, cwd='.'):
+    """The Fast DDS profile sim_node's participant takes (set in ``environ`` before rclpy starts), and why.
+
+    Its 16 MiB shared-memory segment (fastdds_profile.xml) keeps a slow image subscriber from stalling
+    physics; a Fast DDS configuration of the user's own (FASTRTPS_DEFAULT_PROFILES_FILE,
+    FASTDDS_BUILTIN_TRANSPORTS, DEFAULT_FASTRTPS_PROFILES.xml in the working directory) or another
+    middleware is left alone."""
+    rmw = environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp'
+    if rmw != 'rmw_fastrtps_cpp':
+        return None, f'middleware {rmw}: no Fast DDS profile'
+    for name in FASTDDS_SETTINGS:
+        if environ.get(name):
+            return None, f'{name}={environ[name]} is kept (Fast DDS shared-memory segment as it says; ' \
+                         f'the default 512 KiB holds two stereo images)'
+    if os.path.exists(os.path.join(cwd, 'DEFAULT_FASTRTPS_PROFILES.xml')):
+        return None, 'DEFAULT_FASTRTPS_PROFILES.xml of the working directory is kept'
+    environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = FASTDDS_PROFILE
+    return FASTDDS_PROFILE, f'Fast DDS profile {FASTDDS_PROFILE} (16 MiB shared-memory segment)'
+
+
 def main(args=None):
-    run(SimNode, args)
+    note = middleware_profile()[1]
+    run(functools.partial(SimNode, middleware_note=note), args)
 
 
 if __name__ == '__main__':
