@@ -8,8 +8,13 @@
 # error or Ctrl-C. A node that dies is named (exit code or signal, log tail),
 # the trials done are still summarised, and the exit code is non-zero (also if no trial ran).
 #
-#   bash scripts/run_graph.sh [--trials N] [--seed S] [--num-objects K] [--storage mcap|sqlite3]
-#                             [--no-bag | --bag-without-images] [--view [--view-port P]]
+#   bash scripts/run_graph.sh [--trials N] [--seed S] [--robot-seed R] [--num-objects K]
+#                             [--storage mcap|sqlite3] [--no-bag | --bag-without-images] [--view [--view-port P]]
+#
+# --robot-seed: the simulated robot, 'ideal' (the nominal model, the default for now) or the seed
+# of a true robot (sim_node's robot_seed). Its models are data/graph/ for 'ideal', else
+# data/graph/robot_R/: the foveation controller trained on that robot's sensor data (fast sensor
+# mode), the eye-arm model on the gaze that controller reaches there (--gaze learned).
 #
 # --view also starts eyehand_viz: the live view over the Foxglove WebSocket protocol
 # (ws://localhost:8765 by default; open viz/eyehand_layout.json in Foxglove).
@@ -22,28 +27,31 @@
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-trials=3 seed=0 num_objects=0 storage=mcap bag=1 images=1 view=0 view_port=8765
+trials=3 seed=0 robot_seed=ideal num_objects=0 storage=mcap bag=1 images=1 view=0 view_port=8765
 while [ $# -gt 0 ]; do
   case "$1" in
     --trials) trials="$2"; shift 2 ;;
     --seed) seed="$2"; shift 2 ;;
+    --robot-seed) robot_seed="$2"; shift 2 ;;
     --num-objects) num_objects="$2"; shift 2 ;;
     --storage) storage="$2"; shift 2 ;;
     --no-bag) bag=0; shift ;;
     --bag-without-images) images=0; shift ;;
     --view) view=1; shift ;;
     --view-port) view_port="$2"; shift 2 ;;
-    -h|--help) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run_graph: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$trials" in ''|*[!0-9]*|0) echo "run_graph: --trials must be a number >= 1, got '$trials'" >&2; exit 2 ;; esac
+case "$robot_seed" in ideal) ;; ''|*[!0-9]*) echo "run_graph: --robot-seed must be 'ideal' or a number >= 0, got '$robot_seed'" >&2; exit 2 ;; esac
 
 bash "$root/scripts/setup.sh" || exit 1
 bin="$root/.venv/bin"
 export PYTHONUNBUFFERED=1
 
 models="${EYEHAND_DATA_DIR:-$root/data}/graph"
+[ "$robot_seed" != ideal ] && models="$models/robot_$robot_seed"
 fov_model="${EYEHAND_FOVEATION_MODEL:-$models/foveation_controller.npz}"
 grasp_model="${EYEHAND_GRASP_MODEL:-$models/eye_arm_model.npz}"
 run_dir="${EYEHAND_RUNS_DIR:-$root/runs}/$(date -u +%Y%m%d-%H%M%S)"
@@ -52,13 +60,19 @@ echo "run_graph: rclpy on $("$bin/python" -c 'import rclpy; print(rclpy.get_rmw_
 
 # Reduced-but-adequate training (the paper's scale is train_foveation and
 # train_grasp with their defaults): both finish in a few minutes on 2 cores.
+if [ "$robot_seed" = ideal ]; then
+  fov_training=() grasp_training=(--camera foveated)
+else
+  fov_training=(--robot-seed "$robot_seed")
+  grasp_training=(--gaze learned --robot-seed "$robot_seed" --foveation-model "$fov_model")
+fi
 if [ ! -f "$fov_model" ]; then
-  echo "run_graph: no foveation controller at $fov_model: training one" >&2
-  "$bin/train_foveation" --movements 200000 --epochs 3000 --seed 0 --output "$fov_model" || exit 1
+  echo "run_graph: no foveation controller at $fov_model: training one (robot $robot_seed)" >&2
+  "$bin/train_foveation" --movements 200000 --epochs 3000 --seed 0 "${fov_training[@]}" --output "$fov_model" || exit 1
 fi
 if [ ! -f "$grasp_model" ]; then
-  echo "run_graph: no eye-arm model at $grasp_model: training one (images at the foveated gaze)" >&2
-  "$bin/train_grasp" --patterns 4069 --camera foveated --seed 0 --model "$grasp_model" || exit 1
+  echo "run_graph: no eye-arm model at $grasp_model: training one (robot $robot_seed, images at the foveated gaze)" >&2
+  "$bin/train_grasp" --patterns 4069 --seed 0 "${grasp_training[@]}" --model "$grasp_model" || exit 1
 fi
 
 names=() pids=() eval_pid=
@@ -96,7 +110,7 @@ start() {  # name, then its command line; own process group, log in the run fold
 # sim_node is the clock: it publishes /clock, the other nodes run on it
 common=(--ros-args -p use_sim_time:=true)
 start sim_node "$bin/sim_node" --ros-args -p "physics_rate_hz:=${EYEHAND_PHYSICS_RATE_HZ:-240.0}" \
-  -p scene_state_rate_hz:=10.0
+  -p scene_state_rate_hz:=10.0 -p "robot_seed:=$robot_seed"
 start foveation_node "$bin/foveation_node" "${common[@]}" -p "model_path:=$fov_model" -p centre_region:=0.0025
 start grasp_node "$bin/grasp_node" "${common[@]}" -p "model_path:=$grasp_model"
 if [ "$bag" = 1 ]; then
@@ -134,7 +148,7 @@ node_died() {  # names the first node that is gone, how it ended and the end of 
 
 recorded=()
 [ "$bag" = 1 ] && recorded=(--recorded)
-"$bin/eval_combined" --trials "$trials" --seed "$seed" --num-objects "$num_objects" "${recorded[@]}" \
+"$bin/eval_combined" --trials "$trials" --seed "$seed" --robot-seed "$robot_seed" --num-objects "$num_objects" "${recorded[@]}" \
   --json "$run_dir/combined.json" >"$run_dir/eval_combined.out" &
 eval_pid=$!
 died=0

@@ -40,8 +40,10 @@ class FakeGraph(Node):
     ``brick_z(t, t_lift)``."""
 
     def __init__(self, fixated=True, grasped=True, brick_z=lambda t, t_lift: 0.012, answer=True, answer_goal=True,
-                 result_stamp=None):
+                 result_stamp=None, robot_seed=None):
         super().__init__('fake_graph')
+        if robot_seed is not None:
+            self.declare_parameter('robot_seed', robot_seed)
         self.fixated, self.grasped, self.brick_z, self.answer = fixated, grasped, brick_z, answer
         self.answer_goal, self.result_stamp = answer_goal, result_stamp
         self.t, self.seed, self.request_id, self.t_lift = 10.0, 0, 0, None
@@ -161,6 +163,16 @@ def test_waiting_for_the_graph_names_what_is_missing(ros):
         d.wait_for_graph(20)
         with pytest.raises(combined.GraphError, match=r'subscribers of /sim/scene_request \(1 of 2 matched\)'):
             d.wait_for_graph(0.3, subscribers=2)   # a bag recorder that is not there
+
+
+def test_the_robot_is_asked_of_the_simulator_and_a_silent_one_named(ros):
+    for seed in ('ideal', 4):                      # a string or an integer, as -p robot_seed:= gives them
+        with running(FakeGraph(robot_seed=seed)), driver() as d:
+            assert d.simulated_robot(20, node='fake_graph') == str(seed)
+    with running(FakeGraph()), driver() as d, pytest.raises(combined.GraphError, match='has no robot_seed'):
+        d.simulated_robot(20, node='fake_graph')
+    with driver() as d, pytest.raises(combined.GraphError, match="sim_node's parameter service did not come up"):
+        d.simulated_robot(0.3)
 
 
 def test_a_node_that_died_ends_the_wait(ros):

@@ -35,10 +35,12 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from eyehand_msgs.msg import SceneRequest
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
@@ -47,6 +49,7 @@ from eyehand_common.interfaces import TOPICS, stamp_seconds
 from eyehand_common.node import EyehandNode, StopRequest
 from eyehand_common.seeds import generator
 from eyehand_sim import config
+from eyehand_sim.true_robot import robot_seed_arg
 
 SCENE_REQUEST = '/sim/scene_request'
 SCENE_STATE = '/sim/scene_state'
@@ -326,6 +329,28 @@ class TrialDriver(EyehandNode):
                 raise GraphError(f'the graph did not come up within {timeout_s:g} s: missing ' + '; '.join(lacking))
             self.spin_once(0.05)
 
+    def simulated_robot(self, timeout_s, node='sim_node'):
+        """sim_node's ``robot_seed`` parameter as a string ('ideal' or the seed), asked over its
+        get_parameters service; GraphError when it does not answer within ``timeout_s``."""
+        client = self.create_client(GetParameters, f'/{node}/get_parameters')
+        try:
+            end = time.monotonic() + timeout_s
+            while not client.service_is_ready():
+                if time.monotonic() > end:
+                    raise GraphError(f"{node}'s parameter service did not come up within {timeout_s:g} s")
+                self.spin_once(0.05)
+            future = client.call_async(GetParameters.Request(names=['robot_seed']))
+            while not future.done():
+                if time.monotonic() > end:
+                    raise GraphError(f'{node} did not say its robot_seed within {timeout_s:g} s')
+                self.spin_once(0.05)
+            values = future.result().values
+            if not values or values[0].type == ParameterType.PARAMETER_NOT_SET:
+                raise GraphError(f'{node} has no robot_seed parameter')
+            return str(parameter_value_to_python(values[0]))
+        finally:
+            self.destroy_client(client)
+
     def reset_scene(self, scene_seed, pose, num_objects, timeout_s):
         """Request the scene and wait for the state that answers it: its request_id is this request's (a scene
         state of the same seed published before the reset, in flight or periodic, does not answer it)."""
@@ -419,10 +444,10 @@ class TrialDriver(EyehandNode):
         return record
 
 
-def summarise(records, seed):
+def summarise(records, seed, robot_seed=None):
     fixated = [r for r in records if r['fixated']]
     saccades = [r['saccades'] for r in fixated]
-    return {'trials': len(records), 'seed': int(seed), 'fixated': len(fixated),
+    return {'trials': len(records), 'seed': int(seed), 'robot_seed': robot_seed, 'fixated': len(fixated),
             'grasped': sum(1 for r in records if r['grasped']),
             'fixated_and_grasped': sum(1 for r in records if r['fixated'] and r['grasped']),
             'mean_saccades': float(np.mean(saccades)) if saccades else None,
@@ -592,24 +617,32 @@ class GraphProcesses:
 
 
 def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_timeout_s=120.0, lift_min_m=0.05,
-        hold_s=1.0, liveness=None, progress=True, argv=None, subscribers=1, stop=None):
+        hold_s=1.0, liveness=None, progress=True, argv=None, subscribers=1, stop=None, robot_seed=None):
     """Run ``trials`` trials on the graph; returns the summary dict (written to ``json_path`` after
     every trial). A graph that stops answering, or an interrupt (``stop``, a StopRequest installed as
     the signal handler, is checked between callbacks), ends the run early: the summary
     then holds the trials done and ``error`` says why. ``argv`` are ROS arguments for the driver
-    node (``['--ros-args', ...]``); rclpy is initialised here unless it is already."""
+    node (``['--ros-args', ...]``); rclpy is initialised here unless it is already. ``robot_seed`` ('ideal'
+    or a seed, as a string): the robot the running sim_node must simulate, asked over its parameter service
+    (a GraphError if it simulates another); the summary's ``robot_seed``."""
     from tqdm import tqdm
 
     poses, scene_seeds = brick_poses(trials, seed)
     owns_rclpy = not rclpy.ok()
     if owns_rclpy:
         rclpy.init(args=['eval_combined'] + list(argv or []), signal_handler_options=SignalHandlerOptions.NO)
-    records, error, driver = [], None, None
+    records, error, driver, simulated = [], None, None, None
     try:
         driver = TrialDriver(liveness=liveness, stop=stop)
         driver.wait_for_graph(graph_timeout_s, subscribers)
+        if robot_seed is not None:
+            simulated = driver.simulated_robot(graph_timeout_s)
+            if str(robot_seed) != simulated:
+                raise GraphError(f'the running sim_node simulates robot {simulated}, not --robot-seed {robot_seed} '
+                                 f'(start it with -p robot_seed:={robot_seed})')
         driver.remember_graph()
-        driver.get_logger().info(f'graph up; running {trials} trial(s), seed {seed}')
+        driver.get_logger().info(f'graph up; running {trials} trial(s), seed {seed}'
+                                 + (f', robot {simulated}' if simulated else ''))
         with tqdm(total=trials, desc='eval_combined', unit='trial', disable=not progress, file=sys.stderr) as bar:
             for i in range(trials):
                 between = driver.graph_fault()   # a node lost between two trials costs no trial
@@ -621,7 +654,7 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
                 bar.update(1)
                 driver.table_pub.publish(String(data=json.dumps(summarise(records, seed))))
                 if json_path:
-                    write_json(json_path, summarise(records, seed))
+                    write_json(json_path, summarise(records, seed, simulated))
                 if driver.lost is not None and i + 1 < trials:
                     driver.get_logger().warning(f'{driver.lost}: waiting up to {graph_timeout_s:g} s for the graph')
                     driver.recover(driver.lost, graph_timeout_s, subscribers)
@@ -635,7 +668,7 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
             driver.destroy()
         if owns_rclpy:
             rclpy.try_shutdown()
-    summary = summarise(records, seed)
+    summary = summarise(records, seed, simulated)
     summary['requested_trials'] = int(trials)
     if error:
         summary['error'] = error
@@ -672,6 +705,9 @@ def main(argv=None):
     parser.add_argument('--grasp-model', default=None, help='with --start-graph: eye-arm model file')
     parser.add_argument('--centre-region', type=float, default=0.0025, help='with --start-graph (paper: 0.25%%)')
     parser.add_argument('--log-dir', default=None, help='with --start-graph: node logs (default runs/<time>/)')
+    parser.add_argument('--robot-seed', type=robot_seed_arg, default=None,
+                        help="the robot: 'ideal' or a true robot's seed; with --start-graph sim_node simulates it "
+                             "(default: its default), else the running sim_node must (default: whichever it does)")
     parser.add_argument('--no-progress', action='store_true')
     args = parser.parse_args(own)
     if args.trials < 1:
@@ -689,12 +725,15 @@ def main(argv=None):
         liveness = None
         if args.start_graph:
             log_dir = args.log_dir or os.path.join('runs', datetime.datetime.now().strftime('%Y%m%d-%H%M%S'))
-            graph = GraphProcesses(log_dir, args.foveation_model, args.grasp_model, args.centre_region).start()
+            extra = {'sim_node': ['-p', f'robot_seed:={args.robot_seed}']} if args.robot_seed is not None else None
+            graph = GraphProcesses(log_dir, args.foveation_model, args.grasp_model, args.centre_region,
+                                   extra_args=extra).start()
             liveness = graph.check
             print(f'eval_combined: started {", ".join(NODES)}; logs in {log_dir}', file=sys.stderr)
         summary = run(args.trials, args.seed, args.json, args.num_objects, args.timeout_s, args.graph_timeout_s,
                       args.lift_min_m, args.hold_s, liveness, not args.no_progress, argv=ros_args,
-                      subscribers=2 if args.recorded else 1, stop=stop)
+                      subscribers=2 if args.recorded else 1, stop=stop,
+                      robot_seed=None if args.robot_seed is None else str(args.robot_seed))
     except (GraphError, KeyboardInterrupt) as exc:
         print(f'eval_combined: {exc or "interrupted"}', file=sys.stderr)
         return 1
