@@ -303,9 +303,14 @@ def catalogue(ros, models, tmp_path_factory, request):
         monitor = JointStateMonitor(env)
         driver = TrialDriver(liveness=graph.check)
         driver.wait_for_graph(120)
+        # the client sends with sim_node's 16 MiB shared-memory segment: from Fast DDS's default 512 KiB a
+        # 1 MB best-effort sample (the 1 MB encoding) does not fit, and its UDP fragments were all lost,
+        # 10 copies of it, in a run on a loaded machine; a node cannot log what never came
+        from eyehand_sim.sim_node import FASTDDS_PROFILE
+        client_env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=FASTDDS_PROFILE)
         client = subprocess.Popen([sys.executable, str(HERE / 'fault_client.py')], stdin=subprocess.PIPE,
                                   stdout=subprocess.PIPE, stderr=open(log_dir / 'fault_client.log', 'w'),
-                                  text=True, env=env, start_new_session=True)
+                                  text=True, env=client_env, start_new_session=True)
         assert client.stdout.readline().strip() == 'READY'
         cat = Catalogue(graph, driver, monitor, client, log_dir, (int(seeds[0]), poses[0]))
         yield cat

@@ -657,6 +657,7 @@ class SimNode(EyehandNode):
         self.building = self.building_msg = None   # the scene being built between physics steps
         self.scene_request_id = 0    # of the request that made the scene (SceneState.request_id)
         self.last_timer_end = self.last_timer_took = 0.0   # perf_counter s: the physics timer's last run
+        self.slowest = (0.0, 'nothing')  # (s, what): the slowest part of the current run
         self.callbacks_between = []  # (topic, s) of the subscription callbacks since
         self.next_frame = None       # (stamp, eyes, world pose) waiting for the render process
         self.frames_dropped = 0
@@ -939,14 +940,27 @@ class SimNode(EyehandNode):
                 f'{len(self.callbacks_between)} callbacks between, longest: '
                 + (', '.join(f'{t} {d * 1e3:.1f} ms' for t, d in between) or 'none'), throttle_duration_sec=1.0)
         self.callbacks_between = []
+        self.slowest = (0.0, 'nothing')
         try:
             self._physics_timer()
         finally:
             self.last_timer_end = time.perf_counter()
             self.last_timer_took = self.last_timer_end - start
+        if self.last_timer_took > STALL_LOG_S:
+            took, what = self.slowest
+            self.get_logger().warning(f'physics timer run took {self.last_timer_took * 1e3:.0f} ms; its slowest '
+                                      f'part: {what} {took * 1e3:.1f} ms', throttle_duration_sec=1.0)
+
+    def timed(self, what, t0):
+        """Keep the slowest part of this physics timer run (for the warning of a long run)."""
+        took = time.perf_counter() - t0
+        if took > self.slowest[0]:
+            self.slowest = (took, what)
 
     def _physics_timer(self):
+        t0 = time.perf_counter()
         self.collect_images()
+        self.timed('collecting and publishing images', t0)
         now = self.wall_s()
         dropped = self.pacer.dropped
         due = self.pacer.due(now)
@@ -976,15 +990,21 @@ class SimNode(EyehandNode):
         if self.path is not None:
             q, qd = self.path.sample(self.sim_time + self.dt - self.path_start)
             self.world.command_arm(q, qd)
+        t0 = time.perf_counter()
         self.world.step(1)
+        self.timed('a physics step', t0)
         self.steps += 1
         self.sim_time = self.steps * self.dt
         stamp = self.sim_stamp()
+        t0 = time.perf_counter()
         self.clock_pub.publish(ClockMsg(clock=stamp))
+        self.timed('publishing /clock', t0)
         if self.path is not None:
             self.check_goal()
         if self.joint_state_schedule.is_due(self.sim_time, self.param('joint_state_rate_hz')):
+            t0 = time.perf_counter()
             self.publish_joint_states(stamp)
+            self.timed('publishing /joint_states', t0)
         # a scene half built is neither shown nor reported (a frame is lost to a scene reset)
         if self.image_schedule.is_due(self.sim_time, self.param('image_rate_hz')) and self.building is None:
             self.request_images(stamp)
