@@ -63,3 +63,32 @@ def test_pattern_coder_60_dims_unit_variance_and_round_trip():
 def test_pattern_coder_unfitted_is_a_clear_error():
     with pytest.raises(RuntimeError, match='not fitted'):
         PatternCoder().encode(np.zeros((1, 14)), np.zeros((1, 4)))
+
+
+def test_pattern_coder_codes_shape_shares_a_brightness_gain_changes_nothing():
+    rng = np.random.default_rng(4)
+    variables = rng.uniform(-2, 2, (300, 14))
+    shape = rng.uniform(10, 200, (300, 4))
+    gain = rng.uniform(0.85, 1.15, (300, 1))
+    coder = PatternCoder().fit(variables, shape)
+    assert coder.shape_shares
+    patterns = coder.encode(variables, shape)
+    assert np.allclose(coder.encode(variables, gain * shape), patterns)
+    assert np.allclose(coder.encode_inputs(variables[:, 12:], gain * shape), patterns[:, coder.input_columns])
+    assert np.allclose(patterns[:, -4:].std(0), 1.0)
+    again = PatternCoder.from_state(coder.state())
+    assert again.shape_shares and np.allclose(again.encode(variables, gain * shape), patterns)
+    # the paper's sums: the gain goes into the pattern
+    sums = PatternCoder(shape_shares=False).fit(variables, shape)
+    assert not np.allclose(sums.encode(variables, gain * shape), sums.encode(variables, shape))
+    assert not PatternCoder.from_state(sums.state()).shape_shares
+
+
+def test_pattern_coder_state_from_before_the_shares_codes_the_sums():
+    rng = np.random.default_rng(5)
+    variables, shape = rng.uniform(-2, 2, (50, 14)), rng.uniform(10, 200, (50, 4))
+    state = PatternCoder(shape_shares=False).fit(variables, shape).state()
+    state['coder_params'] = state['coder_params'][:4]   # a file written before the option
+    old = PatternCoder.from_state(state)
+    assert not old.shape_shares
+    assert np.allclose(old.encode(variables, 2 * shape)[:, -4:], 2 * old.encode(variables, shape)[:, -4:])

@@ -92,6 +92,22 @@ def test_file_round_trip_and_wrong_kind(tmp_path, data):
         load_patterns(other)
 
 
+def test_shape_redness_is_stored_and_a_cache_of_the_other_kind_is_refused(tmp_path, world, data):
+    from eyehand_grasp.collection import patterns
+    assert str(data['shape_redness']) == 'target'
+    absolute = collect_patterns(8, seed=3, split='train', world=world, progress=False, shape_redness='absolute')
+    assert np.array_equal(absolute['grasp_postures'], data['grasp_postures'])   # the same placements ...
+    assert not np.allclose(absolute['shape'], data['shape'])                     # ... other features
+    path = save_patterns(tmp_path / 'p.npz', data)
+    with pytest.raises(ValueError, match='target redness, asked for absolute'):
+        patterns(path, 8, seed=3, shape_redness='absolute')
+    old = dict(data)
+    del old['shape_redness']     # a file from before the option holds the paper's features
+    old_path = save_patterns(tmp_path / 'old.npz', old)
+    with pytest.raises(ValueError, match='absolute redness, asked for target'):
+        patterns(old_path, 8, seed=3)
+
+
 def test_faithful_mode_executes_the_sequence(world):
     d = collect_patterns(2, seed=4, split='train', mode='faithful', world=world, progress=False)
     fast = collect_patterns(2, seed=4, split='train', mode='fast', world=world, progress=False)
@@ -237,10 +253,20 @@ def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
     from eyehand_grasp.paths import default_patterns_path
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
     assert default_patterns_path('train', 0, 10).name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
-    assert patterns_path('train', 0, 10, robot_seed='ideal').name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
-    assert patterns_path('train', 0, 10, robot_seed=2).name == 'grasp_patterns_train_s0_n10_fast_fixed_analytic_r2.npz'
-    name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0]).name
+    # the paper's shape features (absolute redness) keep today's names, the target-normalised ones end in
+    # '_redtarget' (a cache of the other kind is never taken for them)
+    absolute = dict(shape_redness='absolute')
+    assert patterns_path('train', 0, 10, robot_seed='ideal', **absolute).name == \
+        'grasp_patterns_train_s0_n10_fast_fixed.npz'
+    assert patterns_path('train', 0, 10, robot_seed=2, **absolute).name == \
+        'grasp_patterns_train_s0_n10_fast_fixed_analytic_r2.npz'
+    name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
+                         **absolute).name
     assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}.npz'
+    assert patterns_path('train', 0, 10, robot_seed='ideal').name == \
+        'grasp_patterns_train_s0_n10_fast_fixed_redtarget.npz'
+    name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0]).name
+    assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}_redtarget.npz'
 
 
 @pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from eyehand_grasp.shape_features import red_filter, shape_features
+from eyehand_grasp.shape_features import orientation_shares, red_filter, shape_features, target_redness
 
 
 def _brick_image(angle_deg, centre=(160, 120), size=(60, 20), colour=(220, 15, 15), clutter=True):
@@ -63,3 +63,46 @@ def test_no_brick_gives_zero_and_bad_shape_is_an_error():
     assert shape_features(image).sum() == 0
     with pytest.raises(ValueError, match='RGB'):
         shape_features(np.zeros((10, 10)))
+
+
+def _lit(image, gain):
+    """The image of a scene ``gain`` times as bright (a true robot's per-scene lighting)."""
+    return np.clip(image.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+
+
+def test_target_redness_makes_the_features_independent_of_the_brightness():
+    image = _brick_image(30, colour=(200, 20, 20))
+    dim, bright = (shape_features(_lit(image, g)) for g in (0.85, 1.15))
+    # the paper's sums scale with the lighting gain and edges cross the threshold: their shares move too
+    assert bright.sum() > 1.25 * dim.sum()
+    assert np.abs(orientation_shares(bright) - orientation_shares(dim)).max() > 0.03
+    # normalised by the brick's own redness they stay within 1 %, and still tell the orientation
+    dim_t, bright_t = (shape_features(_lit(image, g), redness='target') for g in (0.85, 1.15))
+    assert np.abs(bright_t - dim_t).max() < 0.01 * dim_t.max()
+    other = shape_features(_lit(_brick_image(75, colour=(200, 20, 20)), 0.85), redness='target')
+    assert np.abs(other - dim_t).sum() > 0.3 * dim_t.sum()
+
+
+def test_target_redness_level_and_modes():
+    red = np.zeros((10, 10), np.float32)
+    assert np.isnan(target_redness(red))
+    red[:2] = 0.6
+    red[2, :] = 0.05      # below the floor: not the target
+    assert np.isclose(target_redness(red), 0.6)
+    blank = _brick_image(0, colour=(140, 140, 140))
+    assert shape_features(blank, redness='target').sum() == 0
+    with pytest.raises(ValueError, match='redness'):
+        shape_features(blank, redness='relative')
+    # an image at the reference redness keeps its values
+    image = _brick_image(30, colour=(200, 9, 9))   # redness (200 - 9) / 255 = 0.749
+    assert np.allclose(shape_features(image, redness='target'), shape_features(image), rtol=0.01)
+
+
+def test_shares_sum_to_one_a_blank_image_stays_zero_and_rows_work():
+    values = np.array([[120.0, 48.0, 40.0, 99.0], [0.0, 0.0, 0.0, 0.0]])
+    shares = orientation_shares(values)
+    assert np.allclose(shares[0], values[0] / 307.0) and np.isclose(shares[0].sum(), 1.0)
+    assert np.array_equal(shares[1], np.zeros(4))
+    assert np.allclose(orientation_shares(values[0]), shares[0])
+    with pytest.raises(ValueError, match='orientation values'):
+        orientation_shares(np.zeros(3))

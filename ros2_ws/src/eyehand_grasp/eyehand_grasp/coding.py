@@ -29,11 +29,16 @@ Optionally (``n_extra``) more input variables follow pan and tilt, coded the
 same way: with the learned gaze, the target's remaining offset in both input
 images (x and y, left and right, px from the centre) as the saccade loop
 measured it at the end of the foveation; the model learns what they mean.
-The 4 shape values are appended unchanged, and every one of
-the 60 dimensions is then divided by its standard deviation over the
-training patterns (``scale_``), as in the paper.
+The 4 shape values are appended, with ``shape_shares`` (the default) as
+shares of their total (``shape_features.orientation_shares``: a scene's
+brightness scales the four sums alike; the paper appends the sums, which on
+a robot with per-scene lighting carry the lighting gain into the pattern),
+and every one of the 60 dimensions is then divided by its standard
+deviation over the training patterns (``scale_``), as in the paper.
 """
 import numpy as np
+
+from .shape_features import orientation_shares
 
 NEURONS_PER_VARIABLE = 4
 
@@ -121,11 +126,12 @@ class PatternCoder:
     n_angles = 12
     n_shape = 4
 
-    def __init__(self, neurons=NEURONS_PER_VARIABLE, width=1.0, margin=0.02, n_extra=0):
+    def __init__(self, neurons=NEURONS_PER_VARIABLE, width=1.0, margin=0.02, n_extra=0, shape_shares=True):
         self.neurons = neurons
         self.width = width
         self.margin = margin
         self.n_extra = n_extra
+        self.shape_shares = shape_shares
 
     @property
     def n_variables(self):
@@ -164,8 +170,11 @@ class PatternCoder:
         if not hasattr(self, 'scale_'):
             raise RuntimeError('PatternCoder is not fitted yet; call fit(variables, shape) first')
 
+    def _shape(self, shape):
+        return orientation_shares(shape) if self.shape_shares else shape
+
     def _raw(self, variables, shape):
-        return np.hstack([self.code_.encode(variables), shape])
+        return np.hstack([self.code_.encode(variables), self._shape(shape)])
 
     def encode(self, variables, shape):
         """(n, 14 + n_extra) variables and (n, 4) shape values -> (n, 60 + 4 n_extra) scaled patterns."""
@@ -188,7 +197,7 @@ class PatternCoder:
         elif extra is not None:
             raise ValueError('this coder takes no extra inputs (fitted on pan, tilt and shape only)')
         sub = PopulationCode(self.low_[12:], self.high_[12:], self.neurons, self.width)
-        return np.hstack([sub.encode(pan_tilt), shape]) / self.scale_[self.input_columns]
+        return np.hstack([sub.encode(pan_tilt), self._shape(shape)]) / self.scale_[self.input_columns]
 
     def decode_angles(self, outputs):
         """(n, 48) scaled output dimensions -> (n, 12) angles (pre-grasp 0-5, grasp 6-11)."""
@@ -200,14 +209,16 @@ class PatternCoder:
     def state(self):
         self._check_fitted()
         return {'coder_low': self.low_, 'coder_high': self.high_, 'coder_scale': self.scale_,
-                'coder_params': np.array([self.neurons, self.width, self.margin, self.n_extra], dtype=float)}
+                'coder_params': np.array([self.neurons, self.width, self.margin, self.n_extra,
+                                          float(bool(self.shape_shares))], dtype=float)}
 
     @classmethod
     def from_state(cls, arrays):
         params = [float(v) for v in arrays['coder_params']]
         neurons, width, margin = params[:3]
         n_extra = int(params[3]) if len(params) > 3 else 0   # files from before the extra inputs: none
-        coder = cls(int(neurons), width, margin, n_extra)
+        shares = bool(params[4]) if len(params) > 4 else False   # files from before the shares: the sums
+        coder = cls(int(neurons), width, margin, n_extra, shares)
         coder.low_ = np.asarray(arrays['coder_low'], dtype=float)
         coder.high_ = np.asarray(arrays['coder_high'], dtype=float)
         coder.scale_ = np.asarray(arrays['coder_scale'], dtype=float)

@@ -83,7 +83,7 @@ from eyehand_sim.true_robot import TrueRobot, robot_seed_arg
 
 from .graspability import brick_yaw_for_grasp_yaw
 from .paths import default_foveation_model_path, default_patterns_path
-from .shape_features import shape_features
+from .shape_features import REDNESS_MODES, shape_features
 
 KIND = 'grasp_patterns'
 VERSION = 1
@@ -97,6 +97,7 @@ FOVEATION_REGION = 0.0025      # the paper's tighter criterion
 MAX_SACCADES = 10
 BRICK_COLOUR = 'red'
 SHAPE_THRESHOLD = 1.5
+SHAPE_REDNESS = 'target'      # shape features normalised by the target's own redness (shape_features.edge_maps)
 ARM_HOME = np.array(config.ARM_HOME, dtype=float)
 BRICK_CENTRE_Z = config.BRICK_SIZE[2] / 2
 FIXED_GAZE_POINT = (float(np.mean(config.REACHABLE_RECT_X)), float(np.mean(config.REACHABLE_RECT_Y)), 0.0)
@@ -187,7 +188,7 @@ class PatternCollector:
 
     def __init__(self, world, mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                  shape_threshold=SHAPE_THRESHOLD, gaze='analytic', foveation_controller=None,
-                 region=FOVEATION_REGION):
+                 region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         if camera not in CAMERAS:
@@ -202,6 +203,9 @@ class PatternCollector:
         self.gaze = gaze
         self.image_size = tuple(int(v) for v in image_size)
         self.shape_threshold = shape_threshold
+        if shape_redness not in REDNESS_MODES:
+            raise ValueError(f'shape_redness must be one of {REDNESS_MODES}, got {shape_redness!r}')
+        self.shape_redness = shape_redness
         self.head = StereoHead(*self.image_size)
         self.fixed_gaze = self.head.gaze_at(FIXED_GAZE_POINT)[:2]
         robot = getattr(world, 'robot', None)
@@ -252,7 +256,8 @@ class PatternCollector:
         result, left = self.learned.foveate()
         if not result['success']:
             return result, None, None
-        return result, shape_features(left, self.shape_threshold), self.learned.target_offset(result)
+        return (result, shape_features(left, self.shape_threshold, self.shape_redness),
+                self.learned.target_offset(result))
 
     def view(self, brick_xyz):
         """(pan, tilt) foveating the brick and the shape features of the left image."""
@@ -261,7 +266,7 @@ class PatternCollector:
         self.world.set_joints(self._joints(ARM_HOME))
         self.world.set_pan_tilt(*look)
         image = self.world.render('left', self.image_size)
-        return (pan, tilt), shape_features(image, self.shape_threshold)
+        return (pan, tilt), shape_features(image, self.shape_threshold, self.shape_redness)
 
     def placement(self, rng):
         """One placement: a list of 0 or 2 pattern dicts, and why it was skipped (or None)."""
@@ -328,7 +333,8 @@ def scene_seed(seed, split, placement):
 
 def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                      world=None, progress=True, gaze='analytic', robot_seed=None, foveation_controller=None,
-                     foveation_model=None, region=FOVEATION_REGION, max_failed_placements=100):
+                     foveation_model=None, region=FOVEATION_REGION, max_failed_placements=100,
+                     shape_redness=SHAPE_REDNESS):
     """Collect ``n_patterns`` patterns (two per placement); returns the data dict.
 
     ``robot_seed``: 'ideal' / None or a true robot's seed (the World built here is that robot; a given
@@ -360,7 +366,8 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
     start = time.perf_counter()
     try:
         collector = PatternCollector(world, mode, camera, image_size, gaze=gaze,
-                                     foveation_controller=foveation_controller, region=region)
+                                     foveation_controller=foveation_controller, region=region,
+                                     shape_redness=shape_redness)
         with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot '
                   f'{robot.name})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
             while len(rows) < n_patterns:
@@ -387,7 +394,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
                 image_size=np.array(image_size, dtype=int), shape_threshold=np.array(SHAPE_THRESHOLD),
                 placements=np.array(placements), skipped=np.array(json.dumps(skipped)),
                 seconds=np.array(time.perf_counter() - start), gaze=np.array(gaze),
-                robot_seed=np.array(robot.name))
+                robot_seed=np.array(robot.name), shape_redness=np.array(shape_redness))
     if gaze == 'learned':
         data.update(foveation_region=np.array(float(region)),
                     foveation_failures=np.array(sum(v for k, v in skipped.items() if k.startswith('foveation'))))
@@ -404,21 +411,30 @@ def load_patterns(path):
     return load_npz(path, KIND, VERSION, required=ARRAYS + ('camera_mode', 'image_size', 'shape_threshold'))
 
 
+def shape_suffix(shape_redness):
+    """The cache name's part for the shape features: '' for the paper's absolute redness (today's names),
+    '_redtarget' for features normalised by the target's own redness."""
+    if shape_redness not in REDNESS_MODES:
+        raise ValueError(f'shape_redness must be one of {REDNESS_MODES}, got {shape_redness!r}')
+    return '' if shape_redness == 'absolute' else '_red' + shape_redness
+
+
 def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot_seed=None,
-                  foveation_model=None, region=FOVEATION_REGION):
-    """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32)."""
+                  foveation_model=None, region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS):
+    """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32, shape
+    features normalised by the target's redness end in '_redtarget')."""
     tag = None
     if gaze == 'learned':
         tag = file_tag(foveation_model or default_foveation_model_path())
         if float(region) != FOVEATION_REGION:
             tag += f'_c{float(region):g}'   # another centre region
     return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
-                                 parse_robot(robot_seed).name, tag)
+                                 parse_robot(robot_seed).name, tag, shape_suffix(shape_redness))
 
 
 def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
              image_size=config.IMAGE_SIZE, progress=True, gaze='analytic', robot_seed=None, foveation_model=None,
-             region=FOVEATION_REGION):
+             region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS):
     """Load the patterns file, collecting (and saving) it first when missing.
 
     The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
@@ -426,16 +442,21 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
     if gaze == 'learned':
         foveation_model = foveation_model or default_foveation_model_path()
         controller = load_foveation_model(foveation_model)
-    path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region)
+    path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region,
+                                 shape_redness)
     if os.path.exists(path):
         data = load_patterns(path)
         if tuple(data['image_size']) != tuple(image_size):
             raise ValueError(f'{path}: patterns of {tuple(int(v) for v in data["image_size"])} px images, asked for '
                              f'{tuple(image_size)}; delete the file or name another one')
+        found = str(data['shape_redness']) if 'shape_redness' in data else 'absolute'
+        if found != shape_redness:
+            raise ValueError(f'{path}: shape features with {found} redness, asked for {shape_redness}; delete the '
+                             f'file or name another one')
         return data, path
     data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
                             robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
-                            region=region)
+                            region=region, shape_redness=shape_redness)
     save_patterns(path, data)
     return data, path
 
@@ -453,6 +474,9 @@ def add_gaze_arguments(parser):
     parser.add_argument('--foveation-region', type=region_arg, default=FOVEATION_REGION,
                         help='centre region the learned gaze foveates to, a fraction of the input image area '
                              f'(default {FOVEATION_REGION:g}, the paper\'s tighter criterion)')
+    parser.add_argument('--shape-redness', choices=REDNESS_MODES, default=SHAPE_REDNESS,
+                        help="shape features: 'target' (default: the red image normalised by the target's own "
+                             "redness, so a scene's brightness does not change them) or 'absolute' (the paper's)")
 
 
 def region_arg(text):
@@ -488,11 +512,11 @@ def main(argv=None):
         if args.gaze == 'learned':
             controller = load_foveation_model(fov_path)
         path = args.output or patterns_path(args.split, args.seed, n, args.mode, camera, args.gaze, args.robot_seed,
-                                            fov_path, args.foveation_region)
+                                            fov_path, args.foveation_region, args.shape_redness)
         data = collect_patterns(n, args.seed, args.split, args.mode, camera, tuple(args.image_size), gaze=args.gaze,
                                 robot_seed=args.robot_seed, foveation_controller=controller,
                                 foveation_model=fov_path if args.gaze == 'learned' else None,
-                                region=args.foveation_region)
+                                region=args.foveation_region, shape_redness=args.shape_redness)
     except (ModelFileError, ValueError, RuntimeError) as exc:
         print(f'collect_grasp: {exc}', file=sys.stderr)
         return 2

@@ -34,7 +34,8 @@ from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
 from .baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
-from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, add_gaze_arguments,
+from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, SHAPE_REDNESS,
+                         add_gaze_arguments,
                          load_foveation_model, parse_robot, patterns, resolve_camera)
 from .paths import default_foveation_model_path
 from .graspability import GraspabilityModel, orientation_error
@@ -47,6 +48,14 @@ PAPER = {  # the paper's rows (Results): None = not reported
             'graspable_fraction': None},
 }
 MODEL_NAMES = ('abstract_rnn', 'lut', 'gmr', 'mlp')
+
+
+def add_shape_values_argument(parser):
+    """--shape-values (eval_grasp, train_grasp)."""
+    parser.add_argument('--shape-values', choices=('shares', 'sums'), default='shares',
+                        help="the shape part of the pattern: 'shares' (default: the four orientation sums as "
+                             "shares of their total, which a scene's brightness does not change) or 'sums' (the "
+                             "paper's four sums)")
 
 
 def physical_offsets(data):
@@ -86,15 +95,18 @@ def _timed(fn, *args):
 def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_TEST_PATTERNS, units=160,
              components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
-             foveation_model=None, offset_inputs=False, region=FOVEATION_REGION):
+             foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=True,
+             shape_redness=SHAPE_REDNESS):
     camera = resolve_camera(camera, gaze)
     if gaze == 'learned':
         foveation_model = str(foveation_model or default_foveation_model_path())
-    where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress)
+    where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress,
+                 shape_redness=shape_redness)
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
     test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, **where)
     results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
-                            latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs)
+                            latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs,
+                            shape_shares=shape_shares)
     files = {}
     if outputs_prefix is not None and 'abstract_rnn' in results:
         files = {'model_file': outputs_prefix + '_eye_arm_model.npz',
@@ -104,7 +116,9 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             'mode': mode, 'camera': camera, 'gmr_components': gmr_components, 'mlp_hidden': list(mlp_hidden),
             'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER,
             'gaze': gaze, 'robot_seed': parse_robot(robot_seed).name,
-            'offset_inputs': bool(offset_inputs), **learned_info(train, test, foveation_model), **files}
+            'offset_inputs': bool(offset_inputs), 'shape_values': 'shares' if shape_shares else 'sums',
+            'shape_redness': shape_redness,
+            **learned_info(train, test, foveation_model), **files}
 
 
 def learned_info(train, test, foveation_model):
@@ -221,6 +235,7 @@ def main(argv=None):
     add_gaze_arguments(parser)
     parser.add_argument('--offset-inputs', action='store_true',
                         help="learned gaze: the target's remaining offset in both input images as model inputs")
+    add_shape_values_argument(parser)
     parser.add_argument('--gmr-components', type=int, default=32)
     parser.add_argument('--mlp-hidden', type=int, nargs='+', default=[100])
     parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
@@ -239,12 +254,13 @@ def main(argv=None):
                           args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models,
                           outputs_prefix=os.path.splitext(args.json)[0] if args.json else None, gaze=args.gaze,
                           robot_seed=args.robot_seed, foveation_model=args.foveation_model,
-                          offset_inputs=args.offset_inputs, region=args.foveation_region)
+                          offset_inputs=args.offset_inputs, region=args.foveation_region,
+                          shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
     print(f'gaze {report["gaze"]}, robot {report["robot_seed"]}, camera {report["camera"]}'
-          + (f', offset inputs' if report['offset_inputs'] else '')
+          + (f', offset inputs' if report['offset_inputs'] else '') + f', shape values {report["shape_values"]}, {report["shape_redness"]} redness'
           + (f', foveation to {100 * report["foveation_region"]:g}% with {report["foveation_model"]}: '
              f'{report["mean_saccades"]:.2f} saccades, failed placements {report["foveation_failures"]}'
              if 'foveation_failures' in report else ''))

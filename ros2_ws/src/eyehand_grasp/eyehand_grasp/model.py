@@ -61,7 +61,7 @@ def pattern_variables(data, offset_inputs=False):
 
 class EyeArmModel:
     def __init__(self, n_units=160, n_principal=3, ng_steps_per_sample=20, em_max_iter=100, em_tol=1e-5,
-                 min_variance=1e-4, offset_inputs=False, random_state=None):
+                 min_variance=1e-4, offset_inputs=False, shape_shares=True, random_state=None):
         self.n_units = n_units
         self.n_principal = n_principal
         self.ng_steps_per_sample = ng_steps_per_sample
@@ -69,13 +69,14 @@ class EyeArmModel:
         self.em_tol = em_tol
         self.min_variance = min_variance
         self.offset_inputs = offset_inputs
+        self.shape_shares = shape_shares
         self.random_state = random_state
 
     def fit(self, data):
         """Fit on a grasp_patterns data dict (see :mod:`eyehand_grasp.collection`)."""
         variables = pattern_variables(data, self.offset_inputs)
-        self.coder_ = PatternCoder(n_extra=len(OFFSET_NAMES) if self.offset_inputs else 0).fit(variables,
-                                                                                                data['shape'])
+        self.coder_ = PatternCoder(n_extra=len(OFFSET_NAMES) if self.offset_inputs else 0,
+                                   shape_shares=self.shape_shares).fit(variables, data['shape'])
         patterns = self.coder_.encode(variables, data['shape'])
         self.rnn_ = AbstractRNN(self.coder_.input_columns, self.n_units, self.n_principal,
                                 ng_steps_per_sample=self.ng_steps_per_sample, em_max_iter=self.em_max_iter,
@@ -84,6 +85,8 @@ class EyeArmModel:
         self.image_settings_ = {k: _plain(data[k]) for k in ('camera_mode', 'image_size', 'shape_threshold')}
         # where the gaze of the patterns came from (absent in files collected before the learned gaze)
         self.image_settings_.update({k: _plain(data[k]) for k in ('gaze', 'robot_seed') if k in data})
+        # how the shape features were computed (files from before: the paper's absolute redness)
+        self.image_settings_['shape_redness'] = _plain(data['shape_redness']) if 'shape_redness' in data else 'absolute'
         return self
 
     def _check_fitted(self):
@@ -108,7 +111,8 @@ class EyeArmModel:
         if image.ndim != 3 or image.shape[:2] != (height, width):
             raise ValueError(f'left image is {image.shape[1] if image.ndim > 1 else "?"} x {image.shape[0]} px, '
                              f'the model was trained on {width} x {height} px images')
-        return shape_features(image, self.image_settings_['shape_threshold'])
+        return shape_features(image, self.image_settings_['shape_threshold'],
+                              self.image_settings_.get('shape_redness', 'absolute'))
 
     def predict_postures(self, pan, tilt, left_image, offsets=None):
         """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view."""
@@ -126,7 +130,8 @@ class EyeArmModel:
         self._check_fitted()
         meta = {'image_settings': self.image_settings_,
                 'params': {k: getattr(self, k) for k in ('n_units', 'n_principal', 'ng_steps_per_sample',
-                                                         'em_max_iter', 'em_tol', 'min_variance', 'offset_inputs')}}
+                                                         'em_max_iter', 'em_tol', 'min_variance', 'offset_inputs',
+                                                         'shape_shares')}}
         return save_npz(path, MODEL_KIND, MODEL_VERSION, meta=np.array(json.dumps(meta)),
                         **self.coder_.state(), **self.rnn_.to_arrays())
 
@@ -144,6 +149,7 @@ class EyeArmModel:
             model = cls(**meta['params'])
             model.image_settings_ = meta['image_settings']
             model.coder_ = PatternCoder.from_state(arrays)
+            model.shape_shares = model.coder_.shape_shares   # files from before the shares: the sums
             model.rnn_ = AbstractRNN.from_arrays(arrays)
             if model.rnn_.n_features_in_ != model.coder_.n_features:
                 raise ValueError(f'model has {model.rnn_.n_features_in_} features, its coder {model.coder_.n_features}')

@@ -24,12 +24,14 @@ def default_foveation_model_path():
 
 
 def default_patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot='ideal',
-                          foveation_tag=None):
+                          foveation_tag=None, suffix=''):
     """The cache file of a collection: today's name for the analytic gaze on the ideal robot; otherwise the
-    gaze, the robot ('r' + seed) and, for the learned gaze, the foveation model file's tag in it as well."""
+    gaze, the robot ('r' + seed) and, for the learned gaze, the foveation model file's tag in it as well;
+    ``suffix`` (e.g. '_redtarget': shape features of another kind) last."""
     name = f'grasp_patterns_{split}_s{seed}_n{n_patterns}_{mode}_{camera}'
     if gaze != 'analytic' or str(robot) != 'ideal':
         name += f'_{gaze}_r{robot}'
     if foveation_tag:
         name += f'_f{foveation_tag}'
+    name += suffix
     return data_dir() / f'{name}.npz'

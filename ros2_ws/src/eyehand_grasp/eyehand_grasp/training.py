@@ -18,13 +18,16 @@ from eyehand_common.seeds import generator
 
 from .collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, load_foveation_model, load_patterns,
                          patterns, resolve_camera)
+from .evaluation import add_shape_values_argument
 from .model import EyeArmModel
 from .paths import default_model_path
 
 
-def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False):
+def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False,
+          shape_shares=True):
     return EyeArmModel(units, components, ng_steps_per_sample=ng_steps_per_sample, em_max_iter=em_max_iter,
-                       offset_inputs=offset_inputs, random_state=generator(seed, 'init')).fit(data)
+                       offset_inputs=offset_inputs, shape_shares=shape_shares,
+                       random_state=generator(seed, 'init')).fit(data)
 
 
 def main(argv=None):
@@ -39,6 +42,7 @@ def main(argv=None):
     add_gaze_arguments(parser)
     parser.add_argument('--offset-inputs', action='store_true',
                         help="learned gaze: the target's remaining offset in both input images as model inputs")
+    add_shape_values_argument(parser)
     parser.add_argument('--units', type=int, default=160)
     parser.add_argument('--components', type=int, default=3)
     parser.add_argument('--ng-steps-per-sample', type=int, default=20, help='Neural Gas steps = this x patterns')
@@ -58,7 +62,8 @@ def main(argv=None):
                 load_foveation_model(args.foveation_model)
             data, path = patterns(None, args.patterns, args.seed, 'train', args.mode,
                                   resolve_camera(args.camera, args.gaze), gaze=args.gaze, robot_seed=args.robot_seed,
-                                  foveation_model=args.foveation_model, region=args.foveation_region)
+                                  foveation_model=args.foveation_model, region=args.foveation_region,
+                                  shape_redness=args.shape_redness)
         except ModelFileError as exc:
             print(f'train_grasp: {exc}', file=sys.stderr)
             return 2
@@ -72,7 +77,7 @@ def main(argv=None):
         print(f'train_grasp: only {n} patterns, using {units} units', file=sys.stderr)
     start = time.perf_counter()
     model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter,
-                  args.offset_inputs)
+                  args.offset_inputs, args.shape_values == 'shares')
     seconds = time.perf_counter() - start
     out = args.model or default_model_path()
     model.save(out)
