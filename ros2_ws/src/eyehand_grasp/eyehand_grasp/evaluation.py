@@ -37,6 +37,7 @@ from .baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, SHAPE_REDNESS,
                          add_gaze_arguments,
                          load_foveation_model, parse_robot, patterns, resolve_camera)
+from .fixation import GAZE_INPUTS, with_gaze_input
 from .paths import default_foveation_model_path
 from .graspability import GraspabilityModel, orientation_error
 from .model import EyeArmModel, angles_to_postures, pattern_variables
@@ -56,6 +57,14 @@ def add_shape_values_argument(parser):
                         help="the shape part of the pattern: 'shares' (default: the four orientation sums as "
                              "shares of their total, which a scene's brightness does not change) or 'sums' (the "
                              "paper's four sums)")
+
+
+def add_gaze_input_argument(parser):
+    """--gaze-input (eval_grasp, train_grasp)."""
+    parser.add_argument('--gaze-input', choices=GAZE_INPUTS, default='reported',
+                        help="learned gaze: the pattern's pan/tilt are the 'reported' ones where the foveation "
+                             "ended (default) or the 'controller' estimate of the exact fixation (the reported "
+                             "ones plus the foveation controller's saccade for the remaining offset, not executed)")
 
 
 def physical_offsets(data):
@@ -96,7 +105,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
              components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
              foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=True,
-             shape_redness=SHAPE_REDNESS):
+             shape_redness=SHAPE_REDNESS, gaze_input='reported'):
     camera = resolve_camera(camera, gaze)
     if gaze == 'learned':
         foveation_model = str(foveation_model or default_foveation_model_path())
@@ -104,6 +113,11 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
                  shape_redness=shape_redness)
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
     test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, **where)
+    if gaze_input != 'reported':
+        if gaze != 'learned':
+            raise ValueError(f'--gaze-input {gaze_input} needs --gaze learned (only the foveation leaves an offset)')
+        controller = load_foveation_model(foveation_model)
+        train, test = (with_gaze_input(d, gaze_input, controller) for d in (train, test))
     results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
                             latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs,
                             shape_shares=shape_shares)
@@ -117,7 +131,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER,
             'gaze': gaze, 'robot_seed': parse_robot(robot_seed).name,
             'offset_inputs': bool(offset_inputs), 'shape_values': 'shares' if shape_shares else 'sums',
-            'shape_redness': shape_redness,
+            'shape_redness': shape_redness, 'gaze_input': gaze_input,
             **learned_info(train, test, foveation_model), **files}
 
 
@@ -236,11 +250,14 @@ def main(argv=None):
     parser.add_argument('--offset-inputs', action='store_true',
                         help="learned gaze: the target's remaining offset in both input images as model inputs")
     add_shape_values_argument(parser)
+    add_gaze_input_argument(parser)
     parser.add_argument('--gmr-components', type=int, default=32)
     parser.add_argument('--mlp-hidden', type=int, nargs='+', default=[100])
     parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
     parser.add_argument('--json', default=None, help='write the report here (atomically)')
     args = parser.parse_args(argv)
+    if args.gaze_input != 'reported' and args.gaze != 'learned':
+        parser.error(f'--gaze-input {args.gaze_input} needs --gaze learned (only the foveation leaves an offset)')
     if args.offset_inputs and args.gaze != 'learned':
         parser.error('--offset-inputs needs --gaze learned (only the foveation leaves an offset)')
     if args.gaze == 'learned':
@@ -255,12 +272,13 @@ def main(argv=None):
                           outputs_prefix=os.path.splitext(args.json)[0] if args.json else None, gaze=args.gaze,
                           robot_seed=args.robot_seed, foveation_model=args.foveation_model,
                           offset_inputs=args.offset_inputs, region=args.foveation_region,
-                          shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness)
+                          shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
+                          gaze_input=args.gaze_input)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
     print(f'gaze {report["gaze"]}, robot {report["robot_seed"]}, camera {report["camera"]}'
-          + (f', offset inputs' if report['offset_inputs'] else '') + f', shape values {report["shape_values"]}, {report["shape_redness"]} redness'
+          + (f', offset inputs' if report['offset_inputs'] else '') + f', shape values {report["shape_values"]}, {report["shape_redness"]} redness, gaze input {report["gaze_input"]}'
           + (f', foveation to {100 * report["foveation_region"]:g}% with {report["foveation_model"]}: '
              f'{report["mean_saccades"]:.2f} saccades, failed placements {report["foveation_failures"]}'
              if 'foveation_failures' in report else ''))
