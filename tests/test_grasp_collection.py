@@ -217,6 +217,32 @@ def test_true_robot_brick_lies_where_the_physical_gripper_releases_it(learned):
     assert abs_err.max() < 1e-6 and yaw_err.max() < 1e-6 and ok.all()
 
 
+def test_executed_second_solution_reaches_its_own_brick_on_a_true_robot(true_world):
+    """The paper's unexecuted second IK solution misses the brick on a robot whose arm is not its nominal
+    model; executed too, each solution's label is where the brick was released and viewed."""
+    from eyehand_grasp.evaluation import grasp_errors, physical_offsets
+    offsets = physical_offsets({'robot_seed': np.array(str(LEARNED_ROBOT))})
+    stored = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT))
+    both = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
+                            second_solution='executed')
+    assert str(both['second_solution']) == 'executed' and str(stored['second_solution']) == 'stored'
+    assert both['executed'].all() and not stored['executed'].all()
+    # the same placements and IK solutions; the second ones' bricks and views differ
+    assert np.array_equal(both['grasp_postures'], stored['grasp_postures'])
+    second = ~stored['executed']
+    assert np.allclose(both['brick_pose'][~second], stored['brick_pose'][~second])
+    assert np.linalg.norm(both['brick_pose'][second, :2] - stored['brick_pose'][second, :2], axis=1).min() > 2e-4
+    for data, worst in ((both, 1e-6), (stored, None)):
+        physical = rm.forward_kinematics(data['grasp_postures'] + offsets)
+        miss = np.linalg.norm(physical[:, :3, 3] - data['grasp_position'], axis=1)
+        if worst is None:
+            assert miss[~data['executed']].min() > 5e-4   # the unexecuted labels miss by more than 0.5 mm
+        else:
+            assert miss.max() < worst                      # every executed label is where its brick is
+    abs_err, yaw_err, ok = grasp_errors(both['grasp_postures'], both)
+    assert abs_err.max() < 1e-6 and ok.all()
+
+
 def test_offset_inputs_model_learns_from_the_offsets(tmp_path, learned):
     from eyehand_grasp.model import EyeArmModel
     data, _ = learned

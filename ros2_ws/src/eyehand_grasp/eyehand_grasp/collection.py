@@ -98,6 +98,8 @@ MAX_SACCADES = 10
 BRICK_COLOUR = 'red'
 SHAPE_THRESHOLD = 1.5
 SHAPE_REDNESS = 'target'      # shape features normalised by the target's own redness (shape_features.edge_maps)
+SECOND_SOLUTIONS = ('stored', 'executed')
+SECOND_SOLUTION = 'stored'    # the paper: the second IK solution stored with the first one's view, not executed
 ARM_HOME = np.array(config.ARM_HOME, dtype=float)
 BRICK_CENTRE_Z = config.BRICK_SIZE[2] / 2
 FIXED_GAZE_POINT = (float(np.mean(config.REACHABLE_RECT_X)), float(np.mean(config.REACHABLE_RECT_Y)), 0.0)
@@ -188,7 +190,7 @@ class PatternCollector:
 
     def __init__(self, world, mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                  shape_threshold=SHAPE_THRESHOLD, gaze='analytic', foveation_controller=None,
-                 region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS):
+                 region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         if camera not in CAMERAS:
@@ -206,6 +208,9 @@ class PatternCollector:
         if shape_redness not in REDNESS_MODES:
             raise ValueError(f'shape_redness must be one of {REDNESS_MODES}, got {shape_redness!r}')
         self.shape_redness = shape_redness
+        if second_solution not in SECOND_SOLUTIONS:
+            raise ValueError(f'second_solution must be one of {SECOND_SOLUTIONS}, got {second_solution!r}')
+        self.second_solution = second_solution
         self.head = StereoHead(*self.image_size)
         self.fixed_gaze = self.head.gaze_at(FIXED_GAZE_POINT)[:2]
         robot = getattr(world, 'robot', None)
@@ -268,8 +273,36 @@ class PatternCollector:
         image = self.world.render('left', self.image_size)
         return (pan, tilt), shape_features(image, self.shape_threshold, self.shape_redness)
 
+    def _execute(self, pre, grasp, x, y, yaw):
+        """Run one IK solution: the brick released where its gripper is (the physical one on a true robot), the
+        sequence, the view. (the pattern's view and pose fields, None) or (None, why it was skipped)."""
+        x, y, yaw, position = self.release_pose(grasp, x, y, yaw)
+        brick_yaw = brick_yaw_for_grasp_yaw(yaw)
+        brick_xyz = np.array([x, y, BRICK_CENTRE_Z])
+        self.world.place_brick(x, y, brick_yaw)
+        why = self.sequence_fails(pre, grasp)
+        if why is not None:
+            return None, why
+        if self.mode == 'faithful':
+            self.world.place_brick(x, y, brick_yaw)  # exactly where the labels say
+        extra = {}
+        if self.learned is not None:
+            result, shape, offset = self.learned_view()
+            if shape is None:
+                return None, 'foveation: ' + re.sub(r'[-+]?\d+(\.\d+)?', '#', result['reason'])
+            pan_tilt = (result['pan'], result['tilt'])
+            extra = {'target_offset': offset, 'vergence': result['vergence'], 'saccades': result['saccade_count']}
+        else:
+            pan_tilt, shape = self.view(brick_xyz)
+        return {'pan_tilt': pan_tilt, 'shape': shape, 'brick_pose': [x, y, BRICK_CENTRE_Z, brick_yaw],
+                'grasp_position': position, 'grasp_yaw': yaw, **extra}, None
+
     def placement(self, rng):
-        """One placement: a list of 0 or 2 pattern dicts, and why it was skipped (or None)."""
+        """One placement: a list of 0, 1 or 2 pattern dicts, and why (part of) it was skipped (or None).
+
+        The second IK solution is stored with the first one's view without executing it (``second_solution``
+        'stored', the paper), or executed too ('executed': the brick released where ITS gripper is and viewed
+        again; 1 pattern, and the reason prefixed 'second solution: ', when that sequence is skipped)."""
         x = rng.uniform(*config.REACHABLE_RECT_X)
         y = rng.uniform(*config.REACHABLE_RECT_Y)
         yaw = rng.uniform(0.0, 2 * math.pi)
@@ -279,32 +312,21 @@ class PatternCollector:
         if len(branches) < 2:
             return [], 'fewer than 2 IK solutions'
         first, second = rng.choice(branches, 2, replace=False)
-        pre, grasp = options[first]
-        x, y, yaw, position = self.release_pose(grasp, x, y, yaw)
-        brick_yaw = brick_yaw_for_grasp_yaw(yaw)
-        brick_xyz = np.array([x, y, BRICK_CENTRE_Z])
-        self.world.place_brick(x, y, brick_yaw)
-        why = self.sequence_fails(pre, grasp)
+        seen, why = self._execute(*options[first], x, y, yaw)
         if why is not None:
             return [], why
-        if self.mode == 'faithful':
-            self.world.place_brick(x, y, brick_yaw)  # exactly where the labels say
-        extra = {}
-        if self.learned is not None:
-            result, shape, offset = self.learned_view()
-            if shape is None:
-                return [], 'foveation: ' + re.sub(r'[-+]?\d+(\.\d+)?', '#', result['reason'])
-            pan_tilt = (result['pan'], result['tilt'])
-            extra = {'target_offset': offset, 'vergence': result['vergence'], 'saccades': result['saccade_count']}
-        else:
-            pan_tilt, shape = self.view(brick_xyz)
-        patterns = []
-        for b, executed in ((first, True), (second, False)):
+
+        def pattern(b, executed, view):
             pre, grasp = options[b]
-            patterns.append({'pre_grasp_postures': pre, 'grasp_postures': grasp, 'pan_tilt': pan_tilt,
-                             'shape': shape, 'brick_pose': [x, y, BRICK_CENTRE_Z, brick_yaw],
-                             'grasp_position': position, 'grasp_yaw': yaw, 'branch': b, 'executed': executed,
-                             **extra})
+            return {'pre_grasp_postures': pre, 'grasp_postures': grasp, 'branch': b, 'executed': executed, **view}
+        patterns = [pattern(first, True, seen)]
+        if self.second_solution == 'executed':
+            seen_second, why = self._execute(*options[second], x, y, yaw)
+            if why is not None:
+                return patterns, 'second solution: ' + why
+            patterns.append(pattern(second, True, seen_second))
+        else:
+            patterns.append(pattern(second, False, seen))
         return patterns, None
 
 
@@ -334,7 +356,7 @@ def scene_seed(seed, split, placement):
 def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                      world=None, progress=True, gaze='analytic', robot_seed=None, foveation_controller=None,
                      foveation_model=None, region=FOVEATION_REGION, max_failed_placements=100,
-                     shape_redness=SHAPE_REDNESS):
+                     shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION):
     """Collect ``n_patterns`` patterns (two per placement); returns the data dict.
 
     ``robot_seed``: 'ideal' / None or a true robot's seed (the World built here is that robot; a given
@@ -367,7 +389,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
     try:
         collector = PatternCollector(world, mode, camera, image_size, gaze=gaze,
                                      foveation_controller=foveation_controller, region=region,
-                                     shape_redness=shape_redness)
+                                     shape_redness=shape_redness, second_solution=second_solution)
         with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot '
                   f'{robot.name})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
             while len(rows) < n_patterns:
@@ -394,7 +416,8 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
                 image_size=np.array(image_size, dtype=int), shape_threshold=np.array(SHAPE_THRESHOLD),
                 placements=np.array(placements), skipped=np.array(json.dumps(skipped)),
                 seconds=np.array(time.perf_counter() - start), gaze=np.array(gaze),
-                robot_seed=np.array(robot.name), shape_redness=np.array(shape_redness))
+                robot_seed=np.array(robot.name), shape_redness=np.array(shape_redness),
+                second_solution=np.array(second_solution))
     if gaze == 'learned':
         data.update(foveation_region=np.array(float(region)),
                     foveation_failures=np.array(sum(v for k, v in skipped.items() if k.startswith('foveation'))))
@@ -411,16 +434,21 @@ def load_patterns(path):
     return load_npz(path, KIND, VERSION, required=ARRAYS + ('camera_mode', 'image_size', 'shape_threshold'))
 
 
-def shape_suffix(shape_redness):
-    """The cache name's part for the shape features: '' for the paper's absolute redness (today's names),
-    '_redtarget' for features normalised by the target's own redness."""
+def shape_suffix(shape_redness, second_solution=SECOND_SOLUTION):
+    """The cache name's end: '' for the paper's absolute redness and stored second solution (today's names),
+    '_redtarget' for features normalised by the target's own redness, then '_second-executed' when the second
+    IK solution was executed too."""
     if shape_redness not in REDNESS_MODES:
         raise ValueError(f'shape_redness must be one of {REDNESS_MODES}, got {shape_redness!r}')
-    return '' if shape_redness == 'absolute' else '_red' + shape_redness
+    if second_solution not in SECOND_SOLUTIONS:
+        raise ValueError(f'second_solution must be one of {SECOND_SOLUTIONS}, got {second_solution!r}')
+    return ('' if shape_redness == 'absolute' else '_red' + shape_redness) + \
+        ('' if second_solution == 'stored' else '_second-' + second_solution)
 
 
 def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot_seed=None,
-                  foveation_model=None, region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS):
+                  foveation_model=None, region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS,
+                  second_solution=SECOND_SOLUTION):
     """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32, shape
     features normalised by the target's redness end in '_redtarget')."""
     tag = None
@@ -429,12 +457,12 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
         if float(region) != FOVEATION_REGION:
             tag += f'_c{float(region):g}'   # another centre region
     return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
-                                 parse_robot(robot_seed).name, tag, shape_suffix(shape_redness))
+                                 parse_robot(robot_seed).name, tag, shape_suffix(shape_redness, second_solution))
 
 
 def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
              image_size=config.IMAGE_SIZE, progress=True, gaze='analytic', robot_seed=None, foveation_model=None,
-             region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS):
+             region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION):
     """Load the patterns file, collecting (and saving) it first when missing.
 
     The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
@@ -443,7 +471,7 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
         foveation_model = foveation_model or default_foveation_model_path()
         controller = load_foveation_model(foveation_model)
     path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region,
-                                 shape_redness)
+                                 shape_redness, second_solution)
     if os.path.exists(path):
         data = load_patterns(path)
         if tuple(data['image_size']) != tuple(image_size):
@@ -453,10 +481,14 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
         if found != shape_redness:
             raise ValueError(f'{path}: shape features with {found} redness, asked for {shape_redness}; delete the '
                              f'file or name another one')
+        found = str(data['second_solution']) if 'second_solution' in data else 'stored'
+        if found != second_solution:
+            raise ValueError(f'{path}: second IK solution {found}, asked for {second_solution}; delete the file or '
+                             f'name another one')
         return data, path
     data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
                             robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
-                            region=region, shape_redness=shape_redness)
+                            region=region, shape_redness=shape_redness, second_solution=second_solution)
     save_patterns(path, data)
     return data, path
 
@@ -477,6 +509,10 @@ def add_gaze_arguments(parser):
     parser.add_argument('--shape-redness', choices=REDNESS_MODES, default=SHAPE_REDNESS,
                         help="shape features: 'target' (default: the red image normalised by the target's own "
                              "redness, so a scene's brightness does not change them) or 'absolute' (the paper's)")
+    parser.add_argument('--second-solution', choices=SECOND_SOLUTIONS, default=SECOND_SOLUTION,
+                        help="the placement's second IK solution: 'stored' with the first one's view, not executed "
+                             "(default, the paper) or 'executed' too (the brick released where its gripper is and "
+                             "viewed again: on a true robot the unexecuted one misses the brick by a few mm)")
 
 
 def region_arg(text):
@@ -512,11 +548,12 @@ def main(argv=None):
         if args.gaze == 'learned':
             controller = load_foveation_model(fov_path)
         path = args.output or patterns_path(args.split, args.seed, n, args.mode, camera, args.gaze, args.robot_seed,
-                                            fov_path, args.foveation_region, args.shape_redness)
+                                            fov_path, args.foveation_region, args.shape_redness, args.second_solution)
         data = collect_patterns(n, args.seed, args.split, args.mode, camera, tuple(args.image_size), gaze=args.gaze,
                                 robot_seed=args.robot_seed, foveation_controller=controller,
                                 foveation_model=fov_path if args.gaze == 'learned' else None,
-                                region=args.foveation_region, shape_redness=args.shape_redness)
+                                region=args.foveation_region, shape_redness=args.shape_redness,
+                                second_solution=args.second_solution)
     except (ModelFileError, ValueError, RuntimeError) as exc:
         print(f'collect_grasp: {exc}', file=sys.stderr)
         return 2

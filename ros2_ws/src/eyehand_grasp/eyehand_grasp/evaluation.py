@@ -34,7 +34,8 @@ from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
 from .baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
-from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, SHAPE_REDNESS,
+from .collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, SECOND_SOLUTION,
+                         SHAPE_REDNESS,
                          add_gaze_arguments,
                          load_foveation_model, parse_robot, patterns, resolve_camera)
 from .fixation import GAZE_INPUTS, with_gaze_input
@@ -105,12 +106,12 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
              components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
              foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=True,
-             shape_redness=SHAPE_REDNESS, gaze_input='reported'):
+             shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION):
     camera = resolve_camera(camera, gaze)
     if gaze == 'learned':
         foveation_model = str(foveation_model or default_foveation_model_path())
     where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress,
-                 shape_redness=shape_redness)
+                 shape_redness=shape_redness, second_solution=second_solution)
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
     test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, **where)
     if gaze_input != 'reported':
@@ -131,7 +132,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER,
             'gaze': gaze, 'robot_seed': parse_robot(robot_seed).name,
             'offset_inputs': bool(offset_inputs), 'shape_values': 'shares' if shape_shares else 'sums',
-            'shape_redness': shape_redness, 'gaze_input': gaze_input,
+            'shape_redness': shape_redness, 'gaze_input': gaze_input, 'second_solution': second_solution,
             **learned_info(train, test, foveation_model), **files}
 
 
@@ -273,12 +274,13 @@ def main(argv=None):
                           robot_seed=args.robot_seed, foveation_model=args.foveation_model,
                           offset_inputs=args.offset_inputs, region=args.foveation_region,
                           shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
-                          gaze_input=args.gaze_input)
+                          gaze_input=args.gaze_input, second_solution=args.second_solution)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
     print(f'gaze {report["gaze"]}, robot {report["robot_seed"]}, camera {report["camera"]}'
-          + (f', offset inputs' if report['offset_inputs'] else '') + f', shape values {report["shape_values"]}, {report["shape_redness"]} redness, gaze input {report["gaze_input"]}'
+          + (f', offset inputs' if report['offset_inputs'] else '') + f', shape values {report["shape_values"]}, {report["shape_redness"]} redness, gaze input {report["gaze_input"]}, '
+             f'second solution {report["second_solution"]}'
           + (f', foveation to {100 * report["foveation_region"]:g}% with {report["foveation_model"]}: '
              f'{report["mean_saccades"]:.2f} saccades, failed placements {report["foveation_failures"]}'
              if 'foveation_failures' in report else ''))
