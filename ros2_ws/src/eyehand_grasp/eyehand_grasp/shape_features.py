@@ -63,15 +63,41 @@ def colour_filter(image_rgb, colour='red', gate=None):
     return np.where(near & (chroma > 0), strength, np.float32(0.0)).astype(np.float32)
 
 
-def edge_maps(image_rgb, colour='red', gate=None):
-    """(4, h, w) absolute compass-filter responses of the smoothed colour-filtered image."""
+# Colour strength of the target's brightest part brought to this level by ``shape_features(..., redness='target')``:
+# the ideal robot's red brick (0.749 under PyBullet's default light), so its values and the threshold stay as they were.
+REFERENCE_REDNESS = 0.75
+REDNESS_FLOOR = 0.1        # pixels below it are not the target
+REDNESS_QUANTILE = 0.9     # the target's level: this quantile of its pixels' colour strength
+REDNESS_MODES = ('target', 'absolute')
+
+
+def target_redness(red):
+    """The target's own level in a colour-strength image (its redness for red): the 90th percentile of the
+    pixels above REDNESS_FLOOR (nan when there are none)."""
+    on = np.asarray(red)[np.asarray(red) > REDNESS_FLOOR]
+    return float(np.quantile(on, REDNESS_QUANTILE)) if on.size else float('nan')
+
+
+def edge_maps(image_rgb, colour='red', gate=None, redness='absolute'):
+    """(4, h, w) absolute compass-filter responses of the smoothed colour-filtered image.
+
+    ``redness='target'``: the colour-strength image is first scaled so that the target's own level
+    (:func:`target_redness`) is REFERENCE_REDNESS: a scene's brightness (a true robot's lighting gain,
+    0.85-1.15, and light direction) then no longer scales the responses, nor moves edges across the threshold.
+    """
+    if redness not in REDNESS_MODES:
+        raise ValueError(f'redness must be one of {REDNESS_MODES}, got {redness!r}')
     strength = colour_filter(image_rgb, colour, gate)
+    if redness == 'target':
+        level = target_redness(strength)
+        if np.isfinite(level) and level > 0:
+            strength = strength * np.float32(REFERENCE_REDNESS / level)
     smooth = cv2.sepFilter2D(strength, cv2.CV_32F, _BINOMIAL, _BINOMIAL, borderType=cv2.BORDER_REPLICATE)
     return np.stack([np.abs(cv2.filter2D(smooth, cv2.CV_32F, k, borderType=cv2.BORDER_REPLICATE))
                      for k in _COMPASS.values()])
 
 
-def shape_features(image_rgb, threshold=1.5, colour='red', gate=None):
+def shape_features(image_rgb, threshold=1.5, colour='red', gate=None, redness='absolute'):
     """Four orientation values (0, 45, 90, 135 deg) of the ``colour`` object in an RGB image.
 
     Pixels whose compass response exceeds ``threshold`` are the active edge
@@ -80,7 +106,24 @@ def shape_features(image_rgb, threshold=1.5, colour='red', gate=None):
     6 x in the two neighbouring ones, so the ratios of the four sums vary
     smoothly with the edge angle; counting only the strongest direction per
     pixel would lose that and make 15 and 165 deg look alike.)  1.5 keeps
-    edges of a brick whose colour strength is at least about 0.2 after smoothing.
+    edges of a brick whose colour strength is at least about 0.2 after smoothing. ``redness``: 'absolute'
+    (the paper's) or 'target' (normalised by the target's own level, see :func:`edge_maps`).
     """
-    maps = edge_maps(image_rgb, colour, gate)
+    maps = edge_maps(image_rgb, colour, gate, redness)
     return np.where(maps > threshold, maps, 0.0).reshape(4, -1).sum(1).astype(float)
+
+
+def orientation_shares(values):
+    """The four orientation values as shares of their total, (..., 4) -> (..., 4), rows summing to 1.
+
+    A scene's brightness scales every compass response, and so each of the four sums, by the same
+    factor (a true robot's lighting gain of 0.85-1.15); their shares do not change with it. How the edge
+    energy is spread over the orientations is what tells the brick's orientation. The total (the
+    brick's apparent size and contrast) is dropped: where the brick is, pan and tilt say. A row with no
+    edge at all stays zero.
+    """
+    values = np.asarray(values, dtype=float)
+    if values.shape[-1:] != (4,):
+        raise ValueError(f'expected (..., 4) orientation values, got shape {values.shape}')
+    total = values.sum(-1, keepdims=True)
+    return np.divide(values, total, out=np.zeros_like(values), where=total > 0)
