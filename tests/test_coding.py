@@ -71,8 +71,8 @@ def test_pattern_coder_codes_shape_shares_a_brightness_gain_changes_nothing():
     variables = rng.uniform(-2, 2, (300, 14))
     shape = rng.uniform(10, 200, (300, 4))
     gain = rng.uniform(0.85, 1.15, (300, 1))
-    coder = PatternCoder().fit(variables, shape)
-    assert coder.shape_shares
+    coder = PatternCoder(shape_shares=True).fit(variables, shape)
+    assert coder.shape_shares and not PatternCoder().shape_shares   # the paper's sums by default
     patterns = coder.encode(variables, shape)
     assert np.allclose(coder.encode(variables, gain * shape), patterns)
     assert np.allclose(coder.encode_inputs(variables[:, 12:], gain * shape), patterns[:, coder.input_columns])

@@ -93,11 +93,12 @@ def test_file_round_trip_and_wrong_kind(tmp_path, data):
 
 
 def test_shape_redness_is_stored_and_a_cache_of_the_other_kind_is_refused(tmp_path, world, data):
-    from eyehand_grasp.collection import patterns
-    assert str(data['shape_redness']) == 'target'
-    absolute = collect_patterns(8, seed=3, split='train', world=world, progress=False, shape_redness='absolute')
-    assert np.array_equal(absolute['grasp_postures'], data['grasp_postures'])   # the same placements ...
-    assert not np.allclose(absolute['shape'], data['shape'])                     # ... other features
+    from eyehand_experiments.grasp_collection import patterns
+    assert str(data['shape_redness']) == 'absolute'                              # the paper's by default
+    target = collect_patterns(8, seed=3, split='train', world=world, progress=False, shape_redness='target')
+    assert np.array_equal(target['grasp_postures'], data['grasp_postures'])     # the same placements ...
+    assert not np.allclose(target['shape'], data['shape'])                       # ... other features
+    data = target
     path = save_patterns(tmp_path / 'p.npz', data)
     with pytest.raises(ValueError, match='target redness, asked for absolute'):
         patterns(path, 8, seed=3, shape_redness='absolute')
@@ -105,7 +106,7 @@ def test_shape_redness_is_stored_and_a_cache_of_the_other_kind_is_refused(tmp_pa
     del old['shape_redness']     # a file from before the option holds the paper's features
     old_path = save_patterns(tmp_path / 'old.npz', old)
     with pytest.raises(ValueError, match='absolute redness, asked for target'):
-        patterns(old_path, 8, seed=3)
+        patterns(old_path, 8, seed=3, shape_redness='target')
 
 
 def test_faithful_mode_executes_the_sequence(world):
@@ -220,7 +221,7 @@ def test_true_robot_brick_lies_where_the_physical_gripper_releases_it(learned):
 def test_executed_second_solution_reaches_its_own_brick_on_a_true_robot(true_world):
     """The paper's unexecuted second IK solution misses the brick on a robot whose arm is not its nominal
     model; executed too, each solution's label is where the brick was released and viewed."""
-    from eyehand_grasp.evaluation import grasp_errors, physical_offsets
+    from eyehand_experiments.grasp_evaluation import grasp_errors, physical_offsets
     offsets = physical_offsets({'robot_seed': np.array(str(LEARNED_ROBOT))})
     stored = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT))
     both = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
@@ -289,9 +290,11 @@ def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
     name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
                          **absolute).name
     assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}.npz'
-    assert patterns_path('train', 0, 10, robot_seed='ideal').name == \
+    assert patterns_path('train', 0, 10, robot_seed='ideal', shape_redness='target').name == \
         'grasp_patterns_train_s0_n10_fast_fixed_redtarget.npz'
-    name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0]).name
+    assert patterns_path('train', 0, 10, robot_seed='ideal').name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
+    name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
+                         shape_redness='target').name
     assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}_redtarget.npz'
 
 

@@ -97,7 +97,7 @@ FOVEATION_REGION = 0.0025      # the paper's tighter criterion
 MAX_SACCADES = 10
 BRICK_COLOUR = 'red'
 SHAPE_THRESHOLD = 1.5
-SHAPE_REDNESS = 'target'      # shape features normalised by the target's own redness (shape_features.edge_maps)
+SHAPE_REDNESS = 'absolute'    # the paper's; 'target': normalised by the target's own redness (shape_features.edge_maps)
 SECOND_SOLUTIONS = ('stored', 'executed')
 SECOND_SOLUTION = 'stored'    # the paper: the second IK solution stored with the first one's view, not executed
 ARM_HOME = np.array(config.ARM_HOME, dtype=float)
@@ -507,8 +507,8 @@ def add_gaze_arguments(parser):
                         help='centre region the learned gaze foveates to, a fraction of the input image area '
                              f'(default {FOVEATION_REGION:g}, the paper\'s tighter criterion)')
     parser.add_argument('--shape-redness', choices=REDNESS_MODES, default=SHAPE_REDNESS,
-                        help="shape features: 'target' (default: the red image normalised by the target's own "
-                             "redness, so a scene's brightness does not change them) or 'absolute' (the paper's)")
+                        help="shape features: 'absolute' (default: the paper's) or 'target' (the colour image "
+                             "normalised by the target's own level, so a scene's brightness does not change them)")
     parser.add_argument('--second-solution', choices=SECOND_SOLUTIONS, default=SECOND_SOLUTION,
                         help="the placement's second IK solution: 'stored' with the first one's view, not executed "
                              "(default, the paper) or 'executed' too (the brick released where its gripper is and "

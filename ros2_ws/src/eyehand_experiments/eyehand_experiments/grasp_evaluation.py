@@ -53,10 +53,10 @@ MODEL_NAMES = ('abstract_rnn', 'lut', 'gmr', 'mlp')
 
 def add_shape_values_argument(parser):
     """--shape-values (eval_grasp, train_grasp)."""
-    parser.add_argument('--shape-values', choices=('shares', 'sums'), default='shares',
-                        help="the shape part of the pattern: 'shares' (default: the four orientation sums as "
-                             "shares of their total, which a scene's brightness does not change) or 'sums' (the "
-                             "paper's four sums)")
+    parser.add_argument('--shape-values', choices=('shares', 'sums'), default='sums',
+                        help="the shape part of the pattern: 'sums' (default: the paper's four sums) or 'shares' "
+                             "(the four orientation sums as shares of their total, which a scene's brightness does "
+                             "not change)")
 
 
 def add_gaze_input_argument(parser):
@@ -104,7 +104,7 @@ def _timed(fn, *args):
 def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_TEST_PATTERNS, units=160,
              components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
-             foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=True,
+             foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=False,
              shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION):
     camera = resolve_camera(camera, gaze)
     if gaze == 'learned':

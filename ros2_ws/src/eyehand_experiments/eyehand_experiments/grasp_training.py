@@ -24,7 +24,7 @@ from eyehand_grasp.paths import default_model_path
 
 
 def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False,
-          shape_shares=True):
+          shape_shares=False):
     return EyeArmModel(units, components, ng_steps_per_sample=ng_steps_per_sample, em_max_iter=em_max_iter,
                        offset_inputs=offset_inputs, shape_shares=shape_shares,
                        random_state=generator(seed, 'init')).fit(data)

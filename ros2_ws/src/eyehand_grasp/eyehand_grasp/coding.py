@@ -29,7 +29,7 @@ Optionally (``n_extra``) more input variables follow pan and tilt, coded the
 same way: with the learned gaze, the target's remaining offset in both input
 images (x and y, left and right, px from the centre) as the saccade loop
 measured it at the end of the foveation; the model learns what they mean.
-The 4 shape values are appended, with ``shape_shares`` (the default) as
+The 4 shape values are appended, with ``shape_shares`` (off by default) as
 shares of their total (``shape_features.orientation_shares``: a scene's
 brightness scales the four sums alike; the paper appends the sums, which on
 a robot with per-scene lighting carry the lighting gain into the pattern),
@@ -128,7 +128,7 @@ class PatternCoder(BaseEstimator):
     n_angles = 12
     n_shape = 4
 
-    def __init__(self, neurons=NEURONS_PER_VARIABLE, width=1.0, margin=0.02, n_extra=0, shape_shares=True):
+    def __init__(self, neurons=NEURONS_PER_VARIABLE, width=1.0, margin=0.02, n_extra=0, shape_shares=False):
         self.neurons = neurons
         self.width = width
         self.margin = margin

@@ -63,7 +63,7 @@ def pattern_variables(data, offset_inputs=False):
 
 class EyeArmModel(BaseEstimator):
     def __init__(self, n_units=160, n_principal=3, ng_steps_per_sample=20, em_max_iter=100, em_tol=1e-5,
-                 min_variance=1e-4, offset_inputs=False, shape_shares=True, random_state=None):
+                 min_variance=1e-4, offset_inputs=False, shape_shares=False, random_state=None):
         self.n_units = n_units
         self.n_principal = n_principal
         self.ng_steps_per_sample = ng_steps_per_sample
