@@ -193,6 +193,20 @@ def test_failed_or_malformed_foveation_results_give_failure_results(scene):
         d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, pan, tilt))
         result = failure_of(d)
         assert result.outcome == 'rejected' and 'non-finite' in result.reason
+    # fields the recall does not use are checked as well: a malformed result is not acted on
+    broken = [('target', lambda m: setattr(m, 'target_left', [math.nan, 1.0]), 'non-finite target (nan, 1'),
+              ('vergence', lambda m: setattr(m, 'vergence', math.inf), 'or vergence inf'),
+              ('empty image', lambda m: setattr(m.foveated_image, 'width', 0), 'empty image (0x'),
+              ('short data', lambda m: setattr(m.foveated_image, 'data', bytes(10)), '10 bytes of data'),
+              ('16UC1 image', lambda m: setattr(m.foveated_image, 'encoding', '16UC1'), "encoding '16UC1'")]
+    for what, damage, reason in broken:
+        d = Driver(gn.GraspSequence(scene['model']))
+        d.joints()
+        msg = foveation_result(d.t, 0.1, 0.5)
+        damage(msg)
+        d.feed(gn.FOVEATION_RESULT, msg)
+        result = failure_of(d)
+        assert result.outcome == 'rejected' and reason in result.reason, (what, result.reason)
     # another colour's result is not the brick: ignored, the node stays idle
     d = Driver(gn.GraspSequence(scene['model']))
     d.joints()

@@ -310,6 +310,15 @@ class GraspSequence:
         if not all(math.isfinite(v) for v in gaze):
             return self._finish(a, False, 'rejected', f'foveation result with non-finite gaze pan={gaze[0]} '
                                                       f'tilt={gaze[1]}')
+        # the fields the recall does not use are checked too: a result that is malformed is not acted on
+        target = [float(v) for v in (*msg.target_left, *msg.target_right)]
+        if not (all(math.isfinite(v) for v in target) and math.isfinite(msg.vergence)):
+            return self._finish(a, False, 'rejected', 'foveation result with non-finite target ('
+                                                      + ', '.join(f'{v:.4g}' for v in target)
+                                                      + f') or vergence {msg.vergence:.4g}')
+        defect = check_image_msg(msg.foveated_image, encodings=('rgb8',))
+        if defect is not None:
+            return self._finish(a, False, 'rejected', f'foveation result with a malformed foveated image: {defect}')
         try:
             self._model()
         except ModelFileError as exc:
