@@ -93,6 +93,21 @@ def test_same_seed_same_model():
     assert np.array_equal(a.means_, b.means_)
 
 
+def test_an_excluded_unit_does_not_win_and_the_next_best_does():
+    X = _two_branches(np.random.default_rng(6), n=300)
+    rnn = AbstractRNN([0], n_units=6, n_principal=1, random_state=0).fit(X)
+    q = X[:5, :1]
+    energies = rnn.unit_distances(q)
+    _, d0, w0 = rnn.recall(q)
+    _, d1, w1 = rnn.recall(q, exclude=[int(w0[0])])
+    order = np.argsort(energies[0])
+    assert w0[0] == order[0] and w1[0] == order[1] and d1[0] == pytest.approx(energies[0, order[1]])
+    _, _, w2 = rnn.recall(q, exclude=order[:2])
+    assert w2[0] == order[2] and not np.isin(w1, [w0[0]])[0]
+    with pytest.raises(ValueError, match='exclude must leave some'):
+        rnn.recall(q, exclude=range(6))
+
+
 def test_errors():
     with pytest.raises(NotFittedError):
         AbstractRNN([0]).recall(np.zeros((1, 1)))

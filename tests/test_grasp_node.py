@@ -299,8 +299,17 @@ def test_rejected_trajectory_timeouts_and_busy(scene):
     d.feed(gn.FOVEATION_RESULT, foveation_result(d.t, scene['pan'], scene['tilt']))
     busy = [m for t, m in d.out if t == gn.GRASP_RESULT]
     assert len(busy) == 1 and busy[0].outcome == 'busy' and d.step.phase == 'approach'
+    # a rejected approach (the arm never moved) is recalled from another unit, RECALLS_PER_GRASP times in all
+    units = [first[0][1].winning_unit]
+    for k in range(gn.RECALLS_PER_GRASP - 1):
+        got = d.feed(gn.ARM_STATUS, status('rejected', d, 'the linear joint path collides with the table'))
+        assert [t for t, _ in got] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY] and d.step.phase == 'approach'
+        units.append(got[0][1].winning_unit)
+        assert got[1][1].header.stamp != first[1][1].header.stamp     # the controller tells them apart
+    assert len(set(units)) == gn.RECALLS_PER_GRASP
     (topic, result), = d.feed(gn.ARM_STATUS, status('rejected', d, 'joint 2 outside its limits'))
     assert result.outcome == 'rejected' and 'joint 2' in result.reason and d.step.phase == 'idle'
+    assert 'units tried: ' + ', '.join(str(u) for u in units) in result.reason
 
     d, first, _, _ = run_sequence(scene)
     d.feed(gn.ARM_STATUS, status('done', d))

@@ -128,15 +128,20 @@ class AbstractRNN(BaseEstimator):
         outer = (Q[:, :, None] * Q[:, None, :]).reshape(len(Q), -1)
         return outer @ self._precision_flat - 2.0 * Q @ self._precision_centre + self._energy_offset[None]
 
-    def recall(self, query_inputs, chunk=1024):
+    def recall(self, query_inputs, chunk=1024, exclude=()):
         """Recall the free dimensions for clamped inputs.
 
         Returns ``(outputs (n, d_out), distance (n,), winning_unit (n,))``
         where ``distance`` is the winner's E_j* (normalised Mahalanobis
         distance plus log-determinant).  A single 1-d query gives arrays of
-        length 1.
+        length 1. Units in ``exclude`` do not compete: the next best one
+        wins (another of the one-to-many solutions, when one was refused).
         """
         Q = self._check_queries(query_inputs)
+        exclude = np.asarray(sorted(set(int(u) for u in exclude)), dtype=int)
+        if exclude.size and (exclude.min() < 0 or exclude.max() >= len(self.means_) or
+                             exclude.size >= len(self.means_)):
+            raise ValueError(f'exclude must leave some of the {len(self.means_)} units, got {exclude.tolist()}')
         I, O = self.input_columns_, self.output_columns_
         outputs = np.empty((len(Q), len(O)))
         distance = np.empty(len(Q))
@@ -144,6 +149,8 @@ class AbstractRNN(BaseEstimator):
         for s in range(0, len(Q), chunk):
             q = Q[s:s + chunk]
             e = self._energies(q)
+            if exclude.size:
+                e[:, exclude] = np.inf
             w = e.argmin(1)
             rows = np.arange(len(q))
             a = q - self.means_[w][:, I]

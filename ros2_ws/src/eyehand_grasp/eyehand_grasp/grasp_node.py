@@ -72,6 +72,7 @@ FINGERS_STILL_M = 2e-5
 # The lift goes back to the recalled pre-grasp posture, which the training sequences put this far above the
 # grasp: the result reports that height (the node has no kinematic model to measure the lift with).
 LIFT_HEIGHT_M = config.PRE_GRASP_HEIGHT
+RECALLS_PER_GRASP = 3   # an approach the arm controller rejects (a collision) is recalled again from another unit
 
 
 STATUS_WORDS = {ArmControllerStatus.ACCEPTED: 'accepted', ArmControllerStatus.DONE: 'done',
@@ -354,11 +355,18 @@ class GraspSequence:
         try:
             if msg.encoding != 'rgb8':
                 raise ValueError(f'encoding {msg.encoding!r}, expected rgb8')
-            image = from_image_msg(msg)
-            pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], image,
-                                                                         colour=self.target_colour)
+            image = np.array(from_image_msg(msg))
+            self.model.shape_of(image, self.target_colour)     # a refused image ends the attempt here
         except ValueError as exc:
             return self._finish(a, False, 'rejected', f'left image refused: {exc}')
+        a.update(image=image, tried=[], recalled_at=_stamp_s(msg.header))
+        return self._plan(a)
+
+    def _plan(self, a):
+        """Recall postures for the attempt's view (no unit it tried before wins) and send the approach."""
+        pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], a['image'],
+                                                                 colour=self.target_colour, exclude_units=a['tried'])
+        a['tried'].append(unit)
         a.update(pre_grasp=pre, grasp=grasp, recall_distance=distance, winning_unit=unit)
         if not (np.all(np.isfinite(pre)) and np.all(np.isfinite(grasp)) and math.isfinite(distance)):
             return self._finish(a, False, 'recall_failed', 'the abstract RNN recalled non-finite postures')
@@ -371,9 +379,8 @@ class GraspSequence:
         self.phase = 'approach'
         a['since'] = self.clock
         # stamps from the inputs' stamps, not from when they arrived: a replay of a bag recorded
-        # elsewhere (other arrival order) sends the same trajectories
-        a['recalled_at'] = _stamp_s(msg.header)
-        trajectory = self._trajectory(a, [pre, grasp], self.arm, a['recalled_at'])
+        # elsewhere (other arrival order) sends the same trajectories; a later recall's a nanosecond on
+        trajectory = self._trajectory(a, [pre, grasp], self.arm, a['recalled_at'] + 1e-9 * (len(a['tried']) - 1))
         return [(GRASP_PLAN, self._plan_msg(a)), (ARM_TRAJECTORY, trajectory)]
 
     def _trajectory(self, a, postures, start, t):
@@ -394,7 +401,12 @@ class GraspSequence:
             return []       # about another trajectory
         if word in ('rejected', 'aborted'):
             reason = f': {short_text(str(msg.reason), 200)}' if msg.reason else ''
-            return self._finish(a, False, word, f'the arm controller {word} the {self.phase} trajectory{reason}')
+            if word == 'rejected' and self.phase == 'approach' and len(a['tried']) < RECALLS_PER_GRASP:
+                # the arm never moved: another unit's solution (the model is one-to-many) may be reachable
+                self._log('info', f'approach from unit {a["tried"][-1]} rejected{reason}; recalling from another unit')
+                return self._plan(a)
+            tried = f' (units tried: {", ".join(str(u) for u in a["tried"])})' if len(a.get('tried', ())) > 1 else ''
+            return self._finish(a, False, word, f'the arm controller {word} the {self.phase} trajectory{reason}{tried}')
         if word != 'done':
             return []
         if self.phase == 'approach':

@@ -98,11 +98,11 @@ class EyeArmModel(BaseEstimator):
         self._check_fitted()
         return self.coder_.encode_inputs(pan_tilt, shape, offsets)
 
-    def recall(self, pan_tilt, shape, offsets=None):
+    def recall(self, pan_tilt, shape, offsets=None, exclude_units=()):
         """Batched recall: (n, 2) pan/tilt, (n, 4) shape (and (n, 4) target offsets for a model with offset
-        inputs) -> pre-grasp (n, 6), grasp (n, 6), distance, unit."""
+        inputs) -> pre-grasp (n, 6), grasp (n, 6), distance, unit; units in ``exclude_units`` do not win."""
         queries = self.query_inputs(pan_tilt, shape, offsets)
-        outputs, distance, unit = self.rnn_.recall(queries)
+        outputs, distance, unit = self.rnn_.recall(queries, exclude=exclude_units)
         pre, grasp = angles_to_postures(self.coder_.decode_angles(outputs))
         return pre, grasp, distance, unit
 
@@ -117,12 +117,13 @@ class EyeArmModel(BaseEstimator):
         return shape_features(image, self.image_settings_['shape_threshold'], colour,
                               redness=self.image_settings_.get('shape_redness', 'absolute'))
 
-    def predict_postures(self, pan, tilt, left_image, offsets=None, colour='red'):
+    def predict_postures(self, pan, tilt, left_image, offsets=None, colour='red', exclude_units=()):
         """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view of the
-        ``colour`` brick."""
+        ``colour`` brick; units in ``exclude_units`` do not win."""
         shape = self.shape_of(left_image, colour)
         extra = None if offsets is None else np.asarray(offsets, dtype=float).reshape(1, -1)
-        pre, grasp, distance, unit = self.recall(np.array([[pan, tilt]], dtype=float), shape[None], extra)
+        pre, grasp, distance, unit = self.recall(np.array([[pan, tilt]], dtype=float), shape[None], extra,
+                                                 exclude_units)
         return pre[0], grasp[0], float(distance[0]), int(unit[0])
 
     @property
