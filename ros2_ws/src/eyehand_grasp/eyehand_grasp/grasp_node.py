@@ -12,7 +12,10 @@ When the controller reports the trajectory done on ``/arm_controller/status``
 (eyehand_msgs/ArmControllerStatus DONE whose ``trajectory_stamp`` is the
 trajectory's header stamp) it closes the gripper
 (``/gripper_controller/commands``), waits for the fingers, lifts back to the recalled pre-grasp posture and publishes one
-eyehand_msgs/GraspResult on ``/grasp/result``. Every failure (a failed or
+eyehand_msgs/GraspResult on ``/grasp/result``. An approach the controller
+rejects (its path collides: the arm never moved) is recalled again with the
+units tried so far excluded, so another of the one-to-many model's solutions
+wins (RECALLS_PER_GRASP in all). Every failure (a failed or
 malformed foveation result, a rejected trajectory, a timeout on the
 joint-state clock or on the wall clock, a restarted simulator) is logged and
 ends in a failure result; a malformed input message is dropped with a
