@@ -320,7 +320,9 @@ class GraspSequence:
             return self._finish(a, False, 'rejected', 'foveation result with non-finite target ('
                                                       + ', '.join(f'{v:.4g}' for v in target)
                                                       + f') or vergence {msg.vergence:.4g}')
-        defect = check_image_msg(msg.foveated_image, encodings=('rgb8',))
+        image = msg.foveated_image    # not used by the recall: checked when one is given
+        given = bool(image.encoding) or image.width or image.height or len(image.data)
+        defect = check_image_msg(image, encodings=('rgb8',)) if given else None
         if defect is not None:
             return self._finish(a, False, 'rejected', f'foveation result with a malformed foveated image: {defect}')
         try:
