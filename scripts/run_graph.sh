@@ -11,10 +11,12 @@
 #   bash scripts/run_graph.sh [--trials N] [--seed S] [--robot-seed R] [--num-objects K]
 #                             [--storage mcap|sqlite3] [--no-bag | --bag-without-images] [--view [--view-port P]]
 #
-# --robot-seed: the simulated robot, 'ideal' (the nominal model, the default for now) or the seed
-# of a true robot (sim_node's robot_seed). Its models are data/graph/ for 'ideal', else
-# data/graph/robot_R/: the foveation controller trained on that robot's sensor data (fast sensor
-# mode), the eye-arm model on the gaze that controller reaches there (--gaze learned).
+# --robot-seed: the simulated robot (sim_node's robot_seed): the seed of a true robot (default 0: the
+# imperfect robot of seed 0) or 'ideal' (the nominal model). A true robot's models are data/robot_R/ (the
+# commands' defaults): the foveation controller trained on that robot's sensor data (train_foveation
+# --robot-seed R, fast sensor mode), the eye-arm model on the gaze that controller reaches there
+# (train_grasp --robot-seed R: the learned gaze and the other defaults). The ideal robot's are data/graph/
+# (reduced training on the nominal model, the paper's analytic gaze).
 #
 # --view also starts eyehand_viz: the live view over the Foxglove WebSocket protocol
 # (ws://localhost:8765 by default; open viz/eyehand_layout.json in Foxglove).
@@ -27,7 +29,7 @@
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-trials=3 seed=0 robot_seed=ideal num_objects=0 storage=mcap bag=1 images=1 view=0 view_port=8765
+trials=3 seed=0 robot_seed=0 num_objects=0 storage=mcap bag=1 images=1 view=0 view_port=8765
 while [ $# -gt 0 ]; do
   case "$1" in
     --trials) trials="$2"; shift 2 ;;
@@ -50,28 +52,30 @@ bash "$root/scripts/setup.sh" || exit 1
 bin="$root/.venv/bin"
 export PYTHONUNBUFFERED=1
 
-models="${EYEHAND_DATA_DIR:-$root/data}/graph"
-[ "$robot_seed" != ideal ] && models="$models/robot_$robot_seed"
+models="${EYEHAND_DATA_DIR:-$root/data}/robot_$robot_seed"
+[ "$robot_seed" = ideal ] && models="${EYEHAND_DATA_DIR:-$root/data}/graph"
 fov_model="${EYEHAND_FOVEATION_MODEL:-$models/foveation_controller.npz}"
 grasp_model="${EYEHAND_GRASP_MODEL:-$models/eye_arm_model.npz}"
 run_dir="${EYEHAND_RUNS_DIR:-$root/runs}/$(date -u +%Y%m%d-%H%M%S)"
 mkdir -p "$run_dir" "$(dirname "$fov_model")" "$(dirname "$grasp_model")"
 echo "run_graph: rclpy on $("$bin/python" -c 'import rclpy; print(rclpy.get_rmw_implementation_identifier())' 2>/dev/null || echo '?'), domain ${ROS_DOMAIN_ID:-0}, run folder $run_dir" >&2
 
-# Reduced-but-adequate training (the paper's scale is train_foveation and
-# train_grasp with their defaults): both finish in a few minutes on 2 cores.
+# A true robot: the commands' defaults (the paper's scale, about 1 min for the foveation controller and
+# 10-15 min for the eye-arm model's 4,069 learned-gaze patterns on 2 cores). The ideal robot: the reduced
+# training of the nominal model of the earlier results (a few minutes).
 if [ "$robot_seed" = ideal ]; then
-  fov_training=() grasp_training=(--camera foveated)
+  fov_training=(--geometric --movements 200000 --epochs 3000)
+  grasp_training=(--robot-seed ideal --gaze analytic --camera foveated --shape-redness absolute --shape-values sums --units 160)
 else
   fov_training=(--robot-seed "$robot_seed")
-  grasp_training=(--gaze learned --robot-seed "$robot_seed" --foveation-model "$fov_model")
+  grasp_training=(--robot-seed "$robot_seed" --foveation-model "$fov_model")
 fi
 if [ ! -f "$fov_model" ]; then
   echo "run_graph: no foveation controller at $fov_model: training one (robot $robot_seed)" >&2
-  "$bin/train_foveation" --movements 200000 --epochs 3000 --seed 0 "${fov_training[@]}" --output "$fov_model" || exit 1
+  "$bin/train_foveation" --seed 0 "${fov_training[@]}" --output "$fov_model" || exit 1
 fi
 if [ ! -f "$grasp_model" ]; then
-  echo "run_graph: no eye-arm model at $grasp_model: training one (robot $robot_seed, images at the foveated gaze)" >&2
+  echo "run_graph: no eye-arm model at $grasp_model: training one (robot $robot_seed; collecting its patterns takes a while the first time)" >&2
   "$bin/train_grasp" --patterns 4069 --seed 0 "${grasp_training[@]}" --model "$grasp_model" || exit 1
 fi
 

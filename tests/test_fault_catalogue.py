@@ -296,7 +296,7 @@ def catalogue(ros, models, tmp_path_factory, request):
     log_dir = tmp_path_factory.mktemp('fault_catalogue')
     fov_path, grasp_path = models
     env = dict(os.environ, PYTHONUNBUFFERED='1')   # the session's ROS_DOMAIN_ID (conftest)
-    graph = GraphProcesses(log_dir, fov_path, grasp_path, env=env).start()
+    graph = GraphProcesses(log_dir, fov_path, grasp_path, env=env, robot_seed='ideal').start()
     monitor = driver = client = None
     poses, seeds = brick_poses(1, 0)   # the scene of test_graph_e2e's trial, which fixates and grasps
     try:

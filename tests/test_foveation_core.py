@@ -166,11 +166,16 @@ def test_collect_and_train_commands_write_loadable_files(tmp_path, capsys):
     from eyehand_experiments.foveation_collection import load_samples
     from eyehand_experiments.foveation_training import main as train_main
     assert collect_main(['--movements', '5000', '--seed', '2', '--output', str(tmp_path / 's.npz'),
-                         '--no-progress']) == 0
+                         '--geometric', '--no-progress']) == 0
     d = load_samples(tmp_path / 's.npz')
     np.testing.assert_array_equal(d['X'], collect_geometric(5000, seed=2, progress=False)['X'])
+    # without --geometric: the default robot (seed 0) through the fast sensor mode
+    assert collect_main(['--movements', '2000', '--seed', '2', '--output', str(tmp_path / 'r0.npz'),
+                         '--no-progress']) == 0
+    r0 = np.load(tmp_path / 'r0.npz')
+    assert str(r0['robot_seed']) == '0' and str(r0['collection_path']) == 'fast sensor'
     assert train_main(['--movements', '5000', '--seed', '2', '--epochs', '30', '--output', str(tmp_path / 'm.npz'),
-                       '--no-progress']) == 0
+                       '--geometric', '--no-progress']) == 0
     out = capsys.readouterr().out
     assert 'final training error' in out and 'wall time' in out
     m = FoveationController.load(tmp_path / 'm.npz')

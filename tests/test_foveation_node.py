@@ -214,7 +214,7 @@ def test_node_and_sim_node_in_separate_processes(ros, model_path):
     import sys
     env = dict(os.environ, PYTHONUNBUFFERED='1')   # ROS_DOMAIN_ID: this session's (conftest)
     bin_dir = os.path.dirname(sys.executable)
-    procs = [subprocess.Popen([os.path.join(bin_dir, 'sim_node'), '--ros-args', '-p', 'seed:=5'], env=env,
+    procs = [subprocess.Popen([os.path.join(bin_dir, 'sim_node'), '--ros-args', '-p', 'seed:=5', '-p', 'robot_seed:=ideal'], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True),
              subprocess.Popen([os.path.join(bin_dir, 'foveation_node'), '--ros-args', '-p',
                                f'model_path:={model_path}', '-p', 'centre_region:=0.0025'], env=env,

@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(300)]
 def test_one_trial_fixates_grasps_and_lifts_the_brick_and_every_process_ends(models, tmp_path):
     fov_path, grasp_path = models
     env = dict(os.environ, PYTHONUNBUFFERED='1')   # the session's ROS_DOMAIN_ID (conftest)
-    graph = GraphProcesses(tmp_path / 'logs', fov_path, grasp_path, env=env)
+    graph = GraphProcesses(tmp_path / 'logs', fov_path, grasp_path, env=env, robot_seed='ideal')
     code, out, codes = drive_graph(
         graph, [str(VENV_BIN / 'eval_combined'), '--trials', '1', '--seed', '0', '--json',
                 str(tmp_path / 'combined.json'), '--timeout-s', '60', '--graph-timeout-s', '90', '--no-progress'],

@@ -57,7 +57,7 @@ def test_nodes_killed_mid_trial_lose_that_trial_only_and_the_recorder_keeps_a_va
     fov_path, grasp_path = models
     env = dict(os.environ, PYTHONUNBUFFERED='1')   # the session's ROS_DOMAIN_ID (conftest)
     logs = tmp_path / 'logs'
-    graph = GraphProcesses(logs, fov_path, grasp_path, env=env)
+    graph = GraphProcesses(logs, fov_path, grasp_path, env=env, robot_seed='ideal')
     recorder = driver = None
     # the trial under way from foveation_node's own log (a goal arrived; foveated): grasp_node dies in the
     # middle of trial 0's grasp, sim_node as trial 2's goal arrives; trials 1 and 3 must grasp

@@ -100,7 +100,7 @@ def test_graph_over_network_namespaces_grasps_and_the_images_cross_the_veths(mod
                PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)
     log_dir = tmp_path / 'logs'
-    graph = GraphProcesses(log_dir, fov_path, grasp_path, env=env,
+    graph = GraphProcesses(log_dir, fov_path, grasp_path, env=env, robot_seed='ideal',
                            command_prefix={name: subnet.prefix(name) for name in NODES})
     before = {h: subnet.counters(h) for h in HOSTS}
     code, out, codes = drive_graph(

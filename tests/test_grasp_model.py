@@ -99,3 +99,53 @@ def test_predict_postures_save_load_and_image_checks(small_sets, tmp_path):
         load_patterns(path)
     with pytest.raises(NotFittedError):
         EyeArmModel().predict_postures(0.0, 0.0, image)
+
+
+def _tiny_controller():
+    from eyehand_foveation.controller import FoveationController
+    from eyehand_experiments.foveation_collection import make_geometry
+    _, sv = make_geometry()
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(200, 6)) * [0.3, 0.3, 0.02, 40, 40, 30] + [0, -0.6, 0.1, 128, 128, 96]
+    y = np.stack([-0.002 * (X[:, 3] - 128), 0.002 * (X[:, 5] - 96), np.zeros(len(X))], axis=1)
+    return FoveationController(vergence_geometry=sv, n_hidden=5, epochs=20, random_state=0).fit(X, y)
+
+
+def test_a_model_on_the_controllers_fixation_estimate_carries_the_controller(small_sets, tmp_path):
+    """gaze_input='controller': the model learns and is queried with the controller's fixation estimate, the
+    same weights at training and at run time (saved in the model file)."""
+    from eyehand_grasp.fixation import controller_fixation
+    train, test = small_sets
+    rng = np.random.default_rng(0)
+    data = dict(train, target_offset=rng.normal(0, 3, (len(train['pan_tilt']), 4)),
+                vergence=np.full(len(train['pan_tilt']), 0.1))
+    controller = _tiny_controller()
+    model = EyeArmModel(n_units=20, ng_steps_per_sample=5, gaze_input='controller', fixation_controller=controller,
+                        random_state=0).fit(data)
+    assert model.input_centre == tuple(controller.vergence_geometry_.centre)
+    offsets, vergence = np.array([3.0, -2.0, 5.0, -2.0]), 0.12
+    (pan, tilt), shape = test['pan_tilt'][0], test['shape'][0]
+    estimate = controller_fixation(controller, [[pan, tilt]], [vergence], offsets[None])
+    assert not np.allclose(estimate, [[pan, tilt]])
+    expected = model.recall(estimate, shape[None])[1][0]
+    world = DrawnBrick()
+    x, y, z, yaw = test['brick_pose'][0]
+    world.place_brick(x, y, yaw)
+    world.set_pan_tilt(*world.head.gaze_at((0.0, -0.225, 0.0))[:2])
+    image = world.render('left', config.IMAGE_SIZE)
+    model.shape_of = lambda image, colour='red': shape   # the pattern's own shape values
+    assert np.allclose(model.predict_postures(pan, tilt, image, offsets, vergence=vergence)[1], expected)
+    with pytest.raises(ValueError, match='remaining offsets and the vergence'):
+        model.predict_postures(pan, tilt, image)
+    again = EyeArmModel.load(model.save(tmp_path / 'c.npz'))
+    assert again.gaze_input == 'controller'
+    assert np.allclose(again.gaze(pan, tilt, offsets, vergence), estimate)
+    assert np.allclose(again.recall(again.gaze(pan, tilt, offsets, vergence), shape[None])[1][0], expected)
+    # the model given the patterns' estimates already (eval_grasp, train_grasp) is the same model
+    from eyehand_grasp.fixation import with_gaze_input
+    same = EyeArmModel(n_units=20, ng_steps_per_sample=5, gaze_input='controller', fixation_controller=controller,
+                       random_state=0).fit(with_gaze_input(data, 'controller', controller))
+    assert np.allclose(same.recall(estimate, shape[None])[1][0], expected)
+    # a reported-gaze model ignores offsets it does not use
+    plain = EyeArmModel(n_units=20, ng_steps_per_sample=5, random_state=0).fit(train)
+    assert plain.input_centre is None and np.allclose(plain.gaze(pan, tilt, offsets, vergence), [[pan, tilt]])

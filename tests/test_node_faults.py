@@ -411,7 +411,7 @@ def test_kill_9_of_sim_node_mid_saccade_fails_the_goal_within_its_wall_bound_and
     logs = {name: open(tmp_path / f'{name}.log', 'w') for name in ('sim1', 'sim2', 'fov')}
 
     def sim(log):
-        return subprocess.Popen([str(VENV_BIN / 'sim_node'), '--ros-args', '-p', 'seed:=5'], env=env,
+        return subprocess.Popen([str(VENV_BIN / 'sim_node'), '--ros-args', '-p', 'seed:=5', '-p', 'robot_seed:=ideal'], env=env,
                                 stdout=logs[log], stderr=subprocess.STDOUT)
 
     procs = [sim('sim1'), subprocess.Popen(

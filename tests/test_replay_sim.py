@@ -56,7 +56,7 @@ def episode(model_path, grasp_data, tmp_path_factory):  # noqa: F811
     grasp_path = _grasp_model(grasp_data, folder / 'eye_arm_model.npz', seed=7)
     bags = {'foveation_node': folder / 'foveation_bag', 'grasp_node': folder / 'grasp_bag'}
     env = dict(os.environ, PYTHONUNBUFFERED='1')   # ROS_DOMAIN_ID: this session's (conftest)
-    graph = GraphProcesses(folder / 'logs', model_path, grasp_path, centre_region=CENTRE_REGION, env=env,
+    graph = GraphProcesses(folder / 'logs', model_path, grasp_path, centre_region=CENTRE_REGION, env=env, robot_seed='ideal',
                            extra_args={name: ['-p', f'bag_path:={bag}'] for name, bag in bags.items()})
 
     def nodes_ready():

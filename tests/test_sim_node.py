@@ -176,7 +176,7 @@ def _grasp_postures(position, yaw):
 
 @pytest.fixture(scope='module')
 def sim(ros):
-    args = [str(SIM_NODE), '--ros-args', '-p', 'physics_rate_hz:=720.0', '-p', 'image_rate_hz:=5.0',
+    args = [str(SIM_NODE), '--ros-args', '-p', 'robot_seed:=ideal', '-p', 'physics_rate_hz:=720.0', '-p', 'image_rate_hz:=5.0',
             '-p', 'num_objects:=8', '-p', 'seed:=4', '-p', f'pan_tilt_max_speed:={PAN_TILT_SPEED}',
             '-p', 'scene_state_rate_hz:=2.0']
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,

@@ -150,7 +150,7 @@ def test_stock_rclpy_node_drives_sim_node_started_as_the_readme_starts_it(tmp_pa
 def test_stock_rclpy_node_drives_the_arm_of_the_running_graph(models, tmp_path):
     python = stock_venv()
     fov_path, grasp_path = models
-    graph = GraphProcesses(tmp_path / 'logs', fov_path, grasp_path)
+    graph = GraphProcesses(tmp_path / 'logs', fov_path, grasp_path, robot_seed='ideal')
     client = None
     try:
         graph.start()

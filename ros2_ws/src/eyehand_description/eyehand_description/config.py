@@ -179,3 +179,7 @@ HELD_BRICK_PENETRATION = 0.002  # m: a held brick sinking deeper than this into 
 COLLISION_MARGIN = 0.002     # m: closer than this to the table, head, floor or an object counts as a collision
 SETTLE_S = 0.2               # s of physics after a move, holding the target
 GRIPPER_TIME_S = 0.5         # s of physics to open or close the fingers
+
+# The robot the simulator and every command are by default (sim_node's robot_seed, --robot-seed): the
+# imperfect robot drawn from seed 0. 'ideal' is the nominal model itself.
+DEFAULT_ROBOT_SEED = '0'

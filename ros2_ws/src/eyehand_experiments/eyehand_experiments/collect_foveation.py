@@ -26,14 +26,21 @@ def main(argv=None):
     p.add_argument('--rendered', action='store_true',
                    help='rendered images through the vision core (slow: about 10 movements/s)')
     p.add_argument('--objects', type=int, default=config.NUM_OBJECTS, help='objects per scene (rendered path)')
-    p.add_argument('--robot-seed', type=robot_seed_arg, default=None,
-                   help="on this robot ('ideal' or a true robot's seed): with --rendered its rendered images, "
-                        "else the simulator's fast sensor mode (default: the nominal camera model)")
+    p.add_argument('--robot-seed', type=robot_seed_arg, default=config.DEFAULT_ROBOT_SEED,
+                   help="on this robot (a true robot's seed, default "
+                        f"{config.DEFAULT_ROBOT_SEED}, or 'ideal'): with --rendered its rendered images, else the "
+                        "simulator's fast sensor mode")
+    p.add_argument('--geometric', action='store_true',
+                   help="the nominal camera model's ground-truth projections instead (no robot; not with --rendered)")
     p.add_argument('--output', required=True, help='npz file to write')
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
     if a.movements < 1 or a.seed < 0:
         p.error('--movements must be >= 1 and --seed >= 0')
+    if a.geometric and a.rendered:
+        p.error('--geometric and --rendered exclude each other')
+    if a.geometric:
+        a.robot_seed = None
     if a.rendered:
         s = collect_rendered(a.movements, seed=a.seed, num_objects=a.objects, progress=not a.no_progress,
                              robot_seed=a.robot_seed)

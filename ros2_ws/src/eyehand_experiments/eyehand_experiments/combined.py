@@ -49,6 +49,8 @@ from eyehand_common.interfaces import TOPICS, stamp_seconds
 from eyehand_common.node import EyehandNode, StopRequest
 from eyehand_common.seeds import generator
 from eyehand_description import config
+from eyehand_foveation.controller import default_model_path as default_foveation_model
+from eyehand_grasp.paths import default_model_path as default_grasp_model
 from eyehand_sim.true_robot import robot_seed_arg
 
 SCENE_REQUEST = '/sim/scene_request'
@@ -513,13 +515,15 @@ class GraphProcesses:
     """
 
     def __init__(self, log_dir, foveation_model=None, grasp_model=None, centre_region=0.0025, extra_args=None,
-                 bin_dir=None, env=None, command_prefix=None):
+                 bin_dir=None, env=None, command_prefix=None, robot_seed=None):
         self.log_dir = Path(log_dir)
         self.bin_dir = Path(bin_dir) if bin_dir else Path(sys.executable).parent
         # sim_node is the clock (it publishes /clock); the other nodes run on it
         self.args = {'sim_node': ['--ros-args', '-p', 'scene_state_rate_hz:=10.0'],
                      'foveation_node': ['--ros-args', '-p', 'use_sim_time:=true'],
                      'grasp_node': ['--ros-args', '-p', 'use_sim_time:=true']}
+        if robot_seed is not None:   # else sim_node's default robot
+            self.args['sim_node'] += ['-p', f'robot_seed:={robot_seed}']
         if foveation_model:
             self.args['foveation_node'] += ['-p', f'model_path:={foveation_model}']
         self.args['foveation_node'] += ['-p', f'centre_region:={centre_region}']
@@ -701,13 +705,17 @@ def main(argv=None):
     parser.add_argument('--recorded', action='store_true',
                         help='a bag recorder subscribes the scene request and goal topics too: wait for it')
     parser.add_argument('--start-graph', action='store_true', help='start sim_node, foveation_node, grasp_node')
-    parser.add_argument('--foveation-model', default=None, help='with --start-graph: foveation controller file')
-    parser.add_argument('--grasp-model', default=None, help='with --start-graph: eye-arm model file')
+    parser.add_argument('--foveation-model', default=None,
+                        help="with --start-graph: foveation controller file (default: the robot's, "
+                             "data/robot_S/foveation_controller.npz)")
+    parser.add_argument('--grasp-model', default=None,
+                        help="with --start-graph: eye-arm model file (default: the robot's, data/robot_S/eye_arm_model.npz)")
     parser.add_argument('--centre-region', type=float, default=0.0025, help='with --start-graph (paper: 0.25%%)')
     parser.add_argument('--log-dir', default=None, help='with --start-graph: node logs (default runs/<time>/)')
     parser.add_argument('--robot-seed', type=robot_seed_arg, default=None,
-                        help="the robot: 'ideal' or a true robot's seed; with --start-graph sim_node simulates it "
-                             "(default: its default), else the running sim_node must (default: whichever it does)")
+                        help="the robot: a true robot's seed or 'ideal'; with --start-graph sim_node simulates it "
+                             f"(default {config.DEFAULT_ROBOT_SEED}) and the nodes load its models, else the running "
+                             "sim_node must (default: whichever it does)")
     parser.add_argument('--no-progress', action='store_true')
     args = parser.parse_args(own)
     if args.trials < 1:
@@ -725,9 +733,11 @@ def main(argv=None):
         liveness = None
         if args.start_graph:
             log_dir = args.log_dir or os.path.join('runs', datetime.datetime.now().strftime('%Y%m%d-%H%M%S'))
-            extra = {'sim_node': ['-p', f'robot_seed:={args.robot_seed}']} if args.robot_seed is not None else None
-            graph = GraphProcesses(log_dir, args.foveation_model, args.grasp_model, args.centre_region,
-                                   extra_args=extra).start()
+            if args.robot_seed is None:
+                args.robot_seed = config.DEFAULT_ROBOT_SEED
+            graph = GraphProcesses(log_dir, args.foveation_model or default_foveation_model(args.robot_seed),
+                                   args.grasp_model or default_grasp_model(args.robot_seed), args.centre_region,
+                                   robot_seed=args.robot_seed).start()
             liveness = graph.check
             print(f'eval_combined: started {", ".join(NODES)}; logs in {log_dir}', file=sys.stderr)
         summary = run(args.trials, args.seed, args.json, args.num_objects, args.timeout_s, args.graph_timeout_s,

@@ -26,6 +26,7 @@ from eyehand_sim.true_robot import robot_seed_arg
 
 from .foveation_collection import clip_gaze, make_geometry, random_table_points, target_view
 from eyehand_foveation.controller import FoveationController, default_model_path
+from .foveation_training import trained_model_path
 
 MAX_SACCADES = 10
 PAPER = {0.01: (99, 2.05, 1.42), 0.0025: (69, 3.61, 2.19)}
@@ -131,12 +132,15 @@ def main(argv=None):
     p.add_argument('--region', type=float, default=0.01, help='centre region as a fraction of the input image area')
     p.add_argument('--seed', type=int, default=0, help='evaluation seed (eval/scene streams)')
     p.add_argument('--objects', type=int, default=30)
-    p.add_argument('--model', default=None, help=f'controller file (default {default_model_path()})')
+    p.add_argument('--model', default=None,
+                   help=f'controller file (default: the one learned on the robot, {default_model_path("S")}, trained '
+                        'first when missing; with --geometric ' + str(default_model_path('ideal')) + ')')
     p.add_argument('--geometric', action='store_true',
                    help='the nominal camera model instead of rendered images (the ideal robot only)')
-    p.add_argument('--robot-seed', type=robot_seed_arg, default='ideal',
-                   help="the simulated robot of the rendered path: 'ideal' (the nominal model) or the seed of a "
-                        "true robot (camera calibration errors, backlash, motor error, noise)")
+    p.add_argument('--robot-seed', type=robot_seed_arg, default=None,
+                   help="the simulated robot of the rendered path: the seed of a true robot (camera calibration "
+                        f"errors, backlash, motor error, noise; default {config.DEFAULT_ROBOT_SEED}) or 'ideal' "
+                        "(the nominal model)")
     p.add_argument('--json', default=None, help='write the summary as JSON here')
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
@@ -144,10 +148,11 @@ def main(argv=None):
         p.error('--trials and --objects must be >= 1 and --seed >= 0')
     if not 0.0 < a.region <= 1.0:
         p.error(f'--region must be in (0, 1], got {a.region}')
-    if a.geometric and a.robot_seed != 'ideal':
+    if a.geometric and a.robot_seed not in (None, 'ideal'):
         p.error('--geometric is the nominal camera model: it has no true robot (leave out --robot-seed)')
-    path = a.model or default_model_path()
+    a.robot_seed = 'ideal' if a.geometric else a.robot_seed or config.DEFAULT_ROBOT_SEED
     try:
+        path = trained_model_path(a.model, a.robot_seed)
         model = FoveationController.load(path)
     except ModelFileError as exc:
         print(f'eval_foveation: {exc}', file=sys.stderr)

@@ -15,6 +15,7 @@ import numpy as np
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
+from eyehand_description import config
 from eyehand_sim.true_robot import robot_seed_arg
 
 from .foveation_collection import collect_geometric, collect_sensor, load_samples, make_geometry, save_samples
@@ -86,6 +87,24 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     return model, report, samples
 
 
+def trained_model_path(path=None, robot=config.DEFAULT_ROBOT_SEED, default=None):
+    """``path`` as given, else ``default`` (the controller learned on ``robot``: ``default_model_path(robot)``).
+    On a true robot a missing default is trained first with this command's defaults (its fast sensor
+    mode: about a minute); ModelFileError when that fails."""
+    if path:
+        return str(path)
+    robot = str(robot)
+    default = str(default or default_model_path(robot))
+    if robot != 'ideal' and not os.path.exists(default):
+        command = ['--robot-seed', robot, '--output', default, '--no-progress']
+        print(f'no foveation controller for robot {robot} at {default}: training one first '
+              f'(train_foveation {" ".join(command)})', file=sys.stderr, flush=True)
+        os.makedirs(os.path.dirname(default), exist_ok=True)
+        if main(command) != 0:
+            raise ModelFileError(f'{default}: training the foveation controller of robot {robot} failed')
+    return default
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog='train_foveation', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -101,14 +120,18 @@ def main(argv=None):
                         'covers the whole disc of improving movements, so their mean is not pulled to the command)')
     p.add_argument('--refine-epochs', type=int, default=None, help='epochs per round (default: --epochs)')
     p.add_argument('--output', '--model', dest='output', default=None,
-                   help=f'model file (default {default_model_path()}; $EYEHAND_DATA_DIR overrides the folder)')
+                   help=f'model file (default {default_model_path("S")} for robot S, {default_model_path("ideal")} with '
+                        '--geometric; $EYEHAND_DATA_DIR overrides data/)')
     p.add_argument('--refine-from', default=None,
                    help='skip the initial training: refine this model (trained with the same --movements and --seed)')
     p.add_argument('--samples', default=None, help='also write the initial samples to this npz')
-    p.add_argument('--robot-seed', type=robot_seed_arg, default=None,
-                   help="collect on this robot ('ideal' or a true robot's seed) through the simulator's fast "
-                        "sensor mode: encoders and the vision pipeline's target centres (default: the nominal "
-                        "camera model's ground-truth projections)")
+    p.add_argument('--robot-seed', type=robot_seed_arg, default=config.DEFAULT_ROBOT_SEED,
+                   help="collect on this robot (a true robot's seed, default "
+                        f"{config.DEFAULT_ROBOT_SEED}, or 'ideal') through the simulator's fast sensor mode: "
+                        "encoders and the vision pipeline's target centres")
+    p.add_argument('--geometric', action='store_true',
+                   help="collect the nominal camera model's ground-truth projections instead (a harness tool, "
+                        "for comparison; no robot)")
     p.add_argument('--from-samples', default=None, metavar='NPZ',
                    help='train on these samples (collect_foveation --output) instead of collecting')
     p.add_argument('--no-progress', action='store_true')
@@ -118,7 +141,9 @@ def main(argv=None):
             p.error(f'--{name} must be >= 1, got {getattr(a, name)}')
     if a.seed < 0 or a.refine_rounds < 0 or a.refine_noise < 0:
         p.error('--seed, --refine-rounds and --refine-noise must be >= 0')
-    out = a.output or default_model_path()
+    robot_seed = None if a.geometric else a.robot_seed
+    out = a.output or default_model_path('ideal' if robot_seed is None else robot_seed)
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     if a.refine_from is not None:
         try:   # before the collection: a bad file is one line at once, not a traceback minutes later
             FoveationController.load(a.refine_from)
@@ -134,7 +159,7 @@ def main(argv=None):
             return 2
     model, report, samples = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
                                    a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress,
-                                   init_model=a.refine_from, robot_seed=a.robot_seed, samples=given)
+                                   init_model=a.refine_from, robot_seed=robot_seed, samples=given)
     if a.samples:
         save_samples(a.samples, samples, seed=a.seed)
     try:

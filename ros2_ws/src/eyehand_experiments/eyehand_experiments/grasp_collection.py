@@ -114,10 +114,19 @@ def file_tag(path):
         return f'{zlib.crc32(f.read()):08x}'
 
 
-def load_foveation_model(path=None):
-    """The trained foveation controller; ModelFileError (one line with the fix) when missing or bad."""
+def load_foveation_model(path=None, robot_seed=None):
+    """The trained foveation controller (``path``, else :func:`foveation_model_path`'s); ModelFileError (one
+    line with the fix) when missing or bad."""
     from eyehand_foveation.controller import FoveationController
-    return FoveationController.load(path or default_foveation_model_path())
+    return FoveationController.load(foveation_model_path(path, robot_seed))
+
+
+def foveation_model_path(path=None, robot_seed=None):
+    """``path``, or the foveation controller learned on the robot of ``robot_seed`` (the default; on a true
+    robot trained first when it is missing: :func:`.foveation_training.trained_model_path`)."""
+    from .foveation_training import trained_model_path
+    robot = parse_robot(robot_seed).name
+    return trained_model_path(path, robot, default_foveation_model_path(robot))
 
 
 class LearnedGaze:
@@ -453,7 +462,7 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
     features normalised by the target's redness end in '_redtarget')."""
     tag = None
     if gaze == 'learned':
-        tag = file_tag(foveation_model or default_foveation_model_path())
+        tag = file_tag(foveation_model_path(foveation_model, robot_seed))
         if float(region) != FOVEATION_REGION:
             tag += f'_c{float(region):g}'   # another centre region
     return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
@@ -468,7 +477,7 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
     The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
     controller = None
     if gaze == 'learned':
-        foveation_model = foveation_model or default_foveation_model_path()
+        foveation_model = foveation_model_path(foveation_model, robot_seed)
         controller = load_foveation_model(foveation_model)
     path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region,
                                  shape_redness, second_solution)
@@ -495,20 +504,23 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
 
 def add_gaze_arguments(parser):
     """--gaze, --robot-seed and --foveation-model (collect_grasp, train_grasp, eval_grasp)."""
-    parser.add_argument('--gaze', choices=GAZES, default='analytic',
-                        help="where the patterns' pan/tilt come from: 'analytic' (the nominal camera model's gaze "
-                             "at the brick, the paper's training) or 'learned' (the trained foveation controller "
-                             "foveates the brick to the 0.25%% criterion; the reported pan/tilt it ends at)")
-    parser.add_argument('--robot-seed', type=robot_seed_arg, default='ideal',
-                        help="the simulated robot: 'ideal' (the nominal model) or the seed of a true robot")
+    parser.add_argument('--gaze', choices=GAZES, default='learned',
+                        help="where the patterns' pan/tilt come from: 'learned' (default: the robot's trained "
+                             "foveation controller foveates the brick to the 0.25%% criterion; the pan/tilt it ends "
+                             "at, the paper's Discussion) or 'analytic' (the nominal camera model's gaze at the "
+                             "brick, the paper's training)")
+    parser.add_argument('--robot-seed', type=robot_seed_arg, default=config.DEFAULT_ROBOT_SEED,
+                        help="the simulated robot: the seed of a true robot (default "
+                             f"{config.DEFAULT_ROBOT_SEED}) or 'ideal' (the nominal model)")
     parser.add_argument('--foveation-model', default=None,
-                        help=f'foveation controller of the learned gaze (default {default_foveation_model_path()})')
+                        help='foveation controller of the learned gaze (default: the one learned on the robot, '
+                             f'{default_foveation_model_path("S")}, trained first when missing)')
     parser.add_argument('--foveation-region', type=region_arg, default=FOVEATION_REGION,
                         help='centre region the learned gaze foveates to, a fraction of the input image area '
                              f'(default {FOVEATION_REGION:g}, the paper\'s tighter criterion)')
-    parser.add_argument('--shape-redness', choices=REDNESS_MODES, default=SHAPE_REDNESS,
-                        help="shape features: 'absolute' (default: the paper's) or 'target' (the colour image "
-                             "normalised by the target's own level, so a scene's brightness does not change them)")
+    parser.add_argument('--shape-redness', choices=REDNESS_MODES, default='target',
+                        help="shape features: 'target' (default: the colour image normalised by the target's own "
+                             "level, so a scene's brightness does not change them) or 'absolute' (the paper's)")
     parser.add_argument('--second-solution', choices=SECOND_SOLUTIONS, default=SECOND_SOLUTION,
                         help="the placement's second IK solution: 'stored' with the first one's view, not executed "
                              "(default, the paper) or 'executed' too (the brick released where its gripper is and "
@@ -544,8 +556,9 @@ def main(argv=None):
     camera = resolve_camera(args.camera, args.gaze)
     try:
         controller = None
-        fov_path = args.foveation_model or default_foveation_model_path()
+        fov_path = None
         if args.gaze == 'learned':
+            fov_path = foveation_model_path(args.foveation_model, args.robot_seed)
             controller = load_foveation_model(fov_path)
         path = args.output or patterns_path(args.split, args.seed, n, args.mode, camera, args.gaze, args.robot_seed,
                                             fov_path, args.foveation_region, args.shape_redness, args.second_solution)

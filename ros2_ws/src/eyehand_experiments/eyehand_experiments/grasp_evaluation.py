@@ -35,10 +35,9 @@ from eyehand_sim import robot_model as rm
 
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from eyehand_grasp.fixation import GAZE_INPUTS, with_gaze_input
-from eyehand_grasp.paths import default_foveation_model_path
 from .grasp_collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, SECOND_SOLUTION,
-                               SHAPE_REDNESS, add_gaze_arguments, load_foveation_model, parse_robot, patterns,
-                               resolve_camera)
+                               SHAPE_REDNESS, add_gaze_arguments, foveation_model_path, load_foveation_model,
+                               parse_robot, patterns, resolve_camera)
 from .graspability import GraspabilityModel, orientation_error
 from eyehand_grasp.model import EyeArmModel, angles_to_postures, pattern_variables
 
@@ -49,22 +48,31 @@ PAPER = {  # the paper's rows (Results): None = not reported
             'graspable_fraction': None},
 }
 MODEL_NAMES = ('abstract_rnn', 'lut', 'gmr', 'mlp')
+# abstract RNN units of eval_grasp and train_grasp: twice the paper's 160 (on a true robot the learned gaze's
+# patterns need them; README, "Precision on a true robot")
+UNITS = 320
 
 
 def add_shape_values_argument(parser):
     """--shape-values (eval_grasp, train_grasp)."""
-    parser.add_argument('--shape-values', choices=('shares', 'sums'), default='sums',
-                        help="the shape part of the pattern: 'sums' (default: the paper's four sums) or 'shares' "
-                             "(the four orientation sums as shares of their total, which a scene's brightness does "
-                             "not change)")
+    parser.add_argument('--shape-values', choices=('shares', 'sums'), default='shares',
+                        help="the shape part of the pattern: 'shares' (default: the four orientation sums as shares "
+                             "of their total, which a scene's brightness does not change) or 'sums' (the paper's "
+                             "four sums)")
 
 
 def add_gaze_input_argument(parser):
     """--gaze-input (eval_grasp, train_grasp)."""
-    parser.add_argument('--gaze-input', choices=GAZE_INPUTS, default='reported',
-                        help="learned gaze: the pattern's pan/tilt are the 'reported' ones where the foveation "
-                             "ended (default) or the 'controller' estimate of the exact fixation (the reported "
-                             "ones plus the foveation controller's saccade for the remaining offset, not executed)")
+    parser.add_argument('--gaze-input', choices=GAZE_INPUTS, default=None,
+                        help="learned gaze: the pattern's pan/tilt are the 'controller' estimate of the exact "
+                             "fixation (default with --gaze learned: the reported ones plus the foveation "
+                             "controller's saccade for the remaining offset, not executed) or the 'reported' ones "
+                             "where the foveation ended (the paper's Discussion as written; the analytic gaze's only)")
+
+
+def resolve_gaze_input(gaze_input, gaze):
+    """--gaze-input's value: as given, else 'controller' for the learned gaze and 'reported' for the analytic."""
+    return gaze_input or ('controller' if gaze == 'learned' else 'reported')
 
 
 def physical_offsets(data):
@@ -108,7 +116,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
              shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION):
     camera = resolve_camera(camera, gaze)
     if gaze == 'learned':
-        foveation_model = str(foveation_model or default_foveation_model_path())
+        foveation_model = foveation_model_path(foveation_model, robot_seed)
     where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress,
                  shape_redness=shape_redness, second_solution=second_solution)
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
@@ -120,7 +128,8 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
         train, test = (with_gaze_input(d, gaze_input, controller) for d in (train, test))
     results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
                             latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs,
-                            shape_shares=shape_shares)
+                            shape_shares=shape_shares, gaze_input=gaze_input,
+                            fixation_controller=controller if gaze_input == 'controller' else None)
     files = {}
     if outputs_prefix is not None and 'abstract_rnn' in results:
         files = {'model_file': outputs_prefix + '_eye_arm_model.npz',
@@ -241,7 +250,7 @@ def main(argv=None):
     parser.add_argument('--test-seed', type=int, default=0)
     parser.add_argument('--patterns', type=int, default=PAPER_PATTERNS, help='training patterns')
     parser.add_argument('--test-patterns', type=int, default=PAPER_TEST_PATTERNS)
-    parser.add_argument('--units', type=int, default=160)
+    parser.add_argument('--units', type=int, default=UNITS, help=f'abstract RNN units (default {UNITS}; the paper: 160)')
     parser.add_argument('--components', type=int, default=3, help='principal components per unit')
     parser.add_argument('--mode', choices=MODES, default='fast')
     parser.add_argument('--camera', choices=CAMERAS, default=None,
@@ -256,12 +265,14 @@ def main(argv=None):
     parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
     parser.add_argument('--json', default=None, help='write the report here (atomically)')
     args = parser.parse_args(argv)
+    args.gaze_input = resolve_gaze_input(args.gaze_input, args.gaze)
     if args.gaze_input != 'reported' and args.gaze != 'learned':
         parser.error(f'--gaze-input {args.gaze_input} needs --gaze learned (only the foveation leaves an offset)')
     if args.offset_inputs and args.gaze != 'learned':
         parser.error('--offset-inputs needs --gaze learned (only the foveation leaves an offset)')
     if args.gaze == 'learned':
         try:
+            args.foveation_model = foveation_model_path(args.foveation_model, args.robot_seed)
             load_foveation_model(args.foveation_model)
         except ModelFileError as exc:
             print(f'eval_grasp: {exc}', file=sys.stderr)

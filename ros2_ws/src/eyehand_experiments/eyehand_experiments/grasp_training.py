@@ -16,18 +16,19 @@ import time
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .grasp_collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, load_foveation_model, load_patterns,
-                         patterns, resolve_camera)
-from .grasp_evaluation import add_shape_values_argument
+from .grasp_collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, foveation_model_path,
+                               load_foveation_model, load_patterns, patterns, resolve_camera)
+from .grasp_evaluation import UNITS, add_gaze_input_argument, add_shape_values_argument, resolve_gaze_input
+from eyehand_grasp.fixation import with_gaze_input
 from eyehand_grasp.model import EyeArmModel
 from eyehand_grasp.paths import default_model_path
 
 
 def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False,
-          shape_shares=False):
+          shape_shares=False, gaze_input='reported', fixation_controller=None):
     return EyeArmModel(units, components, ng_steps_per_sample=ng_steps_per_sample, em_max_iter=em_max_iter,
-                       offset_inputs=offset_inputs, shape_shares=shape_shares,
-                       random_state=generator(seed, 'init')).fit(data)
+                       offset_inputs=offset_inputs, shape_shares=shape_shares, gaze_input=gaze_input,
+                       fixation_controller=fixation_controller, random_state=generator(seed, 'init')).fit(data)
 
 
 def main(argv=None):
@@ -43,13 +44,18 @@ def main(argv=None):
     parser.add_argument('--offset-inputs', action='store_true',
                         help="learned gaze: the target's remaining offset in both input images as model inputs")
     add_shape_values_argument(parser)
-    parser.add_argument('--units', type=int, default=160)
+    add_gaze_input_argument(parser)
+    parser.add_argument('--units', type=int, default=UNITS, help=f'abstract RNN units (default {UNITS}; the paper: 160)')
     parser.add_argument('--components', type=int, default=3)
     parser.add_argument('--ng-steps-per-sample', type=int, default=20, help='Neural Gas steps = this x patterns')
     parser.add_argument('--em-max-iter', type=int, default=100)
     parser.add_argument('--output', '--model', dest='model', default=None,
                         help=f'output model file (default {default_model_path()})')
     args = parser.parse_args(argv)
+    args.gaze_input = resolve_gaze_input(args.gaze_input, args.gaze)
+    if args.gaze_input != 'reported' and args.gaze != 'learned' and not args.data:
+        parser.error(f'--gaze-input {args.gaze_input} needs --gaze learned (only the foveation leaves an offset)')
+    controller = None
     if args.data:
         try:
             data, path = load_patterns(args.data), args.data
@@ -59,6 +65,7 @@ def main(argv=None):
     else:
         try:
             if args.gaze == 'learned':
+                args.foveation_model = foveation_model_path(args.foveation_model, args.robot_seed)
                 load_foveation_model(args.foveation_model)
             data, path = patterns(None, args.patterns, args.seed, 'train', args.mode,
                                   resolve_camera(args.camera, args.gaze), gaze=args.gaze, robot_seed=args.robot_seed,
@@ -71,18 +78,26 @@ def main(argv=None):
         print(f'train_grasp: --offset-inputs needs learned-gaze patterns (--gaze learned); {path} has no target '
               f'offsets', file=sys.stderr)
         return 2
+    if args.gaze_input == 'controller':
+        try:
+            controller = load_foveation_model(args.foveation_model, args.robot_seed)
+            data = with_gaze_input(data, 'controller', controller)
+        except (ModelFileError, ValueError) as exc:
+            print(f'train_grasp: {exc}', file=sys.stderr)
+            return 2
     n = len(data['grasp_postures'])
     units = min(args.units, n)
     if units < args.units:
         print(f'train_grasp: only {n} patterns, using {units} units', file=sys.stderr)
     start = time.perf_counter()
     model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter,
-                  args.offset_inputs, args.shape_values == 'shares')
+                  args.offset_inputs, args.shape_values == 'shares', args.gaze_input, controller)
     seconds = time.perf_counter() - start
-    out = args.model or default_model_path()
+    out = args.model or default_model_path(str(data['robot_seed']) if 'robot_seed' in data else 'ideal')
     model.save(out)
     mix = model.rnn_.mixture_
-    print(f'{out}: {units} units x {args.components} components from {n} patterns ({path}); '
+    print(f'{out}: {units} units x {args.components} components from {n} patterns ({path}), gaze input '
+          f'{args.gaze_input}; '
           f'fit {seconds:.1f} s, EM {mix.n_iter_} iterations, log-likelihood {mix.log_likelihoods_[-1]:.2f}')
     return 0
 

@@ -6,6 +6,7 @@ input image, target x in the right input image, and the combined target y
 tilt and vergence (rad).
 """
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -13,6 +14,7 @@ from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
 from eyehand_common.io import ModelFileError, load_npz, save_npz
+from eyehand_description import config
 
 from .rprop import RpropMLP
 from .vision import SoftwareVergence
@@ -29,12 +31,26 @@ INPUT_SIZE = (256, 192)
 
 
 def data_dir():
-    return os.environ.get('EYEHAND_DATA_DIR') or os.path.join(os.getcwd(), 'data')
+    """``$EYEHAND_DATA_DIR``, else ``data/`` at the repository root (a source checkout), else ``./data/``."""
+    env = os.environ.get('EYEHAND_DATA_DIR')
+    if env:
+        return Path(env)
+    # source checkout: <repo>/ros2_ws/src/eyehand_foveation/eyehand_foveation/controller.py
+    here = Path(__file__).resolve()
+    if len(here.parents) > 4 and here.parents[3].name == 'ros2_ws':
+        return here.parents[4] / 'data'
+    return Path.cwd() / 'data'
 
 
-def default_model_path():
-    """``$EYEHAND_DATA_DIR/foveation_controller.npz`` (default ``./data/``)."""
-    return os.path.join(data_dir(), 'foveation_controller.npz')
+def robot_dir(robot=config.DEFAULT_ROBOT_SEED):
+    """The folder of the models learned on the robot named ``robot`` (a true robot's seed, or 'ideal'):
+    ``data/robot_<seed>/``; ``data/`` itself for the ideal robot (the files of the earlier results)."""
+    return data_dir() if str(robot) == 'ideal' else data_dir() / f'robot_{robot}'
+
+
+def default_model_path(robot=config.DEFAULT_ROBOT_SEED):
+    """The controller learned on ``robot``: ``robot_dir(robot)/foveation_controller.npz``."""
+    return robot_dir(robot) / 'foveation_controller.npz'
 
 
 def controller_inputs(pan, tilt, vergence, x_left, x_right, y_left, y_right):
@@ -91,13 +107,17 @@ class FoveationController(BaseEstimator):
         out = self.predict(controller_inputs(pan, tilt, vergence, x_left, x_right, y_left, y_right))
         return out[:, 0], out[:, 1], out[:, 2]
 
-    def save(self, path, **metadata):
+    def to_arrays(self, **metadata):
+        """The fitted controller as named arrays (its file's contents; an eye-arm model file embeds them)."""
         self._check_fitted()
         g = self.vergence_geometry_
         geometry = np.array([g.camera_size[0], g.camera_size[1], g.fx, g.cx, g.cy, g.input_size[0], g.input_size[1]])
         info = {f'info_{k}': np.asarray(v) for k, v in {**self.info_, **metadata}.items()}
-        return save_npz(path, KIND, VERSION, **self.mlp_.state_arrays(), vergence_geometry=geometry,
-                        n_hidden=np.asarray(self.mlp_.W1_.shape[1]), **info)
+        return {**self.mlp_.state_arrays(), 'vergence_geometry': geometry,
+                'n_hidden': np.asarray(self.mlp_.W1_.shape[1]), **info}
+
+    def save(self, path, **metadata):
+        return save_npz(path, KIND, VERSION, **self.to_arrays(**metadata))
 
     @classmethod
     def load(cls, path):
@@ -107,18 +127,23 @@ class FoveationController(BaseEstimator):
         remedy = f'train_foveation --output {path}'
         arrays = load_npz(path, KIND, VERSION, required=('W1_', 'vergence_geometry'), remedy=remedy)
         try:
-            mlp = RpropMLP.from_state_arrays(arrays)
-            if mlp.W1_.ndim != 2 or mlp.W1_.shape[0] != len(INPUT_NAMES) or mlp.W2_.shape[1] != len(OUTPUT_NAMES):
-                raise ValueError(f'network is {"-".join(str(n) for n in mlp.W1_.shape + mlp.W2_.shape[1:])}, '
-                                 f'expected {len(INPUT_NAMES)}-n-{len(OUTPUT_NAMES)}')
-            W, H, fx, cx, cy, w, h = (float(v) for v in np.asarray(arrays['vergence_geometry']).ravel())
-            geometry = SoftwareVergence((int(W), int(H)), fx, cx, cy, (int(w), int(h)))
+            return cls.from_arrays(arrays)
         except (KeyError, ValueError, TypeError, IndexError, OverflowError) as exc:
             raise ModelFileError(f'{path}: damaged {KIND!r} file ({" ".join(str(exc).split())[:80]}); make a good '
                                  f'one with: {remedy}') from None
+
+    @classmethod
+    def from_arrays(cls, arrays):
+        """The controller of :meth:`to_arrays`'s arrays; ValueError/KeyError when they are not one."""
+        mlp = RpropMLP.from_state_arrays(arrays)
+        if mlp.W1_.ndim != 2 or mlp.W1_.shape[0] != len(INPUT_NAMES) or mlp.W2_.shape[1] != len(OUTPUT_NAMES):
+            raise ValueError(f'network is {"-".join(str(n) for n in mlp.W1_.shape + mlp.W2_.shape[1:])}, '
+                             f'expected {len(INPUT_NAMES)}-n-{len(OUTPUT_NAMES)}')
+        W, H, fx, cx, cy, w, h = (float(v) for v in np.asarray(arrays['vergence_geometry']).ravel())
+        geometry = SoftwareVergence((int(W), int(H)), fx, cx, cy, (int(w), int(h)))
         model = cls(vergence_geometry=geometry, n_hidden=mlp.W1_.shape[1])
         model.mlp_ = mlp
         model.vergence_geometry_ = geometry
-        model.info_ = {k[5:]: arrays[k].item() if arrays[k].ndim == 0 else arrays[k]
+        model.info_ = {k[5:]: arrays[k].item() if np.ndim(arrays[k]) == 0 else arrays[k]
                        for k in arrays if k.startswith('info_')}
         return model

@@ -43,7 +43,7 @@ from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_ste
 
 from .controller import FoveationController, default_model_path
 from .saccade import SaccadeLoop
-from .vision import TargetVision
+from .vision import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
 
 LEFT_IMAGE = '/stereo/left/image_raw'
 RIGHT_IMAGE = '/stereo/right/image_raw'
@@ -94,9 +94,11 @@ class FoveationStep:
 
     def __init__(self, model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                  settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
-                 goal_topic=GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
+                 goal_topic=GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
+                 max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.centre_region = float(centre_region)
+        self.max_row_difference_px = float(max_row_difference_px)
         self.max_saccades = int(max_saccades)
         self.settle_tolerance = float(settle_tolerance_rad)
         self.settle_velocity = float(settle_velocity_rad_s)
@@ -132,7 +134,8 @@ class FoveationStep:
     def load_model(self):
         """Load the controller; raises ModelFileError naming the file and the command that makes one."""
         model = FoveationController.load(self.model_path)
-        self.loop = SaccadeLoop(model, TargetVision(), self.centre_region, self.max_saccades)
+        self.loop = SaccadeLoop(model, TargetVision(max_row_difference_px=self.max_row_difference_px),
+                                self.centre_region, self.max_saccades)
         self._log('info', f'foveation controller {os.path.abspath(self.model_path)} '
                           f'({model.info_.get("samples", "?")} samples, {model.info_.get("epochs", "?")} epochs)')
         return self
@@ -336,12 +339,13 @@ class FoveationStep:
 
 def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                 settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL,
-                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
+                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05, max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
     the keywords are the node's parameters."""
     step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
                          settle_timeout_s, stereo_stamp_tolerance_s, goal_topic,
-                         clock_jump_tolerance_s=clock_jump_tolerance_s, clock_jump_confirm_s=clock_jump_confirm_s)
+                         clock_jump_tolerance_s=clock_jump_tolerance_s, clock_jump_confirm_s=clock_jump_confirm_s,
+                         max_row_difference_px=max_row_difference_px)
     try:
         return step.load_model()
     except ModelFileError as exc:
@@ -359,8 +363,9 @@ class FoveationNode(EyehandNode):
         super().__init__('foveation_node', **kwargs)
         self.recorder = None
         try:
-            model_path = self.declare('model_path', '', 'Foveation controller file (empty: $EYEHAND_DATA_DIR/'
-                                      'foveation_controller.npz, default ./data/)') or default_model_path()
+            model_path = self.declare('model_path', '', f'Foveation controller file (empty: {default_model_path()}, '
+                                      'the one learned on the default robot; $EYEHAND_DATA_DIR overrides data/)') \
+                or default_model_path()
             region = self.declare('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
                                   check=positive, range=(0.0, 1.0))
             max_saccades = self.declare('max_saccades', 10, 'Saccades before a goal fails', range=(1, 1000))
@@ -383,11 +388,15 @@ class FoveationNode(EyehandNode):
             jump_confirm = self.declare('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance '
                                         'this much (s) are a restarted simulator: the goal in flight fails and the '
                                         'node carries on with the new clock', check=non_negative)
+            row_difference = self.declare('max_row_difference_px', TRUE_ROBOT_ROW_TOLERANCE_PX,
+                                          'Largest row difference (px) of the target between the left and right '
+                                          'image: real cameras are not row-aligned', check=positive)
             bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
                                     'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
             self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,
                                       settle_timeout, stereo_tolerance, goal_topic, logger=self.get_logger(),
-                                      clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm)
+                                      clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm,
+                                      max_row_difference_px=row_difference)
             try:
                 self.step.load_model()
             except ModelFileError as exc:

@@ -221,7 +221,7 @@ class GraspSequence:
             except ModelFileError as exc:
                 raise ModelFileError(f'no usable eye-arm model: {exc}') from None
             self._log('info', f'eye-arm model {os.path.abspath(self.model_path)} '
-                              f'({self.model.rnn_.n_units} units, camera {self.model.camera_mode})')
+                              f'({self.model.rnn_.n_units} units, camera {self.model.camera_mode}, gaze input {self.model.gaze_input})')
         return self.model
 
     # -- the step -------------------------------------------------------------
@@ -331,7 +331,12 @@ class GraspSequence:
             return self._finish(a, False, 'no_model', str(exc))
         if self.arm is None:
             return self._finish(a, False, 'rejected', f'no arm joint state on {JOINT_STATES} yet')
-        a.update(pan=gaze[0], tilt=gaze[1], after=_stamp_s(msg.header), since=self.clock)
+        # the end of the foveation: a model on the controller's fixation estimate takes the target's
+        # remaining offset from the centre of the input images and the vergence
+        centre = self.model.input_centre or (0.0, 0.0)
+        offsets = (target[0] - centre[0], target[1] - centre[1], target[2] - centre[0], target[3] - centre[1])
+        a.update(pan=gaze[0], tilt=gaze[1], offsets=offsets, vergence=float(msg.vergence),
+                 after=_stamp_s(msg.header), since=self.clock)
         self.attempt = a
         self.attempts += 1
         self.phase = 'image'
@@ -369,8 +374,9 @@ class GraspSequence:
 
     def _plan(self, a):
         """Recall postures for the attempt's view (no unit it tried before wins) and send the approach."""
-        pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], a['image'],
-                                                                 colour=self.target_colour, exclude_units=a['tried'])
+        pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], a['image'], offsets=a['offsets'],
+                                                                 colour=self.target_colour, exclude_units=a['tried'],
+                                                                 vergence=a['vergence'])
         a['tried'].append(unit)
         a.update(pre_grasp=pre, grasp=grasp, recall_distance=distance, winning_unit=unit)
         if not (np.all(np.isfinite(pre)) and np.all(np.isfinite(grasp)) and math.isfinite(distance)):

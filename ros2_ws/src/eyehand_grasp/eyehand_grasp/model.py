@@ -6,6 +6,14 @@ and decodes the recalled 48 output values into the 6 pre-grasp and 6 grasp
 joint angles.  Decoded angles are wrapped into [-pi, pi) and clipped to the
 joint limits (forward kinematics is periodic, so wrapping changes no pose).
 
+With ``gaze_input='controller'`` (learned-gaze patterns only) the pan and tilt the model learns and is
+queried with are the foveation controller's estimate of the exact fixation
+(:mod:`eyehand_grasp.fixation`): the reported pan/tilt where the foveation
+ended plus the controller's saccade for the target's remaining offset
+(``offsets``) at the ``vergence`` it ended with. The controller the patterns
+were made with is part of the model (``fixation_controller``, saved in the
+model file): the same weights at training and at run time.
+
 With ``offset_inputs`` (learned-gaze patterns only) the target's remaining
 offset in both input images at the end of the foveation (``target_offset``:
 x left, y left, x right, y right, input-image px from the centre) is a
@@ -29,8 +37,11 @@ from eyehand_common.io import ModelFileError, load_npz, save_npz
 from eyehand_common.seeds import check_random_state
 from eyehand_description import joints
 
+from eyehand_foveation.controller import FoveationController
+
 from .abstract_rnn import AbstractRNN
 from .coding import PatternCoder
+from .fixation import GAZE_INPUTS, controller_fixation, with_gaze_input
 from .shape_features import shape_features
 
 MODEL_KIND = 'abstract_rnn'
@@ -63,7 +74,8 @@ def pattern_variables(data, offset_inputs=False):
 
 class EyeArmModel(BaseEstimator):
     def __init__(self, n_units=160, n_principal=3, ng_steps_per_sample=20, em_max_iter=100, em_tol=1e-5,
-                 min_variance=1e-4, offset_inputs=False, shape_shares=False, random_state=None):
+                 min_variance=1e-4, offset_inputs=False, shape_shares=False, gaze_input='reported',
+                 fixation_controller=None, random_state=None):
         self.n_units = n_units
         self.n_principal = n_principal
         self.ng_steps_per_sample = ng_steps_per_sample
@@ -72,10 +84,18 @@ class EyeArmModel(BaseEstimator):
         self.min_variance = min_variance
         self.offset_inputs = offset_inputs
         self.shape_shares = shape_shares
+        self.gaze_input = gaze_input
+        self.fixation_controller = fixation_controller
         self.random_state = random_state
 
     def fit(self, data):
-        """Fit on a grasp_patterns data dict (see :mod:`eyehand_experiments.grasp_collection`)."""
+        """Fit on a grasp_patterns data dict (see :mod:`eyehand_experiments.grasp_collection`); with
+        ``gaze_input='controller'`` its pan/tilt are the reported ones (or already the fixation estimate,
+        as :func:`~eyehand_grasp.fixation.with_gaze_input` gives them: 'reported_pan_tilt' kept)."""
+        if self.gaze_input not in GAZE_INPUTS:
+            raise ValueError(f'gaze_input must be one of {GAZE_INPUTS}, got {self.gaze_input!r}')
+        if self.gaze_input == 'controller' and 'reported_pan_tilt' not in data:
+            data = with_gaze_input(data, 'controller', self.fixation_controller)
         variables = pattern_variables(data, self.offset_inputs)
         self.coder_ = PatternCoder(n_extra=len(OFFSET_NAMES) if self.offset_inputs else 0,
                                    shape_shares=self.shape_shares).fit(variables, data['shape'])
@@ -89,6 +109,7 @@ class EyeArmModel(BaseEstimator):
         self.image_settings_.update({k: _plain(data[k]) for k in ('gaze', 'robot_seed') if k in data})
         # how the shape features were computed (files from before: the paper's absolute redness)
         self.image_settings_['shape_redness'] = _plain(data['shape_redness']) if 'shape_redness' in data else 'absolute'
+        self.fixation_controller_ = self.fixation_controller if self.gaze_input == 'controller' else None
         return self
 
     def _check_fitted(self):
@@ -117,12 +138,33 @@ class EyeArmModel(BaseEstimator):
         return shape_features(image, self.image_settings_['shape_threshold'], colour,
                               redness=self.image_settings_.get('shape_redness', 'absolute'))
 
-    def predict_postures(self, pan, tilt, left_image, offsets=None, colour='red', exclude_units=()):
+    def gaze(self, pan, tilt, offsets=None, vergence=None):
+        """(1, 2) pan/tilt the model is queried with: the reported ones, or with ``gaze_input='controller'``
+        the controller's fixation estimate for the target's remaining ``offsets`` (x left, y left, x right,
+        y right, input-image px from the centre) at ``vergence``."""
+        self._check_fitted()
+        pan_tilt = np.array([[pan, tilt]], dtype=float)
+        if self.fixation_controller_ is None:
+            return pan_tilt
+        if offsets is None or vergence is None:
+            raise ValueError('this model takes the foveation controller\'s fixation estimate: the query needs the '
+                             'target\'s remaining offsets and the vergence where the foveation ended')
+        return controller_fixation(self.fixation_controller_, pan_tilt, [vergence], np.reshape(offsets, (1, 4)))
+
+    @property
+    def input_centre(self):
+        """(x, y) centre of the foveation controller's input images (offsets are from it); None without one."""
+        self._check_fitted()
+        c = self.fixation_controller_
+        return None if c is None else tuple(float(v) for v in c.vergence_geometry_.centre)
+
+    def predict_postures(self, pan, tilt, left_image, offsets=None, colour='red', exclude_units=(), vergence=None):
         """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view of the
-        ``colour`` brick; units in ``exclude_units`` do not win."""
+        ``colour`` brick; units in ``exclude_units`` do not win. ``offsets`` and ``vergence``: the end of
+        the foveation, for a model with offset inputs or the controller's gaze input."""
         shape = self.shape_of(left_image, colour)
-        extra = None if offsets is None else np.asarray(offsets, dtype=float).reshape(1, -1)
-        pre, grasp, distance, unit = self.recall(np.array([[pan, tilt]], dtype=float), shape[None], extra,
+        extra = None if offsets is None or not self.offset_inputs else np.asarray(offsets, dtype=float).reshape(1, -1)
+        pre, grasp, distance, unit = self.recall(self.gaze(pan, tilt, offsets, vergence), shape[None], extra,
                                                  exclude_units)
         return pre[0], grasp[0], float(distance[0]), int(unit[0])
 
@@ -136,9 +178,11 @@ class EyeArmModel(BaseEstimator):
         meta = {'image_settings': self.image_settings_,
                 'params': {k: getattr(self, k) for k in ('n_units', 'n_principal', 'ng_steps_per_sample',
                                                          'em_max_iter', 'em_tol', 'min_variance', 'offset_inputs',
-                                                         'shape_shares')}}
+                                                         'shape_shares', 'gaze_input')}}
+        fixation = {} if self.fixation_controller_ is None else \
+            {'fixation_' + k: v for k, v in self.fixation_controller_.to_arrays().items()}
         return save_npz(path, MODEL_KIND, MODEL_VERSION, meta=np.array(json.dumps(meta)),
-                        **self.coder_.state(), **self.rnn_.to_arrays())
+                        **self.coder_.state(), **self.rnn_.to_arrays(), **fixation)
 
     @classmethod
     def load(cls, path):
@@ -156,6 +200,11 @@ class EyeArmModel(BaseEstimator):
             model.coder_ = PatternCoder.from_state(arrays)
             model.shape_shares = model.coder_.shape_shares   # files from before the shares: the sums
             model.rnn_ = AbstractRNN.from_arrays(arrays)
+            model.fixation_controller_ = None
+            if model.gaze_input == 'controller':   # files from before the controller's gaze input: 'reported'
+                model.fixation_controller_ = FoveationController.from_arrays(
+                    {k[len('fixation_'):]: arrays[k] for k in arrays if k.startswith('fixation_')})
+                model.fixation_controller = model.fixation_controller_
             if model.rnn_.n_features_in_ != model.coder_.n_features:
                 raise ValueError(f'model has {model.rnn_.n_features_in_} features, its coder {model.coder_.n_features}')
             # one recall: arrays of the wrong shape fail here, at load, not on the first grasp

@@ -1,26 +1,18 @@
 """Default file locations: ``data/`` at the repository root, ``$EYEHAND_DATA_DIR`` overrides."""
-import os
-from pathlib import Path
+from eyehand_description import config
+from eyehand_foveation.controller import data_dir, robot_dir
+from eyehand_foveation.controller import default_model_path as foveation_model_path
 
 
-def data_dir():
-    env = os.environ.get('EYEHAND_DATA_DIR')
-    if env:
-        return Path(env)
-    # source checkout: <repo>/ros2_ws/src/eyehand_grasp/eyehand_grasp/paths.py
-    here = Path(__file__).resolve()
-    if len(here.parents) > 4 and here.parents[3].name == 'ros2_ws':
-        return here.parents[4] / 'data'
-    return Path.cwd() / 'data'
+def default_model_path(robot=config.DEFAULT_ROBOT_SEED):
+    """The eye-arm model learned on ``robot``: ``robot_dir(robot)/eye_arm_model.npz``."""
+    return robot_dir(robot) / 'eye_arm_model.npz'
 
 
-def default_model_path():
-    return data_dir() / 'eye_arm_model.npz'
-
-
-def default_foveation_model_path():
-    """The foveation controller the learned gaze uses by default (the one run_graph.sh trains)."""
-    return data_dir() / 'graph' / 'foveation_controller.npz'
+def default_foveation_model_path(robot=config.DEFAULT_ROBOT_SEED):
+    """The foveation controller the learned gaze of ``robot`` uses by default: the one learned on it
+    (eyehand_foveation's default); for the ideal robot the one run_graph.sh trains (data/graph/)."""
+    return data_dir() / 'graph' / 'foveation_controller.npz' if str(robot) == 'ideal' else foveation_model_path(robot)
 
 
 def default_patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot='ideal',

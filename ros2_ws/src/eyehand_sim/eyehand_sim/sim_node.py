@@ -629,12 +629,13 @@ class SimNode(EyehandNode):
 
     def declare_robot(self):
         """The TrueRobot of parameter robot_seed (a string, or an integer as ``-p robot_seed:=3`` gives it)."""
-        description = ("The simulated robot: 'ideal' (the nominal model exactly) or a non-negative integer seed "
-                       'that draws a true robot differing from it (camera rotation, focal length, principal point '
-                       'and baseline errors, pan/tilt backlash and motor error, joint-state and image noise, '
-                       'lighting per scene, arm joint offsets; logged at start-up). The learners never see it: '
-                       'camera_info stays nominal, /joint_states are what the encoders report')
-        value = self.declare_parameter('robot_seed', 'ideal', ParameterDescriptor(
+        description = (f'The simulated robot: a non-negative integer seed (default {config.DEFAULT_ROBOT_SEED}) that '
+                       'draws a true robot differing from the nominal model (camera rotation, focal length, '
+                       'principal point and baseline errors, pan/tilt backlash and motor error, joint-state and '
+                       'image noise, lighting per scene, arm joint offsets; logged at start-up), or \'ideal\' (the '
+                       'nominal model exactly). The learners never see it: camera_info stays nominal, '
+                       '/joint_states are what the encoders report')
+        value = self.declare_parameter('robot_seed', config.DEFAULT_ROBOT_SEED, ParameterDescriptor(
             description=description, read_only=True, dynamic_typing=True)).value
         try:
             if type(value) not in (str, int):
