@@ -65,7 +65,7 @@ echo "run_graph: rclpy on $("$bin/python" -c 'import rclpy; print(rclpy.get_rmw_
 # training of the nominal model of the earlier results (a few minutes).
 if [ "$robot_seed" = ideal ]; then
   fov_training=(--geometric --movements 200000 --epochs 3000)
-  grasp_training=(--robot-seed ideal --gaze analytic --camera foveated --shape-redness absolute --shape-values sums --units 160)
+  grasp_training=(--robot-seed ideal --gaze analytic --camera foveated --shape-redness absolute --shape-values sums --second-solution stored --units 160)
 else
   fov_training=(--robot-seed "$robot_seed")
   grasp_training=(--robot-seed "$robot_seed" --foveation-model "$fov_model")

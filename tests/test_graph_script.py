@@ -44,7 +44,7 @@ def run_graph(tmp_path, *args, timeout_s=150, **env):
 @pytest.mark.timeout(400)
 def test_a_run_grasps_records_a_bag_and_says_where_everything_went(models, tmp_path):
     fov, grasp = models
-    done, marker = run_graph(tmp_path, '--trials', '1', '--bag-without-images', timeout_s=380,
+    done, marker = run_graph(tmp_path, '--trials', '1', '--robot-seed', 'ideal', '--bag-without-images', timeout_s=380,
                              EYEHAND_FOVEATION_MODEL=fov, EYEHAND_GRASP_MODEL=grasp)
     assert done.returncode == 0, done.stdout + done.stderr
     assert our_processes(marker) == []
@@ -123,7 +123,7 @@ def test_a_node_killed_mid_run_is_named_with_its_signal_and_the_summary_still_pr
     goals = []
     client.create_subscription(TOPICS['/foveation/goal'].type, '/foveation/goal', goals.append,
                                TOPICS['/foveation/goal'].qos)
-    script = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'run_graph.sh'), '--trials', '3', '--no-bag'],
+    script = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'run_graph.sh'), '--trials', '3', '--robot-seed', 'ideal', '--no-bag'],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         # the second trial's goal: one trial is done, so there is a summary to print

@@ -233,7 +233,8 @@ def test_eval_grasp_says_a_damaged_cached_patterns_file_in_one_line(tmp_path, mo
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
     cached = default_patterns_path('train', 0, 10)
     cached.write_bytes(b'PK\x03\x04' + b'\x00' * 100)
-    assert evaluation.main(['--patterns', '10', '--test-patterns', '5']) == 2
+    assert evaluation.main(['--patterns', '10', '--test-patterns', '5', '--robot-seed', 'ideal', '--gaze', 'analytic',
+                            '--shape-redness', 'absolute', '--second-solution', 'stored']) == 2
     err = capsys.readouterr().err.strip()
     assert err.count('\n') == 0 and err.startswith(f'eval_grasp: {cached}: truncated or damaged'), err
 

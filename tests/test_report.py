@@ -58,10 +58,11 @@ def eval_outputs(models, tmp_path_factory):
     fov_model, _ = models
     for name, region in (('fov_1', '0.01'), ('fov_025', '0.0025')):
         done = run([VENV_BIN / 'eval_foveation', '--trials', '3', '--region', region, '--seed', '3', '--model',
-                    fov_model, '--json', folder / f'{name}.json', '--no-progress'], folder)
+                    fov_model, '--robot-seed', 'ideal', '--json', folder / f'{name}.json', '--no-progress'], folder)
         assert done.returncode == 0, done.stderr[-2000:]
     done = run([VENV_BIN / 'eval_grasp', '--patterns', '300', '--test-patterns', '40', '--units', '20',
-                '--gmr-components', '4', '--mlp-hidden', '20', '--json', folder / 'grasp.json'], folder,
+                '--gmr-components', '4', '--mlp-hidden', '20', '--robot-seed', 'ideal', '--gaze', 'analytic',
+                '--second-solution', 'stored', '--json', folder / 'grasp.json'], folder,
                EYEHAND_DATA_DIR=str(folder / 'data'))
     assert done.returncode == 0, done.stderr[-2000:]
     return folder

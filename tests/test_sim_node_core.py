@@ -221,7 +221,8 @@ def test_an_eye_nobody_subscribes_to_is_not_rendered_and_the_render_process_draw
     from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
     from eyehand_sim.sim_node import SimNode
 
-    node = SimNode()
+    from rclpy.parameter import Parameter
+    node = SimNode(parameter_overrides=[Parameter('robot_seed', value='ideal')])   # images without noise
     client = ros.create_node('render_probe')
     executor = SingleThreadedExecutor()
     executor.add_node(client)

@@ -145,6 +145,7 @@ def test_stock_rclpy_node_drives_sim_node_started_as_the_readme_starts_it(tmp_pa
             print('--- stock client stderr ---\n' + client.stderr[-3000:])
     _assert_every_item_met(client, _findings(client))
     assert code == 0, f'sim_node exit code {code} after SIGTERM (log above)'
+    assert 'robot seed 0' in log_path.read_text(), 'without parameters sim_node is the imperfect robot of seed 0'
 
 
 def test_stock_rclpy_node_drives_the_arm_of_the_running_graph(models, tmp_path):

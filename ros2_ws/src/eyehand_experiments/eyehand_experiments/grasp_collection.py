@@ -521,10 +521,11 @@ def add_gaze_arguments(parser):
     parser.add_argument('--shape-redness', choices=REDNESS_MODES, default='target',
                         help="shape features: 'target' (default: the colour image normalised by the target's own "
                              "level, so a scene's brightness does not change them) or 'absolute' (the paper's)")
-    parser.add_argument('--second-solution', choices=SECOND_SOLUTIONS, default=SECOND_SOLUTION,
-                        help="the placement's second IK solution: 'stored' with the first one's view, not executed "
-                             "(default, the paper) or 'executed' too (the brick released where its gripper is and "
-                             "viewed again: on a true robot the unexecuted one misses the brick by a few mm)")
+    parser.add_argument('--second-solution', choices=SECOND_SOLUTIONS, default='executed',
+                        help="the placement's second IK solution: 'executed' too (default: the brick released where "
+                             "its gripper is and viewed again; on a true robot an unexecuted one misses the brick by "
+                             "a few mm) or 'stored' with the first one's view, not executed (the paper, which saved "
+                             "the time)")
 
 
 def region_arg(text):

@@ -126,6 +126,10 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             raise ValueError(f'--gaze-input {gaze_input} needs --gaze learned (only the foveation leaves an offset)')
         controller = load_foveation_model(foveation_model)
         train, test = (with_gaze_input(d, gaze_input, controller) for d in (train, test))
+    if units > len(train['grasp_postures']):   # as train_grasp: no more units than patterns
+        print(f'eval_grasp: only {len(train["grasp_postures"])} training patterns, using as many units',
+              file=sys.stderr)
+        units = len(train['grasp_postures'])
     results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
                             latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs,
                             shape_shares=shape_shares, gaze_input=gaze_input,

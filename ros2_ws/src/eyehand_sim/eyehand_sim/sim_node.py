@@ -571,8 +571,8 @@ class PendingTrajectory:
 class SimNode(EyehandNode):
     """The world as an rclpy node (see the module docstring)."""
 
-    def __init__(self, middleware_note=''):
-        super().__init__('sim_node')
+    def __init__(self, middleware_note='', **kwargs):
+        super().__init__('sim_node', **kwargs)
         self.middleware_note = middleware_note
         self.world = None
         self.renderer = None
