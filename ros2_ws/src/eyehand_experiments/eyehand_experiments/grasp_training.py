@@ -10,6 +10,7 @@ patterns of a true robot (:mod:`eyehand_experiments.grasp_collection`);
 offsets as inputs too.
 """
 import argparse
+import os
 import sys
 import time
 
@@ -52,9 +53,10 @@ def main(argv=None):
     parser.add_argument('--output', '--model', dest='model', default=None,
                         help=f'output model file (default {default_model_path()})')
     args = parser.parse_args(argv)
-    args.gaze_input = resolve_gaze_input(args.gaze_input, args.gaze)
-    if args.gaze_input != 'reported' and args.gaze != 'learned' and not args.data:
-        parser.error(f'--gaze-input {args.gaze_input} needs --gaze learned (only the foveation leaves an offset)')
+    if not args.data:
+        args.gaze_input = resolve_gaze_input(args.gaze_input, args.gaze)
+        if args.gaze_input != 'reported' and args.gaze != 'learned':
+            parser.error(f'--gaze-input {args.gaze_input} needs --gaze learned (only the foveation leaves an offset)')
     controller = None
     if args.data:
         try:
@@ -78,9 +80,15 @@ def main(argv=None):
         print(f'train_grasp: --offset-inputs needs learned-gaze patterns (--gaze learned); {path} has no target '
               f'offsets', file=sys.stderr)
         return 2
+    robot = str(data['robot_seed']) if 'robot_seed' in data else 'ideal'
+    if args.data:   # the patterns say their gaze, robot and foveation controller
+        args.gaze_input = resolve_gaze_input(args.gaze_input, str(data['gaze']) if 'gaze' in data else 'analytic')
+        recorded = str(data['foveation_model']) if 'foveation_model' in data else ''
+        if not args.foveation_model and os.path.exists(recorded):
+            args.foveation_model = recorded
     if args.gaze_input == 'controller':
         try:
-            controller = load_foveation_model(args.foveation_model, args.robot_seed)
+            controller = load_foveation_model(args.foveation_model, robot)
             data = with_gaze_input(data, 'controller', controller)
         except (ModelFileError, ValueError) as exc:
             print(f'train_grasp: {exc}', file=sys.stderr)
@@ -93,7 +101,7 @@ def main(argv=None):
     model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter,
                   args.offset_inputs, args.shape_values == 'shares', args.gaze_input, controller)
     seconds = time.perf_counter() - start
-    out = args.model or default_model_path(str(data['robot_seed']) if 'robot_seed' in data else 'ideal')
+    out = args.model or default_model_path(robot)
     model.save(out)
     mix = model.rnn_.mixture_
     print(f'{out}: {units} units x {args.components} components from {n} patterns ({path}), gaze input '
