@@ -10,7 +10,7 @@ from sklearn.exceptions import NotFittedError
 
 from eyehand_foveation.controller import FoveationController
 from eyehand_foveation.rprop import RpropMLP
-from eyehand_foveation.vision import SoftwareVergence
+from eyehand_foveation.vergence import SoftwareVergence
 from eyehand_grasp.abstract_rnn import AbstractRNN
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from eyehand_grasp.coding import PatternCoder

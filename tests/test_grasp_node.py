@@ -11,7 +11,7 @@ from std_msgs.msg import Header
 from eyehand_common.images import to_image_msg
 from eyehand_common.interfaces import time_msg
 from eyehand_common.replay import compare_streams, run_step
-from eyehand_foveation.vision import SoftwareVergence
+from eyehand_foveation.vergence import SoftwareVergence
 from eyehand_grasp import grasp_node as gn
 from eyehand_grasp.model import EyeArmModel
 from eyehand_description import config, joints
@@ -495,7 +495,7 @@ def test_the_target_colour_chooses_the_shape_features_colour_gate(scene):
     """A green brick grasped with target_colour green is recalled as the red one with red (same pose)."""
     plans = {}
     from test_grasp_shape_features import recoloured
-    from eyehand_foveation.vision import ColourGate
+    from eyehand_foveation.salience import ColourGate
     green = recoloured(scene['image'], ColourGate().hues_['green'])
     for colour, image in (('red', scene['image']), ('green', green)):
         d = Driver(gn.GraspSequence(scene['model'], target_colour=colour))

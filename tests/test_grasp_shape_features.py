@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from eyehand_foveation.vision import ColourGate
+from eyehand_foveation.salience import ColourGate
 from eyehand_grasp.shape_features import colour_filter, orientation_shares, shape_features, target_redness
 
 

@@ -157,7 +157,8 @@ def test_the_circle_check_finds_one():
     assert cycles({'a': {'b'}, 'b': {'c'}, 'c': {'a'}, 'd': {'a'}}) == [['a', 'b', 'c']]
 
 
-@pytest.mark.parametrize('module', ['eyehand_foveation.saccade', 'eyehand_foveation.node', 'eyehand_foveation.vision',
+@pytest.mark.parametrize('module', ['eyehand_foveation.saccade', 'eyehand_foveation.node', 'eyehand_foveation.salience',
+                                    'eyehand_foveation.vergence', 'eyehand_foveation.reidentification',
                                     'eyehand_experiments.foveation_collection', 'eyehand_experiments.foveation_rendered',
                                     'eyehand_experiments.foveation_evaluation', 'eyehand_grasp.grasp_node',
                                     'eyehand_experiments.grasp_collection'])

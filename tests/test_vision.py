@@ -5,8 +5,9 @@ import cv2
 import numpy as np
 import pytest
 
-from eyehand_foveation.vision import (ColourGate, SoftwareVergence, TargetNotFound, TargetVision, blobs,
-                                      match)
+from eyehand_foveation.reidentification import TargetNotFound, TargetVision, match
+from eyehand_foveation.salience import ColourGate, blobs
+from eyehand_foveation.vergence import SoftwareVergence
 
 PALETTE = {'red': (0.85, 0.05, 0.05), 'yellow': (0.9, 0.85, 0.1), 'green': (0.1, 0.75, 0.15),
            'blue': (0.1, 0.2, 0.9), 'magenta': (0.85, 0.1, 0.75), 'white': (0.95, 0.95, 0.95)}

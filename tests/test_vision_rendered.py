@@ -5,7 +5,8 @@ import pytest
 from eyehand_experiments.foveation_collection import collect_geometric, make_geometry
 from eyehand_foveation.controller import FoveationController
 from eyehand_experiments.foveation_rendered import RenderedFoveation, collect_rendered
-from eyehand_foveation.vision import ColourGate, TargetVision, blobs
+from eyehand_foveation.reidentification import TargetVision
+from eyehand_foveation.salience import ColourGate, blobs
 from eyehand_description import config
 from eyehand_sim.world import World
 

@@ -27,7 +27,7 @@ from eyehand_description import config
 from eyehand_foveation.controller import INPUT_SIZE, controller_inputs
 from eyehand_foveation.geometry import HeadGeometry
 from eyehand_foveation.saccade import clip_gaze
-from eyehand_foveation.vision import SoftwareVergence
+from eyehand_foveation.vergence import SoftwareVergence
 
 KIND = 'foveation_samples'
 VERSION = 1

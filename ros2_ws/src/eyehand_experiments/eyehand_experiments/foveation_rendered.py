@@ -20,8 +20,8 @@ from eyehand_common.seeds import generator
 from .foveation_collection import (MOVEMENT_RANGE, centre_distances, clip_gaze, make_geometry, random_table_points,
                          target_view)
 from eyehand_foveation.controller import controller_inputs
+from eyehand_foveation.reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
 from eyehand_foveation.saccade import SaccadeLoop
-from eyehand_foveation.vision import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
 
 
 def _world(num_objects, image_size, seed=0, robot_seed=None):

@@ -132,7 +132,7 @@ class LearnedGaze:
 
     def __init__(self, world, controller, start, region=FOVEATION_REGION, max_saccades=MAX_SACCADES,
                  vision=None, colour=BRICK_COLOUR):
-        from eyehand_foveation.vision import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
+        from eyehand_foveation.reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
         self.size = tuple(int(v) for v in controller.vergence_geometry_.camera_size)
         self.world = world
         self.controller = controller

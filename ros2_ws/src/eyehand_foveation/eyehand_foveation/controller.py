@@ -15,7 +15,7 @@ from sklearn.utils.validation import check_is_fitted
 from eyehand_common.io import ModelFileError, load_npz, save_npz
 
 from .rprop import RpropMLP
-from .vision import SoftwareVergence
+from .vergence import SoftwareVergence
 
 KIND = 'foveation_controller'
 VERSION = 1

@@ -42,8 +42,8 @@ from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
 from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_step, short_text, step_recorder
 
 from .controller import FoveationController, default_model_path
+from .reidentification import TargetVision
 from .saccade import SaccadeLoop
-from .vision import TargetVision
 
 LEFT_IMAGE = '/stereo/left/image_raw'
 RIGHT_IMAGE = '/stereo/right/image_raw'

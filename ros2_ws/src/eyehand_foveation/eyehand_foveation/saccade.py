@@ -12,7 +12,8 @@ import numpy as np
 from eyehand_description import config
 
 from .geometry import HeadGeometry
-from .vision import TargetNotFound, TargetVision, check_image
+from .reidentification import TargetNotFound, TargetVision
+from .salience import check_image
 
 
 def clip_gaze(pan, tilt):

@@ -49,7 +49,7 @@ from eyehand_common.io import ModelFileError
 from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
 from eyehand_common.replay import ClockRestart, DropLog, attach_step, short_text, step_recorder
 from eyehand_description import config, joints
-from eyehand_foveation.vision import ColourGate
+from eyehand_foveation.salience import ColourGate
 
 from .model import EyeArmModel
 from .paths import default_model_path

@@ -6,7 +6,7 @@ per orientation. The four counts are the shape part of the 60-d pattern; how
 they are distributed over the orientations tells the brick's orientation in
 the image. The brick is the only object of its colour (red in the paper), so
 the colour filter removes everything else. The filter's colour gate is the
-foveation vision's (:class:`eyehand_foveation.vision.ColourGate`): the
+foveation vision's (:class:`eyehand_foveation.salience.ColourGate`): the
 grasp node's ``target_colour`` chooses it.
 """
 import functools
@@ -14,7 +14,7 @@ import functools
 import cv2
 import numpy as np
 
-from eyehand_foveation.vision import ColourGate
+from eyehand_foveation.salience import ColourGate
 
 # 5x5 binomial kernel (rows of Pascal's triangle), normalised
 _BINOMIAL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16.0

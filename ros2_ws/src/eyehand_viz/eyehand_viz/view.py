@@ -43,7 +43,7 @@ from foxglove.messages import (
 )
 
 from eyehand_foveation.controller import INPUT_SIZE
-from eyehand_foveation.vision import SoftwareVergence
+from eyehand_foveation.vergence import SoftwareVergence
 from eyehand_description import config, urdf_model
 
 from .robot import WORLD, eyehand_robot, quaternion
