@@ -24,8 +24,10 @@ from eyehand_common.seeds import generator
 from eyehand_description import config
 from eyehand_sim.true_robot import robot_seed_arg
 
-from .foveation_collection import clip_gaze, make_geometry, random_table_points, target_view
+from .foveation_collection import make_geometry, random_table_points, target_view
 from eyehand_foveation.controller import FoveationController, default_model_path
+from eyehand_foveation.reidentification import TargetNotFound
+from eyehand_foveation.saccade import SaccadeLoop
 
 MAX_SACCADES = 10
 PAPER = {0.01: (99, 2.05, 1.42), 0.0025: (69, 3.61, 2.19)}
@@ -49,23 +51,39 @@ def _start(rng, geom, sv, points):
     raise RuntimeError('no start gaze sees an object')
 
 
+class GeometricObserver:
+    """The target's camera-image positions from the camera model: fed the world point, it projects it at the
+    gaze; a point outside either input image is not found."""
+
+    def __init__(self, geom, sv):
+        self.geom = geom
+        self.sv = sv
+
+    def start(self, colour, hint_left=None):
+        pass
+
+    def check(self, point):
+        return point
+
+    def left_image(self, point):
+        return None
+
+    def locate(self, point, gaze, predicted):
+        left, right, _, visible = target_view(self.geom, self.sv, point[None], *gaze)
+        if not visible[0]:
+            raise TargetNotFound('the target is outside the input images')
+        return left[0], right[0]
+
+
 def foveate_geometric(model, geom, sv, point, pan, tilt, verg, region, max_saccades=MAX_SACCADES):
     """Closed-loop foveation of a world point with the camera model; returns (success, saccades, gaze)."""
-    for saccade in range(max_saccades + 1):
-        _, _, coords, visible = target_view(geom, sv, point[None], pan, tilt, verg)
-        if not visible[0]:
-            return False, saccade, (pan, tilt, verg)
-        xl, xr, yl, yr = (float(c[0]) for c in coords)
-        c = sv.centre
-        half = sv.centre_region_half_side(region)
-        if max(abs(xl - c[0]), abs(xr - c[0]), abs(yl - c[1]), abs(yr - c[1])) <= half:
-            return True, saccade, (pan, tilt, verg)
-        if saccade == max_saccades:
-            break
-        dp, dt, dv = (float(v[0]) for v in model.saccade(pan, tilt, verg, xl, xr, yl, yr))
-        pan, tilt = (float(v) for v in clip_gaze(pan + dp, tilt + dt))
-        verg = float(sv.clamp(verg + dv))
-    return False, max_saccades, (pan, tilt, verg)
+    loop = SaccadeLoop(model, GeometricObserver(geom, sv), region, max_saccades)
+    loop.start(None, vergence=verg)
+    while True:
+        step = loop.step(point, pan, tilt)
+        if step.done:
+            return step.success, step.result['saccade_count'], (pan, tilt, loop.vergence)
+        pan, tilt = step.command
 
 
 def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False, progress=True,

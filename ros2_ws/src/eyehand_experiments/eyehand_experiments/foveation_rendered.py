@@ -21,7 +21,7 @@ from .foveation_collection import (MOVEMENT_RANGE, centre_distances, clip_gaze, 
                          target_view)
 from eyehand_foveation.controller import controller_inputs
 from eyehand_foveation.reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
-from eyehand_foveation.saccade import SaccadeLoop
+from eyehand_foveation.saccade import ImageObserver, SaccadeLoop
 
 
 def _world(num_objects, image_size, seed=0, robot_seed=None):
@@ -125,16 +125,17 @@ class RenderedFoveation:
         pan, tilt, verg, visible = s.random_start(rng, self.vision.gate.colours, command=True)
         target = int(rng.choice(visible))
         colour = s.colours[target]
-        loop = SaccadeLoop(self.controller, self.vision, region, self.max_saccades, geometry=s.geom)
+        observer = ImageObserver(self.controller.vergence_geometry_.camera_size, self.vision)
+        loop = SaccadeLoop(self.controller, observer, region, self.max_saccades, geometry=s.geom)
         hint, _ = s.seen(target)
         loop.start(colour, vergence=verg, hint_left=hint)
         pan, tilt = s.world.reported_pan_tilt()
         left, right = s.world.render_stereo()
         selected = None
         while True:
-            step = loop.step(left, right, pan, tilt)
+            step = loop.step((left, right), pan, tilt)
             if selected is None and loop.target is not None:
-                selected = bool(np.hypot(*(loop.target.left - hint)) < 4.0)
+                selected = bool(np.hypot(*(loop.target[0] - hint)) < 4.0)
             if step.done:
                 break
             pan, tilt = s.move(*step.command)

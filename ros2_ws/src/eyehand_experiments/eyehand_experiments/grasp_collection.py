@@ -145,14 +145,14 @@ class LearnedGaze:
     def foveate(self):
         """(the loop's result dict, the left image at the end); result['success'] False with its reason
         when the brick was not foveated."""
-        from eyehand_foveation.saccade import SaccadeLoop
-        loop = SaccadeLoop(self.controller, self.vision, self.region, self.max_saccades)
+        from eyehand_foveation.saccade import ImageObserver, SaccadeLoop
+        loop = SaccadeLoop(self.controller, ImageObserver(self.size, self.vision), self.region, self.max_saccades)
         loop.start(self.colour)
         self.world.saccade_to(*self.start)
         while True:
             pan, tilt = self.world.reported_pan_tilt()
             left, right = self.world.render_stereo(self.size)
-            step = loop.step(left, right, pan, tilt)
+            step = loop.step((left, right), pan, tilt)
             if step.done:
                 return step.result, left
             self.world.saccade_to(*step.command)

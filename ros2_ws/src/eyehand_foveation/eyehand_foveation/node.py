@@ -42,7 +42,6 @@ from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
 from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_step, short_text, step_recorder
 
 from .controller import FoveationController, default_model_path
-from .reidentification import TargetVision
 from .saccade import SaccadeLoop
 
 LEFT_IMAGE = '/stereo/left/image_raw'
@@ -132,7 +131,7 @@ class FoveationStep:
     def load_model(self):
         """Load the controller; raises ModelFileError naming the file and the command that makes one."""
         model = FoveationController.load(self.model_path)
-        self.loop = SaccadeLoop(model, TargetVision(), self.centre_region, self.max_saccades)
+        self.loop = SaccadeLoop(model, region=self.centre_region, max_saccades=self.max_saccades)
         self._log('info', f'foveation controller {os.path.abspath(self.model_path)} '
                           f'({model.info_.get("samples", "?")} samples, {model.info_.get("epochs", "?")} epochs)')
         return self
@@ -325,7 +324,7 @@ class FoveationStep:
         if abs(tl - tr) > self.stereo_tolerance or min(tl, tr) < self.settled_stamp:
             return []
         pan, tilt, _ = self.gaze
-        step = self.loop.step(from_image_msg(left).copy(), from_image_msg(right).copy(), pan, tilt)
+        step = self.loop.step((from_image_msg(left).copy(), from_image_msg(right).copy()), pan, tilt)
         if step.done:
             return self._finish(step.success, step.reason, step.result)
         self.commanded = step.command

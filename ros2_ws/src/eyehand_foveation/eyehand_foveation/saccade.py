@@ -1,9 +1,11 @@
-"""The saccade loop (ROS-free): select the goal-coloured target, then per stereo pair
-re-identify it, test the centre region and command the next saccade.
+"""The saccade loop (ROS-free): per observation locate the target, test the centre region and command
+the next saccade.
 
-Used by the rendered evaluation (images from the simulator in-process) and
-by ``foveation_node`` (images from topics); both feed it stereo pairs taken
-after the head has settled.
+The loop is the same whatever sees the target: an observer, fed what the caller has (a stereo pair for
+:class:`ImageObserver`), returns the target's left and right camera-image positions or raises
+:class:`~.reidentification.TargetNotFound`. ``foveation_node`` (images from topics), the harness's rendered
+evaluation and learned gaze (images from the simulator in-process) feed it stereo pairs taken after the
+head has settled; the harness's geometric evaluation feeds a world point to an observer that projects it.
 """
 from dataclasses import dataclass, field
 
@@ -21,6 +23,43 @@ def clip_gaze(pan, tilt):
     return np.clip(pan, *config.PAN_LIMITS), np.clip(tilt, *config.TILT_LIMITS)
 
 
+class ImageObserver:
+    """The target in stereo pairs ``(left, right)`` of ``camera_size`` (width, height): selected in the first
+    pair (the goal colour's most salient blob, or the one nearest a hint), re-identified by correlation in
+    every later one, the search centred where the loop predicts the target."""
+
+    def __init__(self, camera_size, vision=None):
+        self.camera_size = tuple(int(v) for v in camera_size)
+        self.vision = TargetVision() if vision is None else vision
+        self.target = None
+
+    def start(self, colour, hint_left=None):
+        self.vision.gate.check_colour(colour)
+        self.colour = colour
+        self.hint_left = hint_left
+        self.target = None
+        self.previous = None
+
+    def check(self, pair):
+        """The pair as images of the camera's size; ValueError saying what is wrong with it."""
+        W, H = self.camera_size
+        left, right = pair
+        return check_image(left, 'left image', (H, W)), check_image(right, 'right image', (H, W))
+
+    def left_image(self, pair):
+        return pair[0]
+
+    def locate(self, pair, gaze, predicted):
+        left, right = pair
+        if self.target is None:
+            self.target = self.vision.select(left, right, self.colour, self.hint_left)
+        else:
+            self.target = self.vision.reidentify(*self.previous, self.target, left, right, self.colour,
+                                                 predicted=predicted)
+        self.previous = pair
+        return self.target.left, self.target.right
+
+
 @dataclass
 class SaccadeStep:
     done: bool
@@ -31,13 +70,23 @@ class SaccadeStep:
 
 
 class SaccadeLoop:
-    def __init__(self, controller, vision=None, region=0.0025, max_saccades=10, geometry=None):
+    """Foveation by ``controller`` of what ``observer`` sees (default: an :class:`ImageObserver` of the
+    controller's camera images).
+
+    An observer has ``start(colour, hint_left)``; ``check(observation)``, the observation fit for
+    ``locate`` or ValueError; ``locate(observation, (pan, tilt, vergence), predicted)``, the target's
+    (left_xy, right_xy) camera-image positions or TargetNotFound, ``predicted`` being where the loop
+    expects them after its last saccade (None before the first); and ``left_image(observation)``, the left
+    camera image or None, for the foveated image of the result.
+    """
+
+    def __init__(self, controller, observer=None, region=0.0025, max_saccades=10, geometry=None):
         self.controller = controller
-        self.vision = TargetVision() if vision is None else vision
-        self.region = region
-        self.max_saccades = max_saccades
         sv = controller.vergence_geometry_
         self.sv = sv
+        self.observer = ImageObserver(sv.camera_size) if observer is None else observer
+        self.region = region
+        self.max_saccades = max_saccades
         if geometry is None:
             geometry = HeadGeometry(image_size=sv.camera_size)
             geometry.fx = geometry.fy = sv.fx
@@ -46,25 +95,24 @@ class SaccadeLoop:
         sv.centre_region_half_side(region)
         self.vergence = float(np.mean(sv.vergence_range))
         self.colour = None
+        self.saccades = None    # counted from start()
 
     def start(self, colour, vergence=None, hint_left=None):
         """Begin foveating the ``colour`` object (nearest ``hint_left`` in the left image, else the most salient)."""
-        self.vision.gate.check_colour(colour)
+        self.observer.start(colour, hint_left)
         self.colour = colour
-        self.hint_left = hint_left
         if vergence is not None:
             self.vergence = float(self.sv.clamp(vergence))
         self.saccades = 0
-        self.target = None
-        self.previous = None
+        self.target = None      # (left_xy, right_xy) camera-image positions at the last observation
         self.predicted = None
-        self.history = []   # per stereo pair: (pan, tilt, vergence, x_left, x_right, y_left, y_right)
+        self.history = []   # per observation: (pan, tilt, vergence, x_left, x_right, y_left, y_right)
 
     def result(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
         """The outcome as a dict (the fields of eyehand_msgs/FoveationResult plus the reason)."""
         coords = (np.full(2, np.nan), np.full(2, np.nan))
         if self.target is not None:
-            xl, xr, yl, yr = self.sv.to_input(self.target.left, self.target.right, self.vergence)
+            xl, xr, yl, yr = self.sv.to_input(*self.target, self.vergence)
             coords = (np.array([xl, yl]), np.array([xr, yr]))
         foveated = None
         if left is not None:
@@ -77,29 +125,24 @@ class SaccadeLoop:
     def _done(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
         return SaccadeStep(True, success, None, reason, self.result(success, reason, left, pan, tilt))
 
-    def step(self, left, right, pan, tilt):
-        """One stereo pair taken at gaze (pan, tilt) after the head settled."""
-        if self.colour is None:
+    def step(self, observation, pan, tilt):
+        """One observation (for the image observer a stereo pair) taken at gaze (pan, tilt) after the head settled."""
+        if self.saccades is None:
             raise RuntimeError('call start(colour) before step()')
-        W, H = self.sv.camera_size
         try:
-            left = check_image(left, 'left image', (H, W))
-            right = check_image(right, 'right image', (H, W))
+            observation = self.observer.check(observation)
         except ValueError as exc:
             return self._done(False, str(exc))
         if not (np.isfinite(pan) and np.isfinite(tilt)):
             return self._done(False, f'gaze is not finite (pan {pan}, tilt {tilt})')
+        left = self.observer.left_image(observation)
         try:
-            if self.target is None:
-                self.target = self.vision.select(left, right, self.colour, self.hint_left)
-            else:
-                self.target = self.vision.reidentify(*self.previous, self.target, left, right, self.colour,
-                                                     predicted=self.predicted)
+            self.target = self.observer.locate(observation, (pan, tilt, self.vergence), self.predicted)
         except TargetNotFound as exc:
             return self._done(False, str(exc), left, pan, tilt)
-        xl, xr, yl, yr = self.sv.to_input(self.target.left, self.target.right, self.vergence)
+        xl, xr, yl, yr = self.sv.to_input(*self.target, self.vergence)
         self.history.append((float(pan), float(tilt), self.vergence, float(xl), float(xr), float(yl), float(yr)))
-        if self.sv.in_centre_region(self.target.left, self.target.right, self.vergence, self.region):
+        if self.sv.in_centre_region(*self.target, self.vergence, self.region):
             return self._done(True, 'target in the centre region of both input images', left, pan, tilt)
         if self.saccades >= self.max_saccades:
             return self._done(False, f'not foveated after {self.max_saccades} saccades', left, pan, tilt)
@@ -108,10 +151,9 @@ class SaccadeLoop:
         # Efference copy: where the target should appear after the saccade (stereo depth from its
         # disparity), the centre of the correlation search. The nominal head model: the one run-time use of
         # camera geometry in the learners (README, "What the learners are told").
-        point = self.geometry.triangulate(self.target.left, self.target.right, pan, tilt)
+        point = self.geometry.triangulate(*self.target, pan, tilt)
         self.predicted = (self.geometry.project(point, new_pan, new_tilt, 'left')[0],
                           self.geometry.project(point, new_pan, new_tilt, 'right')[0])
-        self.previous = (left, right)
         self.vergence = float(self.sv.clamp(self.vergence + dv))
         self.saccades += 1
         return SaccadeStep(False, command=(new_pan, new_tilt))
