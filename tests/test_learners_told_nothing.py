@@ -2,8 +2,9 @@
 
 No module of eyehand_foveation or eyehand_grasp imports the simulator (eyehand_sim) or the experiment harness
 (eyehand_experiments), at the top or inside a function, by ``import``, ``from ... import`` or ``importlib`` /
-``__import__`` of a literal name, and none names a camera or robot model, wherever it would come from. The one
-named exception is the saccade loop's efference copy (README, "What the learners are told").
+``__import__`` of a literal name, and none names a camera or robot model, wherever it would come from, with
+no exception: the saccade loop's efference copy is the controller's intent (the centre of the input images),
+not the nominal head model.
 
 The modules of the project import one another without a circle (issue 11 item 6: collection <-> rendered <->
 saccade), checked on the import statements themselves and by importing every learner and harness module alone in
@@ -24,8 +25,6 @@ FORBIDDEN_PACKAGES = ('eyehand_sim', 'eyehand_experiments')
 MODEL_NAMES = ('camera_model', 'robot_model', 'StereoHead', 'EyeCalibration', 'HeadGeometry', 'forward_kinematics',
                'inverse_kinematics', 'inverse_kinematics_down', 'TrueRobot', 'FastSensor', 'World', 'true_robot',
                'fast_sensor', 'world', 'renderer')
-# (module, name): the uses the README lists as exceptions
-EXCEPTIONS = {('eyehand_foveation/saccade.py', 'HeadGeometry')}
 
 
 def _literal(node):
@@ -59,7 +58,7 @@ def violations(src):
                 if top in FORBIDDEN_PACKAGES:
                     found.append(f'{rel}:{line}: imports {module}')
                 for part in module.split('.')[1:] + list(names):
-                    if part in MODEL_NAMES and (rel, part) not in EXCEPTIONS:
+                    if part in MODEL_NAMES:
                         found.append(f'{rel}:{line}: imports {part} (from {module or "."})')
     return found
 
@@ -72,7 +71,9 @@ def test_no_learner_module_imports_the_simulator_the_harness_or_a_model_of_the_r
 def test_the_rule_sees_every_kind_of_import(tmp_path):
     package = tmp_path / 'eyehand_grasp' / 'eyehand_grasp'
     package.mkdir(parents=True)
-    (tmp_path / 'eyehand_foveation' / 'eyehand_foveation').mkdir(parents=True)
+    foveation = tmp_path / 'eyehand_foveation' / 'eyehand_foveation'
+    foveation.mkdir(parents=True)
+    (foveation / 'saccade.py').write_text('import numpy\nfrom .geometry import HeadGeometry\n')   # no exception
     (package / 'bad.py').write_text(textwrap.dedent('''\
         import importlib
         import eyehand_sim.world
@@ -89,8 +90,9 @@ def test_the_rule_sees_every_kind_of_import(tmp_path):
         '''))
     (package / 'good.py').write_text('import numpy\nfrom eyehand_description import config, joints\n')
     found = violations(tmp_path)
-    assert all(f.startswith('eyehand_grasp/bad.py:') for f in found), found
-    assert sorted({int(f.split(':')[1]) for f in found}) == [2, 3, 6, 7, 8, 11, 12], found
+    assert found[0] == 'eyehand_foveation/saccade.py:2: imports HeadGeometry (from .geometry)', found
+    assert all(f.startswith('eyehand_grasp/bad.py:') for f in found[1:]), found
+    assert sorted({int(f.split(':')[1]) for f in found[1:]}) == [2, 3, 6, 7, 8, 11, 12], found
 
 
 def module_graph():

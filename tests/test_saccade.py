@@ -89,7 +89,10 @@ def test_success_after_k_saccades(k):
         assert verg == gaze[2]
         np.testing.assert_allclose([xl - 128, xr - 128, yl - 96, yr - 96], [OFF[0], OFF[0], OFF[1], OFF[1]])
     np.testing.assert_allclose(step.result['target_left'], [128 + ON[0], 96 + ON[1]])
-    assert observer.calls[0][2] is None and all(c[2] is not None for c in observer.calls[1:])
+    # the efference copy: after a saccade the target is expected at the centre of both input images
+    assert observer.calls[0][2] is None
+    for _, gaze, predicted in observer.calls[1:]:
+        np.testing.assert_allclose(predicted, centred(gaze[2]))
 
 
 def test_failure_after_max_saccades():

@@ -31,9 +31,15 @@ def _world(num_objects, image_size, seed=0, robot_seed=None):
     return World(gui=False, seed=seed, num_objects=num_objects, image_size=image_size, robot=robot)
 
 
-def _vision(world):
-    ideal = getattr(getattr(world, 'robot', None), 'is_ideal', True)
-    return TargetVision() if ideal else TargetVision(max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX)
+# The rendered collections predict the target after their movement with the nominal camera model (an error
+# of a few px), so they search a small window with a small template, which keeps look-alikes out.
+NOMINAL_PREDICTION_SEARCH = {'template_half_size': 10, 'search_radius_px': (15, 15)}
+
+
+def _vision(world, **search):
+    if not getattr(getattr(world, 'robot', None), 'is_ideal', True):
+        search['max_row_difference_px'] = TRUE_ROBOT_ROW_TOLERANCE_PX
+    return TargetVision(**search)
 
 
 class _Scene:
@@ -126,7 +132,7 @@ class RenderedFoveation:
         target = int(rng.choice(visible))
         colour = s.colours[target]
         observer = ImageObserver(self.controller.vergence_geometry_.camera_size, self.vision)
-        loop = SaccadeLoop(self.controller, observer, region, self.max_saccades, geometry=s.geom)
+        loop = SaccadeLoop(self.controller, observer, region, self.max_saccades)
         hint, _ = s.seen(target)
         loop.start(colour, vergence=verg, hint_left=hint)
         pan, tilt = s.world.reported_pan_tilt()
@@ -194,7 +200,7 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
     and skipped. X_geometric, Y_geometric: the nominal camera model's coordinates of the same movements.
     """
     scene = _Scene(num_objects, image_size, world, robot_seed=robot_seed)
-    vision = _vision(scene.world) if vision is None else vision
+    vision = _vision(scene.world, **NOMINAL_PREDICTION_SEARCH) if vision is None else vision
     rng = generator(seed, stream)
     geom, sv = scene.geom, scene.sv
     rows = {k: [] for k in ('X', 'Y', 'Xg', 'Yg', 'after', 'after_geometric', 'accepted', 'accepted_geometric')}
@@ -256,7 +262,7 @@ def sensor_check(movements, robot_seed, seed=0, num_objects=30, image_size=(320,
     target points ('points', (m, 3)) the fast sensor mode can be given the same movements with.
     """
     scene = _Scene(num_objects, image_size, world, robot_seed=robot_seed)
-    vision = _vision(scene.world) if vision is None else vision
+    vision = _vision(scene.world, **NOMINAL_PREDICTION_SEARCH) if vision is None else vision
     rng = generator(seed, stream)
     rows = {k: [] for k in ('true', 'measured', 'in_view', 'found', 'physical', 'command', 'points')}
     w, h = image_size

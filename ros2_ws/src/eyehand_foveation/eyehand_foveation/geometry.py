@@ -1,5 +1,5 @@
-"""The nominal stereo-head geometry, batched: the harness's geometric collection and evaluation use it, and
-the saccade loop's efference copy (the one run-time use in a learner, named in the README).
+"""The nominal stereo-head geometry, batched: the harness's geometric collection and evaluation use it; no
+learner module does.
 
 The same pinhole model as the simulator's nominal ``StereoHead`` (checked
 against it in the tests), from eyehand_description's constants, written for arrays of gazes and points at once:

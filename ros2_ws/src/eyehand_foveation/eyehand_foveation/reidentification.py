@@ -88,12 +88,16 @@ class TargetVision:
     centroid of the goal-colour blob at the matched place (sub-pixel),
     unless that blob grew by more than ``merge_ratio`` (the target touches a
     look-alike in this view): then the correlation peak itself. The search
-    window (+-15 px) is centred on the efference-copy prediction, whose error
-    was at most 0.56 px (median 0.19) over 59 rendered saccades (test stream):
-    a small window keeps look-alikes out.
+    window is centred on the saccade loop's efference copy, the centre of the
+    input images the saccade was to bring the target to; the target was up
+    to 69 px (x) and 31 px (y) from it after a saccade of the true robots'
+    controllers (rendered test, robots 0 and 1, 100 trials each), hence
+    +-75 x +-30 px, and a template of 33 x 33 px, whose surroundings tell the
+    target from the look-alikes such a window takes in (with 21 x 21 px the
+    loop ended on a look-alike in 1-3 more of each 100 trials).
     """
 
-    def __init__(self, gate=None, template_half_size=10, search_radius_px=(15, 15), min_blob_area=4,
+    def __init__(self, gate=None, template_half_size=16, search_radius_px=(75, 30), min_blob_area=4,
                  min_score=0.4, max_blob_distance_px=6.0, max_disparity_px=64, max_row_difference_px=2.0,
                  merge_ratio=1.6):
         self.gate = ColourGate() if gate is None else gate

@@ -13,7 +13,6 @@ import numpy as np
 
 from eyehand_description import config
 
-from .geometry import HeadGeometry
 from .reidentification import TargetNotFound, TargetVision
 from .salience import check_image
 
@@ -80,18 +79,13 @@ class SaccadeLoop:
     camera image or None, for the foveated image of the result.
     """
 
-    def __init__(self, controller, observer=None, region=0.0025, max_saccades=10, geometry=None):
+    def __init__(self, controller, observer=None, region=0.0025, max_saccades=10):
         self.controller = controller
         sv = controller.vergence_geometry_
         self.sv = sv
         self.observer = ImageObserver(sv.camera_size) if observer is None else observer
         self.region = region
         self.max_saccades = max_saccades
-        if geometry is None:
-            geometry = HeadGeometry(image_size=sv.camera_size)
-            geometry.fx = geometry.fy = sv.fx
-            geometry.cx, geometry.cy = sv.cx, sv.cy
-        self.geometry = geometry
         sv.centre_region_half_side(region)
         self.vergence = float(np.mean(sv.vergence_range))
         self.colour = None
@@ -148,12 +142,9 @@ class SaccadeLoop:
             return self._done(False, f'not foveated after {self.max_saccades} saccades', left, pan, tilt)
         dp, dt, dv = (float(v[0]) for v in self.controller.saccade(pan, tilt, self.vergence, xl, xr, yl, yr))
         new_pan, new_tilt = (float(v) for v in clip_gaze(pan + dp, tilt + dt))
-        # Efference copy: where the target should appear after the saccade (stereo depth from its
-        # disparity), the centre of the correlation search. The nominal head model: the one run-time use of
-        # camera geometry in the learners (README, "What the learners are told").
-        point = self.geometry.triangulate(*self.target, pan, tilt)
-        self.predicted = (self.geometry.project(point, new_pan, new_tilt, 'left')[0],
-                          self.geometry.project(point, new_pan, new_tilt, 'right')[0])
         self.vergence = float(self.sv.clamp(self.vergence + dv))
+        # Efference copy, the centre of the next correlation search: the controller learned this saccade as
+        # the one that brings the target to the centre of both input images, so that is where it is expected.
+        self.predicted = self.sv.input_centres(self.vergence)
         self.saccades += 1
         return SaccadeStep(False, command=(new_pan, new_tilt))

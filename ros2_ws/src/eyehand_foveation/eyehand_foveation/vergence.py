@@ -68,6 +68,12 @@ class SoftwareVergence:
         w = self.input_size[0] / 2.0
         return self.cx + s - w, self.cx - s - w, self.y0
 
+    def input_centres(self, vergence):
+        """Camera coordinates (left_xy, right_xy) of the centres of the input images."""
+        x0l, x0r, y0 = self.origins(vergence)
+        w, h = self.input_size
+        return np.array([x0l + w / 2.0, y0 + h / 2.0]), np.array([x0r + w / 2.0, y0 + h / 2.0])
+
     def to_input(self, left_xy, right_xy, vergence):
         """Camera coordinates of a target -> (x_left, x_right, y_left, y_right) in the input images."""
         x0l, x0r, y0 = self.origins(vergence)
