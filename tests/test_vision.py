@@ -1,4 +1,5 @@
-"""Vision core on synthetic images (rendered images: test_vision_rendered.py)."""
+"""Vision core on synthetic images: salience, software vergence, re-identification (rendered images:
+test_vision_rendered.py)."""
 import math
 
 import cv2
@@ -70,6 +71,7 @@ def test_software_vergence_mapping_and_clamp():
     assert xl == pytest.approx(128.0) and xr == pytest.approx(128.0) and yl == pytest.approx(96.0)
     assert sv.in_centre_region(left_xy, right_xy, v, 0.0025)
     assert not sv.in_centre_region(left_xy, right_xy, 0.0, 0.0025)
+    np.testing.assert_allclose(sv.input_centres(v), (left_xy, right_xy))   # the input images' centres
     assert sv.clamp(1.0) == pytest.approx(hi)
     # The regions never leave the camera image, even at the clamp.
     x0l, x0r, _ = sv.origins(5.0)
