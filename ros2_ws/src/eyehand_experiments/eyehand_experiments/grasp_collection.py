@@ -141,7 +141,7 @@ class LearnedGaze:
 
     def __init__(self, world, controller, start, region=FOVEATION_REGION, max_saccades=MAX_SACCADES,
                  vision=None, colour=BRICK_COLOUR):
-        from eyehand_foveation.vision import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
+        from eyehand_foveation.reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
         self.size = tuple(int(v) for v in controller.vergence_geometry_.camera_size)
         self.world = world
         self.controller = controller
@@ -154,14 +154,14 @@ class LearnedGaze:
     def foveate(self):
         """(the loop's result dict, the left image at the end); result['success'] False with its reason
         when the brick was not foveated."""
-        from eyehand_foveation.saccade import SaccadeLoop
-        loop = SaccadeLoop(self.controller, self.vision, self.region, self.max_saccades)
+        from eyehand_foveation.saccade import ImageObserver, SaccadeLoop
+        loop = SaccadeLoop(self.controller, ImageObserver(self.size, self.vision), self.region, self.max_saccades)
         loop.start(self.colour)
         self.world.saccade_to(*self.start)
         while True:
             pan, tilt = self.world.reported_pan_tilt()
             left, right = self.world.render_stereo(self.size)
-            step = loop.step(left, right, pan, tilt)
+            step = loop.step((left, right), pan, tilt)
             if step.done:
                 return step.result, left
             self.world.saccade_to(*step.command)

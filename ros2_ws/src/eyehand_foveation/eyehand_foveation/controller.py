@@ -17,7 +17,7 @@ from eyehand_common.io import ModelFileError, load_npz, save_npz
 from eyehand_description import config
 
 from .rprop import RpropMLP
-from .vision import SoftwareVergence
+from .vergence import SoftwareVergence
 
 KIND = 'foveation_controller'
 VERSION = 1

@@ -42,8 +42,8 @@ from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
 from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_step, short_text, step_recorder
 
 from .controller import FoveationController, default_model_path
-from .saccade import SaccadeLoop
-from .vision import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
+from .reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
+from .saccade import ImageObserver, SaccadeLoop
 
 LEFT_IMAGE = '/stereo/left/image_raw'
 RIGHT_IMAGE = '/stereo/right/image_raw'
@@ -134,8 +134,9 @@ class FoveationStep:
     def load_model(self):
         """Load the controller; raises ModelFileError naming the file and the command that makes one."""
         model = FoveationController.load(self.model_path)
-        self.loop = SaccadeLoop(model, TargetVision(max_row_difference_px=self.max_row_difference_px),
-                                self.centre_region, self.max_saccades)
+        vision = TargetVision(max_row_difference_px=self.max_row_difference_px)
+        self.loop = SaccadeLoop(model, ImageObserver(model.vergence_geometry_.camera_size, vision),
+                                region=self.centre_region, max_saccades=self.max_saccades)
         self._log('info', f'foveation controller {os.path.abspath(self.model_path)} '
                           f'({model.info_.get("samples", "?")} samples, {model.info_.get("epochs", "?")} epochs)')
         return self
@@ -328,7 +329,7 @@ class FoveationStep:
         if abs(tl - tr) > self.stereo_tolerance or min(tl, tr) < self.settled_stamp:
             return []
         pan, tilt, _ = self.gaze
-        step = self.loop.step(from_image_msg(left).copy(), from_image_msg(right).copy(), pan, tilt)
+        step = self.loop.step((from_image_msg(left).copy(), from_image_msg(right).copy()), pan, tilt)
         if step.done:
             return self._finish(step.success, step.reason, step.result)
         self.commanded = step.command
