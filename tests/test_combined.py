@@ -200,6 +200,8 @@ def test_graph_processes_command_lines(tmp_path):
                                                    'use_sim_time:=true']
     assert 'model_path:=fov.npz' in graph.command('foveation_node')
     assert graph.command('grasp_node')[-2:] == ['-p', 'x:=1']
+    ideal = combined.GraphProcesses(tmp_path, bin_dir=tmp_path / 'bin', env={}, robot_seed='ideal')
+    assert ideal.command('sim_node')[-2:] == ['-p', 'robot_seed:=ideal']
     assert graph.env['PYTHONUNBUFFERED'] == '1'
     with pytest.raises(combined.GraphError, match='not a node of the graph: sim'):
         combined.GraphProcesses(tmp_path, command_prefix={'sim': ['x']})

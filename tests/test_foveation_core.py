@@ -198,3 +198,21 @@ def test_eval_command_names_a_damaged_model_and_writes_json(tmp_path, capsys, sm
     d = json.loads(out.read_text())
     assert d['trials'] == 10 and d['region'] == 0.0025 and d['seed'] == 4 and d['path'] == 'geometric'
     assert d['objects'] == 30 and 0 <= d['successes'] <= 10
+
+
+def test_a_missing_default_controller_of_a_true_robot_is_trained_first(tmp_path, monkeypatch, capsys):
+    """eval_foveation / eval_grasp / train_grasp on robot S without a model file: train_foveation --robot-seed S
+    writes data/robot_S/foveation_controller.npz first; a path that is given is never trained."""
+    from eyehand_experiments import foveation_training
+    monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
+    calls = []
+    monkeypatch.setattr(foveation_training, 'main', lambda argv: calls.append(argv) or 0)
+    path = foveation_training.trained_model_path(None, '7')
+    assert path == str(tmp_path / 'robot_7' / 'foveation_controller.npz')
+    assert calls == [['--robot-seed', '7', '--output', path, '--no-progress']]
+    assert 'training one first (train_foveation --robot-seed 7' in capsys.readouterr().err
+    assert foveation_training.trained_model_path('given.npz', '7') == 'given.npz' and len(calls) == 1
+    assert foveation_training.trained_model_path(None, 'ideal') == str(tmp_path / 'foveation_controller.npz')
+    assert len(calls) == 1   # the ideal robot's default is not trained behind the user's back
+    from eyehand_description import config
+    assert config.DEFAULT_ROBOT_SEED == '0'
