@@ -73,6 +73,9 @@ def test_small_fit_and_recall_beats_the_look_up_table(small_sets):
         assert rnn[key] < 0.6 * lut[key], key
     assert rnn['graspable_fraction'] > lut['graspable_fraction'] + 0.1
     assert rnn['graspable_fraction'] > 0.75
+    # on the ideal robot the paper's kinematic measure (nominal model, recall against label) is the physical one
+    for key in ('error_x_mm', 'error_y_mm', 'error_z_mm', 'orientation_error_deg'):
+        assert rnn['kinematic_' + key] == pytest.approx(rnn[key], abs=1e-6), key
 
 
 def test_predict_postures_save_load_and_image_checks(small_sets, tmp_path):

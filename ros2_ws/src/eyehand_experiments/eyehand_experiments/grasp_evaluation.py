@@ -18,7 +18,9 @@ graspable.  Model fitting draws from ``generator(train_seed, 'init')``.
 inputs.  On a true robot the errors are those of the PHYSICAL arm: forward
 kinematics of the recalled (commanded) posture plus the robot's joint
 offsets against the physical pose where the brick was released (the
-evaluation's ground truth; the models never see it).
+evaluation's ground truth; the models never see it). The ``kinematic_*``
+keys give the errors as the paper could measure them on its real robot: the
+nominal kinematic model's pose of the recalled posture against its label's.
 """
 import argparse
 import json
@@ -94,6 +96,18 @@ def grasp_errors(grasp_postures, data, graspability=None):
     brick = np.asarray(data['brick_pose'], dtype=float)
     ok = np.array([graspability.graspable(T[i], brick[i, :3], brick[i, 3]) for i in range(len(T))])
     return abs_err, yaw_err, ok
+
+
+def kinematic_errors(grasp_postures, data):
+    """Per-trial |dx|, |dy|, |dz| (m) and yaw error (rad) as the paper could measure them on its real robot:
+    the nominal kinematic model's gripper pose of the recalled posture against that of the pattern's own
+    label (no joint offsets on either side). On the ideal robot these are the physical errors; on a true one
+    they leave out where its arm offsets put the gripper for each IK branch (``scripts/measure_ik_heights.py``)."""
+    T = rm.forward_kinematics(np.asarray(grasp_postures, dtype=float))
+    L = rm.forward_kinematics(np.asarray(data['grasp_postures'], dtype=float))
+    abs_err = np.abs(T[:, :3, 3] - L[:, :3, 3])
+    yaw_err = orientation_error(np.arctan2(T[:, 1, 0], T[:, 0, 0]), np.arctan2(L[:, 1, 0], L[:, 0, 0]))
+    return abs_err, yaw_err
 
 
 def summarise(abs_err, yaw_err, ok):
@@ -195,6 +209,9 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
         pre_err = np.linalg.norm(rm.forward_kinematics(pre + physical_offsets(test))[:, :3, 3] - test['grasp_position']
                                  - [0.0, 0.0, 0.06], axis=1)
         results[name] = summarise(abs_err, yaw_err, ok)
+        k_err, k_yaw = kinematic_errors(grasp, test)
+        results[name].update({'kinematic_' + k: v for k, v in summarise(k_err, k_yaw, ok).items()
+                              if k != 'graspable_fraction'})
         # batch latency: the whole test set in one call, decoding included
         results[name].update(recall_ms_per_query=recall_s * 1e3 / len(Q), fit_seconds=fit_s,
                              pre_grasp_position_error_mm=float(pre_err.mean() * 1e3),
@@ -245,6 +262,10 @@ def format_table(report):
         lines.append(f'{name:<22}' + ''.join(f'{fmt(row, c):>{w}}' for c, w in zip(cols, widths)))
     for name, row in report['paper'].items():
         lines.append(f'{"paper " + name:<22}' + ''.join(f'{fmt(row, c):>{w}}' for c, w in zip(cols, widths)))
+    if str(report.get('robot_seed', 'ideal')) != 'ideal':
+        lines.append('as the paper could measure them (the nominal kinematic model, recall against label):')
+        for name, row in report['models'].items():
+            lines.append(f'{name:<22}' + ''.join(f'{fmt(row, "kinematic_" + c):>{w}}' for c, w in zip(cols[:4], widths)))
     return '\n'.join(lines)
 
 
