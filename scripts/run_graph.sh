@@ -60,7 +60,7 @@ run_dir="${EYEHAND_RUNS_DIR:-$root/runs}/$(date -u +%Y%m%d-%H%M%S)"
 mkdir -p "$run_dir" "$(dirname "$fov_model")" "$(dirname "$grasp_model")"
 echo "run_graph: rclpy on $("$bin/python" -c 'import rclpy; print(rclpy.get_rmw_implementation_identifier())' 2>/dev/null || echo '?'), domain ${ROS_DOMAIN_ID:-0}, run folder $run_dir" >&2
 
-# A true robot: the commands' defaults (the paper's scale, about 1 min for the foveation controller and
+# A true robot: the commands' defaults (the paper's scale, 1-2 min for the foveation controller and
 # 10-15 min for the eye-arm model's 4,069 learned-gaze patterns on 2 cores). The ideal robot: the reduced
 # training of the nominal model of the earlier results (a few minutes).
 if [ "$robot_seed" = ideal ]; then

@@ -90,7 +90,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
 def trained_model_path(path=None, robot=config.DEFAULT_ROBOT_SEED, default=None):
     """``path`` as given, else ``default`` (the controller learned on ``robot``: ``default_model_path(robot)``).
     On a true robot a missing default is trained first with this command's defaults (its fast sensor
-    mode: about a minute); ModelFileError when that fails."""
+    mode: 1-2 minutes); ModelFileError when that fails."""
     if path:
         return str(path)
     robot = str(robot)
