@@ -366,17 +366,17 @@ class GraspSequence:
             if msg.encoding != 'rgb8':
                 raise ValueError(f'encoding {msg.encoding!r}, expected rgb8')
             image = np.array(from_image_msg(msg))
-            self.model.shape_of(image, self.target_colour)     # a refused image ends the attempt here
+            shape = self.model.shape_of(image, self.target_colour)     # a refused image ends the attempt here
         except ValueError as exc:
             return self._finish(a, False, 'rejected', f'left image refused: {exc}')
-        a.update(image=image, tried=[], recalled_at=_stamp_s(msg.header))
+        a.update(image=image, shape=shape, tried=[], recalled_at=_stamp_s(msg.header))
         return self._plan(a)
 
     def _plan(self, a):
         """Recall postures for the attempt's view (no unit it tried before wins) and send the approach."""
         pre, grasp, distance, unit = self.model.predict_postures(a['pan'], a['tilt'], a['image'], offsets=a['offsets'],
                                                                  colour=self.target_colour, exclude_units=a['tried'],
-                                                                 vergence=a['vergence'])
+                                                                 vergence=a['vergence'], shape=a['shape'])
         a['tried'].append(unit)
         a.update(pre_grasp=pre, grasp=grasp, recall_distance=distance, winning_unit=unit)
         if not (np.all(np.isfinite(pre)) and np.all(np.isfinite(grasp)) and math.isfinite(distance)):

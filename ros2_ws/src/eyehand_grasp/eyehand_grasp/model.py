@@ -158,11 +158,13 @@ class EyeArmModel(BaseEstimator):
         c = self.fixation_controller_
         return None if c is None else tuple(float(v) for v in c.vergence_geometry_.centre)
 
-    def predict_postures(self, pan, tilt, left_image, offsets=None, colour='red', exclude_units=(), vergence=None):
+    def predict_postures(self, pan, tilt, left_image, offsets=None, colour='red', exclude_units=(), vergence=None,
+                         shape=None):
         """(pre_grasp_posture (6,), grasp_posture (6,), recall_distance, winning_unit) for one view of the
         ``colour`` brick; units in ``exclude_units`` do not win. ``offsets`` and ``vergence``: the end of
-        the foveation, for a model with offset inputs or the controller's gaze input."""
-        shape = self.shape_of(left_image, colour)
+        the foveation, for a model with offset inputs or the controller's gaze input. ``shape``: the view's
+        :meth:`shape_of`, when it is known already."""
+        shape = self.shape_of(left_image, colour) if shape is None else np.asarray(shape, dtype=float)
         extra = None if offsets is None or not self.offset_inputs else np.asarray(offsets, dtype=float).reshape(1, -1)
         pre, grasp, distance, unit = self.recall(self.gaze(pan, tilt, offsets, vergence), shape[None], extra,
                                                  exclude_units)
