@@ -6,7 +6,10 @@ process) kept its rate within 20% of the sim's 50 Hz with no gap of 50 ms or mor
 node the case is aimed at logged an error for it (a clamped command: an error or a warning), under a flood
 far fewer lines than messages; every new log line is bounded (no 1 MB echo, no 309-digit number) and no
 traceback; and a foveation goal 'red' sent afterwards succeeds. A node that died is restarted before the
-next case, so one crash fails its own case only. The last test runs a full combined trial.
+next case, so one crash fails its own case only. A case whose only failures are the /joint_states rate or
+gap is run again, up to TIMING_ATTEMPTS times in all: a node that stalls on the input stalls every time, a
+machine that descheduled the sim for a moment (345 ms in one CI run of the baseline, with nothing sent) does
+not; the table notes the failed attempts. The last test runs a full combined trial.
 The summary table is written at the end of the module (and to fault_catalogue.txt in the log folder).
 """
 import os
@@ -32,6 +35,7 @@ MAX_DIGITS = 40              # no 309-digit number
 FLOOD_MAX_LINES = FLOOD // 20
 SETTLE_S = 1.0               # after the client's last message was acknowledged, before the checks
 GOAL_TIMEOUT_S = 40.0
+TIMING_ATTEMPTS = 3
 LEVEL = re.compile(r'^\[(ERROR|WARN|FATAL)\]')
 
 
@@ -200,6 +204,18 @@ class Catalogue:
         return result
 
     def run(self, name):
+        """Run case ``name`` (again while timing is its only failure, TIMING_ATTEMPTS in all); its row."""
+        attempts = []
+        for _ in range(TIMING_ATTEMPTS):
+            row = self.attempt(name)
+            attempts.append(row)
+            if not row['failures'] or not all(f.startswith('/joint_states') for f in row['failures']):
+                break
+        row['notes'] += [f'attempt {i + 1}: ' + '; '.join(r['failures']) for i, r in enumerate(attempts[:-1])]
+        self.results.append(row)
+        return row
+
+    def attempt(self, name):
         from eyehand_experiments.combined import NODES
         case = CASES[name]
         failures = []
@@ -261,7 +277,6 @@ class Catalogue:
         row = {'case': name, 'topic': case.topic, 'messages': case.count, 'rate_hz': rate, 'gap_ms': gap * 1e3,
                'logged': {n: logged[n] for n in case.nodes}, 'alive': not dead, 'goal': goal_ok,
                'failures': failures, 'notes': notes}
-        self.results.append(row)
         return row
 
 
@@ -282,6 +297,8 @@ def summary_table(results):
     for r in results:
         logged = ' '.join(f'{n.split("_")[0]}:{e}/{w}' for n, (e, w) in r['logged'].items())
         verdict = 'pass' if not r['failures'] else 'FAIL: ' + '; '.join(r['failures'])
+        if r['notes']:
+            verdict += ' (' + '; '.join(r['notes']) + ')'
         lines.append(f'{r["case"]:<36} {r["topic"]:<34} {r["messages"]:>6} {r["rate_hz"]:>5.1f} {r["gap_ms"]:>6.0f} '
                      f'{logged:<26} {"yes" if r["alive"] else "NO":>5} {"ok" if r["goal"] else "NO":>4}  {verdict}')
     failed = sum(1 for r in results if r['failures'])
@@ -337,7 +354,7 @@ def catalogue(ros, models, tmp_path_factory, request):
 @pytest.mark.parametrize('name', list(CASES))
 def test_bad_input_is_dropped_and_the_graph_carries_on(catalogue, name):
     row = catalogue.run(name)
-    assert not row['failures'], f'{name}: ' + '; '.join(row['failures'])
+    assert not row['failures'], f'{name}: ' + '; '.join(row['failures'] + row['notes'])
 
 
 def test_a_combined_trial_after_the_catalogue_grasps_the_brick(catalogue):

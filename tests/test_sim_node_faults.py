@@ -25,6 +25,7 @@ from eyehand_sim.world import World
 SIM_NODE = pathlib.Path(sys.executable).parent / 'sim_node'
 WAIT_S = 60.0
 MAX_GAP_S = 0.050
+TIMING_ATTEMPTS = 3
 ACCEPTED, DONE, REJECTED = ArmControllerStatus.ACCEPTED, ArmControllerStatus.DONE, ArmControllerStatus.REJECTED
 
 
@@ -215,40 +216,63 @@ def _send_and_measure(w, msg, kinds):
     return w.status_of(sec, kinds)[0], w.longest_gap(t0), t_status - t0
 
 
+def _within(bound, what, measure):
+    """The longest /joint_states gap of ``measure(attempt)``, tried again while it is not under ``bound``,
+    TIMING_ATTEMPTS times in all: a node that stalls on the input stalls every time, a loaded machine that
+    descheduled it (51.7 ms against a 50 ms bound in one CI run) does not."""
+    gaps = []
+    for attempt in range(TIMING_ATTEMPTS):
+        gaps.append(measure(attempt))
+        print(f'{what}: longest /joint_states gap {gaps[-1] * 1000:.1f} ms')
+        if gaps[-1] < bound:
+            return
+    pytest.fail(f'{what}: /joint_states gaps of {", ".join(f"{g * 1000:.1f}" for g in gaps)} ms in '
+                f'{TIMING_ATTEMPTS} attempts, bound {bound * 1000:.1f} ms')
+
+
 @pytest.mark.processes
 def test_joint_states_never_stall_on_big_valid_or_colliding_trajectories(watcher):
     w = watcher
     home = np.array(config.ARM_HOME)
     bound = _gap_bound(w)
-    # 100,000 points: refused from its length before rclpy parses it
-    big = _trajectory(1, np.tile(home, (100_000, 1)))
-    status, gap, _ = _send_and_measure(w, big, (REJECTED, ACCEPTED))
-    assert status.status == REJECTED and f'more than the limit of {MAX_TRAJECTORY_POINTS}' in status.reason
-    print(f'100,000 points: longest /joint_states gap {gap * 1000:.1f} ms')
-    assert gap < bound, f'{gap * 1000:.1f} ms gap in /joint_states around a 100,000-point trajectory'
-    # 999 points, valid: a small circle of the wrist and base over 10 s, checked between physics steps
-    k = np.arange(999)[:, None]
-    wave = home + 0.2 * np.sin(2 * np.pi * k / 998) * np.array([[1, 0, 0, 0, 1, 0]])
-    status, gap, took = _send_and_measure(w, _trajectory(2, wave), (REJECTED, ACCEPTED))
-    assert status.status == ACCEPTED, status.reason
-    assert gap < bound, f'{gap * 1000:.1f} ms gap in /joint_states around a 999-point trajectory'
-    print(f'999 points: accepted after {took:.2f} s, longest /joint_states gap {gap * 1000:.1f} ms')
-    # colliding: the shoulder swept down into the table, 999 points
-    down = home.copy()
-    down[1] = config.ARM_JOINT_LIMITS[1][1] - 0.01
-    status, gap, took = _send_and_measure(w, _trajectory(3, np.linspace(home, down, 999)), (REJECTED, ACCEPTED))
-    assert status.status == REJECTED and 'collides' in status.reason, status.reason
-    assert gap < bound, f'{gap * 1000:.1f} ms gap in /joint_states around a colliding trajectory'
-    assert not w.status_of(2, (REJECTED, ArmControllerStatus.ABORTED))   # a rejected one leaves the running one be
-    print(f'colliding: rejected after {took:.2f} s, longest gap {gap * 1000:.1f} ms')
-    # a scene of 30 objects is built between physics steps (at once it stalled them 25-33 ms, 85 ms loaded)
-    t0 = time.time()
-    w.pubs['/sim/scene_request'].publish(SceneRequest(seed=8))
-    w.spin_until(lambda: any('scene reset: seed 8' in line for line in w.stderr), what='the scene reset')
-    w.spin_until(lambda: time.time() > t0 + 1.0)
-    gap = w.longest_gap(t0)
-    print(f'scene reset: longest gap {gap * 1000:.1f} ms')
-    assert gap < bound, f'{gap * 1000:.1f} ms gap in /joint_states around a scene reset'
+
+    def big(attempt):       # 100,000 points: refused from its length before rclpy parses it
+        status, gap, _ = _send_and_measure(w, _trajectory(1 + 100 * attempt, np.tile(home, (100_000, 1))),
+                                           (REJECTED, ACCEPTED))
+        assert status.status == REJECTED and f'more than the limit of {MAX_TRAJECTORY_POINTS}' in status.reason
+        return gap
+    _within(bound, '100,000 points', big)
+    running = []
+
+    def valid(attempt):     # 999 points, valid: a small circle of the wrist and base over 10 s, checked between steps
+        k = np.arange(999)[:, None]
+        wave = home + 0.2 * np.sin(2 * np.pi * k / 998) * np.array([[1, 0, 0, 0, 1, 0]])
+        running.append(2 + 100 * attempt)
+        status, gap, took = _send_and_measure(w, _trajectory(running[-1], wave), (REJECTED, ACCEPTED))
+        assert status.status == ACCEPTED, status.reason
+        print(f'999 points: accepted after {took:.2f} s')
+        return gap
+    _within(bound, '999 points', valid)
+
+    def colliding(attempt):  # the shoulder swept down into the table, 999 points
+        down = home.copy()
+        down[1] = config.ARM_JOINT_LIMITS[1][1] - 0.01
+        status, gap, took = _send_and_measure(w, _trajectory(3 + 100 * attempt, np.linspace(home, down, 999)),
+                                              (REJECTED, ACCEPTED))
+        assert status.status == REJECTED and 'collides' in status.reason, status.reason
+        assert not w.status_of(running[-1], (REJECTED, ArmControllerStatus.ABORTED))   # the running one left be
+        print(f'colliding: rejected after {took:.2f} s')
+        return gap
+    _within(bound, 'colliding', colliding)
+
+    def scene(attempt):     # 30 objects built between physics steps (at once they stalled them 25-33 ms, 85 loaded)
+        t0, mark = time.time(), len(w.stderr)
+        w.pubs['/sim/scene_request'].publish(SceneRequest(seed=8 + attempt))
+        w.spin_until(lambda: any(f'scene reset: seed {8 + attempt},' in line for line in w.stderr[mark:]),
+                     what='the scene reset')
+        w.spin_until(lambda: time.time() > t0 + 1.0)
+        return w.longest_gap(t0)
+    _within(bound, 'scene reset', scene)
 
 
 @pytest.mark.processes
@@ -256,7 +280,7 @@ def test_floods_of_bad_commands_log_bounded_rate_limited_lines_and_the_node_runs
     w = watcher
     bound = _gap_bound(w)
     mark = len(w.stderr)
-    t0, t0_wall = time.monotonic(), time.time()
+    t0 = time.monotonic()
     huge = Float64MultiArray(data=[1e308, -1e308])
     long_names = JointTrajectory(joint_names=['x' * 100_000] + list(ARM_JOINTS[1:]),
                                  points=[JointTrajectoryPoint(positions=[0.0] * 6, time_from_start=Duration(sec=1))])
@@ -266,28 +290,31 @@ def test_floods_of_bad_commands_log_bounded_rate_limited_lines_and_the_node_runs
            ('/arm_controller/joint_trajectory', long_names),
            ('/sim/scene_request', SceneRequest(seed=1, num_objects=4_000_000_000)),
            ('/sim/scene_request', SceneRequest(seed=1, place_brick=True, brick_x=1e308))]
-    for _ in range(40):              # 40 rounds in about 2 s: a flood of 280 messages
-        for topic, msg in bad:
-            w.pubs[topic].publish(msg)
-        w.spin_until(lambda: True)
-        end = time.monotonic() + 0.05
+
+    def flood(attempt):
+        t0_wall = time.time()
+        for _ in range(40):              # 40 rounds in about 2 s: a flood of 280 messages
+            for topic, msg in bad:
+                w.pubs[topic].publish(msg)
+            w.spin_until(lambda: True)
+            end = time.monotonic() + 0.05
+            w.spin_until(lambda: time.monotonic() > end)
+        end = time.monotonic() + 1.5
         w.spin_until(lambda: time.monotonic() > end)
-    end = time.monotonic() + 1.5
-    w.spin_until(lambda: time.monotonic() > end)
-    assert w.proc.poll() is None
-    logged = [line for line in w.stderr[mark:] if '[ERROR]' in line or '[WARN]' in line]
-    assert logged, 'nothing was logged'
-    assert max(len(line) for line in logged) < MAX_LOG_CHARS + 150      # the logger's prefix and the count
-    assert not any('0' * 40 in line or 'x' * 100 in line for line in logged)
-    for topic in ('/pan_tilt_controller/commands', '/gripper_controller/commands', '/sim/scene_request',
-                  '/arm_controller/joint_trajectory'):
-        mine = [line for line in logged if f'{topic}:' in line]
-        seconds = time.monotonic() - t0
-        assert 1 <= len(mine) <= LOG_BURST + 2 * (seconds + 1), (topic, len(mine))
-    assert any('not logged' in line for line in logged)
-    gap = w.longest_gap(t0_wall)
-    print(f'flood of 280 bad messages: longest /joint_states gap {gap * 1000:.1f} ms')
-    assert gap < bound
+        assert w.proc.poll() is None
+        if attempt == 0:
+            logged = [line for line in w.stderr[mark:] if '[ERROR]' in line or '[WARN]' in line]
+            assert logged, 'nothing was logged'
+            assert max(len(line) for line in logged) < MAX_LOG_CHARS + 150      # the logger's prefix and the count
+            assert not any('0' * 40 in line or 'x' * 100 in line for line in logged)
+            for topic in ('/pan_tilt_controller/commands', '/gripper_controller/commands', '/sim/scene_request',
+                          '/arm_controller/joint_trajectory'):
+                mine = [line for line in logged if f'{topic}:' in line]
+                seconds = time.monotonic() - t0
+                assert 1 <= len(mine) <= LOG_BURST + 2 * (seconds + 1), (topic, len(mine))
+            assert any('not logged' in line for line in logged)
+        return w.longest_gap(t0_wall)
+    _within(bound, 'flood of 280 bad messages', flood)
     # the node still obeys good commands
     n = len(w.arrivals)
     w.spin_until(lambda: len(w.arrivals) > n + 10, what='joint states after the flood')
