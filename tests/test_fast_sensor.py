@@ -65,3 +65,37 @@ def test_the_fast_sensor_mode_agrees_with_the_rendered_pipeline_on_the_same_move
     fast = FastSensor(TrueRobot.draw(0), seed=11)
     _, _, seen = fast.observe(s['points'], s['physical'])
     assert np.mean(seen == s['found']) >= 0.85
+
+
+def test_the_controller_learns_a_true_robots_vertical_disparity_from_its_collection(tmp_path):
+    from eyehand_experiments.foveation_training import train
+    from eyehand_foveation.controller import FoveationController
+    from eyehand_foveation.saccade import controller_vision
+    from eyehand_foveation.reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX
+    robot = TrueRobot.draw(4)            # 4-10 px of vertical disparity: beyond the uncalibrated tolerance
+    model, _, samples = train(movements=20000, epochs=20, robot_seed='4', progress=False, log=lambda *a: None)
+    assert samples['stereo_rows'].shape == (len(samples['X']), 3)
+    # the truth: where the true cameras see points in view at random gazes
+    head, rng = robot.head(*config.IMAGE_SIZE), np.random.default_rng(1)
+    points = np.c_[rng.uniform(0.0, 0.3, 400), rng.uniform(-0.25, 0.25, 400), np.full(400, 0.02)]
+    gaze = np.c_[rng.uniform(-0.3, 0.3, 400), rng.uniform(0.5, 0.8, 400)]
+    left = np.array([head.project(p, *g, 'left')[0][0] for p, g in zip(points, gaze)])
+    right = np.array([head.project(p, *g, 'right')[0][0] for p, g in zip(points, gaze)])
+    inside = np.all((left >= 0) & (left < config.IMAGE_SIZE) & (right >= 0) & (right < config.IMAGE_SIZE), axis=1)
+    assert inside.sum() > 100
+    truth = right[inside, 1] - left[inside, 1]
+    assert np.abs(truth).max() > UNCALIBRATED_ROW_TOLERANCE_PX
+    learned = model.vertical_disparity_.predict(left[inside])
+    print(f"vertical disparity {truth.min():+.2f}..{truth.max():+.2f} px, learned within {np.abs(learned - truth).max():.3f} px")
+    assert np.abs(learned - truth).max() < 0.5      # the centroid bias is the same in both images
+    # kept in the controller file, and given to the vision
+    again = FoveationController.load(model.save(tmp_path / 'fov.npz'))
+    np.testing.assert_allclose(again.vertical_disparity_.predict(left[inside]), learned)
+    vision = controller_vision(again)
+    assert vision.vertical_disparity is again.vertical_disparity_ and vision.max_row_difference_px == ROW_TOLERANCE_PX
+    # a controller fitted without stereo rows (a file from before): row-aligned, the uncalibrated tolerance
+    plain = FoveationController(n_hidden=4, epochs=2, vergence_geometry=model.vergence_geometry_).fit(
+        samples['X'][:50], samples['Y'][:50])
+    assert plain.vertical_disparity_ is None
+    assert FoveationController.load(plain.save(tmp_path / 'plain.npz')).vertical_disparity_ is None
+    assert controller_vision(plain).max_row_difference_px == UNCALIBRATED_ROW_TOLERANCE_PX

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from eyehand_foveation.reidentification import TargetNotFound, TargetVision, match
+from eyehand_foveation.reidentification import TargetNotFound, TargetVision, VerticalDisparity, match
 from eyehand_foveation.salience import ColourGate, blobs
 from eyehand_foveation.vergence import SoftwareVergence
 
@@ -128,6 +128,58 @@ def test_stereo_partner_found_along_the_row_with_disparity():
                             ('green', (250, 90), 7, 0.8)])
     target = TargetVision(gate).select(left, right, 'green')
     assert abs(target.right[0] - 150.5) < 0.5 and abs(target.right[1] - 90.5) < 0.5
+
+
+def test_vertical_disparity_recovers_a_known_quadratic_through_noise_and_outliers():
+    rng = np.random.default_rng(3)
+    xy = rng.uniform((0, 0), (320, 240), (3000, 2))
+    u, v = (xy[:, 0] - 160) / 320, (xy[:, 1] - 120) / 320
+    truth = -6.5 - 0.2 * u + 7.6 * v + 1.9 * u * v - 3.9 * v * v
+    right_y = xy[:, 1] + truth + rng.normal(0, 0.3, len(xy))
+    bad = rng.uniform(size=len(xy)) < 0.03
+    right_y[bad] += rng.choice([-1, 1], bad.sum()) * rng.uniform(4, 30, bad.sum())   # look-alikes' centroids
+    vd = VerticalDisparity((320, 240)).fit(xy, right_y)
+    np.testing.assert_allclose(vd.predict(xy), truth, atol=0.1)      # 0.3 px noise on 3,000 rows
+    assert 0.25 < vd.scale_ < 0.35 and vd.n_samples_ < len(xy) - bad.sum() * 0.9
+    assert vd.predict(np.array([160.0, 120.0])) == pytest.approx(-6.5, abs=0.05)
+    again = VerticalDisparity.from_arrays(vd.to_arrays())
+    np.testing.assert_allclose(again.predict(xy), vd.predict(xy))
+    assert VerticalDisparity.from_arrays({}) is None
+    with pytest.raises(ValueError, match='need 20'):
+        VerticalDisparity().fit(xy[:10], right_y[:10])
+
+
+class _Shift:
+    """A fitted vertical disparity of a constant shift (rows in the right image ``dy`` px lower)."""
+
+    def __init__(self, dy):
+        self.dy = dy
+
+    def predict(self, left_xy):
+        return self.dy
+
+
+def test_stereo_partner_and_reidentification_on_rows_the_vertical_disparity_predicts():
+    gate = ColourGate(PALETTE)
+    # cameras 9 px apart in row: the right image's partner 9 px lower, a look-alike on the left target's row
+    left = _scene(objects=[('green', (180, 90), 7, 0.8), ('white', (190, 95), 4, 1.0)])
+    right = _scene(objects=[('green', (150, 99), 7, 0.8), ('white', (160, 104), 4, 1.0),
+                            ('green', (140, 90), 7, 0.4)])
+    aligned = TargetVision(gate).select(left, right, 'green')      # row-aligned cameras assumed: the look-alike
+    assert abs(aligned.right[1] - 90.5) < 1.0
+    vision = TargetVision(gate, vertical_disparity=_Shift(9.0))
+    target = vision.select(left, right, 'green')
+    assert abs(target.right[0] - 150.5) < 0.5 and abs(target.right[1] - 99.5) < 0.5
+    # re-identified after everything moved by (-20, +10); a right-image guess on a look-alike's row is put
+    # back on the target's row
+    def moved(objs):
+        return [(c, (x - 20, y + 10), r, s) for c, (x, y), r, s in objs]
+    left1 = _scene(objects=moved([('green', (180, 90), 7, 0.8), ('white', (190, 95), 4, 1.0)]))
+    right1 = _scene(objects=moved([('green', (150, 99), 7, 0.8), ('white', (160, 104), 4, 1.0),
+                                   ('green', (140, 90), 7, 0.4)]))
+    new = vision.reidentify(left, right, target, left1, right1, 'green',
+                            predicted=(target.left + (-20, 10), target.right + (-20, 10)))
+    assert abs(new.right[1] - new.left[1] - 9.0) < 0.5 and abs(new.right[0] - 130.5) < 0.5
 
 
 def test_no_object_of_the_colour_and_bad_images_are_clear_errors():

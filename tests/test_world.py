@@ -209,6 +209,27 @@ def test_path_collision_checking(world):
     assert world.path_collides(above, across)
 
 
+def test_a_path_may_leave_a_contact_it_starts_in_but_not_come_closer(world):
+    # fingertips that grasped low come to rest within the margin of the table: lifting away is no collision
+    world.reset(0, num_objects=0)
+    pos, yaw = world.brick_pose()
+    xy = (pos[0] + 0.1, pos[1])
+
+    def down_to(z):
+        return rm.inverse_kinematics_down((*xy, z), yaw)[0]
+    above = down_to(0.10)
+    clear, into = 0.05, -0.02
+    for _ in range(30):                 # the lowest height the way down from above is clear to (within 0.1 mm)
+        mid = 0.5 * (clear + into)
+        clear, into = (mid, into) if not world.path_collides(above, down_to(mid)) else (clear, mid)
+    low = down_to(clear - 0.0005)       # 0.5 mm lower: within the margin, not touching
+    assert world.path_collides(above, low)
+    assert not world.path_collides(low, above)                  # lifting away from the table
+    assert not world.path_collides(low, low)
+    assert world.path_collides(low, down_to(clear - 0.0015))    # 1 mm closer
+    assert world.path_collides(low, down_to(-0.02))
+
+
 def test_pick_and_place_lifts_the_brick_by_friction():
     with World(seed=4, num_objects=1) as w:
         w.place_object('object_00', 0.35, 0.35, 0.0)   # out of the way until needed

@@ -45,7 +45,8 @@ def main(argv=None):
         s = collect_rendered(a.movements, seed=a.seed, num_objects=a.objects, progress=not a.no_progress,
                              robot_seed=a.robot_seed)
         keep = s['accepted']
-        samples = {'X': s['X'][keep], 'Y': s['Y'][keep], 'movements': a.movements}
+        samples = {'X': s['X'][keep], 'Y': s['Y'][keep], 'stereo_rows': s['stereo_rows'][keep].reshape(-1, 3),
+                   'movements': a.movements}
         extra = {'X_geometric': s['Xg'][keep], 'Y_geometric': s['Yg'][keep], 'lost_before': s['lost_before'],
                  'lost_after': s['lost_after'], 'collection_path': 'rendered'}
         agree = float(np.mean(s['accepted'] == s['accepted_geometric'])) if len(s['accepted']) else float('nan')

@@ -9,7 +9,10 @@ towards the center in both the left and right input image"). The sample
 is (controller inputs before the movement) -> (change of pan, change of
 tilt, optimum vergence after the movement - vergence before), the optimum
 vergence being the one that puts the target at the same x in both input
-images after the movement (computed from the target's image positions).
+images after the movement (computed from the target's image positions). Each sample also keeps the
+target's camera-image rows before the movement (``stereo_rows``: left x,
+left y, right y), from which the controller learns its cameras' vertical
+disparity.
 
 Refinement (the paper's future work) draws the movement as the current
 controller's command plus uniform noise instead of a uniform random
@@ -128,8 +131,14 @@ def collect_geometric(movements, seed=0, controller=None, noise=1.5, noise_floor
             command = controller.saccade(pan, tilt, verg, *before)
         d = _draw_movements(rng, n, command, movement_range, noise, noise_floor)
         accepted, X, Y = evaluate_movements(geom, sv, points, pan, tilt, verg, d[:, 0], d[:, 1], d[:, 2])
-        return X[accepted], Y[accepted]
+        left, right, _, _ = target_view(geom, sv, points[accepted], pan[accepted], tilt[accepted], verg[accepted])
+        return X[accepted], Y[accepted], stereo_rows(left, right)
     return _collect(movements, batch, 'movements', progress, one_batch)
+
+
+def stereo_rows(left, right):
+    """(n, 3): left x, left y and right y of the target in the camera images."""
+    return np.stack([left[:, 0], left[:, 1], right[:, 1]], axis=1)
 
 
 def _draw_movements(rng, n, command, movement_range, noise, noise_floor):
@@ -144,23 +153,26 @@ def _draw_movements(rng, n, command, movement_range, noise, noise_floor):
 
 
 def _collect(movements, batch, desc, progress, one_batch):
-    """The accepted samples of ``movements`` movements made ``batch`` at a time by ``one_batch(n)`` -> (X, Y)."""
-    Xs, Ys = [], []
+    """The accepted samples of ``movements`` movements made ``batch`` at a time by ``one_batch(n)`` -> (X, Y,
+    stereo rows)."""
+    Xs, Ys, Rs = [], [], []
     start = time.perf_counter()
     done = 0
     bar = tqdm(total=int(movements), desc=desc, unit='mv', disable=not progress, mininterval=0.5)
     while done < movements:
         n = min(batch, int(movements) - done)
-        X, Y = one_batch(n)
+        X, Y, rows = one_batch(n)
         Xs.append(X)
         Ys.append(Y)
+        Rs.append(rows)
         done += n
         bar.update(n)
         bar.set_postfix(accepted=sum(len(x) for x in Xs))
     bar.close()
     X = np.concatenate(Xs) if Xs else np.zeros((0, 6))
     Y = np.concatenate(Ys) if Ys else np.zeros((0, 3))
-    return {'X': X, 'Y': Y, 'movements': int(movements), 'seconds': time.perf_counter() - start}
+    rows = np.concatenate(Rs) if Rs else np.zeros((0, 3))
+    return {'X': X, 'Y': Y, 'stereo_rows': rows, 'movements': int(movements), 'seconds': time.perf_counter() - start}
 
 
 def collect_sensor(movements, robot_seed, seed=0, controller=None, noise=1.5, noise_floor=(0.01, 0.01, 0.004),
@@ -194,14 +206,15 @@ def collect_sensor(movements, robot_seed, seed=0, controller=None, noise=1.5, no
             points = random_table_points(rng, m)
             c0 = np.stack([pan, tilt], axis=1)
             play, physical = sensor.settle(c0)
-            _, _, before, seen = view(points, physical, verg)
+            left, right, before, seen = view(points, physical, verg)
             idx = np.flatnonzero(seen)[:need]
-            parts.append((c0[idx], verg[idx], points[idx], play[idx], np.stack(before, axis=1)[idx]))
+            parts.append((c0[idx], verg[idx], points[idx], play[idx], np.stack(before, axis=1)[idx],
+                          stereo_rows(left, right)[idx]))
             need -= len(idx)
-        return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(6))
 
     def one_batch(n):
-        c0, verg, points, play, before = starts(n)
+        c0, verg, points, play, before, rows = starts(n)
         before = tuple(before.T)
         r0 = sensor.read(c0)
         command = None if controller is None else controller.saccade(r0[:, 0], r0[:, 1], verg, *before)
@@ -216,11 +229,13 @@ def collect_sensor(movements, robot_seed, seed=0, controller=None, noise=1.5, no
             accepted = seen_after & (dl1 < dl0) & (dr1 < dr0)   # seen before: every start is
         X = controller_inputs(r0[:, 0], r0[:, 1], verg, *before)
         Y = np.stack([c1[:, 0] - c0[:, 0], c1[:, 1] - c0[:, 1], sv.optimum_vergence(left1, right1) - verg], axis=1)
-        return X[accepted], Y[accepted]
+        return X[accepted], Y[accepted], rows[accepted]
     return _collect(movements, batch, f'movements (robot {sensor.robot.name})', progress, one_batch)
 
 
 def save_samples(path, samples, **meta):
+    if 'stereo_rows' in samples:
+        meta['stereo_rows'] = samples['stereo_rows']
     return save_npz(path, KIND, VERSION, X=samples['X'], Y=samples['Y'], movements=np.asarray(samples['movements']),
                     **{k: np.asarray(v) for k, v in meta.items()})
 

@@ -20,8 +20,8 @@ from eyehand_common.seeds import generator
 from .foveation_collection import (MOVEMENT_RANGE, centre_distances, clip_gaze, make_geometry, random_table_points,
                          target_view)
 from eyehand_foveation.controller import controller_inputs
-from eyehand_foveation.reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
-from eyehand_foveation.saccade import ImageObserver, SaccadeLoop
+from eyehand_foveation.reidentification import UNCALIBRATED_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
+from eyehand_foveation.saccade import ImageObserver, SaccadeLoop, controller_vision
 
 
 def _world(num_objects, image_size, seed=0, robot_seed=None):
@@ -32,13 +32,15 @@ def _world(num_objects, image_size, seed=0, robot_seed=None):
 
 
 # The rendered collections predict the target after their movement with the nominal camera model (an error
-# of a few px), so they search a small window with a small template, which keeps look-alikes out.
+# of a few px), so they search a small window with a small template, which keeps look-alikes out. They come
+# before the controller and its vertical disparity are learned: a true robot's rows within the uncalibrated
+# tolerance.
 NOMINAL_PREDICTION_SEARCH = {'template_half_size': 10, 'search_radius_px': (15, 15)}
 
 
 def _vision(world, **search):
     if not getattr(getattr(world, 'robot', None), 'is_ideal', True):
-        search['max_row_difference_px'] = TRUE_ROBOT_ROW_TOLERANCE_PX
+        search['max_row_difference_px'] = UNCALIBRATED_ROW_TOLERANCE_PX
     return TargetVision(**search)
 
 
@@ -117,7 +119,7 @@ class RenderedFoveation:
         size = tuple(controller.vergence_geometry_.camera_size) if image_size is None else tuple(image_size)
         self.scene = _Scene(num_objects, size, world, controller.vergence_geometry_.input_size, robot_seed)
         self.controller = controller
-        self.vision = _vision(self.scene.world) if vision is None else vision
+        self.vision = controller_vision(controller) if vision is None else vision
         self.max_saccades = max_saccades
 
     def close(self):
@@ -203,7 +205,8 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
     vision = _vision(scene.world, **NOMINAL_PREDICTION_SEARCH) if vision is None else vision
     rng = generator(seed, stream)
     geom, sv = scene.geom, scene.sv
-    rows = {k: [] for k in ('X', 'Y', 'Xg', 'Yg', 'after', 'after_geometric', 'accepted', 'accepted_geometric')}
+    rows = {k: [] for k in ('X', 'Y', 'Xg', 'Yg', 'after', 'after_geometric', 'accepted', 'accepted_geometric',
+                            'stereo_rows')}
     lost_before = lost_after = 0
     for m in tqdm(range(int(movements)), desc='rendered movements', disable=not progress, mininterval=0.5):
         if m % movements_per_scene == 0:
@@ -228,6 +231,7 @@ def collect_rendered(movements, seed=0, num_objects=30, image_size=(320, 240), m
         dl1, dr1 = centre_distances(sv, after)
         rows['accepted'].append(bool(inside and dl1 < dl0 and dr1 < dr0))
         rows['X'].append(controller_inputs(r0[0], r0[1], verg, *before)[0])
+        rows['stereo_rows'].append([t0.left[0], t0.left[1], t0.right[1]])
         rows['Y'].append([pan1 - pan, tilt1 - tilt, float(sv.optimum_vergence(t1.left, t1.right)) - verg])
         gl0, gr0 = scene.project(target, pan, tilt)
         gl1, gr1 = scene.project(target, pan1, tilt1)

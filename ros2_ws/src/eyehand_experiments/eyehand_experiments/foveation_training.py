@@ -20,6 +20,15 @@ from eyehand_sim.true_robot import robot_seed_arg
 
 from .foveation_collection import collect_geometric, collect_sensor, load_samples, make_geometry, save_samples
 from eyehand_foveation.controller import FoveationController, default_model_path
+from eyehand_foveation.reidentification import VerticalDisparity
+
+
+def vertical_disparity(sv, stereo_rows):
+    """The cameras' VerticalDisparity learned from a collection's stereo rows (None without them)."""
+    if stereo_rows is None:
+        return None
+    rows = np.asarray(stereo_rows, dtype=float).reshape(-1, 3)
+    return VerticalDisparity(sv.camera_size).fit(rows[:, :2], rows[:, 2])
 
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
@@ -44,7 +53,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     else:
         movements = int(samples['movements'])
         log(f'{len(samples["X"])} samples from {movements} movements given')
-    X, Y = samples['X'], samples['Y']
+    X, Y, rows = samples['X'], samples['Y'], samples.get('stereo_rows')
     if len(X) < 10:
         raise RuntimeError(f'only {len(X)} samples accepted from {movements} movements; use more movements')
     if init_model is not None:
@@ -57,9 +66,16 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     else:
         model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant,
                                     random_state=generator(seed, 'init'), progress=progress,
-                                    vergence_geometry=sv).fit(X, Y)
+                                    vergence_geometry=sv, vertical_disparity=vertical_disparity(sv, rows)).fit(X, Y)
         log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
             f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
+        vd = model.vertical_disparity_
+        if vd is None:
+            log('no stereo rows in the samples: the vision will take the cameras as row-aligned')
+        else:
+            grid = vd.predict(np.array([[x, y] for x in (0, sv.camera_size[0]) for y in (0, sv.camera_size[1])]))
+            log(f'vertical disparity learned from {vd.n_samples_} stereo rows: {vd.coef_[0]:+.2f} px at the '
+                f'image centre, {grid.min():+.2f} to {grid.max():+.2f} px at the corners, {vd.scale_:.2f} px left')
     rounds = []
     total_epochs = model.info_['epochs']
     for r in range(int(refine_rounds)):
@@ -67,7 +83,9 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
                         noise=refine_noise, stream='refine', progress=progress)
         X = np.concatenate([X, extra['X']])
         Y = np.concatenate([Y, extra['Y']])
-        model.set_params(epochs=refine_epochs or epochs, progress=progress, warm_start=True, vergence_geometry=sv)
+        rows = None if rows is None else np.concatenate([rows, extra['stereo_rows']])
+        model.set_params(epochs=refine_epochs or epochs, progress=progress, warm_start=True, vergence_geometry=sv,
+                         vertical_disparity=vertical_disparity(sv, rows) if rows is not None else model.vertical_disparity)
         model.fit(X, Y)
         total_epochs += model.info_['epochs']
         rounds.append({'round': r + 1, 'new_samples': len(extra['X']), 'samples': len(X),

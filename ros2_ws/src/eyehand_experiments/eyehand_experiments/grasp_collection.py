@@ -141,14 +141,14 @@ class LearnedGaze:
 
     def __init__(self, world, controller, start, region=FOVEATION_REGION, max_saccades=MAX_SACCADES,
                  vision=None, colour=BRICK_COLOUR):
-        from eyehand_foveation.reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
+        from eyehand_foveation.saccade import controller_vision
         self.size = tuple(int(v) for v in controller.vergence_geometry_.camera_size)
         self.world = world
         self.controller = controller
         self.start = tuple(float(v) for v in start)
         self.region = region
         self.max_saccades = max_saccades
-        self.vision = TargetVision(max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX) if vision is None else vision
+        self.vision = controller_vision(controller) if vision is None else vision
         self.colour = colour
 
     def foveate(self):

@@ -16,6 +16,7 @@ from sklearn.utils.validation import check_is_fitted
 from eyehand_common.io import ModelFileError, load_npz, save_npz
 from eyehand_description import config
 
+from .reidentification import VerticalDisparity
 from .rprop import RpropMLP
 from .vergence import SoftwareVergence
 
@@ -64,12 +65,15 @@ def controller_inputs(pan, tilt, vergence, x_left, x_right, y_left, y_right):
 class FoveationController(BaseEstimator):
     """The MLP plus the software-vergence geometry (``SoftwareVergence``) of its input images.
 
-    With ``warm_start=True`` a fitted controller continues training from its weights.
+    With ``warm_start=True`` a fitted controller continues training from its weights. It keeps the
+    ``vertical_disparity`` of its cameras (a fitted ``VerticalDisparity``, learned from the same collection;
+    None: row-aligned cameras) in its file, for the vision that finds a target's partner on a true robot.
     """
 
     def __init__(self, vergence_geometry=None, n_hidden=30, epochs=12000, variant='irprop+', random_state=None,
-                 progress=False, warm_start=False):
+                 progress=False, warm_start=False, vertical_disparity=None):
         self.vergence_geometry = vergence_geometry
+        self.vertical_disparity = vertical_disparity
         self.n_hidden = n_hidden
         self.epochs = epochs
         self.variant = variant
@@ -91,6 +95,7 @@ class FoveationController(BaseEstimator):
             self.mlp_ = RpropMLP(n_hidden=self.n_hidden, epochs=self.epochs, variant=self.variant,
                                  random_state=self.random_state, progress=self.progress).fit(X, y)
         self.vergence_geometry_ = self.vergence_geometry
+        self.vertical_disparity_ = self.vertical_disparity
         self.info_ = {'training_error': self.mlp_.training_error_, 'epochs': self.mlp_.n_epochs_,
                       'training_time_s': self.mlp_.training_time_s_, 'samples': len(X)}
         return self
@@ -113,8 +118,9 @@ class FoveationController(BaseEstimator):
         g = self.vergence_geometry_
         geometry = np.array([g.camera_size[0], g.camera_size[1], g.fx, g.cx, g.cy, g.input_size[0], g.input_size[1]])
         info = {f'info_{k}': np.asarray(v) for k, v in {**self.info_, **metadata}.items()}
+        rows = {} if self.vertical_disparity_ is None else self.vertical_disparity_.to_arrays()
         return {**self.mlp_.state_arrays(), 'vergence_geometry': geometry,
-                'n_hidden': np.asarray(self.mlp_.W1_.shape[1]), **info}
+                'n_hidden': np.asarray(self.mlp_.W1_.shape[1]), **rows, **info}
 
     def save(self, path, **metadata):
         return save_npz(path, KIND, VERSION, **self.to_arrays(**metadata))
@@ -141,9 +147,11 @@ class FoveationController(BaseEstimator):
                              f'expected {len(INPUT_NAMES)}-n-{len(OUTPUT_NAMES)}')
         W, H, fx, cx, cy, w, h = (float(v) for v in np.asarray(arrays['vergence_geometry']).ravel())
         geometry = SoftwareVergence((int(W), int(H)), fx, cx, cy, (int(w), int(h)))
-        model = cls(vergence_geometry=geometry, n_hidden=mlp.W1_.shape[1])
+        rows = VerticalDisparity.from_arrays(arrays)
+        model = cls(vergence_geometry=geometry, n_hidden=mlp.W1_.shape[1], vertical_disparity=rows)
         model.mlp_ = mlp
         model.vergence_geometry_ = geometry
+        model.vertical_disparity_ = rows
         model.info_ = {k[5:]: arrays[k].item() if np.ndim(arrays[k]) == 0 else arrays[k]
                        for k in arrays if k.startswith('info_')}
         return model

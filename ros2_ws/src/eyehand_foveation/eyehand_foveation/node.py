@@ -42,8 +42,8 @@ from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
 from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_step, short_text, step_recorder
 
 from .controller import FoveationController, default_model_path
-from .reidentification import TRUE_ROBOT_ROW_TOLERANCE_PX, TargetVision
-from .saccade import ImageObserver, SaccadeLoop
+from .reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX
+from .saccade import ImageObserver, SaccadeLoop, controller_vision
 
 LEFT_IMAGE = '/stereo/left/image_raw'
 RIGHT_IMAGE = '/stereo/right/image_raw'
@@ -95,7 +95,7 @@ class FoveationStep:
     def __init__(self, model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                  settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
                  goal_topic=GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
-                 max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX):
+                 max_row_difference_px=ROW_TOLERANCE_PX):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.centre_region = float(centre_region)
         self.max_row_difference_px = float(max_row_difference_px)
@@ -134,7 +134,11 @@ class FoveationStep:
     def load_model(self):
         """Load the controller; raises ModelFileError naming the file and the command that makes one."""
         model = FoveationController.load(self.model_path)
-        vision = TargetVision(max_row_difference_px=self.max_row_difference_px)
+        vision = controller_vision(model, self.max_row_difference_px)
+        if model.vertical_disparity_ is None:
+            self._log('warn', f'{self.model_path} has no learned vertical disparity (trained before it was '
+                              f'learned): taking the cameras as row-aligned within '
+                              f'{vision.max_row_difference_px:g} px; train_foveation makes a file that has one')
         self.loop = SaccadeLoop(model, ImageObserver(model.vergence_geometry_.camera_size, vision),
                                 region=self.centre_region, max_saccades=self.max_saccades)
         self._log('info', f'foveation controller {os.path.abspath(self.model_path)} '
@@ -340,7 +344,7 @@ class FoveationStep:
 
 def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                 settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL,
-                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05, max_row_difference_px=TRUE_ROBOT_ROW_TOLERANCE_PX):
+                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05, max_row_difference_px=ROW_TOLERANCE_PX):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
     the keywords are the node's parameters."""
     step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
@@ -389,9 +393,11 @@ class FoveationNode(EyehandNode):
             jump_confirm = self.declare('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance '
                                         'this much (s) are a restarted simulator: the goal in flight fails and the '
                                         'node carries on with the new clock', check=non_negative)
-            row_difference = self.declare('max_row_difference_px', TRUE_ROBOT_ROW_TOLERANCE_PX,
-                                          'Largest row difference (px) of the target between the left and right '
-                                          'image: real cameras are not row-aligned', check=positive)
+            row_difference = self.declare('max_row_difference_px', ROW_TOLERANCE_PX,
+                                          'Largest distance (px) of the target in the right image from the row '
+                                          'the controller file\'s learned vertical disparity predicts (without '
+                                          f'one: at least {UNCALIBRATED_ROW_TOLERANCE_PX:g} px around the same '
+                                          'row)', check=positive)
             bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
                                     'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
             self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,

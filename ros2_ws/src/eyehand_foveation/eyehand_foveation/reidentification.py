@@ -13,6 +13,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
+
 from .salience import ColourGate, blobs, check_image
 
 
@@ -74,10 +77,76 @@ class Target:
     area: tuple = (0, 0)  # pixels of the target's blob (left, right), to notice merged blobs
 
 
-# The true robots' cameras are not row-aligned (each camera's pitch and roll are off by tenths of a degree: up
-# to ~5 px of vertical disparity on robot seed 0), where the default of 2 px lost the brick after the first
-# saccade in 18 of 20 placements. A tolerance, not a correction.
-TRUE_ROBOT_ROW_TOLERANCE_PX = 6.0
+# Without a learned vertical disparity (a controller file from before it was learned): the true robots' cameras
+# are not row-aligned (each camera's pitch and roll are off by tenths of a degree: 4-6 px of vertical disparity
+# on robot seed 0, up to 11 px on others), where 2 px lost the brick after the first saccade in 18 of 20
+# placements. A tolerance, not a correction; it fails on robots beyond it (robot 4: 74 of 100 combined trials).
+UNCALIBRATED_ROW_TOLERANCE_PX = 6.0
+# Around the learned vertical disparity, which leaves 0.3 px (sd) of the centroids' noise: the aligned
+# cameras' 2 px (a partly hidden target's centroids differ between the views) plus a pixel for the fit.
+ROW_TOLERANCE_PX = 3.0
+
+
+class VerticalDisparity(BaseEstimator):
+    """Where the right camera sees a point's row, relative to the left camera's: right y - left y as a
+    quadratic function of the left-image position.
+
+    Row-aligned cameras have none; a true robot's cameras, each off by tenths of a degree in pitch and roll,
+    have 4-11 px that vary by 1-7 px across the image (robots 0-7). The quadratic leaves the centroids' own
+    noise (0.3 px sd). It is learned from the target's centres in both images during the foveation
+    collection (``fit``: left (x, y), right y), the outliers (a centroid off by a look-alike) left out by a
+    few rounds of trimming at ``outlier_sd`` robust standard deviations.
+    """
+
+    def __init__(self, image_size=(320, 240), outlier_sd=3.0, min_samples=20):
+        self.image_size = image_size
+        self.outlier_sd = outlier_sd
+        self.min_samples = min_samples
+
+    def _features(self, left_xy):
+        xy = np.asarray(left_xy, dtype=float).reshape(-1, 2)
+        w, h = (float(v) for v in self.image_size)
+        u, v = (xy[:, 0] - 0.5 * w) / w, (xy[:, 1] - 0.5 * h) / w
+        return np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=1)
+
+    def fit(self, left_xy, right_y):
+        F = self._features(left_xy)
+        d = np.asarray(right_y, dtype=float).ravel() - np.asarray(left_xy, dtype=float).reshape(-1, 2)[:, 1]
+        finite = np.isfinite(d) & np.all(np.isfinite(F), axis=1)
+        keep = finite
+        for _ in range(4):
+            if keep.sum() < self.min_samples:
+                raise ValueError(f'{int(keep.sum())} stereo rows to learn the vertical disparity from, '
+                                 f'need {self.min_samples}')
+            coef = np.linalg.lstsq(F[keep], d[keep], rcond=None)[0]
+            res = np.abs(d - F @ coef)
+            scale = 1.4826 * float(np.median(res[keep]))
+            keep = finite & (res <= max(self.outlier_sd * scale, 0.5))
+        self.coef_, self.scale_, self.n_samples_ = coef, scale, int(keep.sum())
+        return self
+
+    def predict(self, left_xy):
+        """right y - left y at the left-image positions ``left_xy`` ((n, 2), or one (x, y): a float)."""
+        check_is_fitted(self, 'coef_')
+        out = self._features(left_xy) @ self.coef_
+        return float(out[0]) if np.ndim(left_xy) == 1 else out
+
+    def to_arrays(self, prefix='vertical_disparity_'):
+        check_is_fitted(self, 'coef_')
+        return {f'{prefix}coef': self.coef_, f'{prefix}scale': np.asarray(self.scale_),
+                f'{prefix}image_size': np.asarray(self.image_size, dtype=float)}
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix='vertical_disparity_'):
+        """The fitted model of :meth:`to_arrays`'s arrays, None when they hold none."""
+        if f'{prefix}coef' not in arrays:
+            return None
+        model = cls(tuple(int(v) for v in np.asarray(arrays[f'{prefix}image_size']).ravel()))
+        coef = np.asarray(arrays[f'{prefix}coef'], dtype=float).ravel()
+        if coef.shape != (6,) or not np.all(np.isfinite(coef)):
+            raise ValueError(f'vertical disparity has {coef.size} coefficients, expected 6 finite ones')
+        model.coef_, model.scale_ = coef, float(arrays[f'{prefix}scale'])
+        return model
 
 
 class TargetVision:
@@ -95,11 +164,15 @@ class TargetVision:
     +-75 x +-30 px, and a template of 33 x 33 px, whose surroundings tell the
     target from the look-alikes such a window takes in (with 21 x 21 px the
     loop ended on a look-alike in 1-3 more of each 100 trials).
+
+    The left target's partner in the right image lies on the row the
+    ``vertical_disparity`` (a fitted :class:`VerticalDisparity`, None:
+    row-aligned cameras) predicts, within ``max_row_difference_px``.
     """
 
     def __init__(self, gate=None, template_half_size=16, search_radius_px=(75, 30), min_blob_area=4,
                  min_score=0.4, max_blob_distance_px=6.0, max_disparity_px=64, max_row_difference_px=2.0,
-                 merge_ratio=1.6):
+                 merge_ratio=1.6, vertical_disparity=None):
         self.gate = ColourGate() if gate is None else gate
         self.template_half_size = template_half_size
         self.search_radius_px = search_radius_px
@@ -109,6 +182,12 @@ class TargetVision:
         self.max_disparity_px = max_disparity_px
         self.max_row_difference_px = max_row_difference_px
         self.merge_ratio = merge_ratio
+        self.vertical_disparity = vertical_disparity
+
+    def partner_row(self, left_xy):
+        """The right-image row of the point at ``left_xy`` in the left image."""
+        vd = self.vertical_disparity
+        return float(left_xy[1]) + (0.0 if vd is None else vd.predict(np.asarray(left_xy, dtype=float)))
 
     def colour_blobs(self, image, colour):
         return blobs(self.gate.salience(image, colour), self.min_blob_area)[0]
@@ -134,14 +213,15 @@ class TargetVision:
         hidden or touches a look-alike in one image only)."""
         h = self.template_half_size
         template, offset = _patch(left, left_xy[0], left_xy[1], h)
-        # Parallel cameras: same row, the right-image x is smaller by the disparity (>= 0).
+        # The right-image x is smaller by the disparity (>= 0), the row the vertical disparity's.
         r = max(self.max_disparity_px // 2, 1)
-        guess = (left_xy[0] - r, left_xy[1])
+        row = self.partner_row(left_xy)
+        guess = (left_xy[0] - r, row)
         x, y, score = match(template, offset, right, guess, (r, int(math.ceil(self.max_row_difference_px))))
         if score < self.min_score:
             raise TargetNotFound(f'the {colour} target has no match in the right image (correlation {score:.2f})')
         xy, area = self._snap(right, colour, (x, y), 'right', left_area)
-        if abs(xy[1] - left_xy[1]) > self.max_row_difference_px:
+        if abs(xy[1] - row) > self.max_row_difference_px:
             xy, area = np.array([x, y]), left_area or area
         return xy, area, score
 
@@ -187,11 +267,11 @@ class TargetVision:
             out.append(centre)
             areas.append(area)
             score_min = min(score_min, score)
-        if abs(out[0][1] - out[1][1]) > self.max_row_difference_px:
-            # Parallel cameras see the target on one row: the right match went to a look-alike, so find
-            # the left target's partner again by stereo correlation.
+        if abs(out[1][1] - self.partner_row(out[0])) > self.max_row_difference_px:
+            # The right match is off the target's row: it went to a look-alike, so find the left target's
+            # partner again by stereo correlation.
             out[1], areas[1], score = self._stereo_partner(left, right, colour, out[0], areas[0])
-            if abs(out[0][1] - out[1][1]) > self.max_row_difference_px:
+            if abs(out[1][1] - self.partner_row(out[0])) > self.max_row_difference_px:
                 raise TargetNotFound(f'the {colour} target has no partner on its row in the right image')
             score_min = min(score_min, score)
         return Target(out[0], out[1], score_min, tuple(areas))

@@ -13,13 +13,22 @@ import numpy as np
 
 from eyehand_description import config
 
-from .reidentification import TargetNotFound, TargetVision
+from .reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
 from .salience import check_image
 
 
 def clip_gaze(pan, tilt):
     """(pan, tilt) clipped to the head's joint limits."""
     return np.clip(pan, *config.PAN_LIMITS), np.clip(tilt, *config.TILT_LIMITS)
+
+
+def controller_vision(controller, max_row_difference_px=ROW_TOLERANCE_PX, **search):
+    """The TargetVision of the cameras ``controller`` learned on: its partners on the rows of its learned
+    vertical disparity, within ``max_row_difference_px``; a controller file without one (trained before it
+    was learned) gets row-aligned cameras within UNCALIBRATED_ROW_TOLERANCE_PX at least."""
+    vd = getattr(controller, 'vertical_disparity_', None)
+    tolerance = max_row_difference_px if vd is not None else max(max_row_difference_px, UNCALIBRATED_ROW_TOLERANCE_PX)
+    return TargetVision(vertical_disparity=vd, max_row_difference_px=tolerance, **search)
 
 
 class ImageObserver:

@@ -37,6 +37,7 @@ from .true_robot import TrueRobot, normal_noise
 _HELD_MIN_FORCE = 0.5   # N of normal force on each finger for the brick to count as held
 _GRIP_SETTLE_STEPS = 30     # physics steps after a finger command before the fingers can count as stopped
 _FINGER_STOPPED_SPEED = 1e-3   # m/s
+_START_CONTACT_SLACK = 1e-4   # m: a path's start contacts may come this much closer (the check's resolution)
 
 
 def _yaw_quaternion(yaw):
@@ -626,7 +627,9 @@ class World:
                 return False
         return True
 
-    def _colliding(self, ignore_ids):
+    def _colliding(self, ignore_ids, start=None):
+        """True when the arm is within the margin of something; ``start`` ({(arm link, body, link):
+        distance}) are the contacts a path began with, which may stay as close as they were."""
         for c in self._pb(pb.getContactPoints, bodyA=self.arm_id):
             if c[2] in ignore_ids:
                 continue
@@ -636,8 +639,19 @@ class World:
                 if c[8] < 0.0 and {c[3], c[4]} != self._finger_pair:
                     return True
             elif c[8] < config.COLLISION_MARGIN:
+                if start is not None and c[8] >= start.get((c[3], c[2], c[4]), math.inf) - _START_CONTACT_SLACK:
+                    continue
                 return True
         return False
+
+    def _near_contacts(self, ignore_ids):
+        """{(arm link, body, link): distance} of the arm's contacts within the margin of other bodies."""
+        near = {}
+        for c in self._pb(pb.getContactPoints, bodyA=self.arm_id):
+            if c[2] != self.arm_id and c[2] not in ignore_ids and c[8] < config.COLLISION_MARGIN:
+                key = (c[3], c[2], c[4])
+                near[key] = min(c[8], near.get(key, math.inf))
+        return near
 
     def _brick_colliding(self, ignore_ids):
         for c in self._pb(pb.getContactPoints, bodyA=self._objects[config.BRICK_NAME]['id']):
@@ -649,7 +663,9 @@ class World:
 
     def path_collides(self, q_from, q_to, ignore=()):
         """True if the linear joint path q_from -> q_to brings the arm within
-        config.COLLISION_MARGIN of the table, head, floor or an object.
+        config.COLLISION_MARGIN of the table, head, floor or an object closer
+        than it already is at q_from (fingertips that grasped a brick low
+        within the margin of the table may lift away from it).
 
         Checked kinematically at steps of config.PATH_CHECK_STEP of the
         largest joint change; the objects named in ``ignore`` are ignored.
@@ -736,8 +752,9 @@ class PathCheck:
     ``run(deadline_s)`` checks configurations (as :meth:`World.path_collides`
     does, segment by segment) until ``time.perf_counter()`` passes
     ``deadline_s`` (None: to the end) and puts the world back as it was
-    after every slice, so physics can step between slices. ``done`` once a
-    collision is found (``collides``, ``segment`` its index: 0 is postures[0]
+    after every slice, so physics can step between slices. A contact within
+    the margin at postures[0] (where the arm is when the path starts) is no
+    collision while it comes no closer. ``done`` once a collision is found (``collides``, ``segment`` its index: 0 is postures[0]
     -> postures[1]) or every segment is clear. ``configurations`` counts
     those checked. Whether the brick is held is read at each slice.
     """
@@ -754,6 +771,7 @@ class PathCheck:
         self.configurations = 0
         self.collides = None
         self.done = False
+        self.start_contacts = None
 
     @property
     def total(self):
@@ -784,8 +802,10 @@ class PathCheck:
                     T = w.grasp_pose() @ grasp_from_brick
                     w._pb(pb.resetBasePositionAndOrientation, brick, T[:3, 3].tolist(), _quaternion_of(T[:3, :3]))
                 w._pb(pb.performCollisionDetection)
+                if self.start_contacts is None:
+                    self.start_contacts = w._near_contacts(ignore_ids)
                 self.configurations += 1
-                if w._colliding(ignore_ids) or (held and w._brick_colliding(ignore_ids - {brick})):
+                if w._colliding(ignore_ids, self.start_contacts) or (held and w._brick_colliding(ignore_ids - {brick})):
                     self.collides, self.done = True, True
                     return True
                 self.k += 1
