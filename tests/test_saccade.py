@@ -138,3 +138,31 @@ def test_the_default_observer_reads_images_of_the_camera_size():
     assert step.done and step.reason == 'no red object in view' and step.result['foveated_image'].shape == (192, 256, 3)
     with pytest.raises(ValueError, match='unknown colour'):
         loop.start('no such colour')
+
+
+class RowsApart(Observer):
+    """The right camera sees every row ``dy`` px lower than the left; the script's offsets are the pair's mean."""
+
+    def __init__(self, script, dy):
+        super().__init__(script)
+        self.dy = dy
+
+    def locate(self, observation, gaze, predicted):
+        left, right = super().locate(observation, gaze, predicted)
+        return left - (0, self.dy / 2), right + (0, self.dy / 2)
+
+
+def test_the_centre_test_takes_the_rows_rectified_by_the_learned_vertical_disparity():
+    from eyehand_foveation.reidentification import VerticalDisparity
+    vd = VerticalDisparity()
+    vd.coef_, vd.scale_ = np.array([-8.0, 0, 0, 0, 0, 0]), 0.3   # rows 8 px apart: 4 px off each image's centre
+    # the pair's mean row 2 px off the centre: inside the 0.25% square (5.5 px) rectified, outside as measured
+    for disparity, success in ((None, False), (vd, True)):
+        controller = Controller()
+        controller.vertical_disparity_ = disparity
+        loop = SaccadeLoop(controller, RowsApart([(1.0, 2.0)] * 3, -8.0), region=0.0025, max_saccades=2)
+        loop.start('red')
+        step, _ = run(loop)
+        assert step.success == success, disparity
+    left, right = vd.rectify(np.array([100.0, 50.0]), np.array([80.0, 42.0]))
+    np.testing.assert_allclose([left, right], [[100.0, 46.0], [80.0, 46.0]])

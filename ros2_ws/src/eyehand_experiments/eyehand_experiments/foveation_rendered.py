@@ -149,7 +149,7 @@ class RenderedFoveation:
             pan, tilt = s.move(*step.command)
             left, right = s.world.render_stereo()
         gl, gr = s.seen(target)
-        truth_ok = bool(s.sv.in_centre_region(gl, gr, loop.vergence, region))
+        truth_ok = loop.in_centre_region(gl, gr)      # the true projections, by the loop's own test
         return {'success': step.success, 'saccades': step.result['saccade_count'], 'reason': step.reason,
                 'ground_truth_success': truth_ok and step.success, 'selected_target': bool(selected),
                 'lost': 'lost' in step.reason or 'no ' in step.reason, 'colour': colour,

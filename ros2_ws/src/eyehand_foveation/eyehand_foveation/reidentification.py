@@ -131,6 +131,15 @@ class VerticalDisparity(BaseEstimator):
         out = self._features(left_xy) @ self.coef_
         return float(out[0]) if np.ndim(left_xy) == 1 else out
 
+    def rectify(self, left_xy, right_xy):
+        """The pair's positions with the rows made to agree, half the predicted disparity from each: the
+        right image's row minus the disparity is the left's. Its mean row is the measured mean."""
+        left, right = np.array(left_xy, dtype=float), np.array(right_xy, dtype=float)
+        half = 0.5 * self.predict(left)
+        left[..., 1] += half
+        right[..., 1] -= half
+        return left, right
+
     def to_arrays(self, prefix='vertical_disparity_'):
         check_is_fitted(self, 'coef_')
         return {f'{prefix}coef': self.coef_, f'{prefix}scale': np.asarray(self.scale_),

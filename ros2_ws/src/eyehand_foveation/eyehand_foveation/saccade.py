@@ -86,6 +86,11 @@ class SaccadeLoop:
     (left_xy, right_xy) camera-image positions or TargetNotFound, ``predicted`` being where the loop
     expects them after its last saccade (None before the first); and ``left_image(observation)``, the left
     camera image or None, for the foveated image of the result.
+
+    The centre test takes the target's rows rectified by the controller's learned vertical disparity
+    (``in_centre_region``): cameras 6 px apart in row cannot both see a target within 3 px of their centre
+    rows, as the 0.25% region asks (robot 4 failed 13 of its first 51 combined trials so, after 10
+    saccades); rectified, the pair's mean row, which is the controller's input, must be there.
     """
 
     def __init__(self, controller, observer=None, region=0.0025, max_saccades=10):
@@ -97,6 +102,7 @@ class SaccadeLoop:
         self.max_saccades = max_saccades
         sv.centre_region_half_side(region)
         self.vergence = float(np.mean(sv.vergence_range))
+        self.vertical_disparity = getattr(controller, 'vertical_disparity_', None)
         self.colour = None
         self.saccades = None    # counted from start()
 
@@ -110,6 +116,13 @@ class SaccadeLoop:
         self.target = None      # (left_xy, right_xy) camera-image positions at the last observation
         self.predicted = None
         self.history = []   # per observation: (pan, tilt, vergence, x_left, x_right, y_left, y_right)
+
+    def in_centre_region(self, left_xy, right_xy):
+        """True when the camera-image positions, rows rectified, lie in the centre region of both input images
+        at the current vergence."""
+        if self.vertical_disparity is not None:
+            left_xy, right_xy = self.vertical_disparity.rectify(left_xy, right_xy)
+        return bool(self.sv.in_centre_region(left_xy, right_xy, self.vergence, self.region))
 
     def result(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
         """The outcome as a dict (the fields of eyehand_msgs/FoveationResult plus the reason)."""
@@ -145,7 +158,7 @@ class SaccadeLoop:
             return self._done(False, str(exc), left, pan, tilt)
         xl, xr, yl, yr = self.sv.to_input(*self.target, self.vergence)
         self.history.append((float(pan), float(tilt), self.vergence, float(xl), float(xr), float(yl), float(yr)))
-        if self.sv.in_centre_region(*self.target, self.vergence, self.region):
+        if self.in_centre_region(*self.target):
             return self._done(True, 'target in the centre region of both input images', left, pan, tilt)
         if self.saccades >= self.max_saccades:
             return self._done(False, f'not foveated after {self.max_saccades} saccades', left, pan, tilt)
