@@ -23,7 +23,7 @@ from eyehand_foveation.controller import FoveationController, default_model_path
 from eyehand_foveation.reidentification import VerticalDisparity
 
 
-def vertical_disparity(sv, stereo_rows):
+def learn_vertical_disparity(sv, stereo_rows):
     """The cameras' VerticalDisparity learned from a collection's stereo rows (None without them)."""
     if stereo_rows is None:
         return None
@@ -66,7 +66,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     else:
         model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant,
                                     random_state=generator(seed, 'init'), progress=progress,
-                                    vergence_geometry=sv, vertical_disparity=vertical_disparity(sv, rows)).fit(X, Y)
+                                    vergence_geometry=sv, vertical_disparity=learn_vertical_disparity(sv, rows)).fit(X, Y)
         log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
             f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
         vd = model.vertical_disparity_
@@ -85,7 +85,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
         Y = np.concatenate([Y, extra['Y']])
         rows = None if rows is None else np.concatenate([rows, extra['stereo_rows']])
         model.set_params(epochs=refine_epochs or epochs, progress=progress, warm_start=True, vergence_geometry=sv,
-                         vertical_disparity=vertical_disparity(sv, rows) if rows is not None else model.vertical_disparity)
+                         vertical_disparity=learn_vertical_disparity(sv, rows) if rows is not None else model.vertical_disparity)
         model.fit(X, Y)
         total_epochs += model.info_['epochs']
         rounds.append({'round': r + 1, 'new_samples': len(extra['X']), 'samples': len(X),

@@ -79,7 +79,7 @@ class Target:
 
 # Without a learned vertical disparity (a controller file from before it was learned): the true robots' cameras
 # are not row-aligned (each camera's pitch and roll are off by tenths of a degree: 4-6 px of vertical disparity
-# on robot seed 0, up to 11 px on others), where 2 px lost the brick after the first saccade in 18 of 20
+# on robot seed 0, up to 13 px on others), where 2 px lost the brick after the first saccade in 18 of 20
 # placements. A tolerance, not a correction; it fails on robots beyond it (robot 4: 74 of 100 combined trials).
 UNCALIBRATED_ROW_TOLERANCE_PX = 6.0
 # Around the learned vertical disparity, which leaves 0.3 px (sd) of the centroids' noise: the aligned
@@ -92,7 +92,7 @@ class VerticalDisparity(BaseEstimator):
     quadratic function of the left-image position.
 
     Row-aligned cameras have none; a true robot's cameras, each off by tenths of a degree in pitch and roll,
-    have 4-11 px that vary by 1-7 px across the image (robots 0-7). The quadratic leaves the centroids' own
+    have up to 13 px (0.3-7.4 px at the image centre, varying by 1.4-8.8 px across the image; robots 0-7). The quadratic leaves the centroids' own
     noise (0.3 px sd). It is learned from the target's centres in both images during the foveation
     collection (``fit``: left (x, y), right y), the outliers (a centroid off by a look-alike) left out by a
     few rounds of trimming at ``outlier_sd`` robust standard deviations.
