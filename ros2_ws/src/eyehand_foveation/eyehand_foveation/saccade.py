@@ -88,8 +88,8 @@ class SaccadeLoop:
     camera image or None, for the foveated image of the result.
 
     The centre test takes the target's rows rectified by the controller's learned vertical disparity
-    (``in_centre_region``): cameras 6 px apart in row cannot both see a target within 3 px of their centre
-    rows, as the 0.25% region asks (robot 4 failed 13 of its first 51 combined trials so, after 10
+    (``in_centre_region``): cameras 6.6 px apart in row leave the target at least 3.3 px off each centre
+    row, 2.2 px inside the 0.25% square's 5.5 (robot 4 failed 27 of 100 combined trials so, after 10
     saccades); rectified, the pair's mean row, which is the controller's input, must be there.
     """
 
