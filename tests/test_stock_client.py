@@ -16,7 +16,7 @@ import tempfile
 import pytest
 
 from conftest import ROOT, VENV_BIN
-from eyehand_experiments.combined import NODES, GraphProcesses
+from eyehand_experiments.combined import NODES, GraphProcesses, TrialDriver
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(420)]
 
@@ -148,13 +148,18 @@ def test_stock_rclpy_node_drives_sim_node_started_as_the_readme_starts_it(tmp_pa
     assert 'robot seed 0' in log_path.read_text(), 'without parameters sim_node is the imperfect robot of seed 0'
 
 
-def test_stock_rclpy_node_drives_the_arm_of_the_running_graph(models, tmp_path):
+def test_stock_rclpy_node_drives_the_arm_of_the_running_graph(ros, models, tmp_path):
     python = stock_venv()
     fov_path, grasp_path = models
     graph = GraphProcesses(tmp_path / 'logs', fov_path, grasp_path, robot_seed='ideal')
     client = None
     try:
         graph.start()
+        driver = TrialDriver(liveness=graph.check)     # the graph up (every node listed) before the client runs
+        try:
+            driver.wait_for_graph(120)
+        finally:
+            driver.destroy()
         client = _run_client(python, tmp_path)
         graph.check()
     finally:

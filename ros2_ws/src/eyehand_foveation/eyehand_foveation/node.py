@@ -136,7 +136,7 @@ class FoveationStep:
         model = FoveationController.load(self.model_path)
         vision = controller_vision(model, self.max_row_difference_px)
         if model.vertical_disparity_ is None:
-            self._log('warn', f'{self.model_path} has no learned vertical disparity (trained before it was '
+            self._log('warning', f'{self.model_path} has no learned vertical disparity (trained before it was '
                               f'learned): taking the cameras as row-aligned within '
                               f'{vision.max_row_difference_px:g} px; train_foveation makes a file that has one')
         self.loop = SaccadeLoop(model, ImageObserver(model.vergence_geometry_.camera_size, vision),
