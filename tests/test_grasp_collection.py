@@ -244,6 +244,33 @@ def test_executed_second_solution_reaches_its_own_brick_on_a_true_robot(true_wor
     assert abs_err.max() < 1e-6 and ok.all()
 
 
+def test_the_guarded_descent_grasps_at_the_table_where_the_nominal_height_does_not(true_world):
+    """On a true robot the IK posture at the nominal grasp height puts the physical gripper mm above or below
+    it, by IK branch; the guarded descent lowers the held brick until the gripper feels the table."""
+    from eyehand_experiments.grasp_collection import TOUCH_RANGE, shape_suffix
+    from eyehand_experiments.grasp_evaluation import physical_offsets
+    offsets = physical_offsets({'robot_seed': np.array(str(LEARNED_ROBOT))})
+    runs = {h: collect_patterns(10, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
+                                second_solution='executed', grasp_height=h) for h in ('ik', 'touch')}
+    heights = {h: rm.forward_kinematics(d['grasp_postures'] + offsets)[:, 2, 3] - config.BRICK_GRASP_Z
+               for h, d in runs.items()}
+    assert np.abs(heights['ik']).mean() > 1e-3                 # robot 1: about 3 mm
+    assert np.abs(heights['touch']).max() < 1e-3
+    assert heights['touch'].min() > -1e-4                       # never pressed into the table
+    touch = runs['touch']
+    assert str(touch['grasp_height_mode']) == 'touch' and np.all(runs['ik']['grasp_height'] == config.BRICK_GRASP_Z)
+    assert np.abs(touch['grasp_height'] - config.BRICK_GRASP_Z).max() < TOUCH_RANGE
+    assert np.allclose(touch['grasp_position'][:, 2] - config.BRICK_GRASP_Z, heights['touch'])
+    # the pre-grasp stays 60 mm above the grasp it descends to
+    pre = rm.forward_kinematics(touch['pre_grasp_postures'])[:, 2, 3]
+    assert np.allclose(pre - touch['grasp_height'], config.PRE_GRASP_HEIGHT)
+    assert shape_suffix('target', 'executed', 'touch') == '_redtarget_second-executed_touch'
+    assert shape_suffix('absolute', 'stored', 'ik') == ''
+    # on the ideal robot the nominal height is where the held brick touches
+    ideal = collect_patterns(4, seed=4, progress=False, grasp_height='touch', second_solution='executed')
+    assert np.all(ideal['grasp_height'] == config.BRICK_GRASP_Z)
+
+
 def test_offset_inputs_model_learns_from_the_offsets(tmp_path, learned):
     from eyehand_grasp.model import EyeArmModel
     data, _ = learned

@@ -230,6 +230,32 @@ def test_a_path_may_leave_a_contact_it_starts_in_but_not_come_closer(world):
     assert world.path_collides(low, down_to(-0.02))
 
 
+def test_the_touch_sensor_feels_a_held_brick_reach_the_table(world):
+    # a brick held as grasped lies on the table exactly at the nominal grasp of the ideal robot
+    world.reset(0, num_objects=0)
+    xy, yaw = (0.05, -0.2), 0.7
+
+    def at(dz):
+        return rm.inverse_kinematics_down((*xy, config.BRICK_GRASP_Z + dz), yaw)[0]
+    before = (world.arm_joints(), world.brick_pose())
+    assert not world.held_brick_touches_table(at(0.0005))
+    assert world.held_brick_touches_table(at(-0.0005))
+    assert world.held_brick_touches_table(at(-0.01))
+    assert not world.held_brick_touches_table(at(0.05))
+    after = (world.arm_joints(), world.brick_pose())
+    assert np.allclose(before[0], after[0]) and np.allclose(before[1][0], after[1][0]) and before[1][1] == after[1][1]
+
+
+def test_the_touch_sensor_feels_the_physical_arm():
+    # a true robot's arm joints sit off their commands: the nominal posture's brick may hang above the table or
+    # press into it, and not the same for every IK branch
+    from eyehand_sim.true_robot import TrueRobot
+    with World(seed=0, num_objects=0, robot=TrueRobot.draw(1)) as w:
+        touched = [w.held_brick_touches_table(q)
+                   for q in rm.inverse_kinematics_down((0.0, -0.225, config.BRICK_GRASP_Z + 0.0015), 0.3)]
+    assert any(touched) and not all(touched)
+
+
 def test_pick_and_place_lifts_the_brick_by_friction():
     with World(seed=4, num_objects=1) as w:
         w.place_object('object_00', 0.35, 0.35, 0.0)   # out of the way until needed

@@ -100,11 +100,17 @@ SHAPE_THRESHOLD = 1.5
 SHAPE_REDNESS = 'absolute'    # the paper's; 'target': normalised by the target's own redness (shape_features.edge_maps)
 SECOND_SOLUTIONS = ('stored', 'executed')
 SECOND_SOLUTION = 'stored'    # the paper: the second IK solution stored with the first one's view, not executed
+GRASP_HEIGHTS = ('touch', 'ik')
+GRASP_HEIGHT = 'ik'           # the paper: the IK posture at the nominal grasp height
+TOUCH_RANGE = 0.01            # m: the guarded descent starts this far above the nominal grasp height, gives up as far below
+TOUCH_STEP = 0.001            # m: its steps down
+TOUCH_RESOLUTION = 1e-4       # m: it stops where the held brick touches the table within this
 ARM_HOME = np.array(config.ARM_HOME, dtype=float)
 BRICK_CENTRE_Z = config.BRICK_SIZE[2] / 2
 FIXED_GAZE_POINT = (float(np.mean(config.REACHABLE_RECT_X)), float(np.mean(config.REACHABLE_RECT_Y)), 0.0)
 ARRAYS = ('pre_grasp_postures', 'grasp_postures', 'pan_tilt', 'shape', 'brick_pose', 'grasp_position',
           'grasp_yaw', 'branch', 'placement', 'executed')
+HEIGHT_ARRAYS = ('grasp_height',)   # files from before the guarded descent lack it
 LEARNED_ARRAYS = ('target_offset', 'vergence', 'saccades')
 
 
@@ -199,7 +205,8 @@ class PatternCollector:
 
     def __init__(self, world, mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                  shape_threshold=SHAPE_THRESHOLD, gaze='analytic', foveation_controller=None,
-                 region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION):
+                 region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION,
+                 grasp_height=GRASP_HEIGHT):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         if camera not in CAMERAS:
@@ -220,6 +227,9 @@ class PatternCollector:
         if second_solution not in SECOND_SOLUTIONS:
             raise ValueError(f'second_solution must be one of {SECOND_SOLUTIONS}, got {second_solution!r}')
         self.second_solution = second_solution
+        if grasp_height not in GRASP_HEIGHTS:
+            raise ValueError(f'grasp_height must be one of {GRASP_HEIGHTS}, got {grasp_height!r}')
+        self.grasp_height = grasp_height
         self.head = StereoHead(*self.image_size)
         self.fixed_gaze = self.head.gaze_at(FIXED_GAZE_POINT)[:2]
         robot = getattr(world, 'robot', None)
@@ -262,6 +272,49 @@ class PatternCollector:
         self.world.set_joints(self._joints(grasp))
         T = self.world.grasp_pose()
         return float(T[0, 3]), float(T[1, 3]), float(math.atan2(T[1, 0], T[0, 0])), np.array(T[:3, 3], dtype=float)
+
+    def touch_down(self, x, y, yaw, branch):
+        """The guarded descent of IK ``branch`` to the grasp at (x, y, yaw): the arm, holding the brick, lowers it
+        along nominal IK postures in steps of TOUCH_STEP from TOUCH_RANGE above the nominal grasp height until
+        the gripper's touch sensor (``World.held_brick_touches_table``) reports the table, then halves the last
+        step to TOUCH_RESOLUTION. (nominal height, (pre-grasp, grasp)) of the lowest posture tried that does not
+        touch, or None when the brick touches already at the top, not even TOUCH_RANGE below, or the branch
+        leaves the joint limits before it touches."""
+        def at(height):
+            return postures_for((x, y, height), yaw).get(branch)
+
+        def touches(found):
+            return self.world.held_brick_touches_table(found[1])
+        high = config.BRICK_GRASP_Z + TOUCH_RANGE
+        above = at(high)
+        if above is None or touches(above):
+            return None
+        while True:
+            low = high - TOUCH_STEP
+            below = at(low)
+            if below is None or low < config.BRICK_GRASP_Z - TOUCH_RANGE:
+                return None
+            if touches(below):
+                break
+            high, above = low, below
+        while high - low > TOUCH_RESOLUTION:
+            middle = 0.5 * (high + low)
+            found = at(middle)
+            if found is None:
+                return None
+            if touches(found):
+                low = middle
+            else:
+                high, above = middle, found
+        return high, above
+
+    def grasp_for(self, options, branch, x, y, yaw):
+        """(nominal height, (pre-grasp, grasp)) of an IK branch to execute: the IK posture at the nominal grasp
+        height (``grasp_height`` 'ik', the paper; also 'touch' on the ideal robot, where the held brick touches
+        the table exactly there) or where the guarded descent touches ('touch'); None when it found no touch."""
+        if self.grasp_height == 'ik' or self.ideal:
+            return config.BRICK_GRASP_Z, options[branch]
+        return self.touch_down(x, y, yaw, branch)
 
     def learned_view(self):
         """Foveate the brick with the trained controller (arm at home); (the loop's result, shape features,
@@ -311,7 +364,9 @@ class PatternCollector:
 
         The second IK solution is stored with the first one's view without executing it (``second_solution``
         'stored', the paper), or executed too ('executed': the brick released where ITS gripper is and viewed
-        again; 1 pattern, and the reason prefixed 'second solution: ', when that sequence is skipped)."""
+        again; 1 pattern, and the reason prefixed 'second solution: ', when that sequence is skipped). An
+        executed solution's posture is :meth:`grasp_for`'s; a stored one is the IK posture at the nominal
+        grasp height."""
         x = rng.uniform(*config.REACHABLE_RECT_X)
         y = rng.uniform(*config.REACHABLE_RECT_Y)
         yaw = rng.uniform(0.0, 2 * math.pi)
@@ -321,16 +376,25 @@ class PatternCollector:
         if len(branches) < 2:
             return [], 'fewer than 2 IK solutions'
         first, second = rng.choice(branches, 2, replace=False)
-        seen, why = self._execute(*options[first], x, y, yaw)
+        no_touch = f'no touch within {TOUCH_RANGE * 1e3:g} mm of the grasp height'
+        labels = {second: (config.BRICK_GRASP_Z, options[second])}
+        labels[first] = self.grasp_for(options, first, x, y, yaw)
+        if labels[first] is None:
+            return [], no_touch
+        seen, why = self._execute(*labels[first][1], x, y, yaw)
         if why is not None:
             return [], why
 
         def pattern(b, executed, view):
-            pre, grasp = options[b]
-            return {'pre_grasp_postures': pre, 'grasp_postures': grasp, 'branch': b, 'executed': executed, **view}
+            height, (pre, grasp) = labels[b]
+            return {'pre_grasp_postures': pre, 'grasp_postures': grasp, 'branch': b, 'executed': executed,
+                    'grasp_height': height, **view}
         patterns = [pattern(first, True, seen)]
         if self.second_solution == 'executed':
-            seen_second, why = self._execute(*options[second], x, y, yaw)
+            labels[second] = self.grasp_for(options, second, x, y, yaw)
+            if labels[second] is None:
+                return patterns, 'second solution: ' + no_touch
+            seen_second, why = self._execute(*labels[second][1], x, y, yaw)
             if why is not None:
                 return patterns, 'second solution: ' + why
             patterns.append(pattern(second, True, seen_second))
@@ -365,7 +429,7 @@ def scene_seed(seed, split, placement):
 def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                      world=None, progress=True, gaze='analytic', robot_seed=None, foveation_controller=None,
                      foveation_model=None, region=FOVEATION_REGION, max_failed_placements=100,
-                     shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION):
+                     shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT):
     """Collect ``n_patterns`` patterns (two per placement); returns the data dict.
 
     ``robot_seed``: 'ideal' / None or a true robot's seed (the World built here is that robot; a given
@@ -398,7 +462,8 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
     try:
         collector = PatternCollector(world, mode, camera, image_size, gaze=gaze,
                                      foveation_controller=foveation_controller, region=region,
-                                     shape_redness=shape_redness, second_solution=second_solution)
+                                     shape_redness=shape_redness, second_solution=second_solution,
+                                     grasp_height=grasp_height)
         with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot '
                   f'{robot.name})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
             while len(rows) < n_patterns:
@@ -419,14 +484,14 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
     finally:
         if own_world and hasattr(world, 'close'):
             world.close()
-    keys = ARRAYS + (LEARNED_ARRAYS if gaze == 'learned' else ())
+    keys = ARRAYS + HEIGHT_ARRAYS + (LEARNED_ARRAYS if gaze == 'learned' else ())
     data = {k: np.array([r[k] for r in rows]) for k in keys}
     data.update(seed=np.array(seed), split=np.array(split), mode=np.array(mode), camera_mode=np.array(camera),
                 image_size=np.array(image_size, dtype=int), shape_threshold=np.array(SHAPE_THRESHOLD),
                 placements=np.array(placements), skipped=np.array(json.dumps(skipped)),
                 seconds=np.array(time.perf_counter() - start), gaze=np.array(gaze),
                 robot_seed=np.array(robot.name), shape_redness=np.array(shape_redness),
-                second_solution=np.array(second_solution))
+                second_solution=np.array(second_solution), grasp_height_mode=np.array(grasp_height))
     if gaze == 'learned':
         data.update(foveation_region=np.array(float(region)),
                     foveation_failures=np.array(sum(v for k, v in skipped.items() if k.startswith('foveation'))))
@@ -443,21 +508,24 @@ def load_patterns(path):
     return load_npz(path, KIND, VERSION, required=ARRAYS + ('camera_mode', 'image_size', 'shape_threshold'))
 
 
-def shape_suffix(shape_redness, second_solution=SECOND_SOLUTION):
-    """The cache name's end: '' for the paper's absolute redness and stored second solution (today's names),
-    '_redtarget' for features normalised by the target's own redness, then '_second-executed' when the second
-    IK solution was executed too."""
+def shape_suffix(shape_redness, second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT):
+    """The cache name's end: '' for the paper's absolute redness, stored second solution and IK grasp height
+    (today's names), '_redtarget' for features normalised by the target's own redness, then '_second-executed'
+    when the second IK solution was executed too, then '_touch' for grasps found by the guarded descent."""
     if shape_redness not in REDNESS_MODES:
         raise ValueError(f'shape_redness must be one of {REDNESS_MODES}, got {shape_redness!r}')
     if second_solution not in SECOND_SOLUTIONS:
         raise ValueError(f'second_solution must be one of {SECOND_SOLUTIONS}, got {second_solution!r}')
+    if grasp_height not in GRASP_HEIGHTS:
+        raise ValueError(f'grasp_height must be one of {GRASP_HEIGHTS}, got {grasp_height!r}')
     return ('' if shape_redness == 'absolute' else '_red' + shape_redness) + \
-        ('' if second_solution == 'stored' else '_second-' + second_solution)
+        ('' if second_solution == 'stored' else '_second-' + second_solution) + \
+        ('' if grasp_height == 'ik' else '_' + grasp_height)
 
 
 def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot_seed=None,
                   foveation_model=None, region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS,
-                  second_solution=SECOND_SOLUTION):
+                  second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT):
     """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32, shape
     features normalised by the target's redness end in '_redtarget')."""
     tag = None
@@ -466,12 +534,14 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
         if float(region) != FOVEATION_REGION:
             tag += f'_c{float(region):g}'   # another centre region
     return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
-                                 parse_robot(robot_seed).name, tag, shape_suffix(shape_redness, second_solution))
+                                 parse_robot(robot_seed).name, tag,
+                                 shape_suffix(shape_redness, second_solution, grasp_height))
 
 
 def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
              image_size=config.IMAGE_SIZE, progress=True, gaze='analytic', robot_seed=None, foveation_model=None,
-             region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION):
+             region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION,
+             grasp_height=GRASP_HEIGHT):
     """Load the patterns file, collecting (and saving) it first when missing.
 
     The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
@@ -480,7 +550,7 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
         foveation_model = foveation_model_path(foveation_model, robot_seed)
         controller = load_foveation_model(foveation_model)
     path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region,
-                                 shape_redness, second_solution)
+                                 shape_redness, second_solution, grasp_height)
     if os.path.exists(path):
         data = load_patterns(path)
         if tuple(data['image_size']) != tuple(image_size):
@@ -494,10 +564,15 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
         if found != second_solution:
             raise ValueError(f'{path}: second IK solution {found}, asked for {second_solution}; delete the file or '
                              f'name another one')
+        found = str(data['grasp_height_mode']) if 'grasp_height_mode' in data else 'ik'
+        if found != grasp_height:
+            raise ValueError(f'{path}: grasp height {found}, asked for {grasp_height}; delete the file or name '
+                             f'another one')
         return data, path
     data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
                             robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
-                            region=region, shape_redness=shape_redness, second_solution=second_solution)
+                            region=region, shape_redness=shape_redness, second_solution=second_solution,
+                            grasp_height=grasp_height)
     save_patterns(path, data)
     return data, path
 
@@ -526,6 +601,11 @@ def add_gaze_arguments(parser):
                              "its gripper is and viewed again; on a true robot an unexecuted one misses the brick by "
                              "a few mm) or 'stored' with the first one's view, not executed (the paper, which saved "
                              "the time)")
+    parser.add_argument('--grasp-height', choices=GRASP_HEIGHTS, default='touch',
+                        help="the executed grasp postures: 'touch' (default: a guarded descent lowers the held brick "
+                             "along nominal IK postures until the gripper senses the table; on a true robot the "
+                             "nominal height's posture puts the gripper a few mm above or below it, differently for "
+                             "each IK branch) or 'ik' (the IK posture at the nominal grasp height, the paper)")
 
 
 def region_arg(text):
@@ -562,12 +642,13 @@ def main(argv=None):
             fov_path = foveation_model_path(args.foveation_model, args.robot_seed)
             controller = load_foveation_model(fov_path)
         path = args.output or patterns_path(args.split, args.seed, n, args.mode, camera, args.gaze, args.robot_seed,
-                                            fov_path, args.foveation_region, args.shape_redness, args.second_solution)
+                                            fov_path, args.foveation_region, args.shape_redness, args.second_solution,
+                                            args.grasp_height)
         data = collect_patterns(n, args.seed, args.split, args.mode, camera, tuple(args.image_size), gaze=args.gaze,
                                 robot_seed=args.robot_seed, foveation_controller=controller,
                                 foveation_model=fov_path if args.gaze == 'learned' else None,
                                 region=args.foveation_region, shape_redness=args.shape_redness,
-                                second_solution=args.second_solution)
+                                second_solution=args.second_solution, grasp_height=args.grasp_height)
     except (ModelFileError, ValueError, RuntimeError) as exc:
         print(f'collect_grasp: {exc}', file=sys.stderr)
         return 2

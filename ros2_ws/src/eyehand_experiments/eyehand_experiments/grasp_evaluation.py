@@ -37,7 +37,8 @@ from eyehand_sim import robot_model as rm
 
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from eyehand_grasp.fixation import GAZE_INPUTS, with_gaze_input
-from .grasp_collection import (CAMERAS, FOVEATION_REGION, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS, SECOND_SOLUTION,
+from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS,
+                               SECOND_SOLUTION,
                                SHAPE_REDNESS, add_gaze_arguments, foveation_model_path, load_foveation_model,
                                parse_robot, patterns, resolve_camera)
 from .graspability import GraspabilityModel, orientation_error
@@ -127,12 +128,13 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
              components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
              foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=False,
-             shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION):
+             shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION,
+             grasp_height=GRASP_HEIGHT):
     camera = resolve_camera(camera, gaze)
     if gaze == 'learned':
         foveation_model = foveation_model_path(foveation_model, robot_seed)
     where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress,
-                 shape_redness=shape_redness, second_solution=second_solution)
+                 shape_redness=shape_redness, second_solution=second_solution, grasp_height=grasp_height)
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
     test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, **where)
     if gaze_input != 'reported':
@@ -159,7 +161,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             'gaze': gaze, 'robot_seed': parse_robot(robot_seed).name,
             'offset_inputs': bool(offset_inputs), 'shape_values': 'shares' if shape_shares else 'sums',
             'shape_redness': shape_redness, 'gaze_input': gaze_input, 'second_solution': second_solution,
-            **learned_info(train, test, foveation_model), **files}
+            'grasp_height': grasp_height, **learned_info(train, test, foveation_model), **files}
 
 
 def learned_info(train, test, foveation_model):
@@ -309,13 +311,14 @@ def main(argv=None):
                           robot_seed=args.robot_seed, foveation_model=args.foveation_model,
                           offset_inputs=args.offset_inputs, region=args.foveation_region,
                           shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
-                          gaze_input=args.gaze_input, second_solution=args.second_solution)
+                          gaze_input=args.gaze_input, second_solution=args.second_solution,
+                          grasp_height=args.grasp_height)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
     print(f'gaze {report["gaze"]}, robot {report["robot_seed"]}, camera {report["camera"]}'
           + (f', offset inputs' if report['offset_inputs'] else '') + f', shape values {report["shape_values"]}, {report["shape_redness"]} redness, gaze input {report["gaze_input"]}, '
-             f'second solution {report["second_solution"]}'
+             f'second solution {report["second_solution"]}, grasp height {report["grasp_height"]}'
           + (f', foveation to {100 * report["foveation_region"]:g}% with {report["foveation_model"]}: '
              f'{report["mean_saccades"]:.2f} saccades, failed placements {report["foveation_failures"]}'
              if 'foveation_failures' in report else ''))

@@ -72,7 +72,8 @@ def main(argv=None):
             data, path = patterns(None, args.patterns, args.seed, 'train', args.mode,
                                   resolve_camera(args.camera, args.gaze), gaze=args.gaze, robot_seed=args.robot_seed,
                                   foveation_model=args.foveation_model, region=args.foveation_region,
-                                  shape_redness=args.shape_redness, second_solution=args.second_solution)
+                                  shape_redness=args.shape_redness, second_solution=args.second_solution,
+                                  grasp_height=args.grasp_height)
         except ModelFileError as exc:
             print(f'train_grasp: {exc}', file=sys.stderr)
             return 2

@@ -68,6 +68,14 @@ def _pose_matrix(position, quaternion):
     return T
 
 
+def _held_brick_in_grasp_frame():
+    # grasp frame -> a brick held as grasped: the brick lying on the table under the nominal grasp of it
+    held = np.eye(4)
+    held[:3, :3] = _pose_matrix([0, 0, 0], _yaw_quaternion(math.pi / 2))[:3, :3]
+    held[2, 3] = config.BRICK_SIZE[2] / 2
+    return np.linalg.inv(robot_model.grasp_pose((0.0, 0.0, config.BRICK_GRASP_Z), 0.0)) @ held
+
+
 def _checked_posture(q):
     q = np.asarray(q, dtype=float).reshape(6)
     if not joints.within_limits(q):
@@ -508,6 +516,27 @@ class World:
         s = self._pb(pb.getLinkState, self.arm_id, self._grasp_idx, computeForwardKinematics=True)
         return _pose_matrix(s[4], s[5])
 
+    def held_brick_touches_table(self, q):
+        """The gripper's touch sensor: True when the brick, held in the gripper the way a grasp holds it (between
+        the fingertips, its centre ``config.BRICK_GRASP_Z - BRICK_SIZE[2] / 2`` along the approach axis beyond the
+        grasp frame, long axis across the closing axis), touches or sinks into the table with the arm at the
+        commanded posture ``q`` (the physical arm: ``q`` plus the robot's joint offsets). A collision query, no
+        physics step; the world is left as it was."""
+        brick = self._objects[config.BRICK_NAME]['id']
+        saved_brick = (self._pb(pb.getBasePositionAndOrientation, brick), self._pb(pb.getBaseVelocity, brick))
+        saved_arm = [s[:2] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)]
+        try:
+            for j, v in zip(self._arm_idx, self._physical(_checked_posture(q))):
+                self._pb(pb.resetJointState, self.arm_id, j, float(v), 0.0)
+            T = self.grasp_pose() @ _GRASP_FROM_HELD_BRICK
+            self._pb(pb.resetBasePositionAndOrientation, brick, T[:3, 3].tolist(), _quaternion_of(T[:3, :3]))
+            return bool(self._pb(pb.getClosestPoints, brick, self.table_id, 0.0))
+        finally:
+            for j, (v, w) in zip(self._arm_idx, saved_arm):
+                self._pb(pb.resetJointState, self.arm_id, j, v, w)
+            self._pb(pb.resetBasePositionAndOrientation, brick, *saved_brick[0])
+            self._pb(pb.resetBaseVelocity, brick, *saved_brick[1])
+
     def step(self, n=1):
         """Advance physics by n steps of config.TIME_STEP."""
         n = int(n)
@@ -823,3 +852,6 @@ class PathCheck:
                 w._pb(pb.resetBasePositionAndOrientation, brick, *saved_brick[0])
                 w._pb(pb.resetBaseVelocity, brick, *saved_brick[1])
             w._pb(pb.performCollisionDetection)
+
+
+_GRASP_FROM_HELD_BRICK = _held_brick_in_grasp_frame()
