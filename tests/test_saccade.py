@@ -166,3 +166,39 @@ def test_the_centre_test_takes_the_rows_rectified_by_the_learned_vertical_dispar
         assert step.success == success, disparity
     left, right = vd.rectify(np.array([100.0, 50.0]), np.array([80.0, 42.0]))
     np.testing.assert_allclose([left, right], [[100.0, 46.0], [80.0, 46.0]])
+
+
+NEAR = (4.5, -2.0)   # inside the 0.25 % square (5.5 px half side), outside the 0.1 % one (3.5 px)
+
+
+def test_the_precise_region_foveates_on_and_succeeds_in_the_centre_region_all_the_same():
+    loop = SaccadeLoop(Controller(), Observer([OFF, NEAR, NEAR, ON]), region=0.0025, precise_region=0.001)
+    loop.start('red')
+    step, _ = run(loop)
+    assert step.success and step.result['precise'] and step.result['saccade_count'] == 3
+    assert step.result['region_saccades'] == 1
+    # not there after precise_saccades more: a success in the centre region
+    loop = SaccadeLoop(Controller(), Observer([OFF] + [NEAR] * 9), region=0.0025, precise_region=0.001,
+                       precise_saccades=2)
+    loop.start('red')
+    step, _ = run(loop)
+    assert step.success and not step.result['precise'] and step.result['saccade_count'] == 3
+    assert 'not in the precise region after 2 more saccades' in step.reason
+    # out of the centre region when they are spent: on until back in it, within max_saccades
+    loop = SaccadeLoop(Controller(), Observer([NEAR, OFF, OFF, NEAR]), region=0.0025, precise_region=0.001,
+                       precise_saccades=1)
+    loop.start('red')
+    step, _ = run(loop)
+    assert step.success and not step.result['precise'] and step.result['saccade_count'] == 3
+    loop = SaccadeLoop(Controller(), Observer([NEAR] + [OFF] * 4), region=0.0025, max_saccades=4,
+                       precise_region=0.001)
+    loop.start('red')
+    step, _ = run(loop)
+    assert not step.success and step.reason == 'not foveated after 4 saccades'
+    # without it the loop stops in the centre region, as the paper's
+    loop = SaccadeLoop(Controller(), Observer([OFF, NEAR]), region=0.0025)
+    loop.start('red')
+    step, _ = run(loop)
+    assert step.success and step.result['saccade_count'] == 1 and step.result['precise']
+    with pytest.raises(ValueError, match='smaller than the centre region'):
+        SaccadeLoop(Controller(), Observer([]), region=0.0025, precise_region=0.0025)

@@ -81,6 +81,8 @@ from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
 from eyehand_sim.true_robot import TrueRobot, robot_seed_arg
 
+from eyehand_foveation.saccade import PRECISE_REGION, PRECISE_SACCADES
+
 from .graspability import brick_yaw_for_grasp_yaw
 from eyehand_grasp.paths import default_foveation_model_path, default_patterns_path
 from eyehand_grasp.shape_features import REDNESS_MODES, shape_features
@@ -146,13 +148,14 @@ class LearnedGaze:
     """
 
     def __init__(self, world, controller, start, region=FOVEATION_REGION, max_saccades=MAX_SACCADES,
-                 vision=None, colour=BRICK_COLOUR):
+                 vision=None, colour=BRICK_COLOUR, precise_region=None):
         from eyehand_foveation.saccade import controller_vision
         self.size = tuple(int(v) for v in controller.vergence_geometry_.camera_size)
         self.world = world
         self.controller = controller
         self.start = tuple(float(v) for v in start)
         self.region = region
+        self.precise_region = precise_region
         self.max_saccades = max_saccades
         self.vision = controller_vision(controller) if vision is None else vision
         self.colour = colour
@@ -161,7 +164,8 @@ class LearnedGaze:
         """(the loop's result dict, the left image at the end); result['success'] False with its reason
         when the brick was not foveated."""
         from eyehand_foveation.saccade import ImageObserver, SaccadeLoop
-        loop = SaccadeLoop(self.controller, ImageObserver(self.size, self.vision), self.region, self.max_saccades)
+        loop = SaccadeLoop(self.controller, ImageObserver(self.size, self.vision), self.region, self.max_saccades,
+                           self.precise_region)
         loop.start(self.colour)
         self.world.saccade_to(*self.start)
         while True:
@@ -206,7 +210,7 @@ class PatternCollector:
     def __init__(self, world, mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                  shape_threshold=SHAPE_THRESHOLD, gaze='analytic', foveation_controller=None,
                  region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION,
-                 grasp_height=GRASP_HEIGHT):
+                 grasp_height=GRASP_HEIGHT, precise_region=None):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         if camera not in CAMERAS:
@@ -242,7 +246,8 @@ class PatternCollector:
             if size != self.image_size:
                 raise ValueError(f'the foveation controller was trained on {size[0]} x {size[1]} px images, the '
                                  f'patterns are of {self.image_size[0]} x {self.image_size[1]} px images')
-            self.learned = LearnedGaze(world, foveation_controller, self.fixed_gaze, region)
+            self.learned = LearnedGaze(world, foveation_controller, self.fixed_gaze, region,
+                                       precise_region=precise_region)
 
     def _joints(self, q):
         return dict(zip(config.ARM_JOINTS, (float(v) for v in q)))
@@ -429,7 +434,8 @@ def scene_seed(seed, split, placement):
 def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
                      world=None, progress=True, gaze='analytic', robot_seed=None, foveation_controller=None,
                      foveation_model=None, region=FOVEATION_REGION, max_failed_placements=100,
-                     shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT):
+                     shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT,
+                     precise_region=None):
     """Collect ``n_patterns`` patterns (two per placement); returns the data dict.
 
     ``robot_seed``: 'ideal' / None or a true robot's seed (the World built here is that robot; a given
@@ -463,7 +469,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
         collector = PatternCollector(world, mode, camera, image_size, gaze=gaze,
                                      foveation_controller=foveation_controller, region=region,
                                      shape_redness=shape_redness, second_solution=second_solution,
-                                     grasp_height=grasp_height)
+                                     grasp_height=grasp_height, precise_region=precise_region)
         with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot '
                   f'{robot.name})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
             while len(rows) < n_patterns:
@@ -494,6 +500,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
                 second_solution=np.array(second_solution), grasp_height_mode=np.array(grasp_height))
     if gaze == 'learned':
         data.update(foveation_region=np.array(float(region)),
+                    precise_region=np.array(np.nan if precise_region is None else float(precise_region)),
                     foveation_failures=np.array(sum(v for k, v in skipped.items() if k.startswith('foveation'))))
         if foveation_model is not None:
             data['foveation_model'] = np.array(str(foveation_model))
@@ -525,7 +532,7 @@ def shape_suffix(shape_redness, second_solution=SECOND_SOLUTION, grasp_height=GR
 
 def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot_seed=None,
                   foveation_model=None, region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS,
-                  second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT):
+                  second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT, precise_region=None):
     """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32, shape
     features normalised by the target's redness end in '_redtarget')."""
     tag = None
@@ -533,6 +540,8 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
         tag = file_tag(foveation_model_path(foveation_model, robot_seed))
         if float(region) != FOVEATION_REGION:
             tag += f'_c{float(region):g}'   # another centre region
+        if precise_region is not None:
+            tag += f'_p{float(precise_region):g}'
     return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
                                  parse_robot(robot_seed).name, tag,
                                  shape_suffix(shape_redness, second_solution, grasp_height))
@@ -541,7 +550,7 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
 def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
              image_size=config.IMAGE_SIZE, progress=True, gaze='analytic', robot_seed=None, foveation_model=None,
              region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION,
-             grasp_height=GRASP_HEIGHT):
+             grasp_height=GRASP_HEIGHT, precise_region=None):
     """Load the patterns file, collecting (and saving) it first when missing.
 
     The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
@@ -550,7 +559,7 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
         foveation_model = foveation_model_path(foveation_model, robot_seed)
         controller = load_foveation_model(foveation_model)
     path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region,
-                                 shape_redness, second_solution, grasp_height)
+                                 shape_redness, second_solution, grasp_height, precise_region)
     if os.path.exists(path):
         data = load_patterns(path)
         if tuple(data['image_size']) != tuple(image_size):
@@ -572,7 +581,7 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
     data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
                             robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
                             region=region, shape_redness=shape_redness, second_solution=second_solution,
-                            grasp_height=grasp_height)
+                            grasp_height=grasp_height, precise_region=precise_region)
     save_patterns(path, data)
     return data, path
 
@@ -593,6 +602,11 @@ def add_gaze_arguments(parser):
     parser.add_argument('--foveation-region', type=region_arg, default=FOVEATION_REGION,
                         help='centre region the learned gaze foveates to, a fraction of the input image area '
                              f'(default {FOVEATION_REGION:g}, the paper\'s tighter criterion)')
+    parser.add_argument('--precise-region', type=precise_region_arg, default=PRECISE_REGION,
+                        help='the learned gaze foveates on towards this smaller centre region before the pattern is '
+                             f'taken (at most {PRECISE_SACCADES} more saccades; default {PRECISE_REGION:g}; the '
+                             "grasp node's foveation_node precise_region must match), 'none': stop at the centre "
+                             'region (the paper)')
     parser.add_argument('--shape-redness', choices=REDNESS_MODES, default='target',
                         help="shape features: 'target' (default: the colour image normalised by the target's own "
                              "level, so a scene's brightness does not change them) or 'absolute' (the paper's)")
@@ -616,6 +630,13 @@ def region_arg(text):
     if not 0.0 < value <= 1.0:
         raise argparse.ArgumentTypeError(f'the centre region is a fraction in (0, 1], got {text!r}')
     return value
+
+
+def precise_region_arg(text):
+    """--precise-region: a fraction in (0, 1) or 'none'."""
+    if text.strip().lower() in ('none', 'off', '0'):
+        return None
+    return region_arg(text)
 
 
 def main(argv=None):
@@ -643,12 +664,13 @@ def main(argv=None):
             controller = load_foveation_model(fov_path)
         path = args.output or patterns_path(args.split, args.seed, n, args.mode, camera, args.gaze, args.robot_seed,
                                             fov_path, args.foveation_region, args.shape_redness, args.second_solution,
-                                            args.grasp_height)
+                                            args.grasp_height, args.precise_region)
         data = collect_patterns(n, args.seed, args.split, args.mode, camera, tuple(args.image_size), gaze=args.gaze,
                                 robot_seed=args.robot_seed, foveation_controller=controller,
                                 foveation_model=fov_path if args.gaze == 'learned' else None,
                                 region=args.foveation_region, shape_redness=args.shape_redness,
-                                second_solution=args.second_solution, grasp_height=args.grasp_height)
+                                second_solution=args.second_solution, grasp_height=args.grasp_height,
+                                precise_region=args.precise_region)
     except (ModelFileError, ValueError, RuntimeError) as exc:
         print(f'collect_grasp: {exc}', file=sys.stderr)
         return 2

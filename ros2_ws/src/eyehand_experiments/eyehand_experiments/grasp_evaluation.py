@@ -129,12 +129,13 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
              foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=False,
              shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION,
-             grasp_height=GRASP_HEIGHT):
+             grasp_height=GRASP_HEIGHT, precise_region=None):
     camera = resolve_camera(camera, gaze)
     if gaze == 'learned':
         foveation_model = foveation_model_path(foveation_model, robot_seed)
     where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress,
-                 shape_redness=shape_redness, second_solution=second_solution, grasp_height=grasp_height)
+                 shape_redness=shape_redness, second_solution=second_solution, grasp_height=grasp_height,
+                 precise_region=precise_region)
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
     test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, **where)
     if gaze_input != 'reported':
@@ -170,7 +171,9 @@ def learned_info(train, test, foveation_model):
         return {}
     failures = {name: int(d['foveation_failures']) for name, d in (('train', train), ('test', test))}
     saccades = np.concatenate([train['saccades'][train['executed']], test['saccades'][test['executed']]])
+    precise = float(train['precise_region']) if 'precise_region' in train else float('nan')
     return {'foveation_model': str(foveation_model), 'foveation_region': float(train['foveation_region']),
+            'precise_region': None if np.isnan(precise) else precise,
             'foveation_failures': failures,
             'foveation_placements': {'train': int(train['placements']), 'test': int(test['placements'])},
             'mean_saccades': float(np.mean(saccades)),
@@ -312,14 +315,16 @@ def main(argv=None):
                           offset_inputs=args.offset_inputs, region=args.foveation_region,
                           shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
                           gaze_input=args.gaze_input, second_solution=args.second_solution,
-                          grasp_height=args.grasp_height)
+                          grasp_height=args.grasp_height, precise_region=args.precise_region)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
     print(f'gaze {report["gaze"]}, robot {report["robot_seed"]}, camera {report["camera"]}'
           + (f', offset inputs' if report['offset_inputs'] else '') + f', shape values {report["shape_values"]}, {report["shape_redness"]} redness, gaze input {report["gaze_input"]}, '
              f'second solution {report["second_solution"]}, grasp height {report["grasp_height"]}'
-          + (f', foveation to {100 * report["foveation_region"]:g}% with {report["foveation_model"]}: '
+          + (f', foveation to {100 * report["foveation_region"]:g}%'
+             + (f' and on to {100 * report["precise_region"]:g}%' if report.get('precise_region') else '')
+             + f' with {report["foveation_model"]}: '
              f'{report["mean_saccades"]:.2f} saccades, failed placements {report["foveation_failures"]}'
              if 'foveation_failures' in report else ''))
     print(format_table(report))

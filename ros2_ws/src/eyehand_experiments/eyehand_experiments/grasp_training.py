@@ -73,7 +73,7 @@ def main(argv=None):
                                   resolve_camera(args.camera, args.gaze), gaze=args.gaze, robot_seed=args.robot_seed,
                                   foveation_model=args.foveation_model, region=args.foveation_region,
                                   shape_redness=args.shape_redness, second_solution=args.second_solution,
-                                  grasp_height=args.grasp_height)
+                                  grasp_height=args.grasp_height, precise_region=args.precise_region)
         except ModelFileError as exc:
             print(f'train_grasp: {exc}', file=sys.stderr)
             return 2

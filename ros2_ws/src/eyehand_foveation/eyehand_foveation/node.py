@@ -43,7 +43,7 @@ from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_ste
 
 from .controller import FoveationController, default_model_path
 from .reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX
-from .saccade import ImageObserver, SaccadeLoop, controller_vision
+from .saccade import PRECISE_REGION, ImageObserver, SaccadeLoop, controller_vision
 
 LEFT_IMAGE = '/stereo/left/image_raw'
 RIGHT_IMAGE = '/stereo/right/image_raw'
@@ -95,9 +95,10 @@ class FoveationStep:
     def __init__(self, model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                  settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
                  goal_topic=GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
-                 max_row_difference_px=ROW_TOLERANCE_PX):
+                 max_row_difference_px=ROW_TOLERANCE_PX, precise_region=PRECISE_REGION):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.centre_region = float(centre_region)
+        self.precise_region = float(precise_region) or None   # 0: off
         self.max_row_difference_px = float(max_row_difference_px)
         self.max_saccades = int(max_saccades)
         self.settle_tolerance = float(settle_tolerance_rad)
@@ -140,7 +141,8 @@ class FoveationStep:
                               f'learned): taking the cameras as row-aligned within '
                               f'{vision.max_row_difference_px:g} px; train_foveation makes a file that has one')
         self.loop = SaccadeLoop(model, ImageObserver(model.vergence_geometry_.camera_size, vision),
-                                region=self.centre_region, max_saccades=self.max_saccades)
+                                region=self.centre_region, max_saccades=self.max_saccades,
+                                precise_region=self.precise_region)
         self._log('info', f'foveation controller {os.path.abspath(self.model_path)} '
                           f'({model.info_.get("samples", "?")} samples, {model.info_.get("epochs", "?")} epochs)')
         return self
@@ -344,13 +346,14 @@ class FoveationStep:
 
 def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                 settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL,
-                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05, max_row_difference_px=ROW_TOLERANCE_PX):
+                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05, max_row_difference_px=ROW_TOLERANCE_PX,
+                precise_region=PRECISE_REGION):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
     the keywords are the node's parameters."""
     step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
                          settle_timeout_s, stereo_stamp_tolerance_s, goal_topic,
                          clock_jump_tolerance_s=clock_jump_tolerance_s, clock_jump_confirm_s=clock_jump_confirm_s,
-                         max_row_difference_px=max_row_difference_px)
+                         max_row_difference_px=max_row_difference_px, precise_region=precise_region)
     try:
         return step.load_model()
     except ModelFileError as exc:
@@ -398,12 +401,18 @@ class FoveationNode(EyehandNode):
                                           'the controller file\'s learned vertical disparity predicts (without '
                                           f'one: at least {UNCALIBRATED_ROW_TOLERANCE_PX:g} px around the same '
                                           'row)', check=positive)
+            precise = self.declare('precise_region', PRECISE_REGION, 'Foveate on towards this smaller centre '
+                                   'region before the result (at most a few more saccades; it succeeds in the '
+                                   'centre region all the same; the eye-arm model learned on this one: '
+                                   'train_grasp --precise-region); 0: off, stop at the centre region (the paper)',
+                                   range=(0.0, 1.0), check=lambda v: None if v == 0 or v < region else
+                                   f'must be 0 (off) or smaller than centre_region ({region:g})')
             bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
                                     'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
             self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,
                                       settle_timeout, stereo_tolerance, goal_topic, logger=self.get_logger(),
                                       clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm,
-                                      max_row_difference_px=row_difference)
+                                      max_row_difference_px=row_difference, precise_region=precise)
             try:
                 self.step.load_model()
             except ModelFileError as exc:

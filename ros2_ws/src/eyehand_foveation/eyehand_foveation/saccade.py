@@ -16,6 +16,11 @@ from eyehand_description import config
 from .reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX, TargetNotFound, TargetVision
 from .salience import check_image
 
+# Foveating on before the recall (the issue's "learned ways to be precise"): at the 0.25 % criterion the gaze
+# stops up to about 1 deg off the target; the eye-arm model's x on robot 4 went from 3.69 to 3.28 mm at 0.1 %
+PRECISE_REGION = 0.001
+PRECISE_SACCADES = 3
+
 
 def clip_gaze(pan, tilt):
     """(pan, tilt) clipped to the head's joint limits."""
@@ -91,9 +96,16 @@ class SaccadeLoop:
     (``in_centre_region``): cameras 6.6 px apart in row leave the target at least 3.3 px off each centre
     row, 2.2 px inside the 0.25% square's 5.5 (robot 4 failed 27 of 100 combined trials so, after 10
     saccades); rectified, the pair's mean row, which is the controller's input, must be there.
+
+    ``precise_region`` (a smaller fraction; None: off) foveates on before the recall: once the target is in
+    the centre region the loop goes on saccading, at most ``precise_saccades`` more and within
+    ``max_saccades`` in all, until it is in the precise region too; it ends as a success whenever the target
+    is in the centre region when those saccades are spent. The result's ``precise`` says whether it got
+    there, ``region_saccades`` how many saccades reached the centre region first.
     """
 
-    def __init__(self, controller, observer=None, region=0.0025, max_saccades=10):
+    def __init__(self, controller, observer=None, region=0.0025, max_saccades=10, precise_region=None,
+                 precise_saccades=PRECISE_SACCADES):
         self.controller = controller
         sv = controller.vergence_geometry_
         self.sv = sv
@@ -101,6 +113,13 @@ class SaccadeLoop:
         self.region = region
         self.max_saccades = max_saccades
         sv.centre_region_half_side(region)
+        if precise_region is not None:
+            if not 0.0 < precise_region < region:
+                raise ValueError(f'the precise region must be a fraction smaller than the centre region '
+                                 f'({region:g}), got {precise_region!r}')
+            sv.centre_region_half_side(precise_region)
+        self.precise_region = precise_region
+        self.precise_saccades = int(precise_saccades)
         self.vergence = float(np.mean(sv.vergence_range))
         self.vertical_disparity = getattr(controller, 'vertical_disparity_', None)
         self.colour = None
@@ -113,16 +132,19 @@ class SaccadeLoop:
         if vergence is not None:
             self.vergence = float(self.sv.clamp(vergence))
         self.saccades = 0
+        self.region_saccades = None   # saccades when the target was first in the centre region
+        self.precise = False
         self.target = None      # (left_xy, right_xy) camera-image positions at the last observation
         self.predicted = None
         self.history = []   # per observation: (pan, tilt, vergence, x_left, x_right, y_left, y_right)
 
-    def in_centre_region(self, left_xy, right_xy):
-        """True when the camera-image positions, rows rectified, lie in the centre region of both input images
-        at the current vergence."""
+    def in_centre_region(self, left_xy, right_xy, region=None):
+        """True when the camera-image positions, rows rectified, lie in the centre region (or ``region``) of
+        both input images at the current vergence."""
         if self.vertical_disparity is not None:
             left_xy, right_xy = self.vertical_disparity.rectify(left_xy, right_xy)
-        return bool(self.sv.in_centre_region(left_xy, right_xy, self.vergence, self.region))
+        return bool(self.sv.in_centre_region(left_xy, right_xy, self.vergence,
+                                             self.region if region is None else region))
 
     def result(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
         """The outcome as a dict (the fields of eyehand_msgs/FoveationResult plus the reason)."""
@@ -136,7 +158,8 @@ class SaccadeLoop:
         return {'success': bool(success), 'saccade_count': int(self.saccades), 'goal_colour': self.colour,
                 'centre_region': float(self.region), 'target_left': coords[0], 'target_right': coords[1],
                 'pan': float(pan), 'tilt': float(tilt), 'vergence': float(self.vergence),
-                'foveated_image': foveated, 'reason': reason}
+                'foveated_image': foveated, 'reason': reason, 'precise': bool(success and self.precise),
+                'region_saccades': int(self.saccades if self.region_saccades is None else self.region_saccades)}
 
     def _done(self, success, reason, left=None, pan=np.nan, tilt=np.nan):
         return SaccadeStep(True, success, None, reason, self.result(success, reason, left, pan, tilt))
@@ -158,8 +181,15 @@ class SaccadeLoop:
             return self._done(False, str(exc), left, pan, tilt)
         xl, xr, yl, yr = self.sv.to_input(*self.target, self.vergence)
         self.history.append((float(pan), float(tilt), self.vergence, float(xl), float(xr), float(yl), float(yr)))
-        if self.in_centre_region(*self.target):
+        inside = self.in_centre_region(*self.target)
+        self.precise = self.precise_region is None or self.in_centre_region(*self.target, self.precise_region)
+        if inside and self.region_saccades is None:
+            self.region_saccades = self.saccades
+        if inside and self.precise:
             return self._done(True, 'target in the centre region of both input images', left, pan, tilt)
+        if inside and (self.saccades >= min(self.max_saccades, self.region_saccades + self.precise_saccades)):
+            return self._done(True, f'target in the centre region of both input images, not in the precise region '
+                                    f'after {self.saccades - self.region_saccades} more saccades', left, pan, tilt)
         if self.saccades >= self.max_saccades:
             return self._done(False, f'not foveated after {self.max_saccades} saccades', left, pan, tilt)
         dp, dt, dv = (float(v[0]) for v in self.controller.saccade(pan, tilt, self.vergence, xl, xr, yl, yr))
