@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """Where a true robot's arm puts the gripper in height for the nominal IK solutions of one grasp.
 
-The eye-arm model's labels are nominal IK postures (the paper's); a true robot's arm joints sit off their
+With ``--grasp-height ik`` (the paper's) the eye-arm model's labels are nominal IK postures; a true robot's arm joints sit off their
 commanded angles (true_robot arm offsets), so its IK branches put the physical gripper at different heights
 for the same grasp. eval_grasp judges a recall against the physical pose of the executed label; a model that
 recalls another branch than the one executed (the paper's one-to-many recall cannot know which was) is off
 by the difference even when its recall is perfect. For robot seeds 0..N-1 and random grasps over the
 reachable rectangle: per branch the physical grasp height above its nominal one, the mean spread between
 branches, and the z error a perfect recall of a random valid branch makes against a random executed one.
+The default ``--grasp-height touch`` labels (a guarded descent to the table) do not have this floor.
 
     .venv/bin/python scripts/measure_ik_heights.py [--robots 5] [--grasps 300]
 """

@@ -268,7 +268,7 @@ def test_the_guarded_descent_grasps_at_the_table_where_the_nominal_height_does_n
     assert shape_suffix('absolute', 'stored', 'ik') == ''
     # on the ideal robot the nominal height is where the held brick touches
     ideal = collect_patterns(4, seed=4, progress=False, grasp_height='touch', second_solution='executed')
-    assert np.all(ideal['grasp_height'] == config.BRICK_GRASP_Z)
+    assert np.all(ideal['grasp_height'] == config.BRICK_GRASP_Z) and str(ideal['grasp_height_mode']) == 'ik'
 
 
 def test_offset_inputs_model_learns_from_the_offsets(tmp_path, learned):

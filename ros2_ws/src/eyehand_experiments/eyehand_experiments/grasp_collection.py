@@ -58,6 +58,17 @@ brick), so image and commanded postures agree as on a real robot, and
 (ground truth for the evaluation only; the learners see postures, pan/tilt
 and images).
 
+Grasp height (``grasp_height``): ``'ik'`` (the paper) executes the IK posture at the nominal grasp height;
+``'touch'`` (the commands' default) finds an executed solution's grasp by a guarded descent: holding the
+brick, the arm lowers it along nominal IK postures of the same branch until the gripper's touch sensor
+(``World.held_brick_touches_table``) feels the table, and that posture (and the pre-grasp 60 mm above it) is
+the label. On a true robot the nominal height's posture puts the physical gripper a few mm above or below the
+grasp, differently per IK branch (``scripts/measure_ik_heights.py``); a touched label is where the brick lies.
+On the ideal robot the two are the same posture. A stored (unexecuted) second solution keeps the nominal height.
+
+Learned gaze, ``precise_region``: the loop foveates on towards this smaller region before the pattern is taken
+(``SaccadeLoop``'s precise region; None: it stops in the centre region).
+
 Seeds: the training set draws from ``generator(seed, 'train')``, the test
 set from ``generator(seed, 'test')``, so a test set never repeats training
 placements.  Files: ``eyehand_common.io`` kind ``'grasp_patterns'``.
@@ -408,6 +419,14 @@ class PatternCollector:
         return patterns, None
 
 
+def resolve_grasp_height(grasp_height, robot_seed):
+    """'ik' on the ideal robot whatever was asked (its touched grasps are the nominal height's postures, so its
+    files are the same), else ``grasp_height``."""
+    if grasp_height not in GRASP_HEIGHTS:
+        raise ValueError(f'grasp_height must be one of {GRASP_HEIGHTS}, got {grasp_height!r}')
+    return 'ik' if parse_robot(robot_seed).is_ideal else grasp_height
+
+
 def resolve_camera(camera, gaze):
     """The camera mode for ``gaze`` when none is given: 'fixed' (the paper) for the analytic gaze,
     'foveated' (the only one it has) for the learned gaze."""
@@ -456,6 +475,7 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
             robot = world_robot
         elif world_robot.seed != robot.seed:
             raise ValueError(f'the given world is robot {world_robot.name}, asked for robot {robot.name}')
+    grasp_height = resolve_grasp_height(grasp_height, robot)
     if gaze == 'learned' and foveation_controller is None:
         foveation_controller = load_foveation_model(foveation_model)
     rng = generator(seed, SPLITS[split])
@@ -544,7 +564,8 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
             tag += f'_p{float(precise_region):g}'
     return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
                                  parse_robot(robot_seed).name, tag,
-                                 shape_suffix(shape_redness, second_solution, grasp_height))
+                                 shape_suffix(shape_redness, second_solution,
+                                              resolve_grasp_height(grasp_height, robot_seed)))
 
 
 def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
@@ -555,6 +576,7 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
 
     The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
     controller = None
+    grasp_height = resolve_grasp_height(grasp_height, robot_seed)
     if gaze == 'learned':
         foveation_model = foveation_model_path(foveation_model, robot_seed)
         controller = load_foveation_model(foveation_model)

@@ -40,7 +40,7 @@ from eyehand_grasp.fixation import GAZE_INPUTS, with_gaze_input
 from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS,
                                SECOND_SOLUTION,
                                SHAPE_REDNESS, add_gaze_arguments, foveation_model_path, load_foveation_model,
-                               parse_robot, patterns, resolve_camera)
+                               parse_robot, patterns, resolve_camera, resolve_grasp_height)
 from .graspability import GraspabilityModel, orientation_error
 from eyehand_grasp.model import EyeArmModel, angles_to_postures, pattern_variables
 
@@ -131,6 +131,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
              shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION,
              grasp_height=GRASP_HEIGHT, precise_region=None):
     camera = resolve_camera(camera, gaze)
+    grasp_height = resolve_grasp_height(grasp_height, robot_seed)
     if gaze == 'learned':
         foveation_model = foveation_model_path(foveation_model, robot_seed)
     where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress,
