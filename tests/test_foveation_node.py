@@ -256,7 +256,7 @@ def test_node_and_sim_node_in_separate_processes(ros, model_path):
 
 def test_bad_parameters_are_rejected_loudly(ros, model_path):
     for bad in ('centre_region:=1.5', 'centre_region:=0.0', 'max_saccades:=0', 'settle_timeout_s:=-1.0',
-                'goal_topic:=relative'):
+                'goal_topic:=relative', 'precise_region:=0.0025', 'precise_region:=-0.001'):
         with pytest.raises(ParameterError, match=bad.split(':=')[0]):
             fov_node(f'model_path:={model_path}', bad)
 
