@@ -323,6 +323,14 @@ def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
     name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
                          shape_redness='target').name
     assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}_redtarget.npz'
+    # the commands' defaults: touched grasps (the same files as the IK ones on the ideal robot), a precise region
+    name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
+                         shape_redness='target', second_solution='executed', grasp_height='touch',
+                         precise_region=0.001).name
+    assert name == (f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}_p0.001'
+                    f'_redtarget_second-executed_touch.npz')
+    assert patterns_path('train', 0, 10, robot_seed='ideal', grasp_height='touch').name == \
+        'grasp_patterns_train_s0_n10_fast_fixed.npz'
 
 
 @pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])
@@ -340,6 +348,15 @@ def test_bad_foveation_model_is_one_line_and_exit_2(tmp_path, monkeypatch, capsy
         assert len(err.splitlines()) == 1 and err.startswith(command + ': ') and str(path) in err
         assert 'train_foveation --output' in err
     assert not list(tmp_path.glob('grasp_patterns*'))   # nothing collected
+
+
+@pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])
+def test_a_precise_region_not_inside_the_centre_region_is_refused(capsys, command):
+    import importlib
+    module = {'collect_grasp': 'grasp_collection', 'train_grasp': 'grasp_training', 'eval_grasp': 'grasp_evaluation'}[command]
+    with pytest.raises(SystemExit) as exc:
+        importlib.import_module(f'eyehand_experiments.{module}').main(['--precise-region', '0.0025'])
+    assert exc.value.code == 2 and 'must be smaller than --foveation-region' in capsys.readouterr().err
 
 
 def test_bad_robot_seed_is_refused(capsys):

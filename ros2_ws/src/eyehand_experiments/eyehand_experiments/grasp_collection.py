@@ -644,6 +644,13 @@ def add_gaze_arguments(parser):
                              "each IK branch) or 'ik' (the IK posture at the nominal grasp height, the paper)")
 
 
+def check_gaze_arguments(parser, args):
+    """parser.error when --precise-region is not smaller than --foveation-region."""
+    if args.precise_region is not None and args.precise_region >= args.foveation_region:
+        parser.error(f'--precise-region ({args.precise_region:g}) must be smaller than --foveation-region '
+                     f'({args.foveation_region:g}), or none')
+
+
 def region_arg(text):
     try:
         value = float(text)
@@ -676,6 +683,7 @@ def main(argv=None):
     add_gaze_arguments(parser)
     parser.add_argument('--output', default=None, help='npz file (default under data/, $EYEHAND_DATA_DIR overrides)')
     args = parser.parse_args(argv)
+    check_gaze_arguments(parser, args)
     n = args.patterns or (PAPER_PATTERNS if args.split == 'train' else PAPER_TEST_PATTERNS)
     camera = resolve_camera(args.camera, args.gaze)
     try:

@@ -38,9 +38,9 @@ from eyehand_sim import robot_model as rm
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from eyehand_grasp.fixation import GAZE_INPUTS, with_gaze_input
 from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS,
-                               SECOND_SOLUTION,
-                               SHAPE_REDNESS, add_gaze_arguments, foveation_model_path, load_foveation_model,
-                               parse_robot, patterns, resolve_camera, resolve_grasp_height)
+                               SECOND_SOLUTION, SHAPE_REDNESS, add_gaze_arguments, check_gaze_arguments,
+                               foveation_model_path, load_foveation_model, parse_robot, patterns, resolve_camera,
+                               resolve_grasp_height)
 from .graspability import GraspabilityModel, orientation_error
 from eyehand_grasp.model import EyeArmModel, angles_to_postures, pattern_variables
 
@@ -296,6 +296,7 @@ def main(argv=None):
     parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
     parser.add_argument('--json', default=None, help='write the report here (atomically)')
     args = parser.parse_args(argv)
+    check_gaze_arguments(parser, args)
     args.gaze_input = resolve_gaze_input(args.gaze_input, args.gaze)
     if args.gaze_input != 'reported' and args.gaze != 'learned':
         parser.error(f'--gaze-input {args.gaze_input} needs --gaze learned (only the foveation leaves an offset)')

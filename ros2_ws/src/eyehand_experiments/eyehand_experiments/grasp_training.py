@@ -17,8 +17,8 @@ import time
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .grasp_collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, foveation_model_path,
-                               load_foveation_model, load_patterns, patterns, resolve_camera)
+from .grasp_collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, check_gaze_arguments,
+                               foveation_model_path, load_foveation_model, load_patterns, patterns, resolve_camera)
 from .grasp_evaluation import UNITS, add_gaze_input_argument, add_shape_values_argument, resolve_gaze_input
 from eyehand_grasp.fixation import with_gaze_input
 from eyehand_grasp.model import EyeArmModel
@@ -53,6 +53,7 @@ def main(argv=None):
     parser.add_argument('--output', '--model', dest='model', default=None,
                         help=f'output model file (default {default_model_path()})')
     args = parser.parse_args(argv)
+    check_gaze_arguments(parser, args)
     if not args.data:
         args.gaze_input = resolve_gaze_input(args.gaze_input, args.gaze)
         if args.gaze_input != 'reported' and args.gaze != 'learned':
