@@ -115,8 +115,9 @@ SECOND_SOLUTIONS = ('stored', 'executed')
 SECOND_SOLUTION = 'stored'    # the paper: the second IK solution stored with the first one's view, not executed
 GRASP_HEIGHTS = ('touch', 'ik')
 GRASP_HEIGHT = 'ik'           # the paper: the IK posture at the nominal grasp height
-TOUCH_RANGE = 0.01            # m: the guarded descent starts this far above the nominal grasp height, gives up as far below
-TOUCH_STEP = 0.001            # m: its steps down
+TOUCH_START = 0.005           # m: the guarded descent starts this far above the nominal grasp height (or lower, within
+TOUCH_STEP = 0.001            #    reach, in its steps down of this), gives up TOUCH_RANGE below it
+TOUCH_RANGE = 0.01
 TOUCH_RESOLUTION = 1e-4       # m: it stops where the held brick touches the table within this
 ARM_HOME = np.array(config.ARM_HOME, dtype=float)
 BRICK_CENTRE_Z = config.BRICK_SIZE[2] / 2
@@ -291,18 +292,22 @@ class PatternCollector:
 
     def touch_down(self, x, y, yaw, branch):
         """The guarded descent of IK ``branch`` to the grasp at (x, y, yaw): the arm, holding the brick, lowers it
-        along nominal IK postures in steps of TOUCH_STEP from TOUCH_RANGE above the nominal grasp height until
-        the gripper's touch sensor (``World.held_brick_touches_table``) reports the table, then halves the last
-        step to TOUCH_RESOLUTION. (nominal height, (pre-grasp, grasp)) of the lowest posture tried that does not
-        touch, or None when the brick touches already at the top, not even TOUCH_RANGE below, or the branch
-        leaves the joint limits before it touches."""
+        along nominal IK postures in steps of TOUCH_STEP from TOUCH_START above the nominal grasp height (the
+        highest step the branch reaches, pre-grasp included, down to the nominal height) until the gripper's
+        touch sensor (``World.held_brick_touches_table``) reports the table, then halves the last step to
+        TOUCH_RESOLUTION. (nominal height, (pre-grasp, grasp)) of the lowest posture tried that does not touch,
+        or None when the brick touches already at the start, not even TOUCH_RANGE below, or the branch leaves
+        the joint limits before it touches."""
         def at(height):
             return postures_for((x, y, height), yaw).get(branch)
 
         def touches(found):
             return self.world.held_brick_touches_table(found[1])
-        high = config.BRICK_GRASP_Z + TOUCH_RANGE
-        above = at(high)
+        for step in range(int(round(TOUCH_START / TOUCH_STEP)), -1, -1):
+            high = config.BRICK_GRASP_Z + step * TOUCH_STEP
+            above = at(high)
+            if above is not None:
+                break
         if above is None or touches(above):
             return None
         while True:
