@@ -243,13 +243,11 @@ class PatternCollector:
         if second_solution not in SECOND_SOLUTIONS:
             raise ValueError(f'second_solution must be one of {SECOND_SOLUTIONS}, got {second_solution!r}')
         self.second_solution = second_solution
-        if grasp_height not in GRASP_HEIGHTS:
-            raise ValueError(f'grasp_height must be one of {GRASP_HEIGHTS}, got {grasp_height!r}')
-        self.grasp_height = grasp_height
         self.head = StereoHead(*self.image_size)
         self.fixed_gaze = self.head.gaze_at(FIXED_GAZE_POINT)[:2]
         robot = getattr(world, 'robot', None)
         self.ideal = robot is None or robot.is_ideal
+        self.grasp_height = resolve_grasp_height(grasp_height, robot)
         self.learned = None
         if gaze == 'learned':
             if foveation_controller is None:
@@ -331,9 +329,9 @@ class PatternCollector:
 
     def grasp_for(self, options, branch, x, y, yaw):
         """(nominal height, (pre-grasp, grasp)) of an IK branch to execute: the IK posture at the nominal grasp
-        height (``grasp_height`` 'ik', the paper; also 'touch' on the ideal robot, where the held brick touches
-        the table exactly there) or where the guarded descent touches ('touch'); None when it found no touch."""
-        if self.grasp_height == 'ik' or self.ideal:
+        height (``grasp_height`` 'ik', the paper; :func:`resolve_grasp_height` makes it so on the ideal robot)
+        or where the guarded descent touches ('touch'); None when it found no touch."""
+        if self.grasp_height == 'ik':
             return config.BRICK_GRASP_Z, options[branch]
         return self.touch_down(x, y, yaw, branch)
 
