@@ -6,10 +6,20 @@ process) kept its rate within 20% of the sim's 50 Hz with no gap of 50 ms or mor
 node the case is aimed at logged an error for it (a clamped command: an error or a warning), under a flood
 far fewer lines than messages; every new log line is bounded (no 1 MB echo, no 309-digit number) and no
 traceback; and a foveation goal 'red' sent afterwards succeeds. A node that died is restarted before the
-next case, so one crash fails its own case only. A case whose only failures are the /joint_states rate or
-gap is run again, up to TIMING_ATTEMPTS times in all: a node that stalls on the input stalls every time, a
-machine that descheduled the sim for a moment (345 ms in one CI run of the baseline, with nothing sent) does
-not; the table notes the failed attempts. The last test runs a full combined trial.
+next case, so one crash fails its own case only.
+
+Timing on a shared machine. The host takes this machine's CPUs away now and then (/proc/stat's steal time:
+5% here with the machine idle, 20% with both cores busy, 39-49% in stretches of minutes on one afternoon;
+CI saw gaps of 55-118 ms in all 3 attempts of 4 cases, physics steps of 13-17 ms, not 1, at SCHED_FIFO).
+No software in the machine keeps 50 ms then. So a stall probe runs on each CPU (tests/stall_probe.py, at
+SCHED_FIFO above the physics thread, so nothing in the graph holds it up) and shows when the host had that
+CPU; the time of a gap during which some CPU was gone is taken off it, and the rest ('own ms' in the table)
+is held to the 50 ms bound. A node that stalls physics by itself does not stall the probes. A case whose
+only failures are the /joint_states rate or gap runs again, TIMING_ATTEMPTS times in all (a node that stalls
+on an input stalls every time); the table notes the failed attempts. When the host took MAX_STEAL (10%) or
+more of a CPU's time during the last of them as well, its timing is not judged, and the row says so: in a
+run with 22-47% taken from the busier CPU, the probes' stalls left 54-82 ms of five cases' gaps in all 3
+attempts, and sim time ran at 0.72-0.79 x wall in two of them. The last test runs a full combined trial.
 The summary table is written at the end of the module (and to fault_catalogue.txt in the log folder).
 """
 import os
@@ -23,6 +33,7 @@ from pathlib import Path
 import pytest
 
 from fault_client import CASES, FAULT_FRAME, FLOOD
+from stall_probe import STALL_S, machine_stall, steal_s
 
 pytestmark = [pytest.mark.catalogue, pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(900)]
 
@@ -36,6 +47,7 @@ FLOOD_MAX_LINES = FLOOD // 20
 SETTLE_S = 1.0               # after the client's last message was acknowledged, before the checks
 GOAL_TIMEOUT_S = 40.0
 TIMING_ATTEMPTS = 3
+MAX_STEAL = 0.1              # of a CPU's time taken by the host during a case: beyond it timing is not judged
 LEVEL = re.compile(r'^\[(ERROR|WARN|FATAL)\]')
 
 
@@ -59,15 +71,14 @@ class JointStateMonitor:
             self.times.append(float(t))
 
     def window(self, t0, t1):
-        """(rate Hz, longest gap s) of the publications in [t0, t1], the edges counted as gaps too (once
+        """(rate Hz, the gaps (a, b)) of the publications in [t0, t1], the edges counted as gaps too (once
         one published after t1 has arrived, or 5 s later)."""
         end = time.monotonic() + 5.0
         while not (self.times and self.times[-1] >= t1) and time.monotonic() < end:
             time.sleep(0.01)
         ts = [t for t in list(self.times) if t0 <= t <= t1]
         edges = [t0] + ts + [t1]
-        gap = max(b - a for a, b in zip(edges[:-1], edges[1:]))
-        return len(ts) / (t1 - t0), gap
+        return len(ts) / (t1 - t0), list(zip(edges[:-1], edges[1:]))
 
     def explain(self, t0, t1):
         """What a wrong rate in [t0, t1] was made of: sim time per wall second, and repeats of a sequence
@@ -105,9 +116,55 @@ class JointStateMonitor:
         self.thread.join(5)
 
 
+class StallProbes:
+    """The stall probe of each CPU this process may run on (tests/stall_probe.py, a process each)."""
+
+    def __init__(self):
+        self.stalls = []   # (cpu, start, end), time.monotonic()
+        self.processes = []
+        schedulers = set()
+        for cpu in sorted(os.sched_getaffinity(0)):
+            p = subprocess.Popen([sys.executable, str(HERE / 'stall_probe.py'), str(cpu)], stdin=subprocess.PIPE,
+                                 stdout=subprocess.PIPE, text=True, start_new_session=True)
+            self.processes.append(p)
+            words = p.stdout.readline().split()
+            if not words or words[0] != 'READY':
+                raise RuntimeError(f'stall probe of CPU {cpu} did not start (exit code {p.poll()})')
+            schedulers.add(words[1])
+            threading.Thread(target=self.read, args=(p,), daemon=True).start()
+        # at the normal scheduler the graph's own load stalls a probe too: then its stalls excuse nothing
+        self.fifo = schedulers == {'fifo'}
+
+    def read(self, process):
+        for line in process.stdout:
+            cpu, start, end = line.split()
+            self.stalls.append((int(cpu), float(start), float(end)))
+
+    def own_gap(self, gaps):
+        """(s, the gap (a, b), s of it the machine took a CPU away) of the gap longest once the machine's
+        stalls are taken off."""
+        stalls, best = list(self.stalls), None
+        for a, b in gaps:
+            stall = machine_stall(stalls, a, b) if self.fifo else 0.0
+            if best is None or b - a - stall > best[0]:
+                best = (b - a - stall, (a, b), stall)
+        return best
+
+    def close(self):
+        for p in self.processes:
+            p.stdin.close()
+        for p in self.processes:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
 class Catalogue:
-    def __init__(self, graph, driver, monitor, client, log_dir, scene):
+    def __init__(self, graph, driver, monitor, probes, client, log_dir, scene):
         self.graph, self.driver, self.monitor, self.client = graph, driver, monitor, client
+        self.probes = probes
         self.log_dir, self.scene = log_dir, scene
         self.results = []
         self.pending_grasp = None   # len(driver.grasps) when a successful goal may have started a grasp
@@ -212,8 +269,35 @@ class Catalogue:
             if not row['failures'] or not all(f.startswith('/joint_states') for f in row['failures']):
                 break
         row['notes'] += [f'attempt {i + 1}: ' + '; '.join(r['failures']) for i, r in enumerate(attempts[:-1])]
+        if row['failures'] and all(f.startswith('/joint_states') for f in row['failures']) \
+                and row['steal'] >= MAX_STEAL:
+            row['notes'].append(f'timing not judged: the host took {100 * row["steal"]:.0f}% of a CPU\'s time during '
+                                'the last attempt (' + '; '.join(row['failures']) + ')')
+            row['failures'] = []
         self.results.append(row)
         return row
+
+    def timing(self, t0, t1, steal0):
+        """(failures, notes, rate Hz, longest gap s, own gap s, the largest share of a CPU's time the host took)
+        of /joint_states in [t0, t1]: its rate within
+        RATE_TOLERANCE, and its longest gap, less the time the machine took a CPU away in it, under
+        MAX_GAP_S."""
+        failures, notes = [], []
+        steal1 = steal_s()
+        stolen = {c: steal1[c] - steal0[c] for c in sorted(steal1) if c in steal0}
+        steal = ', '.join(f'CPU {c} {s * 1e3:.0f} ms' for c, s in stolen.items())
+        rate, gaps = self.monitor.window(t0, t1)
+        gap = max(b - a for a, b in gaps)
+        own, (a, b), stall = self.probes.own_gap(gaps)
+        if abs(rate - JOINT_STATE_HZ) > RATE_TOLERANCE * JOINT_STATE_HZ:
+            failures.append(f'/joint_states at {rate:.1f} Hz ({self.monitor.explain(t0, t1)})')
+        machine = f'{stall * 1e3:.0f} ms of it the machine\'s' if stall else 'no machine stall in it'
+        if own >= MAX_GAP_S:
+            failures.append(f'/joint_states gap {(b - a) * 1e3:.0f} ms, {machine} '
+                            f'({self.monitor.explain(t0, t1)}; steal time in {t1 - t0:.1f} s: {steal or "unknown"})')
+        elif gap >= MAX_GAP_S:
+            notes.append(f'/joint_states gap {(b - a) * 1e3:.0f} ms, {machine}')
+        return failures, notes, rate, gap, own, max(stolen.values(), default=0.0) / (t1 - t0)
 
     def attempt(self, name):
         from eyehand_experiments.combined import NODES
@@ -222,6 +306,7 @@ class Catalogue:
         notes = self.prepare()
         readers = len(_subscribers(case.topic))
         offsets = {n: self.log_size(n) for n in NODES}
+        steal0 = steal_s()
         t0 = time.monotonic()
         self.send(name, readers)
         pending = self.goal() if case.during_goal else None
@@ -232,14 +317,12 @@ class Catalogue:
             failures.append('not every reader acknowledged the messages within 20 s')
         time.sleep(SETTLE_S)
         t1 = time.monotonic()
-        rate, gap = self.monitor.window(t0, t1)
+        timing_failures, timing_notes, rate, gap, own, steal = self.timing(t0, t1, steal0)
+        failures += timing_failures
+        notes += timing_notes
         dead = [n for n in NODES if self.graph.procs[n].poll() is not None]
         if dead:
             failures.append('died: ' + ', '.join(f'{n} (exit {self.graph.procs[n].returncode})' for n in dead))
-        if abs(rate - JOINT_STATE_HZ) > RATE_TOLERANCE * JOINT_STATE_HZ:
-            failures.append(f'/joint_states at {rate:.1f} Hz ({self.monitor.explain(t0, t1)})')
-        if gap >= MAX_GAP_S:
-            failures.append(f'/joint_states gap {gap * 1e3:.0f} ms ({self.monitor.explain(t0, t1)})')
         logged = {}
         for n in NODES:
             lines = self.new_lines(n, offsets[n])
@@ -275,6 +358,7 @@ class Catalogue:
         else:
             failures.append('goal red: not sent (a node died)')
         row = {'case': name, 'topic': case.topic, 'messages': case.count, 'rate_hz': rate, 'gap_ms': gap * 1e3,
+               'own_gap_ms': own * 1e3, 'steal': steal,
                'logged': {n: logged[n] for n in case.nodes}, 'alive': not dead, 'goal': goal_ok,
                'failures': failures, 'notes': notes}
         return row
@@ -292,7 +376,7 @@ def _subscribers(topic):
 
 
 def summary_table(results):
-    lines = [f'{"case":<36} {"topic":<34} {"msgs":>6} {"Hz":>5} {"gap ms":>6} {"errors/warnings":<26} '
+    lines = [f'{"case":<36} {"topic":<34} {"msgs":>6} {"Hz":>5} {"gap ms":>6} {"own ms":>6} {"steal":>5} {"errors/warnings":<26} '
              f'{"alive":>5} {"goal":>4}  verdict']
     for r in results:
         logged = ' '.join(f'{n.split("_")[0]}:{e}/{w}' for n, (e, w) in r['logged'].items())
@@ -300,7 +384,7 @@ def summary_table(results):
         if r['notes']:
             verdict += ' (' + '; '.join(r['notes']) + ')'
         lines.append(f'{r["case"]:<36} {r["topic"]:<34} {r["messages"]:>6} {r["rate_hz"]:>5.1f} {r["gap_ms"]:>6.0f} '
-                     f'{logged:<26} {"yes" if r["alive"] else "NO":>5} {"ok" if r["goal"] else "NO":>4}  {verdict}')
+                     f'{r["own_gap_ms"]:>6.0f} {100 * r["steal"]:>4.0f}% {logged:<26} {"yes" if r["alive"] else "NO":>5} {"ok" if r["goal"] else "NO":>4}  {verdict}')
     failed = sum(1 for r in results if r['failures'])
     lines.append(f'{len(results)} cases, {len(results) - failed} passed, {failed} failed')
     return '\n'.join(lines)
@@ -314,10 +398,11 @@ def catalogue(ros, models, tmp_path_factory, request):
     fov_path, grasp_path = models
     env = dict(os.environ, PYTHONUNBUFFERED='1')   # the session's ROS_DOMAIN_ID (conftest)
     graph = GraphProcesses(log_dir, fov_path, grasp_path, env=env, robot_seed='ideal').start()
-    monitor = driver = client = None
+    monitor = probes = driver = client = None
     poses, seeds = brick_poses(1, 0)   # the scene of test_graph_e2e's trial, which fixates and grasps
     try:
         monitor = JointStateMonitor(env)
+        probes = StallProbes()
         driver = TrialDriver(liveness=graph.check)
         driver.wait_for_graph(120)
         # the client sends with sim_node's 16 MiB shared-memory segment: from Fast DDS's default 512 KiB a
@@ -329,7 +414,7 @@ def catalogue(ros, models, tmp_path_factory, request):
                                   stdout=subprocess.PIPE, stderr=open(log_dir / 'fault_client.log', 'w'),
                                   text=True, env=client_env, start_new_session=True)
         assert client.stdout.readline().strip() == 'READY'
-        cat = Catalogue(graph, driver, monitor, client, log_dir, (int(seeds[0]), poses[0]))
+        cat = Catalogue(graph, driver, monitor, probes, client, log_dir, (int(seeds[0]), poses[0]))
         yield cat
     finally:
         if client is not None and client.poll() is None:
@@ -343,8 +428,15 @@ def catalogue(ros, models, tmp_path_factory, request):
             driver.destroy()
         if monitor is not None:
             monitor.close()
+        if probes is not None:
+            probes.close()
         codes = graph.stop()
         text = summary_table(cat.results) if 'cat' in locals() else 'no case ran'
+        if probes is not None:
+            scheduler = 'SCHED_FIFO' if probes.fifo else 'the normal scheduler: their stalls excused nothing'
+            spans = [e - s for _, s, e in probes.stalls]
+            text += (f'\nstall probes at {scheduler}: {len(spans)} stalls of {STALL_S * 1e3:g} ms or more, '
+                     f'{sum(spans):.1f} s in all, the longest {max(spans, default=0.0) * 1e3:.0f} ms')
         (log_dir / 'fault_catalogue.txt').write_text(text + f'\nexit codes at the end: {codes}\n')
         capture = request.config.pluginmanager.get_plugin('capturemanager')
         with capture.global_and_fixture_disabled():
