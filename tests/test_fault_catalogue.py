@@ -278,10 +278,9 @@ class Catalogue:
         return row
 
     def timing(self, t0, t1, steal0):
-        """(failures, notes, rate Hz, longest gap s, own gap s, the largest share of a CPU's time the host took)
-        of /joint_states in [t0, t1]: its rate within
-        RATE_TOLERANCE, and its longest gap, less the time the machine took a CPU away in it, under
-        MAX_GAP_S."""
+        """(failures, notes, rate Hz, longest gap s, own gap s, the largest share of a CPU's time the host
+        took) of /joint_states in [t0, t1]: its rate within RATE_TOLERANCE, and each gap, less the time the
+        machine took a CPU away in it, under MAX_GAP_S."""
         failures, notes = [], []
         steal1 = steal_s()
         stolen = {c: steal1[c] - steal0[c] for c in sorted(steal1) if c in steal0}
@@ -296,7 +295,9 @@ class Catalogue:
             failures.append(f'/joint_states gap {(b - a) * 1e3:.0f} ms, {machine} '
                             f'({self.monitor.explain(t0, t1)}; steal time in {t1 - t0:.1f} s: {steal or "unknown"})')
         elif gap >= MAX_GAP_S:
-            notes.append(f'/joint_states gap {(b - a) * 1e3:.0f} ms, {machine}')
+            a, b = max(gaps, key=lambda g: g[1] - g[0])
+            stall = machine_stall(list(self.probes.stalls), a, b) if self.probes.fifo else 0.0
+            notes.append(f'/joint_states gap {gap * 1e3:.0f} ms, {stall * 1e3:.0f} ms of it the machine\'s')
         return failures, notes, rate, gap, own, max(stolen.values(), default=0.0) / (t1 - t0)
 
     def attempt(self, name):
