@@ -10,7 +10,7 @@ next case, so one crash fails its own case only.
 
 Timing on a shared machine. The host takes this machine's CPUs away now and then (/proc/stat's steal time:
 5% here with the machine idle, 20% with both cores busy, 39-49% in stretches of minutes on one afternoon;
-CI saw gaps of 55-118 ms in all 3 attempts of 4 cases, physics steps of 13-17 ms, not 1, at SCHED_FIFO).
+CI saw gaps of 54-118 ms in all 3 attempts of 4 cases, physics steps of 13-17 ms, not 1, at SCHED_FIFO).
 No software in the machine keeps 50 ms then. So a stall probe runs on each CPU (tests/stall_probe.py, at
 SCHED_FIFO above the physics thread, so nothing in the graph holds it up) and shows when the host had that
 CPU; the time of a gap during which some CPU was gone is taken off it, and the rest ('own ms' in the table)
