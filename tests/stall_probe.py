@@ -8,7 +8,7 @@ No process of the graph can keep it from running: normal-priority work never pre
 thread that runs long or waits on a lock sits below it. What does stop it is the machine itself: the
 hypervisor taking the virtual CPU away (steal time), or the kernel. The fault catalogue uses its stalls to
 tell a /joint_states gap the graph made from one the machine made (CI once saw physics steps of 13-17 ms,
-not 1, with sim_node's physics thread at SCHED_FIFO, and gaps of 55-118 ms in every attempt of 4 cases).
+not 1, with sim_node's physics thread at SCHED_FIFO, and gaps of 54-118 ms in every attempt of 4 cases).
 
     python tests/stall_probe.py <cpu>      (prints READY <scheduler>; ends at EOF on stdin)
 """
