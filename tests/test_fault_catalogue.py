@@ -140,15 +140,13 @@ class StallProbes:
             cpu, start, end = line.split()
             self.stalls.append((int(cpu), float(start), float(end)))
 
-    def own_gap(self, gaps):
-        """(s, the gap (a, b), s of it the machine took a CPU away) of the gap longest once the machine's
-        stalls are taken off."""
-        stalls, best = list(self.stalls), None
-        for a, b in gaps:
-            stall = machine_stall(stalls, a, b) if self.fifo else 0.0
-            if best is None or b - a - stall > best[0]:
-                best = (b - a - stall, (a, b), stall)
-        return best
+    def machine_stalls(self, gaps):
+        """Seconds of each gap (a, b) the machine took a CPU away (none at the normal scheduler)."""
+        if not self.fifo or not gaps:
+            return [0.0] * len(gaps)
+        t0, t1 = gaps[0][0], gaps[-1][1]
+        stalls = [st for st in list(self.stalls) if st[2] > t0 and st[1] < t1]
+        return [machine_stall(stalls, a, b) for a, b in gaps]
 
     def close(self):
         for p in self.processes:
@@ -286,18 +284,18 @@ class Catalogue:
         stolen = {c: steal1[c] - steal0[c] for c in sorted(steal1) if c in steal0}
         steal = ', '.join(f'CPU {c} {s * 1e3:.0f} ms' for c, s in stolen.items())
         rate, gaps = self.monitor.window(t0, t1)
-        gap = max(b - a for a, b in gaps)
-        own, (a, b), stall = self.probes.own_gap(gaps)
+        rows = [(b - a, m) for (a, b), m in zip(gaps, self.probes.machine_stalls(gaps))]
+        gap, gap_stall = max(rows)
+        own, stall = max(rows, key=lambda r: r[0] - r[1])
+        own -= stall
         if abs(rate - JOINT_STATE_HZ) > RATE_TOLERANCE * JOINT_STATE_HZ:
             failures.append(f'/joint_states at {rate:.1f} Hz ({self.monitor.explain(t0, t1)})')
-        machine = f'{stall * 1e3:.0f} ms of it the machine\'s' if stall else 'no machine stall in it'
         if own >= MAX_GAP_S:
-            failures.append(f'/joint_states gap {(b - a) * 1e3:.0f} ms, {machine} '
+            machine = f'{stall * 1e3:.0f} ms of it the machine\'s' if stall else 'no machine stall in it'
+            failures.append(f'/joint_states gap {(own + stall) * 1e3:.0f} ms, {machine} '
                             f'({self.monitor.explain(t0, t1)}; steal time in {t1 - t0:.1f} s: {steal or "unknown"})')
         elif gap >= MAX_GAP_S:
-            a, b = max(gaps, key=lambda g: g[1] - g[0])
-            stall = machine_stall(list(self.probes.stalls), a, b) if self.probes.fifo else 0.0
-            notes.append(f'/joint_states gap {gap * 1e3:.0f} ms, {stall * 1e3:.0f} ms of it the machine\'s')
+            notes.append(f'/joint_states gap {gap * 1e3:.0f} ms, {gap_stall * 1e3:.0f} ms of it the machine\'s')
         return failures, notes, rate, gap, own, max(stolen.values(), default=0.0) / (t1 - t0)
 
     def attempt(self, name):
