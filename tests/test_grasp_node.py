@@ -511,3 +511,32 @@ def test_the_target_colour_chooses_the_shape_features_colour_gate(scene):
     d.feed(gn.LEFT_IMAGE, left_image(d.t, green))
     assert d.step.attempt['recall_distance'] != pytest.approx(plans['red'].recall_distance, rel=1e-3)
     assert not model.shape_of(green, 'red').any()
+
+
+def test_a_result_before_the_first_arm_joint_state_waits_for_one(scene):
+    """Just after start-up the foveation can end before sim_node's joint states reach the node."""
+    d = Driver(gn.GraspSequence(scene['model']))
+    assert d.feed(gn.FOVEATION_RESULT, foveation_result(0.0, scene['pan'], scene['tilt'])) == []
+    assert d.feed(gn.LEFT_IMAGE, left_image(0.05, scene['image'])) == []     # no arm to start from yet
+    assert d.step.phase == 'image'
+    got = d.joints()
+    assert [t for t, _ in got] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+    np.testing.assert_allclose(got[1][1].points[0].positions, got[0][1].pre_grasp_posture)
+
+    # the image after the first joint state, as usual
+    d = Driver(gn.GraspSequence(scene['model']))
+    assert d.feed(gn.FOVEATION_RESULT, foveation_result(0.0, scene['pan'], scene['tilt'])) == []
+    assert d.joints() == []
+    assert [t for t, _ in d.feed(gn.LEFT_IMAGE, left_image(d.t, scene['image']))] == [gn.GRASP_PLAN, gn.ARM_TRAJECTORY]
+
+    # joint states that never name the arm end the wait on the image timeout, saying what is missing
+    d = Driver(gn.GraspSequence(scene['model'], image_timeout_s=0.5))
+    d.feed(gn.FOVEATION_RESULT, foveation_result(0.0, scene['pan'], scene['tilt']))
+    d.feed(gn.LEFT_IMAGE, left_image(0.05, scene['image']))
+    head_only = JointState(header=_header(0.1), name=[config.PAN_JOINT, config.TILT_JOINT], position=[0.0, 0.5])
+    got = []
+    for k in range(1, 10):
+        head_only.header = _header(0.1 * k)
+        got += d.feed(gn.JOINT_STATES, head_only)
+    assert [t for t, _ in got] == [gn.GRASP_RESULT]
+    assert got[0][1].outcome == 'rejected' and 'no arm joint state' in got[0][1].reason

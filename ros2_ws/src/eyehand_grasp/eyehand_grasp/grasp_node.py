@@ -138,7 +138,8 @@ class GraspSequence:
 
     ``step(topic, msg, t_ns)`` returns the ``(topic, message)`` pairs to
     publish. Phases: idle -> image (waiting for the left image after a
-    successful foveation) -> approach (trajectory to the grasp posture sent)
+    successful foveation, and for the first arm joint state when the result
+    came before it) -> approach (trajectory to the grasp posture sent)
     -> close (fingers closing) -> lift (trajectory to the pre-grasp posture
     sent) -> idle, with one GraspResult at the end of every attempt.
 
@@ -329,8 +330,6 @@ class GraspSequence:
             self._model()
         except ModelFileError as exc:
             return self._finish(a, False, 'no_model', str(exc))
-        if self.arm is None:
-            return self._finish(a, False, 'rejected', f'no arm joint state on {JOINT_STATES} yet')
         # the end of the foveation: a model on the controller's fixation estimate takes the target's
         # remaining offset from the centre of the input images and the vergence
         centre = self.model.input_centre or (0.0, 0.0)
@@ -340,8 +339,15 @@ class GraspSequence:
         self.attempt = a
         self.attempts += 1
         self.phase = 'image'
+        if self.arm is None:
+            # just started: sim_node's joint states have not reached us yet; the trajectory starts from them
+            self._log('info', f'foveation result before the first arm joint state on {JOINT_STATES}: waiting for one')
+            return []
+        return self._recall_recent()
+
+    def _recall_recent(self):
         for image in self.recent_images:
-            if _stamp_s(image.header) >= a['after']:
+            if _stamp_s(image.header) >= self.attempt['after']:
                 return self._recall(image)
         return []
 
@@ -356,6 +362,9 @@ class GraspSequence:
             self.recent_images.append(msg)
             return []
         if _stamp_s(msg.header) < self.attempt['after']:
+            return []
+        if self.arm is None:
+            self.recent_images.append(msg)
             return []
         return self._recall(msg)
 
@@ -446,9 +455,14 @@ class GraspSequence:
         waited = self.clock - a['since'] if a.get('since') is not None else 0.0
         if a.get('since') is None:
             a['since'] = self.clock
+        if self.phase == 'image' and self.arm is not None and self.recent_images:
+            recalled = self._recall_recent()     # an image that came before the first arm joint state
+            if recalled:
+                return recalled
         if self.phase == 'image' and waited > self.image_timeout_s:
-            return self._finish(a, False, 'rejected', f'no left image stamped after the foveation result '
-                                                      f'within {self.image_timeout_s:g} s')
+            missing = f'arm joint state on {JOINT_STATES}' if self.arm is None else \
+                'left image stamped after the foveation result'
+            return self._finish(a, False, 'rejected', f'no {missing} within {self.image_timeout_s:g} s')
         if self.phase in ('approach', 'lift') and waited > self.motion_timeout_s:
             return self._finish(a, False, 'timeout', f'the arm controller reported nothing within '
                                                      f'{self.motion_timeout_s:g} s of the {self.phase} trajectory')
