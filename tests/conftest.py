@@ -47,6 +47,6 @@ def models(tmp_path_factory):
     fov = FoveationController(n_hidden=30, epochs=1000, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'])
     fov_path = fov.save(folder / 'foveation_controller.npz')
     data = collect_patterns(GRASP_PATTERNS, seed=5, camera='foveated', progress=False)
-    grasp_path = train(data, units=GRASP_UNITS, components=3, seed=5, ng_steps_per_sample=20,
+    grasp_path = train(data, units=GRASP_UNITS, components=3, min_variance=1e-4, seed=5, ng_steps_per_sample=20,
                        em_max_iter=100).save(folder / 'eye_arm_model.npz')
     return str(fov_path), str(grasp_path)

@@ -14,7 +14,7 @@ from sklearn.exceptions import NotFittedError
 from eyehand_common.io import ModelFileError
 from eyehand_experiments.grasp_collection import collect_patterns
 from eyehand_experiments.grasp_evaluation import evaluate_data, format_table, PAPER
-from eyehand_grasp.model import EyeArmModel
+from eyehand_grasp.model import EyeArmModel, pattern_rows, select_complexity, validation_split
 from eyehand_description import config
 from eyehand_sim.camera_model import StereoHead
 
@@ -152,3 +152,48 @@ def test_a_model_on_the_controllers_fixation_estimate_carries_the_controller(sma
     # a reported-gaze model ignores offsets it does not use
     plain = EyeArmModel(n_units=20, ng_steps_per_sample=5, random_state=0).fit(train)
     assert plain.input_centre is None and np.allclose(plain.gaze(pan, tilt, offsets, vergence), [[pan, tilt]])
+
+
+def test_the_validation_split_holds_out_whole_placements(small_sets):
+    train, _ = small_sets
+    fit, held = validation_split(train, 0.2, random_state=np.random.default_rng(1))
+    place = np.asarray(train['placement'])
+    assert set(place[fit]).isdisjoint(place[held])
+    assert len(fit) + len(held) == len(place) and len(set(place[held])) == round(0.2 * len(set(place)))
+    again = validation_split(train, 0.2, random_state=np.random.default_rng(1))
+    assert np.array_equal(fit, again[0]) and np.array_equal(held, again[1])
+    assert len(pattern_rows(train, held)['grasp_postures']) == len(held)
+
+
+def test_select_complexity_takes_the_likeliest_candidate_on_held_out_placements(small_sets):
+    train, _ = small_sets
+    model = EyeArmModel(n_units=20, ng_steps_per_sample=5, em_max_iter=30, random_state=np.random.default_rng(2))
+    # a variance floor of 1 (each dimension of the scaled patterns has variance 1 over all of them) spreads
+    # every unit over the whole space: the held-out patterns are far less likely than under a floor of 1e-3
+    chosen, table = select_complexity(model, train, {'n_principal': (2, 4), 'min_variance': (1e-3, 1.0)},
+                                      random_state=np.random.default_rng(3))
+    assert chosen['min_variance'] == 1e-3
+    assert len(table) == 4 and not hasattr(model, 'rnn_')
+    floors = {row['min_variance']: [] for row in table}
+    for row in table:
+        floors[row['min_variance']].append(row['validation_log_likelihood'])
+    assert max(floors[1.0]) < min(floors[1e-3]) - 10
+    best = max(table, key=lambda row: row['validation_log_likelihood'])
+    assert chosen == {'n_principal': best['n_principal'], 'min_variance': best['min_variance']}
+    # each entry is the held-out score of the candidate fitted on the other placements
+    fit, held = validation_split(train, random_state=np.random.default_rng(3))
+    again = EyeArmModel(n_units=20, ng_steps_per_sample=5, em_max_iter=30, random_state=np.random.default_rng(2),
+                        **chosen).fit(pattern_rows(train, fit))
+    assert again.score(pattern_rows(train, held)) == pytest.approx(best['validation_log_likelihood'], rel=1e-9)
+
+
+def test_evaluate_data_reports_the_chosen_complexity_and_keeps_a_given_one(small_sets):
+    train, test = small_sets
+    given = evaluate_data(train, test, units=20, components=3, min_variance=1e-4, models=('abstract_rnn',),
+                          progress=False, ng_steps_per_sample=5)['abstract_rnn']
+    assert (given['n_principal'], given['min_variance'], given['complexity_selection']) == (3, 1e-4, [])
+    chosen = evaluate_data(train, test, units=20, components=3, models=('abstract_rnn',), progress=False,
+                           ng_steps_per_sample=5)['abstract_rnn']
+    table = chosen['complexity_selection']
+    assert [row['min_variance'] for row in table] == [1e-4, 1e-3, 3e-3] and {r['n_principal'] for r in table} == {3}
+    assert chosen['min_variance'] == max(table, key=lambda r: r['validation_log_likelihood'])['min_variance']

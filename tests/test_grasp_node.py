@@ -36,7 +36,7 @@ def scene(tmp_path_factory):
 
     data = collect_patterns(60, seed=3, camera='foveated', progress=False)
     path = tmp_path_factory.mktemp('grasp_node') / 'tiny_model.npz'
-    train(data, units=8, components=3, seed=3, ng_steps_per_sample=5, em_max_iter=20).save(path)
+    train(data, units=8, components=3, min_variance=1e-4, seed=3, ng_steps_per_sample=5, em_max_iter=20).save(path)
     with World(num_objects=0) as world:
         world.place_brick(0.05, -0.22, 0.4)
         pan, tilt, _ = StereoHead(*config.IMAGE_SIZE).gaze_at((0.05, -0.22, config.BRICK_SIZE[2] / 2))

@@ -69,7 +69,7 @@ def tiny_model(tmp_path_factory):
 
     data = collect_patterns(60, seed=3, camera='foveated', progress=False)
     path = tmp_path_factory.mktemp('grasp_process') / 'tiny_model.npz'
-    train(data, units=8, components=3, seed=3, ng_steps_per_sample=5, em_max_iter=20).save(path)
+    train(data, units=8, components=3, min_variance=1e-4, seed=3, ng_steps_per_sample=5, em_max_iter=20).save(path)
     return path
 
 

@@ -52,7 +52,7 @@ def tiny_models(tmp_path_factory):
     s = collect_geometric(20000, seed=31, progress=False)
     fov = FoveationController(n_hidden=30, epochs=300, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'])
     data = collect_patterns(60, seed=3, camera='foveated', progress=False)
-    grasp = train(data, units=8, components=3, seed=3, ng_steps_per_sample=5, em_max_iter=20)
+    grasp = train(data, units=8, components=3, min_variance=1e-4, seed=3, ng_steps_per_sample=5, em_max_iter=20)
     return {'foveation': str(fov.save(folder / 'fov.npz')), 'grasp': str(grasp.save(folder / 'arm.npz'))}
 
 

@@ -36,7 +36,7 @@ def grasp_data():
 
 def _grasp_model(data, path, seed):
     from eyehand_experiments.grasp_training import train
-    return str(train(data, units=GRASP_UNITS, components=3, seed=seed, ng_steps_per_sample=10,
+    return str(train(data, units=GRASP_UNITS, components=3, min_variance=1e-4, seed=seed, ng_steps_per_sample=10,
                      em_max_iter=50).save(path))
 
 

@@ -9,7 +9,7 @@ import zlib
 
 import numpy as np
 
-STREAMS = ('train', 'eval', 'test', 'scene', 'refine', 'init', 'robot')
+STREAMS = ('train', 'eval', 'test', 'scene', 'refine', 'init', 'robot', 'validation')
 
 
 def seed_sequence(seed, stream):

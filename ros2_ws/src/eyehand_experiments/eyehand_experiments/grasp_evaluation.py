@@ -42,7 +42,7 @@ from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODES, P
                                foveation_model_path, load_foveation_model, parse_robot, patterns, resolve_camera,
                                resolve_grasp_height)
 from .graspability import GraspabilityModel, orientation_error
-from eyehand_grasp.model import EyeArmModel, angles_to_postures, pattern_variables
+from eyehand_grasp.model import COMPLEXITY_GRID, EyeArmModel, angles_to_postures, pattern_variables, select_complexity
 
 PAPER = {  # the paper's rows (Results): None = not reported
     'abstract_rnn': {'error_x_mm': 3.5, 'error_y_mm': 4.2, 'error_z_mm': 1.6, 'orientation_error_deg': 2.9,
@@ -71,6 +71,47 @@ def add_gaze_input_argument(parser):
                              "fixation (default with --gaze learned: the reported ones plus the foveation "
                              "controller's saccade for the remaining offset, not executed) or the 'reported' ones "
                              "where the foveation ended (the paper's Discussion as written; the analytic gaze's only)")
+
+
+def complexity_grid(components=None, min_variance=None):
+    """select_complexity's candidates: the given values fixed, those left None chosen from COMPLEXITY_GRID."""
+    given = {'n_principal': components, 'min_variance': min_variance}
+    return {k: (v,) if v is not None else COMPLEXITY_GRID[k] for k, v in given.items()}
+
+
+def fit_model(model, data, seed=0, components=None, min_variance=None):
+    """``model`` (an unfitted EyeArmModel) fitted on ``data`` with ``components`` principal directions per unit
+    and the variance floor ``min_variance``; a value left None is chosen by :func:`select_complexity` (held-out
+    placements from ``generator(seed, 'validation')``). The fitted model's ``complexity_selection_`` is the
+    selection's table (empty when both were given)."""
+    grid = complexity_grid(components, min_variance)
+    table = []
+    if any(len(v) > 1 for v in grid.values()):
+        chosen, table = select_complexity(model, data, grid, random_state=generator(seed, 'validation'))
+    else:
+        chosen = {k: v[0] for k, v in grid.items()}
+    model = model.set_params(**chosen).fit(data)
+    model.complexity_selection_ = table
+    return model
+
+
+def format_selection(table):
+    """One line: each candidate's held-out log-likelihood, the chosen one marked."""
+    best = max(table, key=lambda row: row['validation_log_likelihood'])
+    return 'held-out log-likelihood ' + ', '.join(
+        f'{row["n_principal"]}/{row["min_variance"]:g} {row["validation_log_likelihood"]:.1f}'
+        + (' (chosen)' if row is best else '') for row in table) + ' (principal directions/variance floor)'
+
+
+def add_complexity_arguments(parser):
+    """--components, --min-variance (eval_grasp, train_grasp)."""
+    grid = COMPLEXITY_GRID
+    parser.add_argument('--components', type=int, default=None,
+                        help='principal directions per unit (default: chosen by held-out likelihood from '
+                             f'{"/".join(str(v) for v in grid["n_principal"])}; the paper: 3)')
+    parser.add_argument('--min-variance', type=float, default=None,
+                        help='variance floor of the mixture of PPCA (default: chosen by held-out likelihood from '
+                             f'{"/".join(f"{v:g}" for v in grid["min_variance"])}; before the choice: 1e-4)')
 
 
 def resolve_gaze_input(gaze_input, gaze):
@@ -125,11 +166,13 @@ def _timed(fn, *args):
 
 
 def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_TEST_PATTERNS, units=160,
-             components=3, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
+             components=None, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
              foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=False,
              shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION,
-             grasp_height=GRASP_HEIGHT, precise_region=None):
+             grasp_height=GRASP_HEIGHT, precise_region=None, min_variance=None):
+    """eval_grasp's report; ``components`` and ``min_variance`` left None are chosen by held-out likelihood
+    (:func:`fit_model`)."""
     camera = resolve_camera(camera, gaze)
     grasp_height = resolve_grasp_height(grasp_height, robot_seed)
     if gaze == 'learned':
@@ -151,13 +194,18 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
     results = evaluate_data(train, test, train_seed, units, components, gmr_components, mlp_hidden, models,
                             latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs,
                             shape_shares=shape_shares, gaze_input=gaze_input,
-                            fixation_controller=controller if gaze_input == 'controller' else None)
+                            fixation_controller=controller if gaze_input == 'controller' else None,
+                            min_variance=min_variance)
+    if 'abstract_rnn' in results:
+        components = results['abstract_rnn']['n_principal']
+        min_variance = results['abstract_rnn']['min_variance']
     files = {}
     if outputs_prefix is not None and 'abstract_rnn' in results:
         files = {'model_file': outputs_prefix + '_eye_arm_model.npz',
                  'coded_patterns_file': outputs_prefix + '_coded_patterns.npz'}
     return {'train_seed': train_seed, 'test_seed': test_seed, 'patterns': int(len(train['grasp_postures'])),
             'test_patterns': int(len(test['grasp_postures'])), 'units': units, 'components': components,
+            'min_variance': min_variance,
             'mode': mode, 'camera': camera, 'gmr_components': gmr_components, 'mlp_hidden': list(mlp_hidden),
             'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER,
             'gaze': gaze, 'robot_seed': parse_robot(robot_seed).name,
@@ -181,9 +229,11 @@ def learned_info(train, test, foveation_model):
             'skipped': {'train': json.loads(str(train['skipped'])), 'test': json.loads(str(test['skipped']))}}
 
 
-def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_components=32, mlp_hidden=(100,),
-                  models=MODEL_NAMES, latency_queries=50, progress=True, outputs_prefix=None, **model_params):
-    """Fit every model on the ``train`` data dict and score it on ``test``; {name: measures}.
+def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_components=32, mlp_hidden=(100,),
+                  models=MODEL_NAMES, latency_queries=50, progress=True, outputs_prefix=None, min_variance=None,
+                  **model_params):
+    """Fit every model on the ``train`` data dict and score it on ``test``; {name: measures}. The abstract
+    RNN's ``components`` and ``min_variance`` left None are chosen by held-out likelihood on ``train``.
 
     With ``outputs_prefix``, the fitted eye-arm model goes to ``<prefix>_eye_arm_model.npz`` and the coded
     training patterns, test queries and their recalls to ``<prefix>_coded_patterns.npz`` (for eyehand_report's
@@ -192,7 +242,8 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
     results = {}
     steps = tqdm(total=len(models), desc='eval_grasp: fit + recall', unit='model', disable=not progress,
                  file=sys.stderr)
-    model, fit_s = _timed(EyeArmModel(units, components, random_state=rng, **model_params).fit, train)
+    model, fit_s = _timed(fit_model, EyeArmModel(units, random_state=rng, **model_params), train, train_seed,
+                          components, min_variance)
     coder = model.coder_
     offsets = model.offset_inputs
     X = coder.encode(pattern_variables(train, offsets), train['shape'])
@@ -243,7 +294,9 @@ def evaluate_data(train, test, train_seed=0, units=160, components=3, gmr_compon
             save_npz(outputs_prefix + '_coded_patterns.npz', 'coded_patterns', 1, train=X.astype(np.float32),
                      queries=np.asarray(Q, dtype=np.float32), outputs=np.asarray(outputs, dtype=np.float32),
                      units=np.asarray(unit, dtype=np.int32), input_columns=np.asarray(coder.input_columns))
-        extra['abstract_rnn'] = {'units_used_in_test': int(len(np.unique(unit))),
+        extra['abstract_rnn'] = {'n_principal': int(model.n_principal), 'min_variance': float(model.min_variance),
+                                 'complexity_selection': model.complexity_selection_,
+                                 'units_used_in_test': int(len(np.unique(unit))),
                                  'em_iterations': int(model.rnn_.mixture_.n_iter_),
                                  'em_converged': bool(model.rnn_.mixture_.converged_),
                                  'final_log_likelihood': float(model.rnn_.mixture_.log_likelihoods_[-1])}
@@ -282,7 +335,7 @@ def main(argv=None):
     parser.add_argument('--patterns', type=int, default=PAPER_PATTERNS, help='training patterns')
     parser.add_argument('--test-patterns', type=int, default=PAPER_TEST_PATTERNS)
     parser.add_argument('--units', type=int, default=UNITS, help=f'abstract RNN units (default {UNITS}; the paper: 160)')
-    parser.add_argument('--components', type=int, default=3, help='principal components per unit')
+    add_complexity_arguments(parser)
     parser.add_argument('--mode', choices=MODES, default='fast')
     parser.add_argument('--camera', choices=CAMERAS, default=None,
                         help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
@@ -317,7 +370,8 @@ def main(argv=None):
                           offset_inputs=args.offset_inputs, region=args.foveation_region,
                           shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
                           gaze_input=args.gaze_input, second_solution=args.second_solution,
-                          grasp_height=args.grasp_height, precise_region=args.precise_region)
+                          grasp_height=args.grasp_height, precise_region=args.precise_region,
+                          min_variance=args.min_variance)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
@@ -330,6 +384,8 @@ def main(argv=None):
              f'{report["mean_saccades"]:.2f} saccades, failed placements {report["foveation_failures"]}'
              if 'foveation_failures' in report else ''))
     print(format_table(report))
+    if report['models'].get('abstract_rnn', {}).get('complexity_selection'):
+        print('abstract RNN: ' + format_selection(report['models']['abstract_rnn']['complexity_selection']))
     if args.json:
         save_json(args.json, report)
         print(f'wrote {args.json}')

@@ -7,7 +7,10 @@ cached file for (``--seed``, ``--patterns``, ``--mode``, ``--camera``) under
 ``--foveation-model PATH`` select (and collect when missing) the learned-gaze
 patterns of a true robot (:mod:`eyehand_experiments.grasp_collection`);
 ``--offset-inputs`` fits a model that takes the target's remaining image
-offsets as inputs too.
+offsets as inputs too.  ``--components`` and ``--min-variance`` left out are
+chosen by the likelihood of held-out placements' patterns
+(:func:`eyehand_grasp.model.select_complexity`; placements drawn from
+``generator(seed, 'validation')``).
 """
 import argparse
 import os
@@ -19,17 +22,21 @@ from eyehand_common.seeds import generator
 
 from .grasp_collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, check_gaze_arguments,
                                foveation_model_path, load_foveation_model, load_patterns, patterns, resolve_camera)
-from .grasp_evaluation import UNITS, add_gaze_input_argument, add_shape_values_argument, resolve_gaze_input
+from .grasp_evaluation import (UNITS, add_complexity_arguments, add_gaze_input_argument, add_shape_values_argument,
+                              fit_model, format_selection, resolve_gaze_input)
 from eyehand_grasp.fixation import with_gaze_input
 from eyehand_grasp.model import EyeArmModel
 from eyehand_grasp.paths import default_model_path
 
 
-def train(data, units=160, components=3, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False,
-          shape_shares=False, gaze_input='reported', fixation_controller=None):
-    return EyeArmModel(units, components, ng_steps_per_sample=ng_steps_per_sample, em_max_iter=em_max_iter,
-                       offset_inputs=offset_inputs, shape_shares=shape_shares, gaze_input=gaze_input,
-                       fixation_controller=fixation_controller, random_state=generator(seed, 'init')).fit(data)
+def train(data, units=160, components=None, seed=0, ng_steps_per_sample=20, em_max_iter=100, offset_inputs=False,
+          shape_shares=False, gaze_input='reported', fixation_controller=None, min_variance=None):
+    """The eye-arm model of ``data``; ``components`` and ``min_variance`` left None are chosen by held-out
+    likelihood (:func:`fit_model`)."""
+    model = EyeArmModel(units, ng_steps_per_sample=ng_steps_per_sample, em_max_iter=em_max_iter,
+                        offset_inputs=offset_inputs, shape_shares=shape_shares, gaze_input=gaze_input,
+                        fixation_controller=fixation_controller, random_state=generator(seed, 'init'))
+    return fit_model(model, data, seed, components, min_variance)
 
 
 def main(argv=None):
@@ -47,7 +54,7 @@ def main(argv=None):
     add_shape_values_argument(parser)
     add_gaze_input_argument(parser)
     parser.add_argument('--units', type=int, default=UNITS, help=f'abstract RNN units (default {UNITS}; the paper: 160)')
-    parser.add_argument('--components', type=int, default=3)
+    add_complexity_arguments(parser)
     parser.add_argument('--ng-steps-per-sample', type=int, default=20, help='Neural Gas steps = this x patterns')
     parser.add_argument('--em-max-iter', type=int, default=100)
     parser.add_argument('--output', '--model', dest='model', default=None,
@@ -101,13 +108,15 @@ def main(argv=None):
         print(f'train_grasp: only {n} patterns, using {units} units', file=sys.stderr)
     start = time.perf_counter()
     model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter,
-                  args.offset_inputs, args.shape_values == 'shares', args.gaze_input, controller)
+                  args.offset_inputs, args.shape_values == 'shares', args.gaze_input, controller, args.min_variance)
     seconds = time.perf_counter() - start
     out = args.model or default_model_path(robot)
     model.save(out)
     mix = model.rnn_.mixture_
-    print(f'{out}: {units} units x {args.components} components from {n} patterns ({path}), gaze input '
-          f'{args.gaze_input}; '
+    if model.complexity_selection_:
+        print(f'train_grasp: {format_selection(model.complexity_selection_)}')
+    print(f'{out}: {units} units x {model.n_principal} components, variance floor {model.min_variance:g}, from {n} '
+          f'patterns ({path}), gaze input {args.gaze_input}; '
           f'fit {seconds:.1f} s, EM {mix.n_iter_} iterations, log-likelihood {mix.log_likelihoods_[-1]:.2f}')
     return 0
 

@@ -20,6 +20,13 @@ x left, y left, x right, y right, input-image px from the centre) is a
 further clamped input, population-coded like pan and tilt; queries then
 need it too (``offsets``).
 
+:func:`select_complexity` chooses the principal directions per unit and the
+variance floor of the mixture (``n_principal``, ``min_variance``) by the
+likelihood of held-out patterns: the patterns of a fifth of the placements
+are kept out, every candidate is fitted on the rest, and the one under which
+the held-out patterns are likeliest is fitted on all of them. The paper
+fixed 3 directions by hand.
+
 Model file: ``eyehand_common.io`` kind ``'abstract_rnn'``, holding the
 coder's ranges and scales, the density model of the RNN and the image
 settings the shape features were computed with (``camera_mode``,
@@ -30,7 +37,8 @@ import json
 import os
 
 import numpy as np
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, clone
+from sklearn.model_selection import GroupShuffleSplit, ParameterGrid
 from sklearn.utils.validation import check_is_fitted
 
 from eyehand_common.io import ModelFileError, load_npz, save_npz
@@ -70,6 +78,44 @@ def pattern_variables(data, offset_inputs=False):
                              "these patterns have none")
         columns.append(data['target_offset'])
     return np.hstack(columns)
+
+
+# the candidates of select_complexity: the paper's 3 directions and more, under three variance floors (of the
+# scaled coded patterns, variance 1 per dimension); directions whose variance is at the floor change nothing
+COMPLEXITY_GRID = {'n_principal': (3, 6, 10), 'min_variance': (1e-4, 1e-3, 3e-3)}
+VALIDATION_SHARE = 0.2
+
+
+def pattern_rows(data, rows):
+    """The patterns ``rows`` of a grasp_patterns data dict: its per-pattern arrays indexed, the rest as they are."""
+    n = len(data['grasp_postures'])
+    return {k: v[rows] if isinstance(v, np.ndarray) and v.ndim and len(v) == n else v for k, v in data.items()}
+
+
+def validation_split(data, share=VALIDATION_SHARE, random_state=None):
+    """(fitting rows, held-out rows) of a grasp_patterns data dict: the patterns of ``share`` of the placements
+    held out, a placement's two solutions on the same side."""
+    n = len(data['grasp_postures'])
+    groups = np.asarray(data['placement']) if 'placement' in data else np.arange(n)
+    seed = None if random_state is None else int(check_random_state(random_state).integers(2 ** 31))
+    return next(GroupShuffleSplit(n_splits=1, test_size=share, random_state=seed).split(np.zeros(n), groups=groups))
+
+
+def select_complexity(model, data, grid=COMPLEXITY_GRID, share=VALIDATION_SHARE, random_state=None):
+    """The parameters of ``grid`` (of an unfitted EyeArmModel ``model``) under which the held-out patterns of
+    :func:`validation_split` are likeliest, and a table of every candidate's held-out mean log-likelihood
+    (list of dicts, the parameters and ``validation_log_likelihood``). Each candidate is a clone of ``model``
+    fitted on the other patterns, with no more units than they are; ``model`` itself is not fitted."""
+    fit_rows, held_rows = validation_split(data, share, random_state)
+    fitting, held_out = pattern_rows(data, fit_rows), pattern_rows(data, held_rows)
+    table = []
+    for params in ParameterGrid(grid):
+        # clone() would give an unfitted copy of the foveation controller: the fitted one goes with every candidate
+        candidate = clone(model).set_params(n_units=min(model.n_units, len(fit_rows)),
+                                            fixation_controller=model.fixation_controller, **params).fit(fitting)
+        table.append({**params, 'validation_log_likelihood': candidate.score(held_out)})
+    best = max(table, key=lambda row: row['validation_log_likelihood'])
+    return {k: best[k] for k in grid}, table
 
 
 class EyeArmModel(BaseEstimator):
@@ -114,6 +160,17 @@ class EyeArmModel(BaseEstimator):
 
     def _check_fitted(self):
         check_is_fitted(self, 'rnn_')
+
+    def score(self, data):
+        """Mean log-likelihood per pattern of a grasp_patterns data dict's coded patterns under the density model
+        (with ``gaze_input='controller'``, its pan/tilt are made the fixation estimate as in :meth:`fit`). A model
+        fitted here: a loaded one holds no mixing weights."""
+        self._check_fitted()
+        check_is_fitted(self.rnn_, 'mixture_')
+        if self.gaze_input == 'controller' and 'reported_pan_tilt' not in data:
+            data = with_gaze_input(data, 'controller', self.fixation_controller_)
+        patterns = self.coder_.encode(pattern_variables(data, self.offset_inputs), data['shape'])
+        return self.rnn_.mixture_.score(patterns)
 
     def query_inputs(self, pan_tilt, shape, offsets=None):
         self._check_fitted()
