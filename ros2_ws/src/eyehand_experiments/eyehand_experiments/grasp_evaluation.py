@@ -9,7 +9,11 @@ the decoded grasp posture is compared with the grasp the test pattern was
 made from: mean absolute error in x and y on the table and z vertical (mm),
 gripper yaw error modulo the brick's 180 deg symmetry (deg), and the share
 of trials the geometric model (:mod:`eyehand_experiments.graspability`) calls
-graspable.  Model fitting draws from ``generator(train_seed, 'init')``.
+graspable.  Model fitting draws from ``generator(train_seed, 'init')``.  The
+abstract RNN's principal directions and variance floor are chosen by the
+likelihood of held-out training placements (``generator(train_seed,
+'validation')``; :func:`fit_model`) unless ``--components`` and
+``--min-variance`` are given; its ``fit_seconds`` include that choice.
 
 ``--gaze learned`` collects train and test patterns with the learned gaze
 (the trained foveation controller foveates the brick; see
