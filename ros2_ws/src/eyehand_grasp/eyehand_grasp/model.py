@@ -140,8 +140,7 @@ class EyeArmModel(BaseEstimator):
         as :func:`~eyehand_grasp.fixation.with_gaze_input` gives them: 'reported_pan_tilt' kept)."""
         if self.gaze_input not in GAZE_INPUTS:
             raise ValueError(f'gaze_input must be one of {GAZE_INPUTS}, got {self.gaze_input!r}')
-        if self.gaze_input == 'controller' and 'reported_pan_tilt' not in data:
-            data = with_gaze_input(data, 'controller', self.fixation_controller)
+        data = self._with_gaze_input(data, self.fixation_controller)
         variables = pattern_variables(data, self.offset_inputs)
         self.coder_ = PatternCoder(n_extra=len(OFFSET_NAMES) if self.offset_inputs else 0,
                                    shape_shares=self.shape_shares).fit(variables, data['shape'])
@@ -167,10 +166,16 @@ class EyeArmModel(BaseEstimator):
         fitted here: a loaded one holds no mixing weights."""
         self._check_fitted()
         check_is_fitted(self.rnn_, 'mixture_')
-        if self.gaze_input == 'controller' and 'reported_pan_tilt' not in data:
-            data = with_gaze_input(data, 'controller', self.fixation_controller_)
+        data = self._with_gaze_input(data, self.fixation_controller_)
         patterns = self.coder_.encode(pattern_variables(data, self.offset_inputs), data['shape'])
         return self.rnn_.mixture_.score(patterns)
+
+    def _with_gaze_input(self, data, controller):
+        """``data`` with the pan/tilt this model learns from: the fixation estimate for ``gaze_input='controller'``
+        unless the patterns hold it already."""
+        if self.gaze_input == 'controller' and 'reported_pan_tilt' not in data:
+            return with_gaze_input(data, 'controller', controller)
+        return data
 
     def query_inputs(self, pan_tilt, shape, offsets=None):
         self._check_fitted()
