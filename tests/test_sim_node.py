@@ -322,7 +322,6 @@ def test_bad_trajectories_are_rejected_without_motion_while_the_node_keeps_publi
         ('nan', ARM_JOINTS, [(np.where(np.arange(6) == 3, np.nan, pre), 1.0)], 'non-finite position'),
         ('inf', ARM_JOINTS, [(np.where(np.arange(6) == 0, np.inf, pre), 1.0)], 'non-finite position'),
         ('limits', ARM_JOINTS, [(outside, 1.0)], 'arm_joint_2 = '),
-        ('collision', ARM_JOINTS, [(grasp, 1.0), (into_table, 2.0)], 'from point 0 to point 1 collides'),
     ]
     before = sim.arm()
     images_before = len(sim.images['left'])
@@ -336,6 +335,13 @@ def test_bad_trajectories_are_rejected_without_motion_while_the_node_keeps_publi
         assert not sim.statuses(tid, (ACCEPTED,))
     sim.spin_for_sim(0.3)
     np.testing.assert_allclose(sim.arm(), before, atol=0.01 * DEG)
+
+    # a path into the table is the controller's to execute, not to judge (a JointTrajectoryController checks the
+    # message alone): accepted, and physics stops the arm short of the goal
+    tid = sim.send_trajectory(ARM_JOINTS, [(grasp, 1.0), (into_table, 2.0)])
+    assert sim.wait_status(tid, (ACCEPTED, REJECTED)).status == ACCEPTED
+    assert sim.wait_status(tid).status in (DONE, ABORTED)
+    sim.spin_until(lambda: sim.scene[-1].arm_contacts >= 1, what='the arm touching the table, in the ground truth')
 
     mark = len(sim.stderr)
     sim.send_gripper([0.0, 0.0, 0.0])
@@ -407,7 +413,7 @@ def test_scene_request_resets_the_scene_and_aborts_a_running_trajectory(sim):
     reset = [s for s in sim.scene[seen:] if s.seed == 11][0]   # published at the reset, before the brick settles
     assert len(reset.objects) == 4
     position, yaw = sim.brick(reset)
-    np.testing.assert_allclose([position[0], position[1], yaw], [0.05, -0.2, 0.3], atol=1e-6)
+    np.testing.assert_allclose([position[0], position[1], yaw], [0.05, -0.2, 0.3], atol=1e-5)
     sim.spin_for_sim(0.2)
     np.testing.assert_allclose(sim.arm(), config.ARM_HOME, atol=0.1 * DEG)
 

@@ -254,16 +254,16 @@ def test_joint_states_never_stall_on_big_valid_or_colliding_trajectories(watcher
         return gap
     _within(bound, '999 points', valid)
 
-    def colliding(attempt):  # the shoulder swept down into the table, 999 points
+    def into_table(attempt):  # the shoulder swept down into the table, 999 points: executed, physics stops it
         down = home.copy()
         down[1] = config.ARM_JOINT_LIMITS[1][1] - 0.01
-        status, gap, took = _send_and_measure(w, _trajectory(3 + 100 * attempt, np.linspace(home, down, 999)),
+        running.append(3 + 100 * attempt)
+        status, gap, took = _send_and_measure(w, _trajectory(running[-1], np.linspace(home, down, 999)),
                                               (REJECTED, ACCEPTED))
-        assert status.status == REJECTED and 'collides' in status.reason, status.reason
-        assert not w.status_of(running[-1], (REJECTED, ArmControllerStatus.ABORTED))   # the running one left be
-        print(f'colliding: rejected after {took:.2f} s')
+        assert status.status == ACCEPTED, status.reason
+        print(f'into the table: accepted after {took:.2f} s')
         return gap
-    _within(bound, 'colliding', colliding)
+    _within(bound, 'into the table', into_table)
 
     def scene(attempt):     # 30 objects built between physics steps (at once they stalled them 25-33 ms, 85 loaded)
         t0, mark = time.time(), len(w.stderr)

@@ -27,7 +27,7 @@ def test_a_seed_always_draws_the_same_robot_and_seeds_differ():
         with pytest.raises(ValueError, match="neither 'ideal' nor a non-negative integer"):
             TrueRobot.parse(bad)
     text = TrueRobot.draw(3).describe()
-    assert text.startswith('robot seed 3') and len(text.splitlines()) == 7
+    assert text.startswith('robot seed 3') and len(text.splitlines()) == 8
     for unit in ('deg', 'px', 'mm', 'left camera', 'right camera', 'backlash', 'arm joint offsets'):
         assert unit in text
     assert 'ideal' in TrueRobot.ideal().describe()
@@ -231,7 +231,7 @@ def test_backlash_ends_each_side_of_the_target_and_the_encoder_reports_the_comma
 
 
 def test_arm_joint_offsets_show_in_the_gripper_pose_but_not_in_the_reported_posture():
-    robot = TrueRobot.draw(1)
+    robot = dataclasses.replace(TrueRobot.draw(1), link_errors=(0.0,) * 4, arm_repeatability_sd=0.0)
     offsets = np.array(robot.arm_offsets)
     with World(seed=0, robot=robot) as world:
         np.testing.assert_allclose(world.arm_joints(), config.ARM_HOME, atol=1e-12)
@@ -270,3 +270,28 @@ def test_the_render_process_renders_the_true_robot_as_the_world_would():
             renderer.close()
     with World(seed=6, num_objects=5) as ideal:
         assert not np.array_equal(images['left'], ideal.render('left'))
+
+
+def test_link_lengths_and_repeatability_move_the_physical_gripper_but_not_the_reported_posture():
+    q = np.array([-1.2, 0.6, 1.1, 0.2, 1.2, 0.3])
+    longer = dataclasses.replace(TrueRobot.draw(1), arm_offsets=(0.0,) * 6, arm_repeatability_sd=0.0,
+                                 link_errors=(0.0, 0.0, 0.0, 0.001))
+    with World(seed=0, robot=longer) as world:
+        world.set_joints(dict(zip(config.ARM_JOINTS, q)))
+        np.testing.assert_allclose(world.arm_joints(), q, atol=1e-12)
+        # 1 mm more from the wrist to the grasp point: the grasp point 1 mm further along the approach axis
+        expected = rm.forward_kinematics(q) @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.001], [0, 0, 0, 1]])
+        np.testing.assert_allclose(world.grasp_pose(), expected, atol=1e-6)
+    sd = math.radians(0.03)
+    shaky = dataclasses.replace(TrueRobot.draw(1), arm_repeatability_sd=sd)
+    offsets = np.array(shaky.arm_offsets)
+    with World(seed=0, robot=shaky) as world:
+        ends = []
+        for k in range(8):
+            world.move_arm(q if k % 2 else q + 0.1, check_collision=False)
+            if k % 2:
+                np.testing.assert_allclose(world.arm_joints(), q, atol=2e-3)    # the encoders: where it was sent
+                ends.append(world._pb(pb.getJointStates, world.arm_id, world._arm_idx))
+        physical = np.array([[s[0] for s in e] for e in ends]) - offsets - q
+        spread = physical.std(axis=0)
+        assert 0.2 * sd < spread.mean() < 3 * sd, np.degrees(spread)   # it settles elsewhere each move

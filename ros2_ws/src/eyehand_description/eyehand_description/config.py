@@ -98,7 +98,7 @@ ARM_HOME = (_d(-90.0), _d(20.0), _d(130.0), 0.0, _d(30.0), 0.0)
 # inner pad face from the grasp frame's y-z plane (half the opening).
 GRIPPER_JOINTS = ('finger_left_joint', 'finger_right_joint')
 FINGER_TRAVEL = (0.0, 0.035)
-GRIPPER_OPEN = 0.030          # 60 mm opening: brick's 24 mm short side with 18 mm margin each side
+GRIPPER_OPEN = 0.020          # 40 mm opening: the brick's 24 mm short side with 8 mm to spare each side (the paper's gripper)
 GRIPPER_CLOSED = 0.0          # commanded when closing; the brick stops the fingers
 GRIPPER_FORCE = 40.0          # N per finger
 # Closed fingers are held this far inside where the brick stopped them. The

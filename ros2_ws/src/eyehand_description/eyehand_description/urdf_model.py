@@ -78,12 +78,14 @@ def _materials(*pairs):
     return '\n'.join(f'  <material name="{n}"><color rgba="{_rgba(c)}"/></material>' for n, c in pairs)
 
 
-def arm_urdf():
-    """The arm: pedestal, 6 revolute joints, two prismatic fingers, grasp frame."""
+def arm_urdf(link_errors=(0.0, 0.0, 0.0, 0.0)):
+    """The arm: pedestal, 6 revolute joints, two prismatic fingers, grasp frame. ``link_errors`` (m: shoulder
+    height, upper arm, forearm, wrist to grasp) make a true arm whose lengths differ from the nominal ones."""
     r = config.ARM_LINK_RADIUS
-    d1, l2, l3 = config.SHOULDER_HEIGHT, config.UPPER_ARM_LENGTH, config.FOREARM_LENGTH
+    e1, e2, e3, e4 = (float(v) for v in link_errors)
+    d1, l2, l3 = config.SHOULDER_HEIGHT + e1, config.UPPER_ARM_LENGTH + e2, config.FOREARM_LENGTH + e3
     roll4, flange = config.WRIST_ROLL_OFFSET, config.WRIST_FLANGE_OFFSET
-    grasp_z = config.WRIST_TO_GRASP - flange            # grasp point in link_6
+    grasp_z = config.WRIST_TO_GRASP + e4 - flange       # grasp point in link_6
     tip_z = grasp_z + config.FINGER_PAD_LENGTH / 2      # fingertips
     finger_z = tip_z - config.FINGER_LENGTH / 2
     palm_top = tip_z - config.FINGER_LENGTH

@@ -47,6 +47,7 @@ from std_msgs.msg import String
 
 from eyehand_common.interfaces import TOPICS, stamp_seconds
 from eyehand_common.node import EyehandNode, StopRequest
+from eyehand_common.provenance import provenance
 from eyehand_common.seeds import generator
 from eyehand_description import config
 from eyehand_foveation.controller import default_model_path as default_foveation_model
@@ -113,12 +114,12 @@ def _stamp_s(header):
 
 # What the driver keeps of a /sim/scene_state (10 Hz of 31 objects each): the whole messages, some hundred
 # Python objects apiece, were the bulk of what it allocated per trial
-SceneSample = collections.namedtuple('SceneSample', 'stamp_s seed brick_z objects request_id')
+SceneSample = collections.namedtuple('SceneSample', 'stamp_s seed brick_z objects request_id arm_contacts')
 
 
 def scene_sample(msg):
     return SceneSample(_stamp_s(msg.header), int(msg.seed), float(msg.brick_pose.position.z), len(msg.objects),
-                       int(msg.request_id))
+                       int(msg.request_id), int(msg.arm_contacts))
 
 
 def _inbox_qos(qos):
@@ -374,6 +375,14 @@ class TrialDriver(EyehandNode):
             return state
         return self.wait(fresh, timeout_s, f'scene {scene_seed} on {SCENE_STATE}')
 
+    def arm_contacts(self, t, timeout_s):
+        """Ground truth: how often the arm touched the brick or the table with the gripper open, in this scene
+        until the first scene state stamped at or after ``t``."""
+        state = self.wait(lambda: next((s for s in self.scenes if s.stamp_s >= t - 1e-9
+                                        and s.request_id == self.request_id), None), timeout_s,
+                          f'arm contacts at sim time {t:.2f} s on {SCENE_STATE}')
+        return state.arm_contacts
+
     def brick_heights(self, t0, t1, timeout_s):
         """[(stamp, brick z)] of the scene states stamped in [t0, t1], once one at or after t1 arrived."""
         self.wait(lambda: any(s.stamp_s >= t1 - 1e-9 for s in self.scenes), timeout_s,
@@ -429,7 +438,9 @@ class TrialDriver(EyehandNode):
         record.update(outcome=str(grasp.outcome), reason=str(grasp.reason), grasp_node_success=bool(grasp.success),
                       pre_grasp_posture=[float(v) for v in plan.pre_grasp_posture],
                       grasp_posture=[float(v) for v in plan.grasp_posture],
-                      recall_distance=float(plan.recall_distance), winning_unit=int(plan.winning_unit))
+                      recall_distance=float(plan.recall_distance), winning_unit=int(plan.winning_unit),
+                      recalls=int(grasp.recalls), refusals=int(grasp.refusals),
+                      contacts=self.arm_contacts(_stamp_s(grasp.header), timeout_s))
         lifted = held = False
         if grasp.success:
             # ground truth from the lift's end through the hold: the brick must stay up all along
@@ -455,6 +466,7 @@ def summarise(records, seed, robot_seed=None):
             'mean_saccades': float(np.mean(saccades)) if saccades else None,
             'sd_saccades': float(np.std(saccades, ddof=1)) if len(saccades) > 1 else None,
             'outcomes': {o: sum(1 for r in records if r['outcome'] == o) for o in sorted({r['outcome'] for r in records})},
+            **{k: sum(int(r.get(k, 0)) for r in records) for k in ('refusals', 'recalls', 'contacts')},
             'paper': PAPER, 'records': records}
 
 
@@ -478,7 +490,8 @@ def format_summary(s):
     return (f'{s["trials"]} trials, seed {s["seed"]}: fixated {s["fixated"]}/{s["trials"]}, '
             f'grasped (lifted >= 5 cm, held 1 s) {s["grasped"]}/{s["trials"]}, fixated and grasped '
             f'{s["fixated_and_grasped"]}/{s["trials"]}; mean saccades {ms}{sd} over fixated trials; '
-            f'outcomes {s["outcomes"]}  [paper: 9/10 fixated, 6/10 grasped, 2.9 saccades]')
+            f'outcomes {s["outcomes"]}; refusals {s.get("refusals", 0)}, recalls {s.get("recalls", 0)}, arm contacts '
+            f'before the grasp {s.get("contacts", 0)}  [paper: 9/10 fixated, 6/10 grasped, 2.9 saccades]')
 
 
 def write_json(path, data):
@@ -658,7 +671,8 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
                 bar.update(1)
                 driver.table_pub.publish(String(data=json.dumps(summarise(records, seed))))
                 if json_path:
-                    write_json(json_path, summarise(records, seed, simulated))
+                    write_json(json_path, {**summarise(records, seed, simulated),
+                                           'provenance': provenance(robot_seed=simulated, eval_seed=seed)})
                 if driver.lost is not None and i + 1 < trials:
                     driver.get_logger().warning(f'{driver.lost}: waiting up to {graph_timeout_s:g} s for the graph')
                     driver.recover(driver.lost, graph_timeout_s, subscribers)
@@ -677,7 +691,7 @@ def run(trials, seed, json_path=None, num_objects=0, timeout_s=120.0, graph_time
     if error:
         summary['error'] = error
     if json_path:
-        write_json(json_path, summary)
+        write_json(json_path, {**summary, 'provenance': provenance(robot_seed=simulated, eval_seed=seed)})
     return summary
 
 

@@ -198,19 +198,20 @@ class LearnedGaze:
 def postures_for(position, yaw):
     """{branch: (pre_grasp (6,), grasp (6,))} for the IK branches that reach both poses.
 
-    The pre-grasp angles are taken nearest to the grasp angles (modulo 2 pi)
-    so that the vertical move is a short joint path; a branch whose
-    pre-grasp then leaves the joint limits is dropped.
+    The pre-grasp is the IK solution of the pose above nearest to the grasp angles (modulo 2 pi), so that the
+    vertical move is a short joint path: with the gripper facing down the wrist is near its singularity, and
+    the solution of the same branch label may turn joints 4 and 6 by half a turn each (the fingers would sweep
+    round over the brick on the way down). A branch whose pre-grasp then leaves the joint limits is dropped.
     """
     grasp, branches = rm.inverse_kinematics_down(position, yaw, return_branches=True)
     above = np.asarray(position, dtype=float) + [0.0, 0.0, config.PRE_GRASP_HEIGHT]
-    pre, pre_branches = rm.inverse_kinematics_down(above, yaw, return_branches=True)
-    pre_by_branch = dict(zip(pre_branches.tolist(), pre))
+    pre = rm.inverse_kinematics_down(above, yaw)
     out = {}
+    if len(pre) == 0:
+        return out
     for b, q in zip(branches.tolist(), grasp):
-        if b not in pre_by_branch:
-            continue
-        p = q + joints.wrap_angle(pre_by_branch[b] - q)
+        steps = joints.wrap_angle(pre - q)
+        p = q + steps[int(np.argmin(np.max(np.abs(steps), axis=1)))]
         if joints.within_limits(p):
             out[b] = (p, q)
     return out

@@ -13,9 +13,11 @@ When the controller reports the trajectory done on ``/arm_controller/status``
 trajectory's header stamp) it closes the gripper
 (``/gripper_controller/commands``), waits for the fingers, lifts back to the recalled pre-grasp posture and publishes one
 eyehand_msgs/GraspResult on ``/grasp/result``. An approach the controller
-rejects (its path collides: the arm never moved) is recalled again with the
-units tried so far excluded, so another of the one-to-many model's solutions
-wins (RECALLS_PER_GRASP in all). Every failure (a failed or
+refuses (its check of the message: the arm never moved) is recalled again with
+the units tried so far excluded, so another of the one-to-many model's
+solutions wins (RECALLS_PER_GRASP in all); the result counts the recalls and
+the refusals. The controller does not look at the scene: the node checks
+nothing against it either (it knows no more of the scene than the view). Every failure (a failed or
 malformed foveation result, a rejected trajectory, a timeout on the
 joint-state clock or on the wall clock, a restarted simulator) is logged and
 ends in a failure result; a malformed input message is dropped with a
@@ -75,7 +77,7 @@ FINGERS_STILL_M = 2e-5
 # The lift goes back to the recalled pre-grasp posture, which the training sequences put this far above the
 # grasp: the result reports that height (the node has no kinematic model to measure the lift with).
 LIFT_HEIGHT_M = config.PRE_GRASP_HEIGHT
-RECALLS_PER_GRASP = 3   # an approach the arm controller rejects (a collision) is recalled again from another unit
+RECALLS_PER_GRASP = 3   # an approach the arm controller refuses is recalled again from another unit
 
 
 STATUS_WORDS = {ArmControllerStatus.ACCEPTED: 'accepted', ArmControllerStatus.DONE: 'done',
@@ -210,8 +212,9 @@ class GraspSequence:
             self._log('info', text)
         else:   # a flood of refused foveation results: one line a second per outcome
             self.drop.error(outcome, text)
-        msg = GraspResult(header=self._header(t), success=bool(success), outcome=outcome, reason=reason, plan=self._plan_msg(a),
-                                   lift_height=float(lift_height))
+        msg = GraspResult(header=self._header(t), success=bool(success), outcome=outcome, reason=reason,
+                          plan=self._plan_msg(a), lift_height=float(lift_height), recalls=len(a.get('tried', ())),
+                          refusals=int(a.get('refusals', 0)))
         return [(GRASP_RESULT, msg)]
 
     # -- the model ----------------------------------------------------------
@@ -421,6 +424,8 @@ class GraspSequence:
             return []       # about another trajectory
         if word in ('rejected', 'aborted'):
             reason = f': {short_text(str(msg.reason), 200)}' if msg.reason else ''
+            if word == 'rejected' and self.phase == 'approach':
+                a['refusals'] = a.get('refusals', 0) + 1
             if word == 'rejected' and self.phase == 'approach' and len(a['tried']) < RECALLS_PER_GRASP:
                 # the arm never moved: another unit's solution (the model is one-to-many) may be reachable
                 self._log('info', f'approach from unit {a["tried"][-1]} rejected{reason}; recalling from another unit')

@@ -33,8 +33,9 @@ Topic names, types and QoS come from eyehand_common.interfaces.TOPICS. Publishes
 - ``/sim/scene_state`` (eyehand_msgs/SceneState, latched): ground truth of
   every object at start-up, once a requested scene is built and every
   1 / ``scene_state_rate_hz`` s of sim time (not while one is being built);
-  ``request_id`` is that of the request that made the scene; read only by
-  evaluation code.
+  ``request_id`` is that of the request that made the scene, ``arm_contacts``
+  how often the arm has touched the brick or the table with its gripper open
+  since then (World.arm_contacts); read only by evaluation code.
 
 Subscribes:
 
@@ -45,23 +46,23 @@ Subscribes:
   segment timed by ``arm_max_velocity``); header.stamp does not delay it.
   A new trajectory replaces a running one (ABORTED). REJECTED, with no
   motion, when joint names are unknown, missing or repeated, a value is
-  NaN/inf, a target is outside the joint limits, times do not increase, or
-  a segment would collide with the table, the head, the floor or an object
-  other than a held brick. DONE when every joint is within
-  ``goal_tolerance`` of the last point, ABORTED if that takes longer than
-  ``goal_time`` or a scene request resets the scene.
+  NaN/inf, a target is outside the joint limits or times do not increase:
+  the checks of ros2_controllers' JointTrajectoryController, on the message
+  alone. The controller does not look at the scene: what the arm meets on
+  its way, physics decides (a finger that comes down on the brick pushes
+  it). DONE when every joint is within ``goal_tolerance`` of the last
+  point, ABORTED if that takes longer than ``goal_time`` or a scene request
+  resets the scene.
   The subscription takes the serialised message: more than
   MAX_TRAJECTORY_POINTS (1,000) points or MAX_JOINT_NAMES names is
   REJECTED from the header alone, before anything is parsed. The rest is
-  read, parsed and collision-checked in slices of CHECK_SLICE_S (2 ms) of
-  wall time between physics steps (world.PathCheck puts the world back
-  after every slice), so physics, /clock and /joint_states go on; ACCEPTED
-  comes when every segment is clear (a one-point trajectory usually in the
-  callback it arrives in). If the arm moved meanwhile, the way from its
-  posture to the first point is parsed and checked again at acceptance. A
-  newer trajectory or a scene request cancels a pending check (REJECTED,
-  ``replaced by trajectory ... before its check finished`` / ``scene reset
-  before its check finished``).
+  read and parsed in slices of CHECK_SLICE_S (2 ms) of wall time between
+  physics steps, so physics, /clock and /joint_states go on; ACCEPTED comes
+  when it is parsed (a short trajectory usually in the callback it arrives
+  in). If the arm moved meanwhile, the way from its posture to the first
+  point is parsed again at acceptance. A newer trajectory or a scene
+  request cancels a pending one (REJECTED, ``replaced by trajectory ...
+  before its check finished`` / ``scene reset before its check finished``).
 - ``/pan_tilt_controller/commands`` (std_msgs/Float64MultiArray [pan, tilt],
   rad): clamped to the limits with a warning, reached at
   ``pan_tilt_max_speed``; another length or NaN is logged and ignored.
@@ -157,7 +158,7 @@ MAX_BACKLOG_S = 0.25         # wall s of due steps kept; an older backlog is dro
 # spin thread (0.87 s for 100,000), so a longer one is rejected from its serialised length alone.
 MAX_TRAJECTORY_POINTS = 1000
 MAX_JOINT_NAMES = 64         # a trajectory with more names is rejected before they are read
-CHECK_SLICE_S = 0.002        # wall s of collision checking per physics timer callback
+CHECK_SLICE_S = 0.002        # wall s of trajectory reading per physics timer callback
 MAX_SCENE_OBJECTS = 200      # largest num_objects of a scene request (as the num_objects parameter)
 LOG_BURST = 10               # log lines per topic at once; then LOG_RATE_HZ, the rest counted
 LOG_RATE_HZ = 1.0
@@ -553,14 +554,11 @@ class RealTimePacer:
 
 @dataclasses.dataclass
 class PendingTrajectory:
-    """A trajectory being read (TrajectoryReader), parsed and collision-checked (world.PathCheck) in slices."""
+    """A trajectory being read (TrajectoryReader) and parsed in slices."""
 
     reader: TrajectoryReader
     path: JointPath = None
     start: np.ndarray = None   # the arm posture the path was parsed from
-    check: object = None       # the PathCheck; True when the path has one posture (nothing to check)
-    held: bool = None
-    ignore: tuple = ()
 
     @property
     def stamp(self):
@@ -654,7 +652,7 @@ class SimNode(EyehandNode):
         self.path = None
         self.path_stamp = None
         self.path_start = 0.0
-        self.pending = None          # the trajectory whose collision check runs between physics steps
+        self.pending = None          # the trajectory being read between physics steps
         self.building = self.building_msg = None   # the scene being built between physics steps
         self.scene_request_id = 0    # of the request that made the scene (SceneState.request_id)
         self.last_timer_end = self.last_timer_took = 0.0   # perf_counter s: the physics timer's last run
@@ -806,53 +804,24 @@ class SimNode(EyehandNode):
             self.pending = None
 
     def advance_check(self, deadline_s):
-        """The pending trajectory read, parsed and collision-checked until ``deadline_s``; accepted or
-        rejected once that is done. Between slices the world is as physics left it."""
+        """The pending trajectory read and parsed until ``deadline_s``; accepted or rejected once that is done."""
         p = self.pending
         try:
             if not p.reader.read(deadline_s):
                 return
-            if p.path is None:
-                p.start = self.world.arm_joints()
-                p.path = parse_trajectory(p.reader.joint_names, p.reader.points, p.start,
-                                          self.param('arm_max_velocity'))
+            p.start = self.world.arm_joints()
+            path = parse_trajectory(p.reader.joint_names, p.reader.points, p.start, self.param('arm_max_velocity'))
         except CommandRejected as exc:
             self.pending = None
             self.reject_trajectory(p.stamp, str(exc))
             return
-        held = self.world.brick_held()
-        if p.check is None or held != p.held:      # a brick grasped or let go meanwhile: check again
-            p.held, p.ignore = held, ((config.BRICK_NAME,) if held else ())
-            p.check = self.world.path_check(p.path.postures, p.ignore) if len(p.path.postures) > 1 else True
-        if p.check is not True and not p.check.run(deadline_s):
-            return
         self.pending = None
-        path = p.path
-        if p.check is not True and p.check.collides:
-            self.reject_trajectory(p.stamp, self.collision_reason(p.check.segment))
-            return
-        now = self.world.arm_joints()
-        if float(np.max(np.abs(now - p.start))) > START_TOLERANCE:
-            # the arm moved while the waypoints were checked (a trajectory ran): the way there starts here
-            try:
-                path = parse_trajectory(p.reader.joint_names, p.reader.points, now, self.param('arm_max_velocity'))
-            except CommandRejected as exc:
-                self.reject_trajectory(p.stamp, str(exc))
-                return
-            if len(path.postures) > 1 and self.world.path_collides(path.postures[0], path.postures[1], p.ignore):
-                self.reject_trajectory(p.stamp, self.collision_reason(0))
-                return
         if self.path is not None:
             self.publish_status(self.path_stamp, ArmControllerStatus.ABORTED,
                                 f'replaced by trajectory {stamp_text(p.stamp)}')
         self.path, self.path_stamp, self.path_start = path, p.stamp, self.sim_time
+        self.world.start_arm_move()
         self.publish_status(p.stamp, ArmControllerStatus.ACCEPTED)
-
-    @staticmethod
-    def collision_reason(k):
-        where = 'the current posture' if k == 0 else f'point {k - 1}'
-        return (f'the linear joint path from {where} to point {k} collides '
-                f'with the table, the head, the floor or an object')
 
     def parsed_command(self, topic, parse, data):
         """``parse(data)`` without its warning (logged), or None when rejected (the reason logged)."""
@@ -1095,7 +1064,8 @@ class SimNode(EyehandNode):
                                        size=np.asarray(obj['size'], dtype=float)))
         self.scene_pub.publish(SceneState(header=Header(stamp=self.sim_stamp(), frame_id='world'),
                                           seed=int(self.world.seed), request_id=self.scene_request_id,
-                                          brick_pose=brick_pose, objects=objects))
+                                          brick_pose=brick_pose, objects=objects,
+                                          arm_contacts=int(self.world.arm_contacts)))
 
     def close_world(self):
         if self.renderer is not None:

@@ -26,6 +26,10 @@ lighting                    per scene: brightness gain uniform 0.85 .. 1.15 and 
                             light direction (azimuth anywhere, elevation 40 .. 80 deg)
 arm joint offsets           per joint: normal, sd 0.3 deg, cut at +-0.6 deg (the
                             physical joint = the commanded/reported angle + offset)
+arm repeatability           per move and joint: normal, sd 0.03 deg, cut at 3 sd: where
+                            the joint settles; its encoder does not see it
+arm link lengths            shoulder height, upper arm, forearm and wrist-to-grasp:
+                            each uniform in +-1 mm of the nominal length
 ==========================  ==========================================================
 
 Plain numpy, no ROS and no PyBullet.
@@ -33,6 +37,7 @@ Plain numpy, no ROS and no PyBullet.
 import dataclasses
 import functools
 import math
+import os
 import statistics
 import zlib
 
@@ -40,7 +45,7 @@ import numpy as np
 
 from eyehand_common.seeds import generator, seed_sequence
 
-from eyehand_description import config
+from eyehand_description import config, urdf_model
 from .camera_model import EYES, EyeCalibration, StereoHead
 
 _d = math.radians
@@ -59,6 +64,8 @@ MAGNITUDES = {
     'light_elevation_range': (_d(40.0), _d(80.0)),   # rad above the table
     'arm_offset_sd': _d(0.3),             # rad per joint
     'arm_offset_max': _d(0.6),            # rad
+    'arm_repeatability_sd': _d(0.03),     # rad per move and joint
+    'link_length_max': 0.001,             # m per link
 }
 
 
@@ -108,6 +115,8 @@ class TrueRobot:
     image_noise_sd: float = 0.0         # grey levels
     lighting_varies: bool = False
     arm_offsets: tuple = (0.0,) * 6     # rad, physical - reported
+    arm_repeatability_sd: float = 0.0   # rad per move and joint
+    link_errors: tuple = (0.0,) * 4     # m: shoulder height, upper arm, forearm, wrist to grasp (true - nominal)
 
     @classmethod
     def ideal(cls):
@@ -139,10 +148,13 @@ class TrueRobot:
         baseline = config.STEREO_BASELINE + rng.uniform(-m['baseline_max'], m['baseline_max'])
         backlash = rng.uniform(*m['backlash_range'], 2)
         arm = np.clip(rng.normal(0.0, m['arm_offset_sd'], 6), -m['arm_offset_max'], m['arm_offset_max'])
+        # drawn from streams of their own, so that the draws above stay what they were
+        links = _stream(seed, 'link_lengths').uniform(-m['link_length_max'], m['link_length_max'], 4)
         return cls(seed=seed, cameras=tuple(cameras), baseline=float(baseline),
                    backlash=tuple(float(v) for v in backlash), motor_error_sd=m['motor_error_sd'],
                    joint_noise_sd=m['joint_noise_sd'], image_noise_sd=m['image_noise_sd'], lighting_varies=True,
-                   arm_offsets=tuple(float(v) for v in arm))
+                   arm_offsets=tuple(float(v) for v in arm), arm_repeatability_sd=m['arm_repeatability_sd'],
+                   link_errors=tuple(float(v) for v in links))
 
     @classmethod
     def parse(cls, text):
@@ -157,6 +169,13 @@ class TrueRobot:
         if seed is None or seed < 0:
             raise ValueError(f"robot seed {str(text)!r} is neither 'ideal' nor a non-negative integer")
         return cls.draw(seed)
+
+    def arm_urdf(self):
+        """Path of the URDF of the arm as it is built: the nominal file, or one with this robot's link lengths
+        (written once per process into a temporary folder)."""
+        if not any(self.link_errors):
+            return urdf_model.ARM_URDF
+        return _arm_urdf_file(tuple(self.link_errors))
 
     def calibration(self, eye):
         return self.cameras[EYES.index(eye)]
@@ -219,7 +238,20 @@ class TrueRobot:
         lines.append(f'  images: noise sd {self.image_noise_sd:g} grey levels, brightness gain {lo:g} .. {hi:g} '
                      f'and light direction per scene')
         lines.append('  arm joint offsets ' + ', '.join(f'{deg(v):+.3f}' for v in self.arm_offsets) + ' deg')
+        lines.append(f'  arm repeatability sd {deg(self.arm_repeatability_sd):.3f} deg per move; link lengths '
+                     '(shoulder, upper arm, forearm, wrist to grasp) '
+                     + ', '.join(f'{1000 * v:+.2f}' for v in self.link_errors) + ' mm')
         return '\n'.join(lines)
+
+
+@functools.lru_cache(maxsize=None)
+def _arm_urdf_file(link_errors):
+    import tempfile
+    folder = tempfile.mkdtemp(prefix='eyehand_urdf_')
+    path = os.path.join(folder, 'eyehand_arm_true.urdf')
+    with open(path, 'w') as f:
+        f.write(urdf_model.arm_urdf(link_errors))
+    return path
 
 
 def robot_seed_arg(text):

@@ -113,6 +113,8 @@ class World:
         self.true_head = self.robot.head(*image_size)
         self._heads = {tuple(image_size): self.true_head}
         self._arm_offset = None if self.robot.is_ideal else np.array(self.robot.arm_offsets, dtype=float)
+        self._move_error = np.zeros(6)
+        self._arm_urdf = self.robot.arm_urdf()
         self._render_counts = (None, {})
         self.client = pb.connect(pb.GUI if self.gui else pb.DIRECT)
         if self.client < 0:
@@ -152,7 +154,7 @@ class World:
         self.table_id = self._pb(pb.createMultiBody, 0, top_col, top_vis, basePosition=[0, 0, -half[2]])
         self._pb(pb.changeDynamics, self.table_id, -1, lateralFriction=config.OBJECT_FRICTION)
 
-        self.arm_id = self._pb(pb.loadURDF, urdf_model.ARM_URDF, config.ARM_BASE_XYZ, useFixedBase=True,
+        self.arm_id = self._pb(pb.loadURDF, self._arm_urdf, config.ARM_BASE_XYZ, useFixedBase=True,
                                flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_USE_SELF_COLLISION
                                | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT)
         self.head_id = self._pb(pb.loadURDF, urdf_model.HEAD_URDF, config.HEAD_PIVOT_XYZ, useFixedBase=True)
@@ -233,11 +235,15 @@ class World:
         self._build_static()
         self._steps = 0
         self._held = False
+        self.arm_contacts = 0
+        self._touching = set()
         self.seed, self.num_objects = seed, num_objects
         self.scene = (seed, num_objects, brick_pose)
         self.lighting = self.robot.lighting(self.seed)
         self._motor_rng = self.robot.noise_generator('motor', self.seed)
         self._reading_rng = self.robot.noise_generator('joint_noise', self.seed)
+        self._repeatability_rng = self.robot.noise_generator('arm_repeatability', self.seed)
+        self._move_error = np.zeros(6)
         self._render_counts = (None, {})
 
         self._set_arm_state(config.ARM_HOME, config.GRIPPER_OPEN)
@@ -320,8 +326,22 @@ class World:
         return self._steps * config.TIME_STEP
 
     def _physical(self, q):
-        """Physical arm joint angles of commanded/reported ones."""
-        return q if self._arm_offset is None else np.asarray(q, dtype=float) + self._arm_offset
+        """Physical arm joint angles of commanded/reported ones (offsets and this move's repeatability error)."""
+        return q if self._arm_offset is None else np.asarray(q, dtype=float) + self._arm_offset + self._move_error
+
+    def _encoders(self, q_physical):
+        """What the arm's encoders report of physical joint angles: the repeatability error of a move is where
+        the joint settles, which its encoder does not see."""
+        q_physical = np.asarray(q_physical, dtype=float)
+        return q_physical if self._arm_offset is None else q_physical - self._arm_offset - self._move_error
+
+    def start_arm_move(self):
+        """A new arm move begins (a trajectory accepted, :meth:`move_arm`): where each joint will really settle
+        is drawn anew, the robot's per-move repeatability error (normal, cut at 3 sd; none on the ideal
+        robot)."""
+        sd = self.robot.arm_repeatability_sd
+        if sd > 0.0:
+            self._move_error = np.clip(self._repeatability_rng.normal(0.0, sd, 6), -3 * sd, 3 * sd)
 
     def _set_arm_state(self, q, finger):
         for j, v in zip(self._arm_idx, self._physical(q)):
@@ -344,8 +364,7 @@ class World:
 
     def arm_joints(self):
         """Current arm joint positions (6,), as the encoders report them (physical - offset)."""
-        q = np.array([s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)])
-        return q if self._arm_offset is None else q - self._arm_offset
+        return self._encoders([s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)])
 
     def get_joints(self):
         """name -> position for the arm, gripper, pan and tilt joints."""
@@ -362,7 +381,7 @@ class World:
         states += list(self._pb(pb.getJointStates, self.head_id, [self._pan_idx, self._tilt_idx]))
         positions = [float(s[0]) for s in states]
         if not self.robot.is_ideal:
-            positions[:6] = [float(v) for v in np.array(positions[:6]) - self._arm_offset]
+            positions[:6] = [float(v) for v in self._encoders(positions[:6])]
             positions[-2:] = self.reported_pan_tilt()
         return (list(names), positions, [float(s[1]) for s in states], [float(s[3]) for s in states])
 
@@ -545,6 +564,7 @@ class World:
             self._steps += 1
             if self._grip_steps is not None:
                 self._update_grip()
+            self._count_contacts()
         if n >= 1:
             self._held = self._fingers_press_on_brick()
 
@@ -646,6 +666,21 @@ class World:
         """True when both fingers pressed on the brick in the last physics step."""
         return self._held
 
+    def _count_contacts(self):
+        """Ground truth for evaluation: count each new touch of the arm on the brick or the table while the
+        gripper is open (coming down for a grasp, before it closes): ``arm_contacts``."""
+        if min(self._finger_command) < 0.5 * config.GRIPPER_OPEN:
+            self._touching = set()
+            return
+        brick = self._objects.get(config.BRICK_NAME)
+        now = set()
+        for body in (self.table_id, None if brick is None else brick['id']):
+            if body is not None:
+                now.update((body, c[3]) for c in self._pb(pb.getContactPoints, self.arm_id, body)
+                           if c[3] != -1)   # the pedestal stands beside the table
+        self.arm_contacts += len(now - self._touching)
+        self._touching = now
+
     def _fingers_press_on_brick(self):
         # Read right after a step: the contact forces are the solver's only then, as a
         # collision query (path_collides) may drop them from the contact points
@@ -722,6 +757,7 @@ class World:
         q_from = self.arm_joints()
         if check_collision and self.path_collides(q_from, q_target, ignore):
             return True
+        self.start_arm_move()
         delta = q_target - q_from
         if duration_s is None:
             duration_s = max(0.1, float(np.max(np.abs(delta))) / config.ARM_MAX_VELOCITY)
