@@ -26,6 +26,7 @@ setup(
             'train_grasp = eyehand_experiments.grasp_training:main',
             'eval_grasp = eyehand_experiments.grasp_evaluation:main',
             'eval_combined = eyehand_experiments.combined:main',
+            'eyehand_results = eyehand_experiments.results:main',
         ],
     },
 )

@@ -20,6 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from eyehand_common.io import ModelFileError
+from eyehand_common.provenance import provenance
 from eyehand_common.seeds import generator
 from eyehand_description import config
 from eyehand_sim.true_robot import robot_seed_arg
@@ -193,6 +194,7 @@ def main(argv=None):
             image_file = os.path.splitext(a.json)[0] + '_trial0_first_left.png'
             imsave(image_file, results[0]['first_left'])
             summary['first_image_file'] = os.path.basename(image_file)   # beside the JSON
+        summary['provenance'] = provenance(argv, prog=p.prog, robot_seed=a.robot_seed, eval_seed=a.seed)
         tmp = a.json + '.tmp'
         with open(tmp, 'w') as f:
             json.dump(summary, f, indent=2)
