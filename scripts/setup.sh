@@ -62,7 +62,7 @@ rm -rf "$build"
 )
 rm -rf "$build"
 
-for pkg in eyehand_common eyehand_description eyehand_sim eyehand_foveation eyehand_grasp eyehand_experiments eyehand_viz; do
+for pkg in eyehand_common eyehand_description eyehand_sim eyehand_foveation eyehand_grasp eyehand_experiments eyehand_viz eyehand_bench; do
   quiet "${pip[@]}" --no-deps --no-build-isolation -e "$root/ros2_ws/src/$pkg"
 done
 quiet "$venv/bin/python" -c 'import rclpy; from eyehand_msgs.msg import GazeState'
