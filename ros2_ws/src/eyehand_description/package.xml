@@ -7,6 +7,8 @@
   <maintainer email="eyehand@example.org">eyehand developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>python3-numpy</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
 
   <export>

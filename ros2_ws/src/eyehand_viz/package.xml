@@ -7,10 +7,8 @@
   <maintainer email="eyehand@example.org">eyehand developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- a node through eyehand_common.node, which imports rclpy for it -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>eyehand_msgs</exec_depend>
   <exec_depend>eyehand_common</exec_depend>
   <exec_depend>eyehand_description</exec_depend>
   <exec_depend>eyehand_foveation</exec_depend>
