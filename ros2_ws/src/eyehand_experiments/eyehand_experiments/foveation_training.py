@@ -1,9 +1,13 @@
 """``train_foveation``: collect samples without a teacher, train the 6-30-3 RProp MLP, refine.
 
-Paper scale by default: 350,000 random movements, 30 hidden units, 12,000
-epochs. ``--refine-rounds N`` adds the paper's future-work iteration: each
-round collects samples from the current controller's commands plus noise
-and continues training on all samples so far.
+Paper scale by default: 350,000 random movements, 30 hidden units, at most
+12,000 epochs of full-batch RProp. A tenth of the samples is held out
+(seeded) and training stops when their error has not fallen by more than
+--tol for --n-iter-no-change epochs, keeping the best epoch's weights;
+--no-early-stopping trains exactly --epochs epochs on all samples (the
+paper's run). ``--refine-rounds N`` adds the paper's future-work iteration:
+each round collects samples from the current controller's commands plus
+noise and continues training on all samples so far.
 """
 import argparse
 import os
@@ -31,12 +35,34 @@ def learn_vertical_disparity(sv, stereo_rows):
     return VerticalDisparity(sv.camera_size).fit(rows[:, :2], rows[:, 2])
 
 
+EARLY_STOPPING = dict(early_stopping=True, validation_fraction=0.1, n_iter_no_change=500, tol=1e-4)
+
+
+def closing_line(info, what='foveation controller'):
+    """One line on what was learned and how well: the held-out error (the training error without early
+    stopping), the epochs that ran, why training stopped, its seconds and the samples."""
+    held_out = float(info.get('validation_error', np.nan))
+    epochs = int(info['epochs'])
+    samples = f'{int(info["samples"]):,} samples'
+    if np.isfinite(held_out):
+        how = (f'early stop, best epoch {int(info["best_epoch"]):,}' if info.get('stopped_early')
+               else 'the maximum, no early stop')
+        error = f'held-out error {held_out:.4f}'
+        samples += f', {int(info["validation_samples"]):,} held out'
+    else:
+        how, error = 'no early stopping', f'training error {float(info["training_error"]):.4f}'
+    return f'{what}: {error} after {epochs:,} epochs ({how}), {float(info["training_time_s"]):.1f} s; {samples}'
+
+
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
           refine_noise=1.5, refine_epochs=None, variant='irprop+', progress=True, log=print, init_model=None,
-          robot_seed=None, samples=None):
+          robot_seed=None, samples=None, early_stopping=EARLY_STOPPING, blas_threads=1):
     """Collect, train and refine; returns (controller, report dict, initial samples). ``robot_seed`` None
     collects on the nominal camera model (collect_geometric), else on that true robot through the
-    simulator's fast sensor mode (collect_sensor)."""
+    simulator's fast sensor mode (collect_sensor). ``early_stopping``: the controller's early-stopping
+    parameters (:data:`EARLY_STOPPING`; None or {} trains exactly ``epochs`` epochs on all samples);
+    ``blas_threads``: BLAS threads while training (None: the process's setting)."""
+    stopping = dict(early_stopping or {'early_stopping': False})
     wall = time.perf_counter()
     _, sv = make_geometry()
     if robot_seed is None:
@@ -59,16 +85,17 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
     if init_model is not None:
         # Continue from a model trained with the same settings (its samples are collected again, seeded).
         model = FoveationController.load(init_model)
-        model.progress = progress
+        model.set_params(progress=progress, blas_threads=blas_threads, random_state=generator(seed, 'validation'),
+                         **stopping)
         base_epochs = int(model.info_.get('epochs', 0))
         log(f'starting from {init_model} ({base_epochs} epochs, training error {model.info_.get("training_error", float("nan")):.5f})')
         model.info_['epochs'] = base_epochs
     else:
         model = FoveationController(n_hidden=n_hidden, epochs=epochs, variant=variant,
                                     random_state=generator(seed, 'init'), progress=progress,
-                                    vergence_geometry=sv, vertical_disparity=learn_vertical_disparity(sv, rows)).fit(X, Y)
-        log(f'trained {n_hidden} hidden units, {model.info_["epochs"]} epochs on {len(X)} samples: '
-            f'training error {model.info_["training_error"]:.5f} (standardised MSE/2) in {model.info_["training_time_s"]:.1f} s')
+                                    vergence_geometry=sv, vertical_disparity=learn_vertical_disparity(sv, rows),
+                                    blas_threads=blas_threads, **stopping).fit(X, Y)
+        log(closing_line(model.info_))
         vd = model.vertical_disparity_
         if vd is None:
             log('no stereo rows in the samples: the vision will take the cameras as row-aligned')
@@ -89,13 +116,17 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
         model.fit(X, Y)
         total_epochs += model.info_['epochs']
         rounds.append({'round': r + 1, 'new_samples': len(extra['X']), 'samples': len(X),
-                       'training_error': model.info_['training_error']})
+                       'training_error': model.info_['training_error'],
+                       'validation_error': float(model.info_['validation_error']), 'epochs': int(model.info_['epochs'])})
         log(f'refinement round {r + 1}: +{len(extra["X"])} samples from {refine_movements or movements} noisy '
-            f'controller movements (noise {refine_noise}); {len(X)} samples, training error '
-            f'{model.info_["training_error"]:.5f} after {model.info_["epochs"]} more epochs')
+            f'controller movements (noise {refine_noise}); ' + closing_line(model.info_, 'controller'))
     report = {'movements': int(movements), 'samples': int(len(X)), 'initial_samples': int(len(samples['X'])),
               'epochs': int(total_epochs), 'hidden': int(n_hidden), 'seed': int(seed), 'refine_rounds': int(refine_rounds),
               'refine_noise': float(refine_noise), 'training_error': float(model.info_['training_error']),
+              'validation_error': float(model.info_['validation_error']),
+              'stopped_early': bool(model.info_['stopped_early']), 'best_epoch': int(model.info_['best_epoch']),
+              'training_time_s': float(model.info_['training_time_s']), 'blas_threads': blas_threads,
+              **{k: v for k, v in stopping.items() if stopping['early_stopping']},
               'robot_seed': 'nominal model' if robot_seed is None else str(robot_seed),
               'wall_time_s': time.perf_counter() - wall, 'rounds': rounds}
     model.info_.update({'samples': len(X), 'epochs': total_epochs, 'seed': seed, 'movements': movements,
@@ -108,7 +139,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
 def trained_model_path(path=None, robot=config.DEFAULT_ROBOT_SEED, default=None):
     """``path`` as given, else ``default`` (the controller learned on ``robot``: ``default_model_path(robot)``).
     On a true robot a missing default is trained first with this command's defaults (its fast sensor
-    mode: 1-2 minutes); ModelFileError when that fails."""
+    mode and early stopping: about 10 s on 2 cores); ModelFileError when that fails."""
     if path:
         return str(path)
     robot = str(robot)
@@ -127,7 +158,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog='train_foveation', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--movements', type=int, default=350000, help='random movements to collect (default 350000)')
-    p.add_argument('--epochs', type=int, default=12000, help='RProp epochs (default 12000)')
+    p.add_argument('--epochs', type=int, default=12000, help='RProp epochs, at most (default 12000, the paper\'s)')
     p.add_argument('--hidden', type=int, default=30, help='hidden units (default 30)')
     p.add_argument('--variant', choices=('irprop+', 'irprop-'), default='irprop+')
     p.add_argument('--seed', type=int, default=0, help='training seed (train/refine streams; default 0)')
@@ -152,6 +183,19 @@ def main(argv=None):
                         "for comparison; no robot)")
     p.add_argument('--from-samples', default=None, metavar='NPZ',
                    help='train on these samples (collect_foveation --output) instead of collecting')
+    p.add_argument('--no-early-stopping', action='store_true',
+                   help='train exactly --epochs epochs on all samples (the paper\'s run; no held-out split)')
+    p.add_argument('--validation-fraction', type=float, default=EARLY_STOPPING['validation_fraction'],
+                   help='fraction of the samples held out for early stopping (default %(default)s; seeded by --seed)')
+    p.add_argument('--n-iter-no-change', type=int, default=EARLY_STOPPING['n_iter_no_change'],
+                   help='stop after this many epochs without the held-out error falling by more than --tol '
+                        '(default %(default)s)')
+    p.add_argument('--tol', type=float, default=EARLY_STOPPING['tol'],
+                   help='the fall of the held-out error (standardised MSE/2) that counts as progress '
+                        '(default %(default)s)')
+    p.add_argument('--blas-threads', type=int, default=1,
+                   help='BLAS threads while training (default 1: the 6-30-3 products gain nothing from a '
+                        'second, and two processes on the same cores then do not fight over them)')
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
     for name in ('movements', 'epochs', 'hidden'):
@@ -159,6 +203,10 @@ def main(argv=None):
             p.error(f'--{name} must be >= 1, got {getattr(a, name)}')
     if a.seed < 0 or a.refine_rounds < 0 or a.refine_noise < 0:
         p.error('--seed, --refine-rounds and --refine-noise must be >= 0')
+    if not 0.0 < a.validation_fraction < 1.0 or a.n_iter_no_change < 1 or a.tol < 0 or a.blas_threads < 1:
+        p.error('--validation-fraction must be in (0, 1), --n-iter-no-change and --blas-threads >= 1, --tol >= 0')
+    stopping = None if a.no_early_stopping else dict(EARLY_STOPPING, validation_fraction=a.validation_fraction,
+                                                     n_iter_no_change=a.n_iter_no_change, tol=a.tol)
     robot_seed = None if a.geometric else a.robot_seed
     out = a.output or default_model_path('ideal' if robot_seed is None else robot_seed)
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
@@ -177,7 +225,8 @@ def main(argv=None):
             return 2
     model, report, samples = train(a.movements, a.epochs, a.hidden, a.seed, a.refine_rounds, a.refine_movements,
                                    a.refine_noise, a.refine_epochs, a.variant, progress=not a.no_progress,
-                                   init_model=a.refine_from, robot_seed=robot_seed, samples=given)
+                                   init_model=a.refine_from, robot_seed=robot_seed, samples=given,
+                                   early_stopping=stopping, blas_threads=a.blas_threads)
     if a.samples:
         save_samples(a.samples, samples, seed=a.seed)
     try:
@@ -185,8 +234,10 @@ def main(argv=None):
     except (OSError, ModelFileError) as exc:
         print(f'train_foveation: cannot write {out}: {exc}', file=sys.stderr)
         return 1
-    print(f'final training error {report["training_error"]:.5f}; {report["samples"]} samples, '
-          f'{report["epochs"]} epochs, wall time {report["wall_time_s"]:.1f} s; wrote {os.path.abspath(out)}')
+    held_out = (f', held-out error {report["validation_error"]:.5f}' if np.isfinite(report['validation_error'])
+                else '')
+    print(f'final training error {report["training_error"]:.5f}{held_out} (standardised MSE/2); {report["samples"]} '
+          f'samples, {report["epochs"]} epochs, wall time {report["wall_time_s"]:.1f} s; wrote {os.path.abspath(out)}')
     return 0
 
 

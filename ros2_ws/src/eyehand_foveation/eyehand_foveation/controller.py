@@ -68,10 +68,13 @@ class FoveationController(BaseEstimator):
     With ``warm_start=True`` a fitted controller continues training from its weights. It keeps the
     ``vertical_disparity`` of its cameras (a fitted ``VerticalDisparity``, learned from the same collection;
     None: row-aligned cameras) in its file, for the vision that finds a target's partner on a true robot.
+    ``early_stopping``, ``validation_fraction``, ``n_iter_no_change``, ``tol`` and ``blas_threads`` are
+    :class:`RpropMLP`'s (without early stopping: exactly ``epochs`` epochs on all samples).
     """
 
     def __init__(self, vergence_geometry=None, n_hidden=30, epochs=12000, variant='irprop+', random_state=None,
-                 progress=False, warm_start=False, vertical_disparity=None):
+                 progress=False, warm_start=False, vertical_disparity=None, early_stopping=False,
+                 validation_fraction=0.1, n_iter_no_change=500, tol=1e-4, blas_threads=1):
         self.vergence_geometry = vergence_geometry
         self.vertical_disparity = vertical_disparity
         self.n_hidden = n_hidden
@@ -80,6 +83,16 @@ class FoveationController(BaseEstimator):
         self.random_state = random_state
         self.progress = progress
         self.warm_start = warm_start
+        self.early_stopping = early_stopping
+        self.validation_fraction = validation_fraction
+        self.n_iter_no_change = n_iter_no_change
+        self.tol = tol
+        self.blas_threads = blas_threads
+
+    def _mlp_params(self):
+        return dict(epochs=self.epochs, progress=self.progress, early_stopping=self.early_stopping,
+                    validation_fraction=self.validation_fraction, n_iter_no_change=self.n_iter_no_change,
+                    tol=self.tol, blas_threads=self.blas_threads)
 
     def fit(self, X, y):
         if self.vergence_geometry is None:
@@ -89,15 +102,22 @@ class FoveationController(BaseEstimator):
         if X.ndim != 2 or X.shape[1] != len(INPUT_NAMES):
             raise ValueError(f'got {X.shape[-1] if X.ndim else 0} features, expected {len(INPUT_NAMES)}')
         if self.warm_start and hasattr(self, 'mlp_'):
-            self.mlp_.set_params(epochs=self.epochs, progress=self.progress, warm_start=True)
+            self.mlp_.set_params(warm_start=True, **self._mlp_params())
+            if self.random_state is not None:
+                self.mlp_.set_params(random_state=self.random_state)
             self.mlp_.fit(X, y)
         else:
-            self.mlp_ = RpropMLP(n_hidden=self.n_hidden, epochs=self.epochs, variant=self.variant,
-                                 random_state=self.random_state, progress=self.progress).fit(X, y)
+            self.mlp_ = RpropMLP(n_hidden=self.n_hidden, variant=self.variant, random_state=self.random_state,
+                                 **self._mlp_params()).fit(X, y)
         self.vergence_geometry_ = self.vergence_geometry
         self.vertical_disparity_ = self.vertical_disparity
-        self.info_ = {'training_error': self.mlp_.training_error_, 'epochs': self.mlp_.n_epochs_,
-                      'training_time_s': self.mlp_.training_time_s_, 'samples': len(X)}
+        m = self.mlp_
+        self.info_ = {'training_error': m.training_error_, 'epochs': m.n_epochs_,
+                      'training_time_s': m.training_time_s_, 'samples': len(X),
+                      # nan without early stopping (a file keeps no None)
+                      'validation_error': np.nan if m.validation_error_ is None else m.validation_error_,
+                      'validation_samples': m.n_validation_samples_, 'best_epoch': m.best_epoch_,
+                      'stopped_early': bool(m.stopped_early_)}
         return self
 
     def _check_fitted(self):
