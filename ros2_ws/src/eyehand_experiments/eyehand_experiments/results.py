@@ -410,10 +410,10 @@ def results_markdown(runs, generated_by, passed_over=0):
     else:
         out.append('No eval_foveation file given.')
     grasp = sorted((r for r in runs if r.kind == 'eye_arm'), key=lambda r: (r.end, str(r.path)), reverse=True)
-    out += ['', '## Eye-arm model (eval_grasp)', '',
-            'Each cell: the abstract RNN, then the look-up table. GMR and the MLP, where the file has them, under '
-            '"other models" (x / y / z mm, orientation deg, graspable).', '']
+    out += ['', '## Eye-arm model (eval_grasp)', '']
     if grasp:
+        out += ['Each cell: the abstract RNN, then the look-up table. GMR and the MLP, where the file has them, '
+                'under "other models" (x / y / z mm, orientation deg, graspable).', '']
         has_geometric = any(m.get('graspable_geometric') is not None for r in grasp for m in r.models.values())
         head = ['file'] + [name for _, name, _, _, _ in GRASP_MEASURES]
         head += ['graspable, geometric rule'] if has_geometric else []
