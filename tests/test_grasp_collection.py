@@ -23,7 +23,7 @@ def world():
 
 @pytest.fixture(scope='module')
 def data(world):
-    return collect_patterns(8, seed=3, split='train', world=world, progress=False)
+    return collect_patterns(8, seed=3, split='train', world=world, progress=False, mode='fast')
 
 
 def test_postures_reach_grasp_and_pre_grasp_poses():
@@ -74,10 +74,10 @@ def test_pan_tilt_foveate_the_brick_and_shape_sees_it(data):
 
 
 def test_same_seed_same_data_and_splits_differ(world, data):
-    again = collect_patterns(8, seed=3, split='train', world=world, progress=False)
+    again = collect_patterns(8, seed=3, split='train', world=world, progress=False, mode='fast')
     assert np.array_equal(again['grasp_postures'], data['grasp_postures'])
     assert np.allclose(again['shape'], data['shape'])
-    test = collect_patterns(2, seed=3, split='test', world=world, progress=False)
+    test = collect_patterns(2, seed=3, split='test', world=world, progress=False, mode='fast')
     assert not np.allclose(test['brick_pose'][0], data['brick_pose'][0])
 
 
@@ -95,7 +95,7 @@ def test_file_round_trip_and_wrong_kind(tmp_path, data):
 def test_shape_redness_is_stored_and_a_cache_of_the_other_kind_is_refused(tmp_path, world, data):
     from eyehand_experiments.grasp_collection import patterns
     assert str(data['shape_redness']) == 'absolute'                              # the paper's by default
-    target = collect_patterns(8, seed=3, split='train', world=world, progress=False, shape_redness='target')
+    target = collect_patterns(8, seed=3, split='train', world=world, progress=False, shape_redness='target', mode='fast')
     assert np.array_equal(target['grasp_postures'], data['grasp_postures'])     # the same placements ...
     assert not np.allclose(target['shape'], data['shape'])                       # ... other features
     data = target
@@ -167,7 +167,7 @@ def learned(true_world, foveation_controller):
     true_world.reported_pan_tilt = recording
     try:
         data = collect_patterns(8, seed=3, split='train', camera=None, gaze='learned', world=true_world,
-                                foveation_controller=foveation_controller, region=LEARNED_REGION, progress=False)
+                                foveation_controller=foveation_controller, region=LEARNED_REGION, progress=False, mode='fast')
     finally:
         del true_world.reported_pan_tilt
     return data, readings
@@ -200,14 +200,13 @@ def test_learned_gaze_stores_the_reported_pan_tilt(learned):
 
 
 def test_true_robot_brick_lies_where_the_physical_gripper_releases_it(learned):
-    from eyehand_experiments.grasp_evaluation import grasp_errors, physical_offsets
+    from eyehand_experiments.grasp_evaluation import grasp_errors
     from eyehand_sim.true_robot import TrueRobot
     data, _ = learned
-    offsets = physical_offsets(data)
-    assert np.array_equal(offsets, TrueRobot.draw(LEARNED_ROBOT).arm_offsets)
+    robot = TrueRobot.draw(LEARNED_ROBOT)
     executed = np.flatnonzero(data['executed'])
     q = data['grasp_postures'][executed]
-    physical = rm.forward_kinematics(q + offsets)
+    physical = robot.grasp_pose(q)
     assert np.allclose(physical[:, :2, 3], data['brick_pose'][executed, :2], atol=1e-6)
     assert np.allclose(physical[:, :3, 3], data['grasp_position'][executed], atol=1e-6)
     nominal = rm.forward_kinematics(q)
@@ -221,11 +220,12 @@ def test_true_robot_brick_lies_where_the_physical_gripper_releases_it(learned):
 def test_executed_second_solution_reaches_its_own_brick_on_a_true_robot(true_world):
     """The paper's unexecuted second IK solution misses the brick on a robot whose arm is not its nominal
     model; executed too, each solution's label is where the brick was released and viewed."""
-    from eyehand_experiments.grasp_evaluation import grasp_errors, physical_offsets
-    offsets = physical_offsets({'robot_seed': np.array(str(LEARNED_ROBOT))})
-    stored = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT))
+    from eyehand_experiments.grasp_evaluation import grasp_errors
+    from eyehand_sim.true_robot import TrueRobot
+    robot = TrueRobot.draw(LEARNED_ROBOT)
+    stored = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT), mode='fast')
     both = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
-                            second_solution='executed')
+                            second_solution='executed', mode='fast')
     assert str(both['second_solution']) == 'executed' and str(stored['second_solution']) == 'stored'
     assert both['executed'].all() and not stored['executed'].all()
     # the same placements and IK solutions; the second ones' bricks and views differ
@@ -234,7 +234,7 @@ def test_executed_second_solution_reaches_its_own_brick_on_a_true_robot(true_wor
     assert np.allclose(both['brick_pose'][~second], stored['brick_pose'][~second])
     assert np.linalg.norm(both['brick_pose'][second, :2] - stored['brick_pose'][second, :2], axis=1).min() > 2e-4
     for data, worst in ((both, 1e-6), (stored, None)):
-        physical = rm.forward_kinematics(data['grasp_postures'] + offsets)
+        physical = robot.grasp_pose(data['grasp_postures'])
         miss = np.linalg.norm(physical[:, :3, 3] - data['grasp_position'], axis=1)
         if worst is None:
             assert miss[~data['executed']].min() > 5e-4   # the unexecuted labels miss by more than 0.5 mm
@@ -248,11 +248,11 @@ def test_the_guarded_descent_grasps_at_the_table_where_the_nominal_height_does_n
     """On a true robot the IK posture at the nominal grasp height puts the physical gripper mm above or below
     it, by IK branch; the guarded descent lowers the held brick until the gripper feels the table."""
     from eyehand_experiments.grasp_collection import TOUCH_RANGE, shape_suffix
-    from eyehand_experiments.grasp_evaluation import physical_offsets
-    offsets = physical_offsets({'robot_seed': np.array(str(LEARNED_ROBOT))})
+    from eyehand_sim.true_robot import TrueRobot
+    robot = TrueRobot.draw(LEARNED_ROBOT)
     runs = {h: collect_patterns(10, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
-                                second_solution='executed', grasp_height=h) for h in ('ik', 'touch')}
-    heights = {h: rm.forward_kinematics(d['grasp_postures'] + offsets)[:, 2, 3] - config.BRICK_GRASP_Z
+                                second_solution='executed', grasp_height=h, mode='fast') for h in ('ik', 'touch')}
+    heights = {h: robot.grasp_pose(d['grasp_postures'])[:, 2, 3] - config.BRICK_GRASP_Z
                for h, d in runs.items()}
     assert np.abs(heights['ik']).mean() > 1e-3                 # robot 1: about 3 mm
     assert np.abs(heights['touch']).max() < 1e-3
@@ -267,7 +267,7 @@ def test_the_guarded_descent_grasps_at_the_table_where_the_nominal_height_does_n
     assert shape_suffix('target', 'executed', 'touch') == '_redtarget_second-executed_touch'
     assert shape_suffix('absolute', 'stored', 'ik') == ''
     # on the ideal robot the nominal height is where the held brick touches
-    ideal = collect_patterns(4, seed=4, progress=False, grasp_height='touch', second_solution='executed')
+    ideal = collect_patterns(4, seed=4, progress=False, grasp_height='touch', second_solution='executed', mode='fast')
     assert np.all(ideal['grasp_height'] == config.BRICK_GRASP_Z) and str(ideal['grasp_height_mode']) == 'ik'
 
 
@@ -306,31 +306,31 @@ def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
     from eyehand_experiments.grasp_collection import file_tag, patterns_path
     from eyehand_grasp.paths import default_patterns_path
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
-    assert default_patterns_path('train', 0, 10).name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
+    assert default_patterns_path('train', 0, 10).name == 'grasp_patterns_train_s0_n10_physical_fixed.npz'
     # the paper's shape features (absolute redness) keep today's names, the target-normalised ones end in
     # '_redtarget' (a cache of the other kind is never taken for them)
     absolute = dict(shape_redness='absolute')
     assert patterns_path('train', 0, 10, robot_seed='ideal', **absolute).name == \
-        'grasp_patterns_train_s0_n10_fast_fixed.npz'
+        'grasp_patterns_train_s0_n10_physical_fixed.npz'
     assert patterns_path('train', 0, 10, robot_seed=2, **absolute).name == \
-        'grasp_patterns_train_s0_n10_fast_fixed_analytic_r2.npz'
+        'grasp_patterns_train_s0_n10_physical_fixed_analytic_r2.npz'
     name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
                          **absolute).name
-    assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}.npz'
+    assert name == f'grasp_patterns_train_s0_n10_physical_foveated_learned_r2_f{file_tag(models[0])}.npz'
     assert patterns_path('train', 0, 10, robot_seed='ideal', shape_redness='target').name == \
-        'grasp_patterns_train_s0_n10_fast_fixed_redtarget.npz'
-    assert patterns_path('train', 0, 10, robot_seed='ideal').name == 'grasp_patterns_train_s0_n10_fast_fixed.npz'
+        'grasp_patterns_train_s0_n10_physical_fixed_redtarget.npz'
+    assert patterns_path('train', 0, 10, robot_seed='ideal').name == 'grasp_patterns_train_s0_n10_physical_fixed.npz'
     name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
                          shape_redness='target').name
-    assert name == f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}_redtarget.npz'
+    assert name == f'grasp_patterns_train_s0_n10_physical_foveated_learned_r2_f{file_tag(models[0])}_redtarget.npz'
     # the commands' defaults: touched grasps (the same files as the IK ones on the ideal robot), a precise region
     name = patterns_path('train', 0, 10, camera=None, gaze='learned', robot_seed='2', foveation_model=models[0],
                          shape_redness='target', second_solution='executed', grasp_height='touch',
                          precise_region=0.001).name
-    assert name == (f'grasp_patterns_train_s0_n10_fast_foveated_learned_r2_f{file_tag(models[0])}_p0.001'
+    assert name == (f'grasp_patterns_train_s0_n10_physical_foveated_learned_r2_f{file_tag(models[0])}_p0.001'
                     f'_redtarget_second-executed_touch.npz')
     assert patterns_path('train', 0, 10, robot_seed='ideal', grasp_height='touch').name == \
-        'grasp_patterns_train_s0_n10_fast_fixed.npz'
+        'grasp_patterns_train_s0_n10_physical_fixed.npz'
 
 
 @pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])
@@ -365,3 +365,50 @@ def test_bad_robot_seed_is_refused(capsys):
         main(['--robot-seed', 'bogus'])
     assert exc.value.code == 2
     assert "neither 'ideal' nor a non-negative integer" in capsys.readouterr().err
+
+
+def test_the_physical_cycle_labels_commanded_postures_and_keeps_where_the_brick_really_lies(true_world):
+    """Mode 'physical': carried down, let go, looked at; the label is the commanded IK posture, the brick lies
+    where physics left it (near where the physical gripper let it go, not exactly there), nothing put back."""
+    from eyehand_sim.true_robot import TrueRobot
+    robot = TrueRobot.draw(LEARNED_ROBOT)
+    data = collect_patterns(6, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
+                            second_solution='executed', gaze='analytic', mode='physical')
+    assert str(data['mode']) == 'physical' and data['executed'].all()
+    # the labels are IK postures at the nominal grasp height, of the nominal model
+    nominal = rm.forward_kinematics(data['grasp_postures'])
+    assert np.allclose(nominal[:, 2, 3], config.BRICK_GRASP_Z, atol=1e-6)
+    # the physical gripper let go where the true arm is at the commanded posture (its repeatability aside)
+    release = np.asarray(data['release_position'])
+    assert np.linalg.norm(release - robot.grasp_pose(data['grasp_postures'])[:, :3, 3], axis=1).max() < 1.5e-3
+    # the brick fell from there and settled, on the table
+    brick = np.asarray(data['brick_pose'])
+    shift = np.linalg.norm(brick[:, :2] - release[:, :2], axis=1)
+    assert shift.max() < 0.015 and shift.max() > 1e-5
+    assert np.allclose(brick[:, 2], config.BRICK_SIZE[2] / 2, atol=1e-3)
+    assert np.allclose(data['grasp_position'][:, :2], brick[:, :2])
+
+
+def test_the_patterns_do_not_depend_on_the_number_of_worker_processes():
+    kwargs = dict(seed=6, split='test', robot_seed='3', gaze='analytic', progress=False, mode='physical')
+    one = collect_patterns(6, jobs=1, **kwargs)
+    two = collect_patterns(6, jobs=2, **kwargs)
+    for key in ('grasp_postures', 'pre_grasp_postures', 'pan_tilt', 'shape', 'brick_pose', 'placement'):
+        assert np.array_equal(one[key], two[key]), key
+    other_robot = collect_patterns(2, jobs=1, **{**kwargs, 'robot_seed': '4'})
+    assert not np.allclose(other_robot['grasp_postures'][:2], one['grasp_postures'][:2])   # placements per robot
+
+
+def test_graspable_in_physics_lifts_a_labelled_grasp_and_not_a_displaced_one(true_world):
+    from eyehand_experiments.physical_grasp import physics_graspable
+    data = collect_patterns(4, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
+                            second_solution='executed', gaze='analytic', mode='physical')
+    pre, grasp = data['pre_grasp_postures'], data['grasp_postures']
+    ok, lift = physics_graspable(pre, grasp, data, world=true_world)
+    assert ok.sum() >= 3 and np.all(lift[ok] >= 0.05)
+    # the same postures 20 mm across the closing axis: a finger comes down on the brick, nothing is lifted
+    shifted = [postures_for(rm.forward_kinematics(q)[:3, 3] + rm.forward_kinematics(q)[:3, 0] * 0.02,
+                            rm.grasp_yaw(rm.forward_kinematics(q))) for q in grasp]
+    moved = [next(iter(o.values())) for o in shifted]
+    bad, _ = physics_graspable([m[0] for m in moved], [m[1] for m in moved], data, world=true_world)
+    assert not bad.any()

@@ -56,8 +56,8 @@ class DrawnBrick:
 
 @pytest.fixture(scope='module')
 def small_sets():
-    train = collect_patterns(600, seed=0, split='train', world=DrawnBrick(), progress=False)
-    test = collect_patterns(60, seed=0, split='test', world=DrawnBrick(), progress=False)
+    train = collect_patterns(600, seed=0, split='train', mode='fast', world=DrawnBrick(), progress=False)
+    test = collect_patterns(60, seed=0, split='test', mode='fast', world=DrawnBrick(), progress=False)
     return train, test
 
 

@@ -107,6 +107,10 @@ GRIPPER_FORCE = 40.0          # N per finger
 # over pick, move home and back (measured). Commanding 0 instead saturates
 # both motors and lets the finger pair drift sideways (4-7 mm measured).
 GRIPPER_SQUEEZE = 0.003
+# The finger motors' position gain. At 0.05 the finger pair drifted sideways under the arm's accelerations and
+# the brick slid out of the grip on 12 of 40 carries from home to a pre-grasp (up to 0.5 m); at 0.5, none
+# moved more than 2.7 mm (measured, robot 3).
+FINGER_POSITION_GAIN = 0.5
 FINGER_THICKNESS = 0.010      # along the closing axis
 FINGER_WIDTH = 0.022          # along the grasp frame's y
 FINGER_PAD_LENGTH = 0.024     # pads reach 12 mm beyond the grasp point along the approach

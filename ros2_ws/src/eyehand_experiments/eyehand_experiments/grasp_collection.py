@@ -16,6 +16,15 @@ The brick lies with its long axis across the finger-closing axis, as if
 released from the gripper: brick yaw = grasp yaw + 90 deg.
 
 Modes:
+- ``physical`` (the commands' default; the paper's robot's training cycle): the brick starts in the
+  gripper (:meth:`World.hold_brick`, a set-up step) with the arm at home; in physics the arm moves to the
+  pre-grasp posture, then the grasp posture, the gripper opens and the brick drops and settles, and the arm
+  moves back to the pre-grasp and home. The robot then looks at the brick where it actually lies; the
+  label is the commanded posture. Nothing is teleported and nothing is checked against the scene: a
+  placement is skipped only for what the robot senses (the brick lost from the gripper on the way, its
+  fingers closing on nothing; the learned gaze not foveating it). The ground truth kept for evaluation is
+  the brick's pose after it settled (``brick_pose``, and ``grasp_position`` / ``grasp_yaw``: where a grasp
+  of it as it lies would be) and where the physical gripper let it go (``release_position``).
 - ``fast``: the brick is placed directly at the grasp position; collisions
   of the sequence are checked geometrically on the linear joint paths
   (``World.path_collides``); the image is rendered exactly as in the
@@ -69,9 +78,11 @@ On the ideal robot the two are the same posture. A stored (unexecuted) second so
 Learned gaze, ``precise_region``: the loop foveates on towards this smaller region before the pattern is taken
 (``SaccadeLoop``'s precise region; None: it stops in the centre region).
 
-Seeds: the training set draws from ``generator(seed, 'train')``, the test
-set from ``generator(seed, 'test')``, so a test set never repeats training
-placements.  Files: ``eyehand_common.io`` kind ``'grasp_patterns'``.
+Seeds: placement k of a collection draws from its own Generator
+(:func:`placement_rng`: the seed, the split, the robot and k), so a test set
+never repeats training placements, each robot gets placements of its own, and
+the patterns are the same whatever the number of processes collecting them
+(``jobs``, joblib; every core by default).  Files: ``eyehand_common.io`` kind ``'grasp_patterns'``.
 """
 import argparse
 import json
@@ -80,6 +91,7 @@ import os
 import re
 import sys
 import time
+import warnings
 import zlib
 
 import numpy as np
@@ -99,11 +111,15 @@ from eyehand_grasp.paths import default_foveation_model_path, default_patterns_p
 from eyehand_grasp.shape_features import REDNESS_MODES, shape_features
 
 KIND = 'grasp_patterns'
-VERSION = 1
+VERSION = 2   # 2: placements drawn per placement and robot (placement_rng); a file of 1 is refused by name
 PAPER_PATTERNS = 4069
 PAPER_TEST_PATTERNS = 200
 SPLITS = {'train': 'train', 'test': 'test'}
-MODES = ('fast', 'faithful')
+MODES = ('physical', 'fast', 'faithful')
+MODE = 'physical'              # the commands' and the library's default: the training cycle in physics
+SETTLE_STEPS = 60              # physics steps for the released brick to settle before the arm moves away
+LOST_OPENING = 0.5 * config.BRICK_SIZE[1]   # m: fingers closer than this hold nothing (the brick was lost)
+OPEN_SLACK = 0.002             # m: a release whose fingers open less than this short of GRIPPER_OPEN each failed
 CAMERAS = ('fixed', 'foveated')
 GAZES = ('analytic', 'learned')
 FOVEATION_REGION = 0.0025      # the paper's tighter criterion
@@ -124,6 +140,7 @@ BRICK_CENTRE_Z = config.BRICK_SIZE[2] / 2
 FIXED_GAZE_POINT = (float(np.mean(config.REACHABLE_RECT_X)), float(np.mean(config.REACHABLE_RECT_Y)), 0.0)
 ARRAYS = ('pre_grasp_postures', 'grasp_postures', 'pan_tilt', 'shape', 'brick_pose', 'grasp_position',
           'grasp_yaw', 'branch', 'placement', 'executed')
+RELEASE_ARRAYS = ('release_position',)   # files from before the physical cycle lack it
 HEIGHT_ARRAYS = ('grasp_height',)   # files from before the guarded descent lack it
 LEARNED_ARRAYS = ('target_offset', 'vergence', 'saccades')
 
@@ -220,7 +237,7 @@ def postures_for(position, yaw):
 class PatternCollector:
     """Runs the IK-guided sequences in a ``eyehand_sim.world.World``."""
 
-    def __init__(self, world, mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
+    def __init__(self, world, mode=MODE, camera='fixed', image_size=config.IMAGE_SIZE,
                  shape_threshold=SHAPE_THRESHOLD, gaze='analytic', foveation_controller=None,
                  region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION,
                  grasp_height=GRASP_HEIGHT, precise_region=None):
@@ -336,10 +353,11 @@ class PatternCollector:
             return config.BRICK_GRASP_Z, options[branch]
         return self.touch_down(x, y, yaw, branch)
 
-    def learned_view(self):
-        """Foveate the brick with the trained controller (arm at home); (the loop's result, shape features,
-        target offset) or (result, None, None) when it failed."""
-        self.world.set_joints(self._joints(ARM_HOME))
+    def learned_view(self, teleport_home=True):
+        """Foveate the brick with the trained controller (arm at home: put there first unless the cycle moved
+        it there); (the loop's result, shape features, target offset) or (result, None, None) when it failed."""
+        if teleport_home:
+            self.world.set_joints(self._joints(ARM_HOME))
         result, left = self.learned.foveate()
         if not result['success']:
             return result, None, None
@@ -356,8 +374,14 @@ class PatternCollector:
         return (pan, tilt), shape_features(image, self.shape_threshold, BRICK_COLOUR, redness=self.shape_redness)
 
     def _execute(self, pre, grasp, x, y, yaw):
-        """Run one IK solution: the brick released where its gripper is (the physical one on a true robot), the
-        sequence, the view. (the pattern's view and pose fields, None) or (None, why it was skipped)."""
+        """Run one IK solution: the training cycle in physics (mode 'physical'), or the brick released where its
+        gripper is (the physical one on a true robot) and the sequence; then the view. (the pattern's view and
+        pose fields, None) or (None, why it was skipped)."""
+        if self.mode == 'physical':
+            truth, why = self.cycle(pre, grasp)
+            if why is not None:
+                return None, why
+            return self._view(np.array(truth['brick_pose'][:3]), truth)
         x, y, yaw, position = self.release_pose(grasp, x, y, yaw)
         brick_yaw = brick_yaw_for_grasp_yaw(yaw)
         brick_xyz = np.array([x, y, BRICK_CENTRE_Z])
@@ -367,17 +391,51 @@ class PatternCollector:
             return None, why
         if self.mode == 'faithful':
             self.world.place_brick(x, y, brick_yaw)  # exactly where the labels say
+        return self._view(brick_xyz, {'brick_pose': [x, y, BRICK_CENTRE_Z, brick_yaw], 'grasp_position': position,
+                                      'grasp_yaw': yaw, 'release_position': position})
+
+    def cycle(self, pre, grasp):
+        """The paper's training cycle in physics, from home with the brick in the hand: pre-grasp, grasp, open,
+        settle, pre-grasp, home. (the ground truth of where the brick lies and where it was let go, None) or
+        (None, why it was skipped, from what the robot senses)."""
+        w = self.world
+        if not w.hold_brick():
+            return None, 'brick not held at the start'
+        w.move_arm(pre, check_collision=False)
+        w.move_arm(grasp, check_collision=False)
+        if w.gripper_opening() < LOST_OPENING:
+            w.gripper(open=True)
+            w.move_arm(ARM_HOME, check_collision=False)
+            return None, 'brick lost on the way'
+        release = w.grasp_pose()[:3, 3].copy()
+        if w.gripper(open=True) < 2 * config.GRIPPER_OPEN - OPEN_SLACK:
+            # fingertips pressed on the table cannot slide open, and a brick that turned can wedge between them:
+            # the finger joints say so, and a brick carried off in an open hand is no label
+            w.move_arm(ARM_HOME, check_collision=False)
+            return None, 'gripper did not open at the release'
+        w.step(SETTLE_STEPS)
+        w.move_arm(pre, check_collision=False)
+        w.move_arm(ARM_HOME, check_collision=False)
+        (bx, by, bz), brick_yaw = w.brick_pose()
+        brick_yaw = float(brick_yaw)
+        grasp_yaw = float(np.mod(brick_yaw - math.pi / 2, 2 * math.pi))
+        position = np.array([bx, by, bz + config.BRICK_GRASP_Z - BRICK_CENTRE_Z])
+        return {'brick_pose': [float(bx), float(by), float(bz), brick_yaw], 'grasp_position': position,
+                'grasp_yaw': grasp_yaw, 'release_position': release}, None
+
+    def _view(self, brick_xyz, truth):
+        """The pattern's view (learned or analytic gaze) of the brick at ``brick_xyz`` and the ground truth:
+        (the pattern's view and pose fields, None) or (None, why it was skipped)."""
         extra = {}
         if self.learned is not None:
-            result, shape, offset = self.learned_view()
+            result, shape, offset = self.learned_view(teleport_home=self.mode != 'physical')
             if shape is None:
                 return None, 'foveation: ' + re.sub(r'[-+]?\d+(\.\d+)?', '#', result['reason'])
             pan_tilt = (result['pan'], result['tilt'])
             extra = {'target_offset': offset, 'vergence': result['vergence'], 'saccades': result['saccade_count']}
         else:
             pan_tilt, shape = self.view(brick_xyz)
-        return {'pan_tilt': pan_tilt, 'shape': shape, 'brick_pose': [x, y, BRICK_CENTRE_Z, brick_yaw],
-                'grasp_position': position, 'grasp_yaw': yaw, **extra}, None
+        return {'pan_tilt': pan_tilt, 'shape': shape, **truth, **extra}, None
 
     def placement(self, rng):
         """One placement: a list of 0, 1 or 2 pattern dicts, and why (part of) it was skipped (or None).
@@ -423,6 +481,81 @@ class PatternCollector:
         return patterns, None
 
 
+BATCH_PLACEMENTS = 8   # placements a worker collects per task
+
+
+def placement_rng(seed, split, robot_name, placement):
+    """The Generator of placement ``placement`` of a collection: from its seed, split (train and test never
+    share placements), robot (each robot gets its own placements) and number."""
+    base = seed_sequence(seed, SPLITS[split])
+    return np.random.default_rng(np.random.SeedSequence(
+        list(base.entropy) + [zlib.crc32(str(robot_name).encode()), int(placement)]))
+
+
+def resolve_jobs(jobs):
+    """The number of worker processes: ``jobs``, or every core when None (joblib's count)."""
+    import joblib
+    jobs = joblib.cpu_count() if jobs is None else int(jobs)
+    if jobs < 1:
+        raise ValueError(f'jobs must be >= 1, got {jobs}')
+    return jobs
+
+
+_WORKER_WORLDS = {}
+
+
+def _worker_world(robot, image_size):
+    """This process's World of ``robot`` (one kept per worker process, rebuilt for another robot)."""
+    key = (robot.name, tuple(image_size))
+    if key not in _WORKER_WORLDS:
+        for old in _WORKER_WORLDS.values():
+            old.close()
+        _WORKER_WORLDS.clear()
+        from eyehand_sim.world import World
+        _WORKER_WORLDS[key] = World(gui=False, seed=0, num_objects=0, image_size=tuple(image_size), robot=robot)
+    return _WORKER_WORLDS[key]
+
+
+def collect_placements(placements, settings, world=None):
+    """[(k, patterns, why)] for placement numbers ``placements``: each in a scene of its own, reset first, with its
+    own Generator, so a placement's patterns are the same whichever process collects it and whatever it
+    collected before."""
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(1):      # one BLAS thread a process: the processes share the cores
+        world = world if world is not None else _worker_world(settings['robot'], settings['image_size'])
+        collector = PatternCollector(world, **settings['collector'])
+        out = []
+        fresh = settings['collector']['mode'] == 'physical' or not settings['robot'].is_ideal
+        for k in placements:
+            if fresh:   # a scene per placement: a true robot's lighting differs between scenes
+                world.reset(scene_seed(settings['seed'], settings['split'], k), num_objects=0)
+            patterns, why = collector.placement(placement_rng(settings['seed'], settings['split'],
+                                                              settings['robot'].name, k))
+            out.append((k, patterns, why))
+    return out
+
+
+def placement_results(n_patterns, settings, jobs=1, world=None):
+    """(k, patterns, why) of placements 0, 1, 2, ... in order, collected ``jobs`` processes at a time (joblib),
+    as long as the caller takes them."""
+    first = 0
+    if jobs == 1:
+        while True:
+            yield from collect_placements(range(first, first + BATCH_PLACEMENTS), settings, world)
+            first += BATCH_PLACEMENTS
+    import joblib
+    # the last round's placements past the caller's need are cancelled: joblib warns of that, rightly, each time
+    warnings.filterwarnings('ignore', message='.*tasks which were still being processed by the workers have been '
+                                              'cancelled', category=UserWarning)
+    with joblib.Parallel(n_jobs=jobs, return_as='generator') as parallel:
+        while True:
+            count = max(jobs * BATCH_PLACEMENTS, int(math.ceil(0.6 * n_patterns / BATCH_PLACEMENTS)) * BATCH_PLACEMENTS)
+            batches = [range(k, k + BATCH_PLACEMENTS) for k in range(first, first + count, BATCH_PLACEMENTS)]
+            first += count
+            for batch in parallel(joblib.delayed(collect_placements)(b, settings) for b in batches):
+                yield from batch
+
+
 def resolve_grasp_height(grasp_height, robot_seed):
     """'ik' on the ideal robot whatever was asked (its touched grasps are the nominal height's postures, so its
     files are the same), else ``grasp_height``."""
@@ -454,12 +587,16 @@ def scene_seed(seed, split, placement):
                .generate_state(1)[0] % 2**31)
 
 
-def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fixed', image_size=config.IMAGE_SIZE,
+def collect_patterns(n_patterns, seed=0, split='train', mode=MODE, camera='fixed', image_size=config.IMAGE_SIZE,
                      world=None, progress=True, gaze='analytic', robot_seed=None, foveation_controller=None,
                      foveation_model=None, region=FOVEATION_REGION, max_failed_placements=100,
                      shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT,
-                     precise_region=None):
+                     precise_region=None, jobs=None):
     """Collect ``n_patterns`` patterns (two per placement); returns the data dict.
+
+    Placement k draws from its own seed (:func:`placement_rng`) in its own scene (:func:`scene_seed`), so the
+    data do not depend on ``jobs``, the number of processes collecting them (None: every core; a given
+    ``world`` is used in this process alone).
 
     ``robot_seed``: 'ideal' / None or a true robot's seed (the World built here is that robot; a given
     ``world`` must be it). The learned gaze needs ``foveation_controller`` (a fitted FoveationController)
@@ -482,39 +619,30 @@ def collect_patterns(n_patterns, seed=0, split='train', mode='fast', camera='fix
     grasp_height = resolve_grasp_height(grasp_height, robot)
     if gaze == 'learned' and foveation_controller is None:
         foveation_controller = load_foveation_model(foveation_model)
-    rng = generator(seed, SPLITS[split])
-    own_world = world is None
-    if own_world:
-        from eyehand_sim.world import World
-        world = World(gui=False, seed=seed, num_objects=0, image_size=tuple(image_size), robot=robot)
+    settings = {'seed': seed, 'split': split, 'robot': robot, 'image_size': tuple(image_size),
+                'collector': dict(mode=mode, camera=camera, image_size=tuple(image_size), gaze=gaze,
+                                  foveation_controller=foveation_controller, region=region,
+                                  shape_redness=shape_redness, second_solution=second_solution,
+                                  grasp_height=grasp_height, precise_region=precise_region)}
+    jobs = 1 if world is not None else resolve_jobs(jobs)
     rows, skipped, placements = [], {}, 0
     start = time.perf_counter()
-    try:
-        collector = PatternCollector(world, mode, camera, image_size, gaze=gaze,
-                                     foveation_controller=foveation_controller, region=region,
-                                     shape_redness=shape_redness, second_solution=second_solution,
-                                     grasp_height=grasp_height, precise_region=precise_region)
-        with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot '
-                  f'{robot.name})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
-            while len(rows) < n_patterns:
-                if not collector.ideal:
-                    # a scene per placement: a true robot's lighting differs between scenes
-                    world.reset(scene_seed(seed, split, placements), num_objects=0)
-                patterns, why = collector.placement(rng)
-                if why is not None:
-                    skipped[why] = skipped.get(why, 0) + 1
-                for p in patterns[:n_patterns - len(rows)]:
-                    p['placement'] = placements
-                    rows.append(p)
-                    bar.update(1)
-                placements += 1
-                if not rows and placements >= max_failed_placements:
-                    raise RuntimeError(f'no pattern from the first {placements} placements (skipped: '
-                                       f'{json.dumps(skipped)})')
-    finally:
-        if own_world and hasattr(world, 'close'):
-            world.close()
-    keys = ARRAYS + HEIGHT_ARRAYS + (LEARNED_ARRAYS if gaze == 'learned' else ())
+    with tqdm(total=n_patterns, desc=f'collect_grasp {split} ({mode}, {camera}, {gaze} gaze, robot {robot.name}, '
+              f'{jobs} job{"s" if jobs > 1 else ""})', unit='pattern', disable=not progress, file=sys.stderr) as bar:
+        for k, patterns, why in placement_results(n_patterns, settings, jobs, world):
+            if why is not None:
+                skipped[why] = skipped.get(why, 0) + 1
+            for p in patterns[:n_patterns - len(rows)]:
+                p['placement'] = k
+                rows.append(p)
+                bar.update(1)
+            placements = k + 1
+            if len(rows) >= n_patterns:
+                break
+            if not rows and placements >= max_failed_placements:
+                raise RuntimeError(f'no pattern from the first {placements} placements (skipped: '
+                                   f'{json.dumps(skipped)})')
+    keys = ARRAYS + HEIGHT_ARRAYS + RELEASE_ARRAYS + (LEARNED_ARRAYS if gaze == 'learned' else ())
     data = {k: np.array([r[k] for r in rows]) for k in keys}
     data.update(seed=np.array(seed), split=np.array(split), mode=np.array(mode), camera_mode=np.array(camera),
                 image_size=np.array(image_size, dtype=int), shape_threshold=np.array(SHAPE_THRESHOLD),
@@ -554,7 +682,7 @@ def shape_suffix(shape_redness, second_solution=SECOND_SOLUTION, grasp_height=GR
         ('' if grasp_height == 'ik' else '_' + grasp_height)
 
 
-def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot_seed=None,
+def patterns_path(split, seed, n_patterns, mode=MODE, camera='fixed', gaze='analytic', robot_seed=None,
                   foveation_model=None, region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS,
                   second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT, precise_region=None):
     """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32, shape
@@ -572,11 +700,11 @@ def patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='an
                                               resolve_grasp_height(grasp_height, robot_seed)))
 
 
-def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='fast', camera='fixed',
+def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode=MODE, camera='fixed',
              image_size=config.IMAGE_SIZE, progress=True, gaze='analytic', robot_seed=None, foveation_model=None,
              region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION,
-             grasp_height=GRASP_HEIGHT, precise_region=None):
-    """Load the patterns file, collecting (and saving) it first when missing.
+             grasp_height=GRASP_HEIGHT, precise_region=None, jobs=None):
+    """Load the patterns file, collecting (and saving) it first when missing (``jobs`` processes).
 
     The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
     controller = None
@@ -607,7 +735,7 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode='
     data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
                             robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
                             region=region, shape_redness=shape_redness, second_solution=second_solution,
-                            grasp_height=grasp_height, precise_region=precise_region)
+                            grasp_height=grasp_height, precise_region=precise_region, jobs=jobs)
     save_patterns(path, data)
     return data, path
 
@@ -641,11 +769,24 @@ def add_gaze_arguments(parser):
                              "its gripper is and viewed again; on a true robot an unexecuted one misses the brick by "
                              "a few mm) or 'stored' with the first one's view, not executed (the paper, which saved "
                              "the time)")
-    parser.add_argument('--grasp-height', choices=GRASP_HEIGHTS, default='touch',
-                        help="the executed grasp postures: 'touch' (default: a guarded descent lowers the held brick "
-                             "along nominal IK postures until the gripper senses the table; on a true robot the "
-                             "nominal height's posture puts the gripper a few mm above or below it, differently for "
-                             "each IK branch) or 'ik' (the IK posture at the nominal grasp height, the paper)")
+    parser.add_argument('--grasp-height', choices=GRASP_HEIGHTS, default=GRASP_HEIGHT,
+                        help="the executed grasp postures: 'ik' (default: the IK posture at the nominal grasp height, "
+                             "the paper) or 'touch' (an oracle, off by default: a guarded descent lowers the held brick "
+                             "along nominal IK postures until the simulator's collision query says it touches the "
+                             "table, at 0.1 mm, without motion or noise)")
+
+
+def add_mode_arguments(parser):
+    """--mode and --jobs (collect_grasp, train_grasp, eval_grasp)."""
+    parser.add_argument('--mode', choices=MODES, default=MODE,
+                        help="how the patterns are made: 'physical' (default: the paper's training cycle in physics, "
+                             "the brick carried down, let go and looked at where it lies), 'fast' (the brick "
+                             "teleported to where the gripper is, the sequence checked against the true scene: a "
+                             "shortcut, off by default) or 'faithful' (the sequence in physics, the brick then put "
+                             "back where the labels say)")
+    parser.add_argument('--jobs', type=int, default=None,
+                        help='worker processes collecting the patterns (default: every core); the patterns are the '
+                             'same for any number')
 
 
 def check_gaze_arguments(parser, args):
@@ -680,7 +821,7 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--patterns', type=int, default=None,
                         help=f'number of patterns (default {PAPER_PATTERNS} for train, {PAPER_TEST_PATTERNS} for test)')
-    parser.add_argument('--mode', choices=MODES, default='fast')
+    add_mode_arguments(parser)
     parser.add_argument('--camera', choices=CAMERAS, default=None,
                         help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
     parser.add_argument('--image-size', type=int, nargs=2, default=list(config.IMAGE_SIZE), metavar=('W', 'H'))
@@ -704,7 +845,7 @@ def main(argv=None):
                                 foveation_model=fov_path if args.gaze == 'learned' else None,
                                 region=args.foveation_region, shape_redness=args.shape_redness,
                                 second_solution=args.second_solution, grasp_height=args.grasp_height,
-                                precise_region=args.precise_region)
+                                precise_region=args.precise_region, jobs=args.jobs)
     except (ModelFileError, ValueError, RuntimeError) as exc:
         print(f'collect_grasp: {exc}', file=sys.stderr)
         return 2

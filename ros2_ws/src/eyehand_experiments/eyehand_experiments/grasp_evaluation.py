@@ -1,15 +1,20 @@
 """The paper's eye-arm test: the abstract RNN against the look-up table, GMR and an MLP.
 
-Training patterns come from ``generator(train_seed, 'train')``, test
-patterns from ``generator(test_seed, 'test')`` (collected and cached under
-``data/`` when missing).  Every model gets the same scaled 60-d training
+Training patterns come from the train seed's placements, test patterns from
+the test seed's, each drawn per robot (:func:`grasp_collection.placement_rng`;
+collected and cached under ``data/`` when missing, by default in physics,
+``--mode physical``).  Every model gets the same scaled 60-d training
 patterns, the test patterns' input dimensions (pan, tilt, shape) as queries,
 and its output dimensions are decoded the same way.  Forward kinematics of
-the decoded grasp posture is compared with the grasp the test pattern was
-made from: mean absolute error in x and y on the table and z vertical (mm),
-gripper yaw error modulo the brick's 180 deg symmetry (deg), and the share
-of trials the geometric model (:mod:`eyehand_experiments.graspability`) calls
-graspable.  Model fitting draws from ``generator(train_seed, 'init')``.  The
+the decoded grasp posture on the physical arm is compared with a grasp of the
+brick where it lies in the test pattern: mean absolute error in x and y on
+the table and z vertical (mm), gripper yaw error modulo the brick's 180 deg
+symmetry (deg), and ``graspable_fraction``, the share of test patterns whose
+recalled postures, executed on the true arm in PyBullet, lift the brick 5 cm
+and hold it 1 s (:mod:`eyehand_experiments.physical_grasp`;
+``--graspability geometric``: the closing-line rule instead). The closing-line
+rule (:mod:`eyehand_experiments.graspability`) is reported beside it as
+``graspable_geometric``.  Model fitting draws from ``generator(train_seed, 'init')``.  The
 abstract RNN's principal directions and variance floor are chosen by the
 likelihood of held-out training placements (``generator(train_seed,
 'validation')``; :func:`fit_model`) unless ``--components`` and
@@ -36,16 +41,19 @@ import numpy as np
 from tqdm import tqdm
 
 from eyehand_common.io import ModelFileError, save_json, save_npz
+from eyehand_common.provenance import provenance
 from eyehand_common.seeds import generator
 from eyehand_sim import robot_model as rm
 
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from eyehand_grasp.fixation import GAZE_INPUTS, with_gaze_input
-from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODES, PAPER_PATTERNS, PAPER_TEST_PATTERNS,
-                               SECOND_SOLUTION, SHAPE_REDNESS, add_gaze_arguments, check_gaze_arguments,
+from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODE, PAPER_PATTERNS, PAPER_TEST_PATTERNS,
+                               SECOND_SOLUTION, SHAPE_REDNESS, add_gaze_arguments, add_mode_arguments,
+                               check_gaze_arguments,
                                foveation_model_path, load_foveation_model, parse_robot, patterns, resolve_camera,
                                resolve_grasp_height)
 from .graspability import GraspabilityModel, orientation_error
+from .physical_grasp import physics_graspable
 from eyehand_grasp.model import COMPLEXITY_GRID, EyeArmModel, angles_to_postures, pattern_variables, select_complexity
 
 PAPER = {  # the paper's rows (Results): None = not reported
@@ -55,6 +63,7 @@ PAPER = {  # the paper's rows (Results): None = not reported
             'graspable_fraction': None},
 }
 MODEL_NAMES = ('abstract_rnn', 'lut', 'gmr', 'mlp')
+GRASPABILITY = ('physics', 'geometric')
 # abstract RNN units of eval_grasp and train_grasp: twice the paper's 160 (on a true robot the learned gaze's
 # patterns need them; README, "Precision on a true robot")
 UNITS = 320
@@ -123,18 +132,18 @@ def resolve_gaze_input(gaze_input, gaze):
     return gaze_input or ('controller' if gaze == 'learned' else 'reported')
 
 
-def physical_offsets(data):
-    """The arm joint offsets of the robot the patterns were collected on (zeros for the ideal robot): ground
-    truth, for judging the recalled postures only."""
-    robot = parse_robot(str(data['robot_seed']) if 'robot_seed' in data else None)
-    return np.array(robot.arm_offsets, dtype=float)
+def physical_pose(postures, data):
+    """world_from_grasp of the physical arm of the robot the patterns were collected on (its joint offsets and
+    link lengths; the nominal model for the ideal robot) at commanded ``postures``: ground truth, for judging
+    the recalled postures only."""
+    return parse_robot(str(data['robot_seed']) if 'robot_seed' in data else None).grasp_pose(postures)
 
 
 def grasp_errors(grasp_postures, data, graspability=None):
     """Per-trial |dx|, |dy|, |dz| (m), yaw error (rad) and graspable flags for decoded grasp postures, the
-    physical arm's (commanded posture + the robot's joint offsets) against the physical release pose."""
+    physical arm's (:func:`physical_pose`) against the physical release pose."""
     graspability = graspability or GraspabilityModel()
-    T = rm.forward_kinematics(np.asarray(grasp_postures, dtype=float) + physical_offsets(data))
+    T = physical_pose(grasp_postures, data)
     target = np.asarray(data['grasp_position'], dtype=float)
     abs_err = np.abs(T[:, :3, 3] - target)
     yaw = np.arctan2(T[:, 1, 0], T[:, 0, 0])
@@ -170,11 +179,11 @@ def _timed(fn, *args):
 
 
 def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_TEST_PATTERNS, units=160,
-             components=None, mode='fast', camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
+             components=None, mode=MODE, camera='fixed', gmr_components=32, mlp_hidden=(100,), models=MODEL_NAMES,
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
              foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=False,
              shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION,
-             grasp_height=GRASP_HEIGHT, precise_region=None, min_variance=None):
+             grasp_height=GRASP_HEIGHT, precise_region=None, min_variance=None, graspability='physics', jobs=None):
     """eval_grasp's report; ``components`` and ``min_variance`` left None are chosen by held-out likelihood
     (:func:`fit_model`)."""
     camera = resolve_camera(camera, gaze)
@@ -183,7 +192,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
         foveation_model = foveation_model_path(foveation_model, robot_seed)
     where = dict(gaze=gaze, robot_seed=robot_seed, foveation_model=foveation_model, region=region, progress=progress,
                  shape_redness=shape_redness, second_solution=second_solution, grasp_height=grasp_height,
-                 precise_region=precise_region)
+                 precise_region=precise_region, jobs=jobs)
     train, train_path = patterns(None, n_patterns, train_seed, 'train', mode, camera, **where)
     test, test_path = patterns(None, n_test, test_seed, 'test', mode, camera, **where)
     if gaze_input != 'reported':
@@ -199,7 +208,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
                             latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs,
                             shape_shares=shape_shares, gaze_input=gaze_input,
                             fixation_controller=controller if gaze_input == 'controller' else None,
-                            min_variance=min_variance)
+                            min_variance=min_variance, graspability=graspability, jobs=jobs, test_seed=test_seed)
     if 'abstract_rnn' in results:
         components = results['abstract_rnn']['n_principal']
         min_variance = results['abstract_rnn']['min_variance']
@@ -215,7 +224,8 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             'gaze': gaze, 'robot_seed': parse_robot(robot_seed).name,
             'offset_inputs': bool(offset_inputs), 'shape_values': 'shares' if shape_shares else 'sums',
             'shape_redness': shape_redness, 'gaze_input': gaze_input, 'second_solution': second_solution,
-            'grasp_height': grasp_height, **learned_info(train, test, foveation_model), **files}
+            'grasp_height': grasp_height, 'graspability': graspability,
+            **learned_info(train, test, foveation_model), **files}
 
 
 def learned_info(train, test, foveation_model):
@@ -235,7 +245,7 @@ def learned_info(train, test, foveation_model):
 
 def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_components=32, mlp_hidden=(100,),
                   models=MODEL_NAMES, latency_queries=50, progress=True, outputs_prefix=None, min_variance=None,
-                  **model_params):
+                  graspability='physics', jobs=None, test_seed=0, **model_params):
     """Fit every model on the ``train`` data dict and score it on ``test``; {name: measures}. The abstract
     RNN's ``components`` and ``min_variance`` left None are chosen by held-out likelihood on ``train``.
 
@@ -258,7 +268,9 @@ def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_com
                                                        random_state=rng),
               'mlp': lambda: MLPBaseline(coder.input_columns, hidden_layer_sizes=tuple(mlp_hidden),
                                          random_state=rng)}
-    graspability = GraspabilityModel()
+    if graspability not in GRASPABILITY:
+        raise ValueError(f'graspability must be one of {GRASPABILITY}, got {graspability!r}')
+    geometry = GraspabilityModel()
     extra = {}
     for name in models:
         if name not in fitted:
@@ -266,10 +278,15 @@ def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_com
         estimator, fit_s = fitted[name]
         outputs, recall_s = _timed(estimator.predict, Q)
         pre, grasp = angles_to_postures(coder.decode_angles(outputs))
-        abs_err, yaw_err, ok = grasp_errors(grasp, test, graspability)
-        pre_err = np.linalg.norm(rm.forward_kinematics(pre + physical_offsets(test))[:, :3, 3] - test['grasp_position']
+        abs_err, yaw_err, geometric = grasp_errors(grasp, test, geometry)
+        if graspability == 'physics':
+            ok, lift = physics_graspable(pre, grasp, test, seed=test_seed, jobs=jobs)
+        else:
+            ok, lift = geometric, None
+        pre_err = np.linalg.norm(physical_pose(pre, test)[:, :3, 3] - test['grasp_position']
                                  - [0.0, 0.0, 0.06], axis=1)
         results[name] = summarise(abs_err, yaw_err, ok)
+        results[name]['graspable_geometric'] = float(geometric.mean())
         k_err, k_yaw = kinematic_errors(grasp, test)
         results[name].update({'kinematic_' + k: v for k, v in summarise(k_err, k_yaw, ok).items()
                               if k != 'graspable_fraction'})
@@ -282,7 +299,10 @@ def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_com
                                         'error_y_mm': (abs_err[:, 1] * 1e3).tolist(),
                                         'error_z_mm': (abs_err[:, 2] * 1e3).tolist(),
                                         'orientation_error_deg': np.degrees(yaw_err).tolist(),
-                                        'graspable': [bool(v) for v in ok]}
+                                        'graspable': [bool(v) for v in ok],
+                                        'graspable_geometric': [bool(v) for v in geometric]}
+        if lift is not None:
+            results[name]['per_pattern']['lift_mm'] = (lift * 1e3).tolist()
         steps.update(1)
     steps.close()
     if 'abstract_rnn' in results:
@@ -340,7 +360,11 @@ def main(argv=None):
     parser.add_argument('--test-patterns', type=int, default=PAPER_TEST_PATTERNS)
     parser.add_argument('--units', type=int, default=UNITS, help=f'abstract RNN units (default {UNITS}; the paper: 160)')
     add_complexity_arguments(parser)
-    parser.add_argument('--mode', choices=MODES, default='fast')
+    add_mode_arguments(parser)
+    parser.add_argument('--graspability', choices=GRASPABILITY, default='physics',
+                        help="how 'graspable' is judged: 'physics' (default: the recalled postures executed on the "
+                             "true arm in PyBullet close on the brick, lift it 5 cm and hold it 1 s) or 'geometric' "
+                             "(the closing-line rule, also reported as graspable_geometric)")
     parser.add_argument('--camera', choices=CAMERAS, default=None,
                         help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
     add_gaze_arguments(parser)
@@ -375,7 +399,7 @@ def main(argv=None):
                           shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
                           gaze_input=args.gaze_input, second_solution=args.second_solution,
                           grasp_height=args.grasp_height, precise_region=args.precise_region,
-                          min_variance=args.min_variance)
+                          min_variance=args.min_variance, graspability=args.graspability, jobs=args.jobs)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2
@@ -391,6 +415,8 @@ def main(argv=None):
     if report['models'].get('abstract_rnn', {}).get('complexity_selection'):
         print('abstract RNN: ' + format_selection(report['models']['abstract_rnn']['complexity_selection']))
     if args.json:
+        report['provenance'] = provenance(argv, prog=parser.prog, robot_seed=report['robot_seed'],
+                                          train_seed=args.train_seed, test_seed=args.test_seed)
         save_json(args.json, report)
         print(f'wrote {args.json}')
     return 0

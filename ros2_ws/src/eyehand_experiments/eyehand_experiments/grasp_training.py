@@ -20,7 +20,7 @@ import time
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .grasp_collection import (CAMERAS, MODES, PAPER_PATTERNS, add_gaze_arguments, check_gaze_arguments,
+from .grasp_collection import (CAMERAS, PAPER_PATTERNS, add_gaze_arguments, add_mode_arguments, check_gaze_arguments,
                                foveation_model_path, load_foveation_model, load_patterns, patterns, resolve_camera)
 from .grasp_evaluation import (UNITS, add_complexity_arguments, add_gaze_input_argument, add_shape_values_argument,
                               fit_model, format_selection, resolve_gaze_input)
@@ -45,7 +45,7 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=0, help='training-data seed and fitting seed')
     parser.add_argument('--patterns', type=int, default=PAPER_PATTERNS,
                         help='patterns to collect when the data file is missing (small = fast)')
-    parser.add_argument('--mode', choices=MODES, default='fast')
+    add_mode_arguments(parser)
     parser.add_argument('--camera', choices=CAMERAS, default=None,
                         help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
     add_gaze_arguments(parser)
@@ -81,7 +81,8 @@ def main(argv=None):
                                   resolve_camera(args.camera, args.gaze), gaze=args.gaze, robot_seed=args.robot_seed,
                                   foveation_model=args.foveation_model, region=args.foveation_region,
                                   shape_redness=args.shape_redness, second_solution=args.second_solution,
-                                  grasp_height=args.grasp_height, precise_region=args.precise_region)
+                                  grasp_height=args.grasp_height, precise_region=args.precise_region,
+                                  jobs=args.jobs)
         except ModelFileError as exc:
             print(f'train_grasp: {exc}', file=sys.stderr)
             return 2

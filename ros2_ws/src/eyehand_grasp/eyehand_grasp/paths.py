@@ -15,7 +15,7 @@ def default_foveation_model_path(robot=config.DEFAULT_ROBOT_SEED):
     return data_dir() / 'graph' / 'foveation_controller.npz' if str(robot) == 'ideal' else foveation_model_path(robot)
 
 
-def default_patterns_path(split, seed, n_patterns, mode='fast', camera='fixed', gaze='analytic', robot='ideal',
+def default_patterns_path(split, seed, n_patterns, mode='physical', camera='fixed', gaze='analytic', robot='ideal',
                           foveation_tag=None, suffix=''):
     """The cache file of a collection: today's name for the analytic gaze on the ideal robot; otherwise the
     gaze, the robot ('r' + seed) and, for the learned gaze, the foveation model file's tag in it as well;

@@ -68,16 +68,19 @@ def wrist_centre(q):
     return elbow + _L3 * fore[..., :, 2]
 
 
-def forward_kinematics(q):
-    """world_from_grasp for q of shape (6,) or (n, 6) -> (4, 4) or (n, 4, 4)."""
+def forward_kinematics(q, link_errors=None):
+    """world_from_grasp for q of shape (6,) or (n, 6) -> (4, 4) or (n, 4, 4). ``link_errors`` (m: shoulder
+    height, upper arm, forearm, wrist to grasp) give an arm whose lengths differ from the nominal ones (a true
+    robot's, for judging results only)."""
     q = _check_joints(q)
+    e1, e2, e3, e4 = (0.0,) * 4 if link_errors is None else (float(v) for v in link_errors)
     R3 = _rot_z(q[..., 0]) @ _rot_y(q[..., 1] + q[..., 2])
     R2 = _rot_z(q[..., 0]) @ _rot_y(q[..., 1])
-    wrist = _SHOULDER + _L2 * R2[..., :, 2] + _L3 * R3[..., :, 2]
+    wrist = _SHOULDER + [0.0, 0.0, e1] + (_L2 + e2) * R2[..., :, 2] + (_L3 + e3) * R3[..., :, 2]
     R6 = R3 @ _rot_z(q[..., 3]) @ _rot_y(q[..., 4]) @ _rot_z(q[..., 5])
     T = np.zeros(q.shape[:-1] + (4, 4))
     T[..., :3, :3] = R6
-    T[..., :3, 3] = wrist + _D6 * R6[..., :, 2]
+    T[..., :3, 3] = wrist + (_D6 + e4) * R6[..., :, 2]
     T[..., 3, 3] = 1.0
     return T
 

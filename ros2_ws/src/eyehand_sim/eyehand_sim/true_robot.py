@@ -177,6 +177,13 @@ class TrueRobot:
             return urdf_model.ARM_URDF
         return _arm_urdf_file(tuple(self.link_errors))
 
+    def grasp_pose(self, q):
+        """world_from_grasp (4, 4) or (n, 4, 4) of the physical arm at commanded posture(s) ``q``: its joint offsets
+        and link lengths, without a move's repeatability error (ground truth, for judging results only)."""
+        from . import robot_model
+        return robot_model.forward_kinematics(np.asarray(q, dtype=float) + np.asarray(self.arm_offsets),
+                                              self.link_errors)
+
     def calibration(self, eye):
         return self.cameras[EYES.index(eye)]
 

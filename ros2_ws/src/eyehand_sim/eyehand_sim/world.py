@@ -300,6 +300,24 @@ class World:
     def place_brick(self, x, y, yaw):
         self.place_object(config.BRICK_NAME, x, y, yaw)
 
+    def hold_brick(self):
+        """Start a training cycle with the brick in the hand (a set-up step, as the paper's robot began each
+        cycle holding the brick it had just put down and picked up): the brick between the fingertips as a
+        grasp holds it, the fingers on it and closing, then GRIPPER_TIME_S of physics. True when the fingers
+        hold it."""
+        brick = self._objects[config.BRICK_NAME]['id']
+        T = self.grasp_pose() @ _GRASP_FROM_HELD_BRICK
+        self._pb(pb.resetBasePositionAndOrientation, brick, T[:3, 3].tolist(), _quaternion_of(T[:3, :3]))
+        self._pb(pb.resetBaseVelocity, brick, [0, 0, 0], [0, 0, 0])
+        touching = 0.5 * config.BRICK_SIZE[1]
+        for j in self._finger_idx:
+            self._pb(pb.resetJointState, self.arm_id, j, touching, 0.0)
+        # held as a closed grip holds it (GRIPPER_SQUEEZE inside where the brick stops the fingers): commanding
+        # both fingers shut from the brick's faces lets the pair drift to one side (11 mm seen)
+        self.command_fingers(touching - config.GRIPPER_SQUEEZE, touching - config.GRIPPER_SQUEEZE)
+        self.step(int(config.GRIPPER_TIME_S / config.TIME_STEP))
+        return self.brick_held()
+
     def object_pose(self, name):
         """(position (3,), quaternion xyzw (4,)) of an object."""
         pos, quat = self._pb(pb.getBasePositionAndOrientation, self._objects[name]['id'])
@@ -360,7 +378,7 @@ class World:
                  forces=[config.ARM_MAX_TORQUE] * 6, positionGains=[0.3] * 6, velocityGains=[1.0] * 6)
         self._pb(pb.setJointMotorControlArray, self.arm_id, self._finger_idx, pb.POSITION_CONTROL,
                  targetPositions=list(self._finger_targets), forces=[config.GRIPPER_FORCE] * 2,
-                 positionGains=[0.05] * 2, velocityGains=[1.0] * 2)
+                 positionGains=[config.FINGER_POSITION_GAIN] * 2, velocityGains=[1.0] * 2)
 
     def arm_joints(self):
         """Current arm joint positions (6,), as the encoders report them (physical - offset)."""
