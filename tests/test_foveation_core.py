@@ -216,3 +216,19 @@ def test_a_missing_default_controller_of_a_true_robot_is_trained_first(tmp_path,
     assert len(calls) == 1   # the ideal robot's default is not trained behind the user's back
     from eyehand_description import config
     assert config.DEFAULT_ROBOT_SEED == '0'
+
+
+def test_rendered_trials_start_at_the_mean_vergence_and_do_not_depend_on_the_number_of_processes(small_model):
+    """As the graph's foveation node starts a goal: at the mean of the vergence range; each trial from its own
+    seed, so 1 and 2 worker processes give the same trials."""
+    one, _ = evaluate(small_model, trials=4, region=0.01, seed=3, objects=8, progress=False, robot_seed='ideal',
+                      jobs=1)
+    two, _ = evaluate(small_model, trials=4, region=0.01, seed=3, objects=8, progress=False, robot_seed='ideal',
+                      jobs=2)
+    assert one['start_vergence'] == 'mean'
+    assert [r['history'] for r in one['records']] == [r['history'] for r in two['records']]
+    mean = float(np.mean(small_model.vergence_geometry_.vergence_range))
+    assert all(r['history'][0][2] == pytest.approx(mean) for r in one['records'] if r['history'])
+    nominal, _ = evaluate(small_model, trials=2, region=0.01, seed=3, objects=8, progress=False,
+                          robot_seed='ideal', jobs=1, start_vergence='nominal')
+    assert any(r['history'][0][2] != pytest.approx(mean) for r in nominal['records'] if r['history'])

@@ -10,7 +10,7 @@ pb = pytest.importorskip('pybullet')
 from eyehand_common.seeds import generator  # noqa: E402
 from eyehand_description import config  # noqa: E402
 from eyehand_sim import robot_model as rm  # noqa: E402
-from eyehand_sim.camera_model import EYES, StereoHead  # noqa: E402
+from eyehand_sim.camera_model import EYES, EyeCalibration, StereoHead  # noqa: E402
 from eyehand_sim.true_robot import MAGNITUDES, TrueRobot  # noqa: E402
 from eyehand_sim.world import World  # noqa: E402
 
@@ -295,3 +295,40 @@ def test_link_lengths_and_repeatability_move_the_physical_gripper_but_not_the_re
         physical = np.array([[s[0] for s in e] for e in ends]) - offsets - q
         spread = physical.std(axis=0)
         assert 0.2 * sd < spread.mean() < 3 * sd, np.degrees(spread)   # it settles elsewhere each move
+
+
+def test_a_distorting_lens_moves_the_brick_in_the_image_as_the_true_camera_projects_it():
+    """The renderer's pinhole image is warped by the true camera's radial distortion: a brick near the image
+    edge lands where the true head's project() says, not where the pinhole camera would put it."""
+    lens = EyeCalibration(k1=-0.05)
+    robot = dataclasses.replace(TrueRobot.ideal(), seed=99, cameras=(lens, lens), image_noise_sd=0.0)
+    with World(seed=0, num_objects=0, robot=robot) as world:
+        head, pinhole = world.true_head, StereoHead()
+        pan, tilt = world.pan_tilt()
+        found = 0
+        origins, rays = head.back_project(np.array([[45.0, 40.0], [275.0, 45.0], [50.0, 195.0], [270.0, 200.0]]),
+                                          pan, tilt, 'left')
+        height = config.BRICK_SIZE[2]
+        for o, d in zip(origins, rays):     # the brick's top centre seen near the image's corners
+            x, y, _ = o + d * (height - o[2]) / d[2]
+            world.place_brick(x, y, 0.0)
+            top = np.array([[x, y, config.BRICK_SIZE[2]]])
+            image, seg = world.render('left', segmentation=True)
+            mask = seg == world._objects[config.BRICK_NAME]['id']
+            if mask.sum() < 30 or not head.in_image(head.project(top, pan, tilt, 'left')[0])[0]:
+                continue
+            vs, us = np.nonzero(mask)
+            centroid = np.array([us.mean() + 0.5, vs.mean() + 0.5])
+            true_uv = head.project(top, pan, tilt, 'left')[0][0]
+            plain_uv = pinhole.project(top, pan, tilt, 'left')[0][0]
+            assert np.linalg.norm(plain_uv - true_uv) > 1.0                  # the lens moves it by pixels
+            assert np.linalg.norm(centroid - true_uv) < np.linalg.norm(centroid - plain_uv)
+            found += 1
+        assert found >= 2
+        # the inverse of the distortion
+        uv = np.array([[3.0, 4.0], [300.0, 200.0], [160.0, 120.0]])
+        back = head.undistorted(uv, 'left')
+        ray_o, ray_d = head.back_project(uv, pan, tilt, 'left')
+        again = head.project(ray_o + 0.5 * ray_d, pan, tilt, 'left')[0]
+        np.testing.assert_allclose(again, uv, atol=1e-6)
+        assert np.abs(back - uv).max() > 1.0

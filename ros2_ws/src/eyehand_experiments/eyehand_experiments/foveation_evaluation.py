@@ -21,17 +21,19 @@ from tqdm import tqdm
 
 from eyehand_common.io import ModelFileError
 from eyehand_common.provenance import provenance
-from eyehand_common.seeds import generator
+from eyehand_common.seeds import generator, seed_sequence
 from eyehand_description import config
 from eyehand_sim.true_robot import robot_seed_arg
 
 from .foveation_collection import make_geometry, random_table_points, target_view
+from .foveation_rendered import START_VERGENCES
 from eyehand_foveation.controller import FoveationController, default_model_path
 from .foveation_training import trained_model_path
 from eyehand_foveation.reidentification import TargetNotFound
 from eyehand_foveation.saccade import SaccadeLoop
 
 MAX_SACCADES = 10
+TRIALS_PER_TASK = 5   # rendered trials a worker runs per task
 PAPER = {0.01: (99, 2.05, 1.42), 0.0025: (69, 3.61, 2.19)}
 
 
@@ -88,31 +90,76 @@ def foveate_geometric(model, geom, sv, point, pan, tilt, verg, region, max_sacca
         pan, tilt = step.command
 
 
+def trial_rng(seed, trial):
+    """The Generator of rendered trial ``trial`` (its scene, start and target): the same whichever process runs
+    it."""
+    return np.random.default_rng(np.random.SeedSequence(list(seed_sequence(seed, 'eval').entropy) + [int(trial)]))
+
+
+_RUNNERS = {}
+
+
+def rendered_trials(model, model_key, indices, region, seed, objects, image_size, robot_seed, start_vergence):
+    """Results of rendered trials ``indices`` (one RenderedFoveation kept per worker process and ``model_key``)."""
+    from threadpoolctl import threadpool_limits
+    from .foveation_rendered import RenderedFoveation
+    key = (model_key, objects, tuple(image_size), str(robot_seed), start_vergence)
+    with threadpool_limits(1):
+        if key not in _RUNNERS:
+            for old in _RUNNERS.values():
+                old.close()
+            _RUNNERS.clear()
+            _RUNNERS[key] = RenderedFoveation(model, num_objects=objects, image_size=image_size,
+                                              robot_seed=robot_seed, start_vergence=start_vergence)
+        runner = _RUNNERS[key]
+        out = []
+        for k in indices:
+            rng = trial_rng(seed, k)
+            r = runner.trial(int(rng.integers(2**31)), rng, region)
+            if k == 0 and r['history']:   # eyehand_report draws trial 0's saccade path on it
+                r['first_left'] = runner.scene.look(*r['history'][0][:2])[0]
+            out.append(r)
+    return out
+
+
 def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False, progress=True,
-             image_size=config.IMAGE_SIZE, robot_seed='ideal'):
+             image_size=config.IMAGE_SIZE, robot_seed='ideal', start_vergence='mean', jobs=1):
+    """The foveation test; rendered trials run in ``jobs`` processes (None: every core), each trial from its own
+    seed (:func:`trial_rng`), so the result does not depend on ``jobs``."""
     geom, sv = make_geometry(image_size, model.vergence_geometry_.input_size)
     rng = generator(seed, 'eval')
     scene_rng = generator(seed, 'scene')
     results = []
-    runner = None
-    if not geometric:
-        from .foveation_rendered import RenderedFoveation
-        runner = RenderedFoveation(model, num_objects=objects, image_size=image_size, robot_seed=robot_seed)
     start = time.perf_counter()
-    for trial in tqdm(range(int(trials)), desc=f'trials ({"geometric" if geometric else "rendered"})',
-                      disable=not progress, mininterval=0.5):
-        if geometric:
+    if geometric:
+        for trial in tqdm(range(int(trials)), desc='trials (geometric)', disable=not progress, mininterval=0.5):
             points = random_scene(scene_rng, objects)
             pan, tilt, verg, visible = _start(rng, geom, sv, points)
             target = int(rng.choice(visible))
             ok, n, _ = foveate_geometric(model, geom, sv, points[target], pan, tilt, verg, region)
             results.append({'success': ok, 'saccades': n})
+    else:
+        from .grasp_collection import resolve_jobs
+        jobs = resolve_jobs(jobs)
+        chunks = [range(k, min(int(trials), k + TRIALS_PER_TASK)) for k in range(0, int(trials), TRIALS_PER_TASK)]
+        key = f'{os.getpid()}:{id(model)}:{time.monotonic()}'    # this evaluation's model, in any worker
+        args = (region, seed, objects, tuple(image_size), robot_seed, start_vergence)
+        bar = tqdm(total=int(trials), desc=f'trials (rendered, {jobs} job{"s" if jobs > 1 else ""})',
+                   disable=not progress, mininterval=0.5)
+        if jobs == 1:
+            done = (rendered_trials(model, key, c, *args) for c in chunks)
         else:
-            results.append(runner.trial(int(scene_rng.integers(2**31)), rng, region))
-            if trial == 0 and results[0]['history']:   # eyehand_report draws trial 0's saccade path on it
-                results[0]['first_left'] = runner.scene.look(*results[0]['history'][0][:2])[0]
-    if runner is not None:
-        runner.close()
+            import joblib
+            done = joblib.Parallel(n_jobs=jobs, return_as='generator')(
+                joblib.delayed(rendered_trials)(model, key, c, *args) for c in chunks)
+        for batch in done:
+            results.extend(batch)
+            bar.update(len(batch))
+        bar.close()
+        if jobs == 1:
+            for runner in _RUNNERS.values():
+                runner.close()
+            _RUNNERS.clear()
     ok = [r for r in results if r['success']]
     sacc = np.array([r['saccades'] for r in ok], dtype=float)
     summary = {'trials': int(trials), 'successes': len(ok),
@@ -120,6 +167,7 @@ def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False
                'sd_saccades': float(sacc.std(ddof=1)) if len(sacc) > 1 else float('nan'),
                'region': float(region), 'seed': int(seed), 'objects': int(objects),
                'path': 'geometric' if geometric else 'rendered', 'robot_seed': str(robot_seed),
+               'start_vergence': None if geometric else start_vergence,
                'seconds': time.perf_counter() - start}
     # per trial, for eyehand_report: rendered trials add the gaze and the target's left/right input-image
     # position at every stereo pair (pan, tilt, vergence, x_left, x_right, y_left, y_right)
@@ -160,6 +208,12 @@ def main(argv=None):
                    help="the simulated robot of the rendered path: the seed of a true robot (camera calibration "
                         f"errors, backlash, motor error, noise; default {config.DEFAULT_ROBOT_SEED}) or 'ideal' "
                         "(the nominal model)")
+    p.add_argument('--start-vergence', choices=START_VERGENCES, default='mean',
+                   help="rendered trials start at the mean of the vergence range as the graph's foveation node does "
+                        "('mean', default) or at the start point's exact nominal vergence ('nominal': kinder)")
+    p.add_argument('--jobs', type=int, default=None,
+                   help='worker processes for the rendered trials (default: every core); the result is the same '
+                        'for any number')
     p.add_argument('--json', default=None, help='write the summary as JSON here')
     p.add_argument('--no-progress', action='store_true')
     a = p.parse_args(argv)
@@ -177,7 +231,8 @@ def main(argv=None):
         print(f'eval_foveation: {exc}', file=sys.stderr)
         return 2
     summary, results = evaluate(model, a.trials, a.region, a.seed, a.objects, a.geometric,
-                                progress=not a.no_progress, robot_seed=a.robot_seed)
+                                progress=not a.no_progress, robot_seed=a.robot_seed,
+                                start_vergence=a.start_vergence, jobs=a.jobs)
     print(f'foveation test: region {a.region:g} of the input image '
           f'(square of {2 * model.vergence_geometry_.centre_region_half_side(a.region):.1f} px), '
           f'{a.objects} objects, seed {a.seed}, {summary["path"]} path, robot {a.robot_seed}, model {path}')

@@ -36,6 +36,7 @@ def _world(num_objects, image_size, seed=0, robot_seed=None):
 # before the controller and its vertical disparity are learned: a true robot's rows within the uncalibrated
 # tolerance.
 NOMINAL_PREDICTION_SEARCH = {'template_half_size': 10, 'search_radius_px': (15, 15)}
+START_VERGENCES = ('mean', 'nominal')
 
 
 def _vision(world, **search):
@@ -76,11 +77,13 @@ class _Scene:
         self.world.saccade_to(pan, tilt)
         return self.world.reported_pan_tilt()
 
-    def random_start(self, rng, known_colours, command=False):
+    def random_start(self, rng, known_colours, command=False, vergence=None):
         """Gaze fixating a random table point with at least one object of a known colour in both input images
-        (of the true cameras where the head really is, when ``command`` moves it there by :meth:`move`)."""
+        (of the true cameras where the head really is, when ``command`` moves it there by :meth:`move`), at
+        ``vergence`` (None: the nominal vergence of that point)."""
         for _ in range(1000):
             pan, tilt, verg = (float(v) for v in self.geom.gaze_at(random_table_points(rng, 1, 0.0, None)[0]))
+            verg = verg if vergence is None else float(vergence)
             if command:
                 self.move(pan, tilt)
                 _, _, _, visible = target_view(self.true_head, self.sv, self.positions, *self.world.pan_tilt(),
@@ -112,10 +115,15 @@ class _Scene:
 class RenderedFoveation:
     """The foveation test on rendered images of the robot of ``robot_seed`` (None: the ideal one). The head
     moves by commands (backlash and motor error included) and the saccade loop is given the encoders'
-    pan/tilt; the start gaze and the ground-truth check use the true cameras where the head really is."""
+    pan/tilt; the start gaze and the ground-truth check use the true cameras where the head really is. A trial
+    starts as the graph's foveation node does, at the mean of the vergence range (``start_vergence`` 'mean'),
+    or at the start point's exact nominal vergence ('nominal': kinder, known only to the experimenter)."""
 
     def __init__(self, controller, num_objects=30, image_size=None, vision=None, world=None,
-                 max_saccades=10, robot_seed=None):
+                 max_saccades=10, robot_seed=None, start_vergence='mean'):
+        if start_vergence not in START_VERGENCES:
+            raise ValueError(f'start_vergence must be one of {START_VERGENCES}, got {start_vergence!r}')
+        self.start_vergence = start_vergence
         size = tuple(controller.vergence_geometry_.camera_size) if image_size is None else tuple(image_size)
         self.scene = _Scene(num_objects, size, world, controller.vergence_geometry_.input_size, robot_seed)
         self.controller = controller
@@ -130,7 +138,9 @@ class RenderedFoveation:
     def trial(self, scene_seed, rng, region):
         s = self.scene
         s.reset(scene_seed)
-        pan, tilt, verg, visible = s.random_start(rng, self.vision.gate.colours, command=True)
+        mean = float(np.mean(self.controller.vergence_geometry_.vergence_range))
+        pan, tilt, verg, visible = s.random_start(rng, self.vision.gate.colours, command=True,
+                                                  vergence=mean if self.start_vergence == 'mean' else None)
         target = int(rng.choice(visible))
         colour = s.colours[target]
         observer = ImageObserver(self.controller.vergence_geometry_.camera_size, self.vision)

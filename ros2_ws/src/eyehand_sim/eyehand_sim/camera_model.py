@@ -60,11 +60,15 @@ class EyeCalibration:
     about the line of sight). ``focal_scale``: true focal length / nominal.
     ``principal_offset`` (du, dv) px at REFERENCE_SIZE: where the principal
     point sits relative to the image centre (scaled with the image size).
+    ``k1``: radial lens distortion about the principal point, in normalised
+    image coordinates (x, y = X / Z, Y / Z): a point at radius r is imaged
+    at r (1 + k1 r^2) (negative: barrel).
     """
 
     rotation: tuple = (0.0, 0.0, 0.0)
     focal_scale: float = 1.0
     principal_offset: tuple = (0.0, 0.0)
+    k1: float = 0.0
 
     def rotation_matrix(self):
         """nominal_optical_from_true_optical (3, 3)."""
@@ -125,9 +129,10 @@ class StereoHead:
             if unknown:
                 raise ValueError(f"calibration eyes must be 'left' and 'right', got {sorted(unknown)}")
             self.calibration = {e: calibration.get(e, EyeCalibration()) for e in EYES}
-        self._intrinsics, self._offsets = {}, {}
+        self._intrinsics, self._offsets, self._k1 = {}, {}, {}
         for e in EYES:
             c = None if self.calibration is None else self.calibration[e]
+            self._k1[e] = 0.0 if c is None else float(c.k1)
             if c is None:
                 self._intrinsics[e] = (self.focal_px, self.cx, self.cy)
                 self._offsets[e] = None
@@ -202,9 +207,28 @@ class StereoHead:
         front = z > 1e-9
         with np.errstate(divide='ignore', invalid='ignore'):
             zs = np.where(front, z, np.nan)
-            uv = np.stack([f * cam[..., 0] / zs + cx,
-                           f * cam[..., 1] / zs + cy], axis=-1)
+            x, y = cam[..., 0] / zs, cam[..., 1] / zs
+            k1 = self._k1[eye]
+            if k1:
+                radial = 1.0 + k1 * (x * x + y * y)
+                x, y = x * radial, y * radial
+            uv = np.stack([f * x + cx, f * y + cy], axis=-1)
         return uv, front
+
+    def undistorted(self, pixels, eye='left'):
+        """Where pixels (..., 2) of ``eye``'s image would be without its lens distortion (the pinhole image the
+        renderer makes; fixed-point iteration, exact to well under 1e-6 px for |k1| <= 0.1 in the image)."""
+        pixels = np.asarray(pixels, dtype=float)
+        k1 = self._k1[eye]
+        if not k1:
+            return pixels
+        f, cx, cy = self._intrinsics[eye]
+        xd, yd = (pixels[..., 0] - cx) / f, (pixels[..., 1] - cy) / f
+        x, y = xd, yd
+        for _ in range(20):
+            radial = 1.0 + k1 * (x * x + y * y)
+            x, y = xd / radial, yd / radial
+        return np.stack([f * x + cx, f * y + cy], axis=-1)
 
     def in_image(self, pixels):
         """True where pixel coordinates fall inside the image."""
@@ -218,6 +242,7 @@ class StereoHead:
         if pixels.ndim < 1 or pixels.shape[-1] != 2:
             raise ValueError(f'pixels must have shape (n, 2), got {pixels.shape}')
         self._eye_offset(eye)
+        pixels = self.undistorted(pixels, eye)
         f, cx, cy = self._intrinsics[eye]
         rays = np.stack([(pixels[..., 0] - cx) / f,
                          (pixels[..., 1] - cy) / f,

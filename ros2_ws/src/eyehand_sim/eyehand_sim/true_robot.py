@@ -14,6 +14,8 @@ camera rotation offset      per camera yaw, pitch, roll about its optical frame:
 focal length                per camera: scale uniform in 1 +- 0.02
 principal point             per camera: (du, dv) uniform in +-3 px at 320 x 240
                             (scaled with the image size)
+lens distortion             per camera: radial k1 uniform in -0.05 .. +0.05 (about
+                            +-4 px at the image corners at 320 x 240)
 baseline                    nominal 100 mm + uniform +-2 mm
 pan / tilt backlash         dead band per axis, uniform 0.1 .. 0.4 deg (full width):
                             the output lags the motor by up to half of it on the
@@ -66,6 +68,7 @@ MAGNITUDES = {
     'arm_offset_max': _d(0.6),            # rad
     'arm_repeatability_sd': _d(0.03),     # rad per move and joint
     'link_length_max': 0.001,             # m per link
+    'k1_max': 0.05,                       # radial distortion, normalised image coordinates
 }
 
 
@@ -150,6 +153,8 @@ class TrueRobot:
         arm = np.clip(rng.normal(0.0, m['arm_offset_sd'], 6), -m['arm_offset_max'], m['arm_offset_max'])
         # drawn from streams of their own, so that the draws above stay what they were
         links = _stream(seed, 'link_lengths').uniform(-m['link_length_max'], m['link_length_max'], 4)
+        lens = _stream(seed, 'lens').uniform(-m['k1_max'], m['k1_max'], len(cameras))
+        cameras = [dataclasses.replace(c, k1=float(k)) for c, k in zip(cameras, lens)]
         return cls(seed=seed, cameras=tuple(cameras), baseline=float(baseline),
                    backlash=tuple(float(v) for v in backlash), motor_error_sd=m['motor_error_sd'],
                    joint_noise_sd=m['joint_noise_sd'], image_noise_sd=m['image_noise_sd'], lighting_varies=True,
@@ -235,7 +240,7 @@ class TrueRobot:
             du, dv = c.principal_offset
             lines.append(f'  {eye} camera: rotation yaw {yaw:+.3f} pitch {pitch:+.3f} roll {roll:+.3f} deg, '
                          f'focal x{c.focal_scale:.4f} ({100 * (c.focal_scale - 1):+.2f} %), principal point '
-                         f'({du:+.2f}, {dv:+.2f}) px at {config.IMAGE_SIZE[0]}x{config.IMAGE_SIZE[1]}')
+                         f'({du:+.2f}, {dv:+.2f}) px at {config.IMAGE_SIZE[0]}x{config.IMAGE_SIZE[1]}, k1 {c.k1:+.4f}')
         lines.append(f'  baseline {1000 * self.baseline:.2f} mm (nominal {1000 * config.STEREO_BASELINE:.0f} mm, '
                      f'{1000 * (self.baseline - config.STEREO_BASELINE):+.2f})')
         lines.append(f'  head: backlash pan {deg(self.backlash[0]):.3f} tilt {deg(self.backlash[1]):.3f} deg, '

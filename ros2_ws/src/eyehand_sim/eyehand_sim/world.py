@@ -23,6 +23,7 @@ nominal model.
 import math
 import time
 
+import cv2
 import numpy as np
 import pybullet as pb
 
@@ -112,6 +113,7 @@ class World:
         self.head = StereoHead(*image_size)
         self.true_head = self.robot.head(*image_size)
         self._heads = {tuple(image_size): self.true_head}
+        self._lens = {}
         self._arm_offset = None if self.robot.is_ideal else np.array(self.robot.arm_offsets, dtype=float)
         self._move_error = np.zeros(6)
         self._arm_urdf = self.robot.arm_urdf()
@@ -654,6 +656,13 @@ class World:
             for link, rgba_link in self._head_visuals:
                 self._pb(pb.changeVisualShape, self.head_id, link, rgbaColor=rgba_link)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        seg = np.asarray(seg, dtype=np.int32).reshape(h, w) if segmentation else None
+        lens = self._lens_maps(head, eye)
+        if lens is not None:    # the true lens: the renderer's pinhole image, distorted
+            rgb = cv2.remap(rgb, *lens, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            if segmentation:
+                seg = cv2.remap(seg.astype(np.float32), *lens, cv2.INTER_NEAREST,
+                                borderMode=cv2.BORDER_REPLICATE).astype(np.int32)
         if not self.robot.is_ideal:
             rng = self._noise_generator(eye)
             value = rgb.astype(np.float32)
@@ -664,8 +673,20 @@ class World:
             np.rint(value, out=value)
             rgb = np.clip(value, 0, 255, out=value).astype(np.uint8)
         if segmentation:
-            return rgb, np.asarray(seg, dtype=np.int32).reshape(h, w)
+            return rgb, seg
         return rgb
+
+    def _lens_maps(self, head, eye):
+        """cv2.remap maps from the distorted image's pixels to the pinhole image's, or None (no distortion)."""
+        key = (head.width, head.height, eye)
+        if key not in self._lens:
+            if not head._k1[eye]:
+                self._lens[key] = None
+            else:
+                u, v = np.meshgrid(np.arange(head.width) + 0.5, np.arange(head.height) + 0.5)  # pixel centres
+                src = head.undistorted(np.stack([u, v], axis=-1), eye) - 0.5
+                self._lens[key] = (src[..., 0].astype(np.float32), src[..., 1].astype(np.float32))
+        return self._lens[key]
 
     def render_stereo(self, size=None):
         """(left, right) RGB images."""
