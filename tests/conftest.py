@@ -7,7 +7,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
 AMENT_PYTHON_PACKAGES = ('eyehand_common', 'eyehand_description', 'eyehand_sim', 'eyehand_foveation', 'eyehand_grasp',
-                         'eyehand_experiments', 'eyehand_viz')
+                         'eyehand_experiments', 'eyehand_viz', 'eyehand_bench')
 VENV_BIN = pathlib.Path(sys.executable).parent
 
 # One ROS domain per test session, away from the default domain 0 where a
@@ -27,10 +27,11 @@ def ros():
     rclpy.try_shutdown()
 
 
-# enough for the eye-arm model to grasp most placements (about 96% graspable on test patterns), small
-# enough to collect and fit in about a minute
-GRASP_PATTERNS = 1200
-GRASP_UNITS = 80
+# enough for the eye-arm model to grasp most placements with the 40 mm gripper (eval_grasp --robot-seed ideal
+# --gaze analytic --camera foveated --mode fast, 60 test patterns lifted in physics: 96.7% at 2400 patterns and
+# 160 units, 90% at 1200 and 80), small enough to collect and fit in about two minutes
+GRASP_PATTERNS = 2400
+GRASP_UNITS = 160
 
 
 @pytest.fixture(scope='session')

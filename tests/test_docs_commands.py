@@ -16,14 +16,6 @@ from dataclasses import dataclass, field
 
 from conftest import ROOT, SRC, VENV_BIN
 
-# Problems the top-level README has today, tolerated only because another developer is rewriting README.md
-# (issue 22, item 1). Each entry is a problem message exactly as this test words it. Empty this set when
-# README.md is fixed; an entry that no longer matches a problem fails test_known_stale_entries_are_still_stale.
-KNOWN_STALE_IN_TOP_README = {
-    'ros2 run eyehand_grasp eval_combined: package eyehand_grasp has no console script eval_combined '
-    '(eyehand_experiments has)',
-}
-
 SHELL_FENCES = {'', 'bash', 'sh', 'shell', 'console'}
 FENCE = re.compile(r'^\s*(`{3,}|~{3,})\s*([^\s`]*)')
 ENV_ASSIGNMENT = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*=')
@@ -270,14 +262,7 @@ def show(problems):
 def test_every_readme_command_exists_with_its_options():
     problems, commands = readme_problems()
     assert commands, 'no project command found in any README: the finder is broken'
-    left = [p for p in problems if not (p[0] == 'README.md' and p[2] in KNOWN_STALE_IN_TOP_README)]
-    assert not left, f'{len(left)} README command(s) name something that does not exist:\n{show(left)}'
-
-
-def test_known_stale_entries_are_still_stale():
-    found = {what for readme, _, what in readme_problems()[0] if readme == 'README.md'}
-    fixed = sorted(KNOWN_STALE_IN_TOP_README - found)
-    assert not fixed, f'fixed in README.md, so remove from KNOWN_STALE_IN_TOP_README: {fixed}'
+    assert not problems, f'{len(problems)} README command(s) name something that does not exist:\n{show(problems)}'
 
 
 SYNTHETIC = '''# a package

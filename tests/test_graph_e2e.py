@@ -28,7 +28,7 @@ def test_one_trial_fixates_grasps_and_lifts_the_brick_and_every_process_ends(mod
     assert record['fixated'] and 0 <= record['saccades'] <= 10 and record['centre_region'] == 0.0025
     assert np.all(np.isfinite(record['grasp_posture'])) and np.all(np.isfinite(record['pre_grasp_posture']))
     # judged on the simulator's ground truth: up by >= 5 cm and still there 1 s later
-    assert record['grasped'] and record['outcome'] == 'grasped', record
+    assert record['grasped'] and record['outcome'] == 'grasped', {k: v for k, v in record.items() if k != 'objects'}
     assert record['hold_min_lift_m'] >= 0.05 and record['hold_samples'] >= 5
     assert summary['fixated'] == summary['grasped'] == 1
     assert 'trial' in out and 'fixated 1/1' in out

@@ -37,8 +37,9 @@ CONSOLE_SCRIPTS = {
     'eyehand_foveation': ['foveation_node'],
     'eyehand_grasp': ['grasp_node'],
     'eyehand_experiments': ['collect_foveation', 'collect_grasp', 'eval_combined', 'eval_foveation', 'eval_grasp',
-                            'train_foveation', 'train_grasp'],
+                            'eyehand_results', 'train_foveation', 'train_grasp'],
     'eyehand_viz': ['eyehand_viz'],
+    'eyehand_bench': ['eyehand_bench'],
 }
 REPLAY_STEPS = {'foveation': 'eyehand_foveation.node:replay_step', 'grasp': 'eyehand_grasp.grasp_node:replay_step'}
 
