@@ -1,11 +1,13 @@
 """``train_foveation``: collect samples without a teacher, train the 6-30-3 RProp MLP, refine.
 
-Paper scale by default: 350,000 random movements, 30 hidden units, at most
-12,000 epochs of full-batch RProp. A tenth of the samples is held out
-(seeded) and training stops when their error has not fallen by more than
---tol for --n-iter-no-change epochs, keeping the best epoch's weights;
---no-early-stopping trains exactly --epochs epochs on all samples (the
-paper's run). ``--refine-rounds N`` adds the paper's future-work iteration:
+Paper scale by default: 350,000 random movements, 30 hidden units, 12,000
+epochs of full-batch RProp on all samples (the paper's run; about a minute
+on 2 cores). --early-stopping holds a tenth of the samples out (seeded) and
+stops when their error has not fallen by more than --tol for
+--n-iter-no-change epochs, keeping the best epoch's weights: about 10 s, but
+that error (standardised MSE over all movements) stops falling long before
+the saccades' precision near the centre does: on robot 0, 1,602 epochs
+foveated 90/100 to the 0.25% region and 12,000 epochs 99/100. ``--refine-rounds N`` adds the paper's future-work iteration:
 each round collects samples from the current controller's commands plus
 noise and continues training on all samples so far.
 """
@@ -56,7 +58,7 @@ def closing_line(info, what='foveation controller'):
 
 def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, refine_movements=None,
           refine_noise=1.5, refine_epochs=None, variant='irprop+', progress=True, log=print, init_model=None,
-          robot_seed=None, samples=None, early_stopping=EARLY_STOPPING, blas_threads=1):
+          robot_seed=None, samples=None, early_stopping=None, blas_threads=1):
     """Collect, train and refine; returns (controller, report dict, initial samples). ``robot_seed`` None
     collects on the nominal camera model (collect_geometric), else on that true robot through the
     simulator's fast sensor mode (collect_sensor). ``early_stopping``: the controller's early-stopping
@@ -139,7 +141,7 @@ def train(movements=350000, epochs=12000, n_hidden=30, seed=0, refine_rounds=0, 
 def trained_model_path(path=None, robot=config.DEFAULT_ROBOT_SEED, default=None):
     """``path`` as given, else ``default`` (the controller learned on ``robot``: ``default_model_path(robot)``).
     On a true robot a missing default is trained first with this command's defaults (its fast sensor
-    mode and early stopping: about 10 s on 2 cores); ModelFileError when that fails."""
+    mode, 12,000 epochs: a minute or two on 2 cores); ModelFileError when that fails."""
     if path:
         return str(path)
     robot = str(robot)
@@ -183,8 +185,11 @@ def main(argv=None):
                         "for comparison; no robot)")
     p.add_argument('--from-samples', default=None, metavar='NPZ',
                    help='train on these samples (collect_foveation --output) instead of collecting')
+    p.add_argument('--early-stopping', action='store_true',
+                   help='hold --validation-fraction of the samples out and stop when their error stops falling '
+                        '(about 10 s instead of a minute; less precise saccades near the centre)')
     p.add_argument('--no-early-stopping', action='store_true',
-                   help='train exactly --epochs epochs on all samples (the paper\'s run; no held-out split)')
+                   help='train exactly --epochs epochs on all samples (the default, the paper\'s run)')
     p.add_argument('--validation-fraction', type=float, default=EARLY_STOPPING['validation_fraction'],
                    help='fraction of the samples held out for early stopping (default %(default)s; seeded by --seed)')
     p.add_argument('--n-iter-no-change', type=int, default=EARLY_STOPPING['n_iter_no_change'],
@@ -205,8 +210,10 @@ def main(argv=None):
         p.error('--seed, --refine-rounds and --refine-noise must be >= 0')
     if not 0.0 < a.validation_fraction < 1.0 or a.n_iter_no_change < 1 or a.tol < 0 or a.blas_threads < 1:
         p.error('--validation-fraction must be in (0, 1), --n-iter-no-change and --blas-threads >= 1, --tol >= 0')
-    stopping = None if a.no_early_stopping else dict(EARLY_STOPPING, validation_fraction=a.validation_fraction,
-                                                     n_iter_no_change=a.n_iter_no_change, tol=a.tol)
+    if a.early_stopping and a.no_early_stopping:
+        p.error('--early-stopping and --no-early-stopping exclude each other')
+    stopping = None if not a.early_stopping else dict(EARLY_STOPPING, validation_fraction=a.validation_fraction,
+                                                      n_iter_no_change=a.n_iter_no_change, tol=a.tol)
     robot_seed = None if a.geometric else a.robot_seed
     out = a.output or default_model_path('ideal' if robot_seed is None else robot_seed)
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
