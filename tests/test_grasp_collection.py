@@ -412,3 +412,7 @@ def test_graspable_in_physics_lifts_a_labelled_grasp_and_not_a_displaced_one(tru
     moved = [next(iter(o.values())) for o in shifted]
     bad, _ = physics_graspable([m[0] for m in moved], [m[1] for m in moved], data, world=true_world)
     assert not bad.any()
+    # ... which a gripper opened to 70 mm (23 mm to spare a side) closes on all the same: a wider gripper
+    wide, _ = physics_graspable([m[0] for m in moved], [m[1] for m in moved], data, world=true_world,
+                                opening_m=0.07)
+    assert wide.sum() > bad.sum()

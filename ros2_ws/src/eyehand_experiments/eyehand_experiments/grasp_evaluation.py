@@ -43,6 +43,7 @@ from tqdm import tqdm
 from eyehand_common.io import ModelFileError, save_json, save_npz
 from eyehand_common.provenance import provenance
 from eyehand_common.seeds import generator
+from eyehand_description import config
 from eyehand_sim import robot_model as rm
 
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
@@ -183,7 +184,8 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
              latency_queries=50, progress=True, outputs_prefix=None, gaze='analytic', robot_seed='ideal',
              foveation_model=None, offset_inputs=False, region=FOVEATION_REGION, shape_shares=False,
              shape_redness=SHAPE_REDNESS, gaze_input='reported', second_solution=SECOND_SOLUTION,
-             grasp_height=GRASP_HEIGHT, precise_region=None, min_variance=None, graspability='physics', jobs=None):
+             grasp_height=GRASP_HEIGHT, precise_region=None, min_variance=None, graspability='physics', jobs=None,
+             gripper_opening_m=None):
     """eval_grasp's report; ``components`` and ``min_variance`` left None are chosen by held-out likelihood
     (:func:`fit_model`)."""
     camera = resolve_camera(camera, gaze)
@@ -208,7 +210,8 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
                             latency_queries, progress, outputs_prefix=outputs_prefix, offset_inputs=offset_inputs,
                             shape_shares=shape_shares, gaze_input=gaze_input,
                             fixation_controller=controller if gaze_input == 'controller' else None,
-                            min_variance=min_variance, graspability=graspability, jobs=jobs, test_seed=test_seed)
+                            min_variance=min_variance, graspability=graspability, jobs=jobs, test_seed=test_seed,
+                            gripper_opening_m=gripper_opening_m)
     if 'abstract_rnn' in results:
         components = results['abstract_rnn']['n_principal']
         min_variance = results['abstract_rnn']['min_variance']
@@ -225,6 +228,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
             'offset_inputs': bool(offset_inputs), 'shape_values': 'shares' if shape_shares else 'sums',
             'shape_redness': shape_redness, 'gaze_input': gaze_input, 'second_solution': second_solution,
             'grasp_height': grasp_height, 'graspability': graspability,
+            'gripper_opening_mm': 2e3 * config.GRIPPER_OPEN if gripper_opening_m is None else 1e3 * gripper_opening_m,
             **learned_info(train, test, foveation_model), **files}
 
 
@@ -245,7 +249,7 @@ def learned_info(train, test, foveation_model):
 
 def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_components=32, mlp_hidden=(100,),
                   models=MODEL_NAMES, latency_queries=50, progress=True, outputs_prefix=None, min_variance=None,
-                  graspability='physics', jobs=None, test_seed=0, **model_params):
+                  graspability='physics', jobs=None, test_seed=0, gripper_opening_m=None, **model_params):
     """Fit every model on the ``train`` data dict and score it on ``test``; {name: measures}. The abstract
     RNN's ``components`` and ``min_variance`` left None are chosen by held-out likelihood on ``train``.
 
@@ -270,7 +274,7 @@ def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_com
                                          random_state=rng)}
     if graspability not in GRASPABILITY:
         raise ValueError(f'graspability must be one of {GRASPABILITY}, got {graspability!r}')
-    geometry = GraspabilityModel()
+    geometry = GraspabilityModel() if gripper_opening_m is None else GraspabilityModel(0.5 * gripper_opening_m)
     extra = {}
     for name in models:
         if name not in fitted:
@@ -280,7 +284,7 @@ def evaluate_data(train, test, train_seed=0, units=160, components=None, gmr_com
         pre, grasp = angles_to_postures(coder.decode_angles(outputs))
         abs_err, yaw_err, geometric = grasp_errors(grasp, test, geometry)
         if graspability == 'physics':
-            ok, lift = physics_graspable(pre, grasp, test, seed=test_seed, jobs=jobs)
+            ok, lift = physics_graspable(pre, grasp, test, seed=test_seed, jobs=jobs, opening_m=gripper_opening_m)
         else:
             ok, lift = geometric, None
         pre_err = np.linalg.norm(physical_pose(pre, test)[:, :3, 3] - test['grasp_position']
@@ -365,6 +369,10 @@ def main(argv=None):
                         help="how 'graspable' is judged: 'physics' (default: the recalled postures executed on the "
                              "true arm in PyBullet close on the brick, lift it 5 cm and hold it 1 s) or 'geometric' "
                              "(the closing-line rule, also reported as graspable_geometric)")
+    parser.add_argument('--gripper-opening-mm', type=float, default=None,
+                        help=f'the gripper opening graspability is judged with (default {2e3 * config.GRIPPER_OPEN:g}, '
+                             "the robot's; the patterns are made with the robot's: an ablation, e.g. 60 for the "
+                             'wider gripper of earlier versions)')
     parser.add_argument('--camera', choices=CAMERAS, default=None,
                         help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
     add_gaze_arguments(parser)
@@ -399,7 +407,8 @@ def main(argv=None):
                           shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
                           gaze_input=args.gaze_input, second_solution=args.second_solution,
                           grasp_height=args.grasp_height, precise_region=args.precise_region,
-                          min_variance=args.min_variance, graspability=args.graspability, jobs=args.jobs)
+                          min_variance=args.min_variance, graspability=args.graspability, jobs=args.jobs,
+                          gripper_opening_m=None if args.gripper_opening_mm is None else 1e-3 * args.gripper_opening_mm)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2

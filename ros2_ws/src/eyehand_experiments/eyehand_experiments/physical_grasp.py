@@ -27,11 +27,14 @@ def _pattern_scene(seed, k):
                % 2**31)
 
 
-def lift_once(world, brick_pose, pre, grasp):
-    """(graspable, lift in m at the end of the hold) of one pattern in ``world`` (reset first by the caller)."""
+def lift_once(world, brick_pose, pre, grasp, opening_m=None):
+    """(graspable, lift in m at the end of the hold) of one pattern in ``world`` (reset first by the caller),
+    the gripper opened to ``opening_m`` for the approach (None: the robot's, 2 x config.GRIPPER_OPEN)."""
     x, y, _, yaw = (float(v) for v in brick_pose)
     world.place_brick(x, y, yaw)
-    world.step(30)
+    if opening_m is not None:
+        world.command_fingers(0.5 * opening_m, 0.5 * opening_m)
+    world.step(int(round(config.GRIPPER_TIME_S / config.TIME_STEP)) if opening_m is not None else 30)
     z0 = float(world.brick_pose()[0][2])
     world.move_arm(pre, check_collision=False)
     world.move_arm(grasp, check_collision=False)
@@ -43,7 +46,7 @@ def lift_once(world, brick_pose, pre, grasp):
     return bool(lifted >= LIFT_MIN_M and held >= LIFT_MIN_M), held
 
 
-def judge_chunk(indices, robot_seed, seed, brick_poses, pre, grasp, world=None):
+def judge_chunk(indices, robot_seed, seed, brick_poses, pre, grasp, world=None, opening_m=None):
     """[(index, graspable, lift m)] for the patterns ``indices``."""
     from threadpoolctl import threadpool_limits
     from .grasp_collection import _worker_world, parse_robot
@@ -52,14 +55,15 @@ def judge_chunk(indices, robot_seed, seed, brick_poses, pre, grasp, world=None):
         out = []
         for i in indices:
             world.reset(_pattern_scene(seed, i), num_objects=0)
-            ok, lift = lift_once(world, brick_poses[i], pre[i], grasp[i])
+            ok, lift = lift_once(world, brick_poses[i], pre[i], grasp[i], opening_m)
             out.append((int(i), ok, lift))
     return out
 
 
-def physics_graspable(pre_postures, grasp_postures, data, seed=0, jobs=None, world=None):
+def physics_graspable(pre_postures, grasp_postures, data, seed=0, jobs=None, world=None, opening_m=None):
     """(graspable (n,) bool, lift (n,) m) of recalled postures for the patterns ``data`` (its robot and
-    ``brick_pose``), judged in physics by ``jobs`` processes (None: every core)."""
+    ``brick_pose``), judged in physics by ``jobs`` processes (None: every core), the gripper opened to
+    ``opening_m`` (None: the robot's 40 mm; an ablation may ask for another)."""
     from .grasp_collection import resolve_jobs
     robot_seed = str(data['robot_seed']) if 'robot_seed' in data else 'ideal'
     pre = np.asarray(pre_postures, dtype=float)
@@ -69,11 +73,11 @@ def physics_graspable(pre_postures, grasp_postures, data, seed=0, jobs=None, wor
     chunks = [range(k, min(n, k + CHUNK)) for k in range(0, n, CHUNK)]
     jobs = 1 if world is not None else resolve_jobs(jobs)
     if jobs == 1:
-        results = [judge_chunk(c, robot_seed, seed, poses, pre, grasp, world) for c in chunks]
+        results = [judge_chunk(c, robot_seed, seed, poses, pre, grasp, world, opening_m) for c in chunks]
     else:
         import joblib
-        results = joblib.Parallel(n_jobs=jobs)(joblib.delayed(judge_chunk)(c, robot_seed, seed, poses, pre, grasp)
-                                               for c in chunks)
+        results = joblib.Parallel(n_jobs=jobs)(
+            joblib.delayed(judge_chunk)(c, robot_seed, seed, poses, pre, grasp, None, opening_m) for c in chunks)
     ok, lift = np.zeros(n, dtype=bool), np.zeros(n)
     for chunk in results:
         for i, good, height in chunk:
