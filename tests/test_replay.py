@@ -12,12 +12,20 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray, Header, Int32
 
 from eyehand_common.bag import BagRecorder, read_bag
-from eyehand_common.replay import (
-    CoreStep, Mismatch, ReplayError, compare_messages, compare_streams, main, replay, run_step,
-)
+from eyehand_common.replay import Mismatch, ReplayError, compare_messages, compare_streams, main, replay, run_step
 
 TARGET, JOINTS = '/target/pixel', '/joint_states'
 COMMAND, RESULT = '/pan_tilt_controller/commands', '/foveation/result'
+
+
+class CoreStep:
+    """A plain function ``step(topic, msg, t_ns) -> [(topic, msg), ...]`` as a core step."""
+
+    def __init__(self, inputs, outputs, step, name=''):
+        self.inputs, self.outputs, self.step, self.name = tuple(inputs), tuple(outputs), step, name
+
+    def __call__(self, topic, msg, t_ns):
+        return self.step(topic, msg, t_ns)
 
 
 class SaccadeStep:
@@ -222,66 +230,3 @@ def test_command_line(recorded, tmp_path, monkeypatch, capsys):
     assert main([str(recorded), '--step', 'toy_steps:nothing', '--no-progress']) == 2
     assert "toy_steps has no 'nothing'" in capsys.readouterr().err
 
-
-def stereo_messages(stamps, skip=()):
-    """Left/right images and joint states of each stamp; ``skip`` holds (topic, stamp) left out."""
-    out = []
-    for k in stamps:
-        header = Header(stamp=Time(sec=k))
-        for topic, msg in (('/left', Image(header=header, data=array.array('B', [k] * 4))),
-                           ('/right', Image(header=header, data=array.array('B', [2 * k] * 4))),
-                           ('/joints', JointState(header=header, position=[0.1 * k]))):
-            if (topic, k) not in skip:
-                out.append((topic, msg))
-    return out
-
-
-def disparity(inputs, t_ns):
-    value = float(sum(inputs['/right'].data)) - float(sum(inputs['/left'].data)) + inputs['/joints'].position[0]
-    return [('/out', Float64MultiArray(data=[float(inputs['/left'].header.stamp.sec), value]))]
-
-
-def synced():
-    from eyehand_common.replay import ExactTimeStep
-    return ExactTimeStep(['/left', '/right', '/joints'], ['/out'], disparity, queue_size=3, name='disparity')
-
-
-def outputs_of(step, items):
-    return [m.data.tolist() for topic, msg in items for _, m in run_step(step, topic, msg, 0)]
-
-
-def test_exact_time_step_does_not_depend_on_how_topics_interleave():
-    items = stereo_messages(range(1, 6), skip={('/right', 3)})
-    expected = [[k, 4.0 * k + 0.1 * k] for k in (1, 2, 4, 5)]  # stamp 3 never completes
-    assert outputs_of(synced(), items) == expected
-    # the same per-topic order, joint states two stamps late and the images swapped
-    lag = {'/joints': 2.5, '/right': 0.0, '/left': 0.1}
-    lagged = sorted(items, key=lambda item: item[1].header.stamp.sec + lag[item[0]])
-    assert [t for t, _ in lagged[:4]] == ['/right', '/left', '/right', '/left']
-    assert outputs_of(synced(), lagged) == expected
-    step = synced()
-    outputs_of(step, items)
-    assert step.pending_ == {}  # set 3 was dropped once set 4 completed
-    # one topic a whole episode late overflows the queue (3 sets): the oldest sets are dropped
-    regrouped = sorted(items, key=lambda item: item[0] == '/joints')
-    assert outputs_of(synced(), regrouped) == expected[-2:]
-
-
-def test_exact_time_step_in_replay_of_a_reordered_recording(tmp_path):
-    items = stereo_messages(range(1, 5))
-    step = synced()
-    with BagRecorder(tmp_path / 'live') as bag:
-        for topic, typename in (('/left', 'sensor_msgs/msg/Image'), ('/right', 'sensor_msgs/msg/Image'),
-                                ('/joints', 'sensor_msgs/msg/JointState'), ('/out', 'std_msgs/msg/Float64MultiArray')):
-            bag.add_topic(topic, typename)
-        order = [2, 0, 1, 3, 5, 4, 7, 8, 6, 9, 11, 10]  # stamps in order; topics of a stamp shuffled
-        for t, i in enumerate(order):
-            topic, msg = items[i]
-            bag.write(topic, msg, t * 1000)
-            for out_topic, out in run_step(step, topic, msg, t):
-                bag.write(out_topic, out, t * 1000)
-    assert replay(tmp_path / 'live', [synced()]).ok
-    with pytest.raises(ReplayError, match='disparity: /left messages have no header'):
-        synced()('/left', Int32(), 0)
-    with pytest.raises(ReplayError, match='disparity: /x is not one of its inputs /left, /right, /joints'):
-        synced()('/x', items[0][1], 0)

@@ -159,11 +159,6 @@ def deserialize(data, typename):
         raise MalformedMessageError(f'malformed {typename_of(cls)} sample ({len(data)} bytes): {exc}') from None
 
 
-def message_definition(typename):
-    """The ROS 2 message definition text (as recorded in rosbag2 metadata)."""
-    return typestore().generate_msgdef(check_type(typename), ros_version=2)[0]
-
-
 def type_hash(typename):
     """ROS 2's RIHS01 type hash, 'RIHS01_<hex>'."""
     return typestore().hash_rihs01(check_type(typename))

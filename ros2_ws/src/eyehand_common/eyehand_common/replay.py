@@ -14,9 +14,8 @@ no wall clock, no unseeded randomness, output stamps taken from input
 messages (``t_ns`` is the receive time, which differs between the node and
 the recorder). A recorder in another process keeps each topic's order but
 may interleave simultaneous messages of different topics differently from
-the node: a step that combines topics should pair them by stamp
-(:class:`ExactTimeStep`), or the node records its own inputs
-(``attach_step(..., recorder=...)``).
+the node: a step that combines topics pairs them by stamp, or the node
+records its own inputs (``attach_step(..., recorder=...)``).
 """
 import array
 import dataclasses
@@ -37,66 +36,6 @@ ARRAY_ELEMENTS_SHOWN = 3  # an image that differs everywhere must not flood the 
 
 class ReplayError(RuntimeError):
     """A step that cannot be replayed as declared."""
-
-
-@dataclasses.dataclass(frozen=True)
-class CoreStep:
-    """Wrap a plain function ``step(topic, msg, t_ns) -> [(topic, msg), ...]`` as a core step."""
-
-    inputs: tuple
-    outputs: tuple
-    step: object
-    name: str = ''
-
-    def __post_init__(self):
-        object.__setattr__(self, 'inputs', tuple(self.inputs))
-        object.__setattr__(self, 'outputs', tuple(self.outputs))
-        if not callable(self.step):
-            raise ReplayError(f'step {self.name or self.step!r} is not callable')
-
-    def __call__(self, topic, msg, t_ns):
-        return self.step(topic, msg, t_ns)
-
-
-class ExactTimeStep:
-    """A core step over sets of messages with the same ``header.stamp``, one per input topic.
-
-    Like message_filters' TimeSynchronizer: ``step(inputs, t_ns)`` is called
-    with ``{topic: msg}`` once every input has delivered a message of one
-    stamp. What it sees does not depend on how the topics interleave (a
-    recorder in another process may store simultaneous messages of
-    different topics in another order than the node got them), only on
-    each topic's own order, which DDS and the bag keep. Sets older than a
-    completed one can no longer complete and are dropped, as are the oldest
-    when more than ``queue_size`` are pending.
-    """
-
-    def __init__(self, inputs, outputs, step, queue_size=10, name='', types=None, qos=None):
-        if not callable(step):
-            raise ReplayError(f'step {name or step!r} is not callable')
-        if int(queue_size) < 1:
-            raise ReplayError(f'queue_size must be >= 1, got {queue_size}')
-        self.inputs, self.outputs = tuple(inputs), tuple(outputs)
-        self.step, self.queue_size, self.name = step, int(queue_size), name
-        self.types, self.qos = dict(types or {}), dict(qos or {})
-        self.pending_ = {}
-
-    def __call__(self, topic, msg, t_ns):
-        if topic not in self.inputs:
-            raise ReplayError(f'{step_name(self)}: {topic} is not one of its inputs {", ".join(self.inputs)}')
-        header = getattr(msg, 'header', None)
-        if header is None:
-            raise ReplayError(f'{step_name(self)}: {topic} messages have no header to synchronise on')
-        stamp = (header.stamp.sec, header.stamp.nanosec)
-        self.pending_.setdefault(stamp, {})[topic] = msg
-        if len(self.pending_[stamp]) < len(self.inputs):
-            while len(self.pending_) > self.queue_size:
-                del self.pending_[min(self.pending_)]
-            return None
-        complete = self.pending_.pop(stamp)
-        for older in [s for s in self.pending_ if s < stamp]:
-            del self.pending_[older]
-        return self.step(complete, t_ns)
 
 
 def step_name(step):

@@ -157,11 +157,6 @@ class StereoHead:
         self._eye_offset(eye)
         return self._intrinsics[eye]
 
-    def K_of(self, eye='left'):
-        """The 3 x 3 camera matrix of one eye (this module's pixel convention)."""
-        f, cx, cy = self.intrinsics(eye)
-        return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
-
     def _eye_offset(self, eye):
         if eye not in EYES:
             raise ValueError(f"eye must be 'left' or 'right', got {eye!r}")
