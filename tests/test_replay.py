@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
 from eyehand_msgs.msg import FoveationResult, ObjectState, SceneState
 from geometry_msgs.msg import Point
 from sensor_msgs.msg import Image, JointState
