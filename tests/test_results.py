@@ -245,3 +245,18 @@ def test_eval_foveation_writes_its_provenance_and_the_table_reads_it(tmp_path):
         return f'{v:.2f}' if v == v else '-'
     assert row[2] == f'{data["successes"]}/3, {shown(data["mean_saccades"])} saccades (SD {shown(data["sd_saccades"])})'
     assert row[5] == '`' + p['command'] + '`'
+
+
+def test_a_sweep_file_is_read_run_by_run(tmp_path):
+    from eyehand_experiments.results import find_inputs
+    run = {'successes': 97, 'region': 0.0025, 'trials': 100, 'path': 'rendered', 'robot_seed': '101',
+           'mean_saccades': 1.3, 'sd_saccades': 0.5}
+    sweep = {'sweep': {'robot_seeds': ['101', '102'], 'scheduler': None},
+             'runs': [run, dict(run, robot_seed='102', successes=95)]}
+    (tmp_path / 'sweep.json').write_text(json.dumps(sweep))
+    found, _ = find_inputs([tmp_path])
+    assert [(k, d['robot_seed'], d['successes']) for _, k, d in found] == [('foveation', '101', 97),
+                                                                          ('foveation', '102', 95)]
+    (tmp_path / 'sweep.json').write_text(json.dumps(dict(sweep, runs=[run, {'what': 1}])))
+    with pytest.raises(Exception, match='run 1 of the sweep'):
+        find_inputs([tmp_path])

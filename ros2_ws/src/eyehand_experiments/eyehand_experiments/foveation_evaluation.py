@@ -11,7 +11,6 @@ saccade); ``--geometric`` uses the camera model instead. Seeds come from
 the 'eval' and 'scene' streams, which never coincide with training's.
 """
 import argparse
-import json
 import os
 import sys
 import time
@@ -23,10 +22,11 @@ from eyehand_common.io import ModelFileError
 from eyehand_common.provenance import provenance
 from eyehand_common.seeds import generator, seed_sequence
 from eyehand_description import config
-from eyehand_sim.true_robot import robot_seed_arg
+from eyehand_common.io import save_json
 
 from .foveation_collection import make_geometry, random_table_points, target_view
 from .foveation_rendered import START_VERGENCES
+from . import sweep
 from eyehand_foveation.controller import FoveationController, default_model_path
 from .foveation_training import trained_model_path
 from eyehand_foveation.reidentification import TargetNotFound
@@ -204,7 +204,7 @@ def main(argv=None):
                         'first when missing; with --geometric ' + str(default_model_path('ideal')) + ')')
     p.add_argument('--geometric', action='store_true',
                    help='the nominal camera model instead of rendered images (the ideal robot only)')
-    p.add_argument('--robot-seed', type=robot_seed_arg, default=None,
+    p.add_argument('--robot-seed', type=sweep.robot_seeds_arg, default=None,
                    help="the simulated robot of the rendered path: the seed of a true robot (camera calibration "
                         f"errors, backlash, motor error, noise; default {config.DEFAULT_ROBOT_SEED}) or 'ideal' "
                         "(the nominal model)")
@@ -216,14 +216,20 @@ def main(argv=None):
                         'for any number')
     p.add_argument('--json', default=None, help='write the summary as JSON here')
     p.add_argument('--no-progress', action='store_true')
+    sweep.add_sweep_arguments(p)
     a = p.parse_args(argv)
     if a.trials < 1 or a.objects < 1 or a.seed < 0:
         p.error('--trials and --objects must be >= 1 and --seed >= 0')
     if not 0.0 < a.region <= 1.0:
         p.error(f'--region must be in (0, 1], got {a.region}')
-    if a.geometric and a.robot_seed not in (None, 'ideal'):
+    if a.geometric and a.robot_seed not in (None, ['ideal']):
         p.error('--geometric is the nominal camera model: it has no true robot (leave out --robot-seed)')
-    a.robot_seed = 'ideal' if a.geometric else a.robot_seed or config.DEFAULT_ROBOT_SEED
+    robots = ['ideal'] if a.geometric else a.robot_seed or [config.DEFAULT_ROBOT_SEED]
+    if len(robots) > 1 or a.scheduler:
+        if a.model:
+            p.error('a sweep over robots uses each robot\'s own controller: leave out --model')
+        return sweep_main(a, robots, argv, p.prog)
+    a.robot_seed = robots[0]
     try:
         path = trained_model_path(a.model, a.robot_seed)
         model = FoveationController.load(path)
@@ -250,10 +256,34 @@ def main(argv=None):
             imsave(image_file, results[0]['first_left'])
             summary['first_image_file'] = os.path.basename(image_file)   # beside the JSON
         summary['provenance'] = provenance(argv, prog=p.prog, robot_seed=a.robot_seed, eval_seed=a.seed)
-        tmp = a.json + '.tmp'
-        with open(tmp, 'w') as f:
-            json.dump(summary, f, indent=2)
-        os.replace(tmp, a.json)
+        save_json(a.json, summary)
+    return 0
+
+
+def sweep_task(options, robot):
+    """One robot's summary of a sweep (its own controller, trained first when missing)."""
+    model = FoveationController.load(trained_model_path(None, robot))
+    summary, _ = evaluate(model, robot_seed=robot, progress=False, **options)
+    return summary
+
+
+def sweep_main(a, robots, argv, prog):
+    import functools
+    options = dict(trials=a.trials, region=a.region, seed=a.seed, objects=a.objects, geometric=a.geometric,
+                   start_vergence=a.start_vergence, jobs=1 if a.scheduler else a.jobs)
+    try:
+        summaries = sweep.run(functools.partial(sweep_task, options), robots, a.scheduler)
+    except ModelFileError as exc:
+        print(f'eval_foveation: {exc}', file=sys.stderr)
+        return 2
+    for robot, summary in zip(robots, summaries):
+        print(f'robot {robot}: {summary["successes"]}/{summary["trials"]} foveated to the {a.region:g} region, '
+              f'{summary["mean_saccades"]:.2f} saccades (SD {summary["sd_saccades"]:.2f})')
+        summary['provenance'] = provenance(argv, prog=prog, robot_seed=robot, eval_seed=a.seed)
+    if a.json:
+        save_json(a.json, sweep.merged(summaries, robots, a.scheduler,
+                                       provenance(argv, prog=prog, robot_seeds=robots, eval_seed=a.seed)))
+        print(f'wrote {a.json}')
     return 0
 
 

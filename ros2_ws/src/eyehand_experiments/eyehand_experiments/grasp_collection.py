@@ -740,16 +740,20 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode=M
     return data, path
 
 
-def add_gaze_arguments(parser):
-    """--gaze, --robot-seed and --foveation-model (collect_grasp, train_grasp, eval_grasp)."""
+def add_gaze_arguments(parser, robot_seeds=None):
+    """--gaze, --robot-seed and --foveation-model (collect_grasp, train_grasp, eval_grasp); ``robot_seeds``: the
+    argparse type of a --robot-seed that takes several robots (eval_grasp's sweep), a list then."""
     parser.add_argument('--gaze', choices=GAZES, default='learned',
                         help="where the patterns' pan/tilt come from: 'learned' (default: the robot's trained "
                              "foveation controller foveates the brick to the 0.25%% criterion; the pan/tilt it ends "
                              "at, the paper's Discussion) or 'analytic' (the nominal camera model's gaze at the "
                              "brick, the paper's training)")
-    parser.add_argument('--robot-seed', type=robot_seed_arg, default=config.DEFAULT_ROBOT_SEED,
+    parser.add_argument('--robot-seed', type=robot_seeds if robot_seeds else robot_seed_arg,
+                        default=[config.DEFAULT_ROBOT_SEED] if robot_seeds else config.DEFAULT_ROBOT_SEED,
                         help="the simulated robot: the seed of a true robot (default "
-                             f"{config.DEFAULT_ROBOT_SEED}) or 'ideal' (the nominal model)")
+                             f"{config.DEFAULT_ROBOT_SEED}) or 'ideal' (the nominal model)"
+                             + ("; a range A-B or a list A,B,C runs one evaluation per robot (a sweep)"
+                                if robot_seeds else ''))
     parser.add_argument('--foveation-model', default=None,
                         help='foveation controller of the learned gaze (default: the one learned on the robot, '
                              f'{default_foveation_model_path("S")}, trained first when missing)')

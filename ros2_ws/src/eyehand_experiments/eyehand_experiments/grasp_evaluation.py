@@ -55,6 +55,7 @@ from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODE, PA
                                resolve_grasp_height)
 from .graspability import GraspabilityModel, orientation_error
 from .physical_grasp import physics_graspable
+from . import sweep
 from eyehand_grasp.model import COMPLEXITY_GRID, EyeArmModel, angles_to_postures, pattern_variables, select_complexity
 
 PAPER = {  # the paper's rows (Results): None = not reported
@@ -356,6 +357,34 @@ def format_table(report):
     return '\n'.join(lines)
 
 
+def sweep_task(options, robot):
+    """One robot's eval_grasp report of a sweep (its own foveation controller, trained first when missing)."""
+    report = evaluate(robot_seed=robot, progress=False, **options)
+    for row in report['models'].values():
+        row.pop('per_pattern', None)
+    return report
+
+
+def sweep_main(args, robots, options, argv, prog):
+    import functools
+    try:
+        reports = sweep.run(functools.partial(sweep_task, options), robots, args.scheduler)
+    except ModelFileError as exc:
+        print(f'eval_grasp: {exc}', file=sys.stderr)
+        return 2
+    for robot, report in zip(robots, reports):
+        print(f'robot {robot}:')
+        print(format_table(report))
+        report['provenance'] = provenance(argv, prog=prog, robot_seed=robot, train_seed=args.train_seed,
+                                          test_seed=args.test_seed)
+    if args.json:
+        save_json(args.json, sweep.merged(reports, robots, args.scheduler,
+                                          provenance(argv, prog=prog, robot_seeds=robots, train_seed=args.train_seed,
+                                                     test_seed=args.test_seed)))
+        print(f'wrote {args.json}')
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='eval_grasp', description=__doc__.split('\n\n')[0])
     parser.add_argument('--train-seed', type=int, default=0)
@@ -375,11 +404,12 @@ def main(argv=None):
                              'wider gripper of earlier versions)')
     parser.add_argument('--camera', choices=CAMERAS, default=None,
                         help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
-    add_gaze_arguments(parser)
+    add_gaze_arguments(parser, robot_seeds=sweep.robot_seeds_arg)
     parser.add_argument('--offset-inputs', action='store_true',
                         help="learned gaze: the target's remaining offset in both input images as model inputs")
     add_shape_values_argument(parser)
     add_gaze_input_argument(parser)
+    sweep.add_sweep_arguments(parser)
     parser.add_argument('--gmr-components', type=int, default=32)
     parser.add_argument('--mlp-hidden', type=int, nargs='+', default=[100])
     parser.add_argument('--models', nargs='+', choices=MODEL_NAMES, default=list(MODEL_NAMES))
@@ -391,24 +421,34 @@ def main(argv=None):
         parser.error(f'--gaze-input {args.gaze_input} needs --gaze learned (only the foveation leaves an offset)')
     if args.offset_inputs and args.gaze != 'learned':
         parser.error('--offset-inputs needs --gaze learned (only the foveation leaves an offset)')
+    robots = args.robot_seed
+    options = dict(train_seed=args.train_seed, test_seed=args.test_seed, n_patterns=args.patterns,
+                   n_test=args.test_patterns, units=args.units, components=args.components, mode=args.mode,
+                   camera=args.camera, gmr_components=args.gmr_components, mlp_hidden=args.mlp_hidden,
+                   models=args.models, gaze=args.gaze, foveation_model=args.foveation_model,
+                   offset_inputs=args.offset_inputs, region=args.foveation_region,
+                   shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
+                   gaze_input=args.gaze_input, second_solution=args.second_solution, grasp_height=args.grasp_height,
+                   precise_region=args.precise_region, min_variance=args.min_variance, graspability=args.graspability,
+                   jobs=1 if args.scheduler else args.jobs,
+                   gripper_opening_m=None if args.gripper_opening_mm is None else 1e-3 * args.gripper_opening_mm)
+    if len(robots) > 1 or args.scheduler:
+        if args.foveation_model:
+            parser.error("a sweep over robots uses each robot's own foveation controller: leave out "
+                         '--foveation-model')
+        return sweep_main(args, robots, options, argv, parser.prog)
+    args.robot_seed = robots[0]
     if args.gaze == 'learned':
         try:
-            args.foveation_model = foveation_model_path(args.foveation_model, args.robot_seed)
+            args.foveation_model = options['foveation_model'] = foveation_model_path(args.foveation_model,
+                                                                                     args.robot_seed)
             load_foveation_model(args.foveation_model)
         except ModelFileError as exc:
             print(f'eval_grasp: {exc}', file=sys.stderr)
             return 2
     try:
-        report = evaluate(args.train_seed, args.test_seed, args.patterns, args.test_patterns, args.units,
-                          args.components, args.mode, args.camera, args.gmr_components, args.mlp_hidden, args.models,
-                          outputs_prefix=os.path.splitext(args.json)[0] if args.json else None, gaze=args.gaze,
-                          robot_seed=args.robot_seed, foveation_model=args.foveation_model,
-                          offset_inputs=args.offset_inputs, region=args.foveation_region,
-                          shape_shares=args.shape_values == 'shares', shape_redness=args.shape_redness,
-                          gaze_input=args.gaze_input, second_solution=args.second_solution,
-                          grasp_height=args.grasp_height, precise_region=args.precise_region,
-                          min_variance=args.min_variance, graspability=args.graspability, jobs=args.jobs,
-                          gripper_opening_m=None if args.gripper_opening_mm is None else 1e-3 * args.gripper_opening_mm)
+        report = evaluate(robot_seed=args.robot_seed, outputs_prefix=os.path.splitext(args.json)[0] if args.json
+                          else None, **options)
     except ModelFileError as exc:   # a damaged cached patterns file: one line, not a traceback
         print(f'eval_grasp: {exc} (delete it and it is collected again)', file=sys.stderr)
         return 2

@@ -121,6 +121,14 @@ def find_inputs(paths):
                 continue
             seen.add(key)
             data = read_json(f)
+            if isinstance(data, dict) and isinstance(data.get('sweep'), dict) and isinstance(data.get('runs'), list):
+                # a sweep over robots (eval_* --robot-seed A-B): each run is the command's own report
+                runs = [(run, kind_of(run)) for run in data['runs']]
+                bad = [i for i, (_, kind) in enumerate(runs) if kind is None]
+                if bad:
+                    raise ResultsError(f'{f}: run {bad[0]} of the sweep is not a results report')
+                found += [(f, kind, run) for run, kind in runs]
+                continue
             kind = kind_of(data)
             if kind is None:
                 if explicit:
