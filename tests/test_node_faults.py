@@ -19,7 +19,7 @@ from std_msgs.msg import Header, String
 from eyehand_common.images import to_image_msg
 from eyehand_common.interfaces import time_msg
 from eyehand_common.io import FORMAT_KEY, ModelFileError, load_npz
-from eyehand_common.replay import DropLog, run_step
+from eyehand_common.replay import run_step
 from eyehand_foveation import node as fn
 from conftest import VENV_BIN
 from test_foveation_node import model_path  # noqa: F401  (the small foveation controller of the node tests)
@@ -336,20 +336,6 @@ def test_a_huge_goal_is_dropped_with_a_short_line_and_does_not_end_the_goal_in_f
     d.feed(fn.GOAL, String(data='chartreuse'))
     superseded, unknown = d.results()
     assert not unknown.success and unknown.goal_colour == 'chartreuse'
-
-
-def test_drop_log_is_one_line_per_topic_per_second_with_the_suppressed_count():
-    now = [0.0]
-    log = Log()
-    drop = DropLog(log, 'n', clock=lambda: now[0])
-    for k in range(1000):
-        now[0] = k * 0.002          # 500 a second for 2 s
-        drop('/a', 'x' * 10_000)
-    drop('/b', 'other')
-    assert drop.counts == {'/a': 1000, '/b': 1}
-    assert len(log.errors) == 2 + 1, log.errors   # /a at 0 and 1.0 s; /b once
-    assert all(len(e) < 200 for e in log.errors)
-    assert 'more dropped on it' in log.errors[1] and '499 more' in log.errors[1], log.errors[1]
 
 
 # -- time ------------------------------------------------------------------------

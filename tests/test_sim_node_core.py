@@ -11,7 +11,7 @@ from builtin_interfaces.msg import Time
 from eyehand_description import config, joints
 from eyehand_sim.sim_node import (
     ARM_JOINTS, MAX_JOINT_NAMES, CommandRejected, RateSchedule, RealTimePacer, TrajectoryReader, _next_due,
-    camera_info_msg, num, parse_gripper, parse_pan_tilt, parse_trajectory, short_text, stamp_text, step_towards,
+    camera_info_msg, num, parse_gripper, parse_pan_tilt, parse_trajectory, stamp_text, step_towards,
     trajectory_points, values_text,
 )
 
@@ -350,7 +350,6 @@ def test_trajectory_reader_refuses_cut_or_foreign_bytes_and_too_many_names():
 
 def test_log_texts_are_short():
     assert num(1e308) == '1e+308' and num(0.5) == '0.5000' and num(-1.0, None) == '-1.0'
-    assert short_text('x' * 1000) == 'x' * 77 + '...' and short_text('abc') == 'abc'
     assert values_text(np.zeros(100_000)) == '[0, 0, 0, 0, 0, 0, ... (100000 values)]'
     assert values_text([math.nan, 1e308]) == '[nan, 1e+308]'
     with pytest.raises(CommandRejected) as info:

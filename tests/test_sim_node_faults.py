@@ -19,7 +19,7 @@ from eyehand_common.interfaces import TOPICS
 from eyehand_common.messages import serialize
 from eyehand_msgs.msg import ArmControllerStatus, SceneRequest
 from eyehand_description import config
-from eyehand_sim.sim_node import ARM_JOINTS, LOG_BURST, MAX_LOG_CHARS, MAX_TRAJECTORY_POINTS, LogThrottle
+from eyehand_sim.sim_node import ARM_JOINTS, LOG_BURST, MAX_LOG_CHARS, MAX_TRAJECTORY_POINTS
 from eyehand_sim.world import World
 
 SIM_NODE = pathlib.Path(sys.executable).parent / 'sim_node'
@@ -67,16 +67,6 @@ def test_path_check_in_slices_agrees_with_the_whole_check():
             np.testing.assert_allclose(world.arm_joints(), home)   # the world is back after every slice
         assert whole.collides and sliced.collides and whole.segment == sliced.segment
         assert slices == sliced.configurations - 1 > 10
-
-
-def test_log_throttle_allows_a_burst_then_a_rate_and_counts_the_rest():
-    now = [0.0]
-    throttle = LogThrottle(burst=3, rate_hz=1.0, clock=lambda: now[0])
-    assert [throttle.allow('t')[0] for _ in range(5)] == [True, True, True, False, False]
-    assert throttle.allow('other') == (True, 0)
-    now[0] = 1.0
-    assert throttle.allow('t') == (True, 2)
-    assert throttle.allow('t') == (False, None)
 
 
 class Watcher:

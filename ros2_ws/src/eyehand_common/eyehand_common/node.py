@@ -1,4 +1,5 @@
-"""What every eyehand node shares on top of rclpy: checked parameters and the ros2/demos ``main()``.
+"""What every eyehand node shares on top of rclpy: checked parameters, a core step attached to its
+topics (:class:`StepNode`) and the ros2/demos ``main()``.
 
     class SimNode(EyehandNode):
         def __init__(self):
@@ -18,17 +19,21 @@ import math
 import signal
 import sys
 import threading
+import time
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
     InvalidParameterTypeException, InvalidParameterValueException, ParameterAlreadyDeclaredException,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
 
 from eyehand_common.io import ModelFileError
+from eyehand_common.replay import attach_step, step_recorder
 
 
 class ParameterError(ValueError):
@@ -137,17 +142,46 @@ class EyehandNode(Node):
         return SetParametersResult(successful=True)
 
 
-def log_at(logger, level, text):
-    """``logger.<level>(text)`` for 'error', 'warning' or 'info' (None: nothing), from one call site per
-    severity: rclpy's logger refuses a call site whose severity changes between calls."""
-    if logger is None:
-        return
-    if level == 'error':
-        logger.error(text)
-    elif level == 'warning':
-        logger.warning(text)
-    else:
-        logger.info(text)
+class StepNode(EyehandNode):
+    """A node whose work is a core step (:mod:`eyehand_common.replay`) on the contract's topics.
+
+    :meth:`attach` subscribes the step's inputs and publishes its outputs,
+    records them to the node's own bag on request, and bounds the step's
+    task in flight (a goal, a grasp attempt) in wall-clock time. Its
+    parameters are read once, at start (read-only): a change during a run
+    would not be in the node's bag, and its replay could not match.
+    """
+
+    def __init__(self, node_name, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.recorder = None
+
+    def attach(self, step, bag_path, wall_timeout_s, task, expire_topic):
+        """Run ``step`` live, recorded to a new bag at ``bag_path`` (empty: not recorded). ``task()`` names the
+        step's task in flight (None when idle); one that has no result after ``wall_timeout_s`` of wall-clock
+        time is handed a String on ``expire_topic`` (one of the step's ``internal_inputs``)."""
+        self.recorder = step_recorder(bag_path)
+        self.attached = attach_step(self, step, recorder=self.recorder)
+        self.wall_timeout, self.task, self.expire_topic = wall_timeout_s, task, expire_topic
+        self.task_clock = (None, 0.0)   # (task, monotonic time the timer first saw it)
+        # wall time, not the node clock: the bound holds when /clock stops or restarts
+        self.create_timer(0.1, self.on_wall_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def on_wall_timer(self):
+        task = self.task()
+        if task is None:
+            return
+        if self.task_clock[0] != task:
+            self.task_clock = (task, time.monotonic())
+        elif time.monotonic() - self.task_clock[1] > self.wall_timeout:
+            self.attached.feed(self.expire_topic,
+                               String(data=f'no result within {self.wall_timeout:g} s of wall-clock time'))
+
+    def destroy_node(self):
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None
+        return super().destroy_node()
 
 
 class StopRequest:

@@ -22,13 +22,13 @@ import dataclasses
 import math
 import os
 import re
-import time
 from typing import NamedTuple
 
 import numpy as np
 
-from eyehand_common.io import save_json
 from eyehand_common.bag import read_bag
+from eyehand_common.io import save_json
+from eyehand_common.log import DropLog
 
 
 ARRAY_ELEMENTS_SHOWN = 3  # an image that differs everywhere must not flood the report
@@ -77,51 +77,6 @@ def _check_steps(steps):
                 raise ReplayError(f'{topic} is an output of both {produced[topic]} and {step_name(step)}')
             produced[topic] = step_name(step)
     return steps
-
-
-DEFECT_CHARS = 80   # a defect quoted in a log line is cut here: a 1 MB string is never echoed
-
-
-def short_text(value, limit=DEFECT_CHARS):
-    """``repr(value)`` (or the text itself) cut to ``limit`` characters, with the length when cut."""
-    text = value if isinstance(value, str) else repr(value)
-    text = text.replace('\n', ' ')
-    return text if len(text) <= limit else f'{text[:limit - 3]}... ({len(text)} characters)'
-
-
-class DropLog:
-    """One logged error per topic per ``interval_s`` for dropped input messages, then the count suppressed.
-
-    A core step calls ``drop(topic, defect)`` for every message it refuses;
-    under a flood the log gets one line a second per topic naming the topic,
-    the defect (cut to :data:`DEFECT_CHARS`) and how many more were dropped
-    since the last line. Logging is no output of the step, so its wall clock
-    does not touch replay determinism. ``counts`` has every drop per topic.
-    """
-
-    def __init__(self, logger, name, interval_s=1.0, clock=time.monotonic):
-        self.logger, self.name, self.interval_s, self.clock = logger, name, float(interval_s), clock
-        self.counts = {}
-        self._last = {}        # topic -> (time of the last line, drops since)
-
-    def __call__(self, topic, defect):
-        self.counts[topic] = self.counts.get(topic, 0) + 1
-        self._line(topic, f'{self.name}: dropped a message on {topic}: {short_text(defect)}', 'dropped on it')
-
-    def error(self, key, text):
-        """``text`` as an error, at most one line per ``key`` per interval (a flood of refused requests)."""
-        self._line(('error', key), text, 'like it')
-
-    def _line(self, key, text, what):
-        now = self.clock()
-        last, suppressed = self._last.get(key, (-math.inf, 0))
-        if now - last < self.interval_s:
-            self._last[key] = (last, suppressed + 1)
-            return
-        self._last[key] = (now, 0)
-        if self.logger is not None:
-            more = f' ({suppressed} more {what} in the last {now - last:.1f} s)' if suppressed else ''
-            self.logger.error(text + more)
 
 
 class ClockRestart:

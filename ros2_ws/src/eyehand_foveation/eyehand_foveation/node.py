@@ -27,19 +27,18 @@ reproduces a run recorded with the ``bag_path`` parameter offline.
 """
 import math
 import os
-import time
 
 import numpy as np
 from eyehand_msgs.msg import FoveationResult, GazeState
-from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, Header, String
 
 from eyehand_common.images import check_image_msg, from_image_msg, to_image_msg
 from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
-from eyehand_common.replay import ClockRestart, DropLog, ReplayError, attach_step, short_text, step_recorder
+from eyehand_common.log import DropLog, log_at, short_text
+from eyehand_common.node import StepNode, non_negative, positive, run
+from eyehand_common.replay import ClockRestart, ReplayError
 
 from .controller import FoveationController, default_model_path
 from .reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX
@@ -360,16 +359,11 @@ def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_t
         raise ReplayError(f'foveation: {exc}') from None
 
 
-class FoveationNode(EyehandNode):
-    """The saccade loop on topics: :class:`FoveationStep` attached to the contract's topics.
-
-    The parameters are read once, at start (read-only): a change during a
-    run would not be in the node's bag, and its replay could not match.
-    """
+class FoveationNode(StepNode):
+    """The saccade loop on topics: :class:`FoveationStep` attached to the contract's topics."""
 
     def __init__(self, **kwargs):
         super().__init__('foveation_node', **kwargs)
-        self.recorder = None
         try:
             model_path = self.declare('model_path', '', f'Foveation controller file (empty: {default_model_path()}, '
                                       'the one learned on the default robot; $EYEHAND_DATA_DIR overrides data/)') \
@@ -388,7 +382,7 @@ class FoveationNode(EyehandNode):
                                             'this close form a stereo pair (s)', range=(0.0, 1.0))
             goal_topic = self.declare('goal_topic', GOAL, 'Goal colour topic (std_msgs/String)',
                                       check=lambda v: None if v.startswith('/') else 'must be an absolute topic name')
-            self.wall_timeout = self.declare('goal_wall_timeout_s', 60.0, 'Fail a goal that has no result after '
+            wall_timeout = self.declare('goal_wall_timeout_s', 60.0, 'Fail a goal that has no result after '
                                              'this much wall-clock time (s), whatever the inputs and their clock',
                                              check=positive)
             jump_tolerance = self.declare('clock_jump_tolerance_s', 1.0, 'Input stamps lower than the latest by more '
@@ -417,31 +411,13 @@ class FoveationNode(EyehandNode):
                 self.step.load_model()
             except ModelFileError as exc:
                 raise ModelFileError(f'foveation_node: cannot load the foveation controller: {exc}') from None
-            self.recorder = step_recorder(bag_path)
-            self.attached = attach_step(self, self.step, recorder=self.recorder)
-            # wall time, not the node clock: the bound holds when /clock stops or restarts
-            self.goal_clock = (None, 0.0)   # (goal_id, monotonic time the timer first saw it)
-            self.create_timer(0.1, self.on_wall_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.attach(self.step, bag_path, wall_timeout, lambda: self.step.goal_id if self.step.active else None,
+                        EXPIRE)
         except Exception:
             self.destroy_node()
             raise
         if bag_path:
             self.get_logger().info(f'recording inputs and outputs to {bag_path}')
-
-    def on_wall_timer(self):
-        step = self.step
-        if not step.active:
-            return
-        if self.goal_clock[0] != step.goal_id:
-            self.goal_clock = (step.goal_id, time.monotonic())
-        elif time.monotonic() - self.goal_clock[1] > self.wall_timeout:
-            self.attached.feed(EXPIRE, String(data=f'no result within {self.wall_timeout:g} s of wall-clock time'))
-
-    def destroy_node(self):
-        if self.recorder is not None:
-            self.recorder.close()
-            self.recorder = None
-        return super().destroy_node()
 
 
 def main(args=None):

@@ -36,20 +36,19 @@ import array
 import collections
 import math
 import os
-import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from eyehand_msgs.msg import ArmControllerStatus, GraspPlan, GraspResult
-from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Float64MultiArray, Header, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from eyehand_common.images import check_image_msg, from_image_msg
 from eyehand_common.interfaces import stamp_seconds, time_msg
 from eyehand_common.io import ModelFileError
-from eyehand_common.node import EyehandNode, log_at, non_negative, positive, run
-from eyehand_common.replay import ClockRestart, DropLog, attach_step, short_text, step_recorder
+from eyehand_common.log import DropLog, log_at, short_text
+from eyehand_common.node import StepNode, non_negative, positive, run
+from eyehand_common.replay import ClockRestart
 from eyehand_description import config, joints
 from eyehand_foveation.salience import ColourGate
 
@@ -499,16 +498,11 @@ def _known_colour(value):
     return None if value.strip() in colours else f'unknown colour {value!r}; known colours: {", ".join(colours)}'
 
 
-class GraspNode(EyehandNode):
-    """The grasp sequence on topics: :class:`GraspSequence` attached to the contract's topics.
-
-    The parameters are read once, at start (read-only): a change during a
-    run would not be in the node's bag, and its replay could not match.
-    """
+class GraspNode(StepNode):
+    """The grasp sequence on topics: :class:`GraspSequence` attached to the contract's topics."""
 
     def __init__(self, **kwargs):
         super().__init__('grasp_node', **kwargs)
-        self.recorder = None
         try:
             model_path = self.declare('model_path', '', f'Eye-arm model file (empty: {default_model_path()}; '
                                                         f'$EYEHAND_DATA_DIR overrides the folder)')
@@ -521,7 +515,7 @@ class GraspNode(EyehandNode):
                                    'the foveation result (s, joint-state clock)', check=positive)
             motion_s = self.declare('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within '
                                     'this time (s, joint-state clock)', check=positive)
-            self.wall_timeout = self.declare('attempt_wall_timeout_s', 120.0, 'Fail a grasp attempt that has no '
+            wall_timeout = self.declare('attempt_wall_timeout_s', 120.0, 'Fail a grasp attempt that has no '
                                              'result after this much wall-clock time (s), whatever the inputs and '
                                              'their clock', check=positive)
             jump_tolerance = self.declare('clock_jump_tolerance_s', 1.0, 'Joint states stamped lower than the latest '
@@ -538,31 +532,13 @@ class GraspNode(EyehandNode):
                 self.step._model()
             except ModelFileError as exc:
                 raise ModelFileError(f'grasp_node: {exc}') from None
-            self.recorder = step_recorder(bag_path)
-            self.attached = attach_step(self, self.step, recorder=self.recorder)
-            # wall time, not the node clock: the bound holds when /clock stops or restarts
-            self.attempt_clock = (None, 0.0)   # (attempt number, monotonic time the timer first saw it)
-            self.create_timer(0.1, self.on_wall_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.attach(self.step, bag_path, wall_timeout,
+                        lambda: None if self.step.attempt is None else self.step.attempts, EXPIRE)
         except Exception:
             self.destroy_node()
             raise
         self.get_logger().info(f'grasp node ready: grasping foveated {colour!r} objects'
                                + (f'; recording to {bag_path}' if bag_path else ''))
-
-    def on_wall_timer(self):
-        step = self.step
-        if step.attempt is None:
-            return
-        if self.attempt_clock[0] != step.attempts:
-            self.attempt_clock = (step.attempts, time.monotonic())
-        elif time.monotonic() - self.attempt_clock[1] > self.wall_timeout:
-            self.attached.feed(EXPIRE, String(data=f'no result within {self.wall_timeout:g} s of wall-clock time'))
-
-    def destroy_node(self):
-        if self.recorder is not None:
-            self.recorder.close()
-            self.recorder = None
-        return super().destroy_node()
 
 
 def main(args=None):

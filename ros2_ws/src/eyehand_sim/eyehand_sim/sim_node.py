@@ -128,6 +128,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from eyehand_common.images import to_image_msg
 from eyehand_common.interfaces import TOPICS, time_msg
+from eyehand_common.log import LogThrottle, short_text
 from eyehand_common.node import EyehandNode, ParameterError, non_negative, positive, run
 from eyehand_msgs.msg import ArmControllerStatus, ObjectState, SceneState
 from geometry_msgs.msg import Point, Pose, Quaternion
@@ -162,7 +163,6 @@ CHECK_SLICE_S = 0.002        # wall s of trajectory reading per physics timer ca
 MAX_SCENE_OBJECTS = 200      # largest num_objects of a scene request (as the num_objects parameter)
 LOG_BURST = 10               # log lines per topic at once; then LOG_RATE_HZ, the rest counted
 LOG_RATE_HZ = 1.0
-MAX_TEXT = 80                # characters of a peer's string (a joint name) in a log line
 MAX_LOG_CHARS = 400          # characters of one log line
 
 TRAJECTORY_TOPIC = '/arm_controller/joint_trajectory'
@@ -178,12 +178,6 @@ JOINT_STATES_TOPIC = '/joint_states'
 # ---------------------------------------------------------------- pure parts
 class CommandRejected(ValueError):
     """A command the node does not execute; the message is the one logged reason."""
-
-
-def short_text(text, limit=MAX_TEXT):
-    """``text`` cut to ``limit`` characters, ending in '...' when cut."""
-    text = str(text)
-    return text if len(text) <= limit else text[:limit - 3] + '...'
 
 
 def num(value, spec='.4f'):
@@ -202,26 +196,6 @@ def values_text(values, first=6):
 def names_text(names, first=6):
     names = [short_text(n, 40) for n in list(names)[:first + 1]]
     return ', '.join(names[:first]) + (', ...' if len(names) > first else '')
-
-
-class LogThrottle:
-    """Per key: LOG_BURST lines at once, then LOG_RATE_HZ lines per second; ``allow`` counts the rest."""
-
-    def __init__(self, burst=LOG_BURST, rate_hz=LOG_RATE_HZ, clock=time.monotonic):
-        self.burst, self.rate_hz, self.clock = burst, rate_hz, clock
-        self.tokens, self.stamp, self.suppressed = {}, {}, {}
-
-    def allow(self, key):
-        """(True, lines suppressed since the last allowed one) or (False, None) when this one is suppressed."""
-        now = self.clock()
-        tokens = min(self.burst, self.tokens.get(key, self.burst) + (now - self.stamp.get(key, now)) * self.rate_hz)
-        self.stamp[key] = now
-        if tokens < 1.0:
-            self.tokens[key] = tokens
-            self.suppressed[key] = self.suppressed.get(key, 0) + 1
-            return False, None
-        self.tokens[key] = tokens - 1.0
-        return True, self.suppressed.pop(key, 0)
 
 
 # ---------------------------------------------------------------- pure parts
@@ -660,7 +634,7 @@ class SimNode(EyehandNode):
         self.callbacks_between = []  # (topic, s) of the subscription callbacks since
         self.next_frame = None       # (stamp, eyes, world pose) waiting for the render process
         self.frames_dropped = 0
-        self.log_throttle = LogThrottle()
+        self.log_throttle = LogThrottle(LOG_BURST, LOG_RATE_HZ)
         self.joint_state_schedule = RateSchedule(self.param('joint_state_rate_hz'), 0.0)
         self.image_schedule = RateSchedule(self.param('image_rate_hz'), 0.0)
         scene_rate = self.param('scene_state_rate_hz')
