@@ -273,19 +273,32 @@ def sensor_check(movements, robot_seed, seed=0, num_objects=30, image_size=(320,
     projections of the object centre after the movement (left, right; x, y camera px), 'measured' the same
     from the vision core (NaN when lost), 'in_view' the true centre inside both camera images after,
     'found' re-identified after, and the physical and commanded gazes ('physical', 'command', (m, 2)) and
-    target points ('points', (m, 3)) the fast sensor mode can be given the same movements with.
+    target points ('points', (m, 3)) the fast sensor mode can be given the same movements with; 'others'
+    (m, k, 3) the centres of the scene's other objects (the brick included, NaN rows where a scene has fewer)
+    and 'others_same_colour' (m, k) which of them have the target's colour, the ground truth from which the
+    fast mode tells a crowded or hidden target; 'lost_before' the movements skipped because the target
+    was not selected in the first pair; 'renderer' the world's ('egl' or 'tiny').
     """
     scene = _Scene(num_objects, image_size, world, robot_seed=robot_seed)
     vision = _vision(scene.world, **NOMINAL_PREDICTION_SEARCH) if vision is None else vision
     rng = generator(seed, stream)
-    rows = {k: [] for k in ('true', 'measured', 'in_view', 'found', 'physical', 'command', 'points')}
+    rows = {k: [] for k in ('true', 'measured', 'in_view', 'found', 'physical', 'command', 'points', 'others',
+                            'others_same_colour')}
     w, h = image_size
+    lost_before = 0
+    k = int(scene.world.num_objects)
     for m in tqdm(range(int(movements)), desc='sensor check', disable=not progress, mininterval=0.5):
         if m % movements_per_scene == 0:
             scene.reset(int(rng.integers(2**31)))
         target, colour, _, _, _, command, r0, pair, t0 = _start(scene, vision, rng, movement_range)
         if t0 is None:
+            lost_before += 1
             continue
+        rest = [i for i in range(len(scene.positions)) if i != target][:k]
+        others = np.full((k, 3), np.nan)
+        others[:len(rest)] = scene.positions[rest]
+        same = np.zeros(k, dtype=bool)
+        same[:len(rest)] = [scene.colours[i] == colour for i in rest]
         _, t1 = _after(scene, vision, colour, t0, pair, r0, command)
         true = np.array(scene.seen(target))
         found = t1 is not None
@@ -298,4 +311,12 @@ def sensor_check(movements, robot_seed, seed=0, num_objects=30, image_size=(320,
         rows['physical'].append(scene.world.pan_tilt())
         rows['command'].append(command)
         rows['points'].append(scene.positions[target])
-    return {k: np.asarray(v, dtype=bool if k in ('in_view', 'found') else float) for k, v in rows.items()}
+        rows['others'].append(others)
+        rows['others_same_colour'].append(same)
+    out = {key: np.asarray(v, dtype=bool if key in ('in_view', 'found', 'others_same_colour') else float)
+           for key, v in rows.items()}
+    if not len(out['others']):
+        out['others'], out['others_same_colour'] = np.zeros((0, k, 3)), np.zeros((0, k), dtype=bool)
+    out['lost_before'] = lost_before
+    out['renderer'] = str(getattr(scene.world, 'renderer', 'tiny'))
+    return out
