@@ -395,7 +395,9 @@ def report(paths):
              'centroid error and losses) instead of rendering them. Its model is measured on rendered images of the',
              'development robots (the vision core re-identifying the target after a random movement, ',
              '`eyehand_experiments.foveation_rendered.sensor_check`), and checked against rendering on movements',
-             'it was not fitted to. Every number below is from the JSON files named, made by the commands given.', '']
+             'it was not fitted to. Every number below is from the JSON files named (under docs/runs/; the commands '
+             'wrote them elsewhere and they were copied there), made by the commands given; the renderer is the '
+             "World's (`EYEHAND_RENDERER=egl` or `tiny` where eyehand_sim.renderer offers both).", '']
     for d in fits:
         prov = d.get('provenance', {})
         lines += ['## The measured model', '',
@@ -476,13 +478,36 @@ def report(paths):
                   'row tolerance (6 px) in its rows, in rendering and now in the fast mode, so a robot whose '
                   'cameras differ by more (robot 4: up to 7.6 px) learns a vertical disparity that saturates '
                   'near 6 px (`tests/test_fast_sensor.py`, the strict xfail).', '']
+    if checks:
+        lines += ['## The check against rendering, in short', '',
+                  'The same random movements rendered and in the fast mode (same robot, physical gazes and target '
+                  'points; movements and seeds not used by the fit):', '',
+                  '| robot seed | renderer | movements (selected) | visibility agrees | Fisher p | McNemar p | '
+                  'KS p x | KS p y | AD p x | AD p y |', '|---:|---|---|---:|---:|---:|---:|---:|---:|---:|']
+        for d in checks:
+            v, c = d['visibility'], d['centroid']
+            lines.append(f"| {d['robot_seed']} | {d.get('renderer', '?')} | {d['movements']} ({d['selected']}) | "
+                         f"{v['agreement']:.1%} | {_p(v['fisher_p'])} | {_p(v['mcnemar_exact_p'])} | "
+                         f"{_p(c['x']['ks_p'])} | {_p(c['y']['ks_p'])} | {_p(c['x']['ad_p'])} | {_p(c['y']['ad_p'])} |")
+        below = []
+        for d in checks:
+            v, c = d['visibility'], d['centroid']
+            for name, pv in (('visibility, Fisher', v['fisher_p']), ('visibility, McNemar', v['mcnemar_exact_p']),
+                             ('x, KS', c['x']['ks_p']), ('y, KS', c['y']['ks_p']), ('x, AD', c['x']['ad_p']),
+                             ('y, AD', c['y']['ad_p'])):
+                if pv is not None and pv < 0.01:
+                    gap = (f" (mean {c[name[0]]['rendered_mean']:+.3f} rendered, {c[name[0]]['fast_mean']:+.3f} fast)"
+                           if name[0] in 'xy' else '')
+                    below.append(f"robot {d['robot_seed']} {name} p = {_p(pv)}{gap}")
+        lines += ['', f"{6 * len(checks)} tests; below p = 0.01: " + ('; '.join(below) if below else 'none') + '.', '']
     for d in checks:
         prov = d.get('provenance', {})
         v, c = d['visibility'], d['centroid']
         lines += [f"## The check on robot {d['robot_seed']}", '',
                   f"Command: `{prov.get('command', '?')}` ({prov.get('start_utc', '?')[:10]}, code "
                   f"{prov.get('code_version', '?')}, {prov.get('wall_seconds', 0) / 60:.0f} min). Robot seed "
-                  f"{d['robot_seed']}, rendered with {d.get('renderer', '?')}, {d['movements']} random movements "
+                  f"{d['robot_seed']}, rendered with {d.get('renderer', '?')}"
+                  f"{' (' + d['renderer_from'] + ')' if d.get('renderer_from') else ''}, {d['movements']} random movements "
                   f"from seed {d['seed']} "
                   f"({d['selected']} with the target selected before the movement), the fast mode's draws from "
                   f"seed {d['fast_seed']}.", '',
