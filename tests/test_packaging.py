@@ -70,7 +70,8 @@ def test_manifest_declares_every_ros_package_the_code_imports(package):
     missing = ros_imports(package) - declared
     assert not missing, f'{package}/package.xml lacks <exec_depend> on {", ".join(sorted(missing))}'
     if package != 'eyehand_description':   # the nominal robot is data and plain Python: no ROS client
-        assert 'rclpy' in declared
+        # a node built on eyehand_common.node (StepNode) reaches rclpy through it
+        assert 'rclpy' in declared or 'eyehand_common' in declared
     description = manifest.findtext('description')
     assert description and description.strip() == description, description
     assert description == metadata.metadata(package)['Summary'] or metadata.metadata(package)['Summary'] in (

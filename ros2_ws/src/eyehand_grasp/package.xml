@@ -7,7 +7,6 @@
   <maintainer email="eyehand@example.org">eyehand developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>eyehand_common</exec_depend>
   <exec_depend>eyehand_description</exec_depend>
   <exec_depend>eyehand_foveation</exec_depend>
