@@ -118,13 +118,11 @@ start sim_node "$bin/sim_node" --ros-args -p "physics_rate_hz:=${EYEHAND_PHYSICS
 start foveation_node "$bin/foveation_node" "${common[@]}" -p "model_path:=$fov_model" -p centre_region:=0.0025
 start grasp_node "$bin/grasp_node" "${common[@]}" -p "model_path:=$grasp_model"
 if [ "$bag" = 1 ]; then
-  cameras=(/stereo/left/camera_info /stereo/right/camera_info)
-  [ "$images" = 1 ] && cameras+=(/stereo/left/image_raw /stereo/right/image_raw)
+  # every topic of the interface contract (eyehand_common.interfaces); --bag-without-images leaves the images out
+  without_images=()
+  [ "$images" = 1 ] || without_images=(--exclude-topic-types sensor_msgs/msg/Image)
   start eyehand_record "$bin/eyehand_record" --output "$run_dir/bag" --storage "$storage" --use-sim-time --no-progress \
-    --topics /clock /joint_states "${cameras[@]}" \
-    /foveation/goal /foveation/result /foveation/gaze /pan_tilt_controller/commands \
-    /arm_controller/joint_trajectory /arm_controller/status /gripper_controller/commands \
-    /grasp/plan /grasp/result /sim/scene_request /sim/scene_state /eval/trials
+    --all-known "${without_images[@]}"
 fi
 if [ "$view" = 1 ]; then
   start eyehand_viz "$bin/eyehand_viz" --ros-args -p "port:=$view_port"

@@ -20,7 +20,7 @@ from conftest import VENV_BIN
 from eyehand_common import messages
 from eyehand_common.bag import BagError, BagRecorder, read_bag
 from eyehand_common.interfaces import DEFAULT, LATCHED, SENSOR_DATA, TOPICS
-from eyehand_common.record import RecorderNode, all_topics, main, parse_topic
+from eyehand_common.record import RecorderNode, all_topics, main, parse_topic, selected_topics
 from helpers import wait_for
 
 
@@ -44,6 +44,18 @@ def test_topic_specs():
     assert [t for t, _, _ in all_topics()] == list(TOPICS)
     for topic, typename, qos in all_topics():
         assert messages.message_class(typename) is TOPICS[topic].type and qos is TOPICS[topic].qos
+
+
+def test_topics_of_a_type_are_left_out():
+    without_images = [t for t, _, _ in selected_topics(exclude_types=['sensor_msgs/Image'])]
+    assert without_images == [t for t in TOPICS if TOPICS[t].typename != 'sensor_msgs/msg/Image']
+    assert '/stereo/left/camera_info' in without_images and '/stereo/left/image_raw' not in without_images
+    assert selected_topics(['/clock', '/stereo/left/image_raw'], ['sensor_msgs/msg/Image']) == [
+        parse_topic('/clock')]
+    with pytest.raises(BagError, match="--exclude-topic-types: unknown message type 'sensor_msgs/msg/Picture'"):
+        selected_topics(exclude_types=['sensor_msgs/msg/Picture'])
+    with pytest.raises(BagError, match='no topic left to record without rosgraph_msgs/msg/Clock'):
+        selected_topics(['/clock'], ['rosgraph_msgs/msg/Clock'])
 
 
 def _spin_in_thread(executor, stop):

@@ -66,7 +66,7 @@ def test_a_run_grasps_records_a_bag_and_says_where_everything_went(models, tmp_p
     for topic in ('/sim/scene_request', '/foveation/goal', '/foveation/result', '/grasp/result',
                   '/arm_controller/joint_trajectory', '/arm_controller/status', '/joint_states', '/clock'):
         assert counts.get(topic, 0) >= 1, (topic, counts)
-    assert '/stereo/left/image_raw' not in counts
+    assert '/stereo/left/image_raw' not in counts and counts.get('/stereo/left/camera_info', 0) >= 1
 
 
 def test_a_node_that_dies_fails_the_run_and_nothing_is_left_running(tmp_path):

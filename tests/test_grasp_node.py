@@ -486,9 +486,9 @@ def test_expire_ends_the_attempt_in_flight_and_replays_from_its_message(scene):
     from std_msgs.msg import String
 
     d, _, _, _ = run_sequence(scene)
-    assert d.feed(gn.EXPIRE, String(data='no result within 120 s of wall-clock time'))[0][1].outcome == 'timeout'
-    assert d.step.phase == 'idle' and d.feed(gn.EXPIRE, String(data='late')) == []
-    assert gn.EXPIRE in gn.GraspSequence.inputs and gn.EXPIRE in gn.GraspSequence.internal_inputs
+    assert d.feed(gn.GRASP_EXPIRE, String(data='no result within 120 s of wall-clock time'))[0][1].outcome == 'timeout'
+    assert d.step.phase == 'idle' and d.feed(gn.GRASP_EXPIRE, String(data='late')) == []
+    assert gn.GRASP_EXPIRE in gn.GraspSequence.inputs and gn.GRASP_EXPIRE in gn.GraspSequence.internal_inputs
 
 
 def test_the_target_colour_chooses_the_shape_features_colour_gate(scene):

@@ -1,5 +1,7 @@
 """The interface contract, images through the buffer, exact CDR for bags."""
 import array
+import ast
+import re
 
 import numpy as np
 import pytest
@@ -8,9 +10,10 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from eyehand_common import messages
+from conftest import ROOT, SRC
+from eyehand_common import interfaces, messages
 from eyehand_common.images import ImageError, check_image_msg, from_image_msg, to_image_msg
-from eyehand_common.interfaces import CLOCK, LATCHED, SENSOR_DATA, TOPICS, time_msg, stamp_seconds, topic
+from eyehand_common.interfaces import CLOCK_QOS, LATCHED, SENSOR_DATA, TOPICS, time_msg, stamp_seconds, topic
 
 
 def test_every_topic_has_a_generated_type_known_to_the_bag_type_store():
@@ -31,11 +34,108 @@ def test_every_eyehand_message_is_in_the_contract_or_nested_in_one():
 def test_the_qos_of_the_streams_that_need_one():
     assert topic('/sim/scene_state').qos is LATCHED
     assert LATCHED.durability == DurabilityPolicy.TRANSIENT_LOCAL
-    assert topic('/clock').qos is CLOCK and CLOCK.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert topic('/clock').qos is CLOCK_QOS and CLOCK_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
     assert topic('/stereo/left/image_raw').qos is SENSOR_DATA
     assert topic('/joint_states').qos.reliability == ReliabilityPolicy.RELIABLE
     with pytest.raises(KeyError, match='not a topic of the eyehand graph'):
         topic('/nope')
+
+
+def test_every_topic_name_is_a_constant_of_the_contract():
+    constants = {v for k, v in vars(interfaces).items() if k.isupper() and isinstance(v, str)}
+    assert set(TOPICS) <= constants
+    assert interfaces.IMAGE == {'left': '/stereo/left/image_raw', 'right': '/stereo/right/image_raw'}
+    assert interfaces.CAMERA_INFO['right'] == '/stereo/right/camera_info'
+    assert interfaces.FOVEATION_EXPIRE not in TOPICS and interfaces.BENCH_IMAGE not in TOPICS
+
+
+# The names interfaces.py declares: the graph's topics and those outside it (bag-only inputs, the benchmark's).
+DECLARED = sorted({v for k, v in vars(interfaces).items() if k.isupper() and isinstance(v, str) and v[:1] == '/'},
+                  key=len, reverse=True)
+MENTION = re.compile('(?<![A-Za-z0-9_/.{])(' + '|'.join(map(re.escape, DECLARED)) + ')(?![A-Za-z0-9_/])')
+# An absolute name of two segments or more ('/a/b', '/a/{}/b' in an f-string) looks like a topic; a single
+# segment ('/raw', a column header) is too common in other roles to tell.
+ROS_NAME = re.compile(r'/[A-Za-z_{][A-Za-z0-9_{}]*(/[A-Za-z0-9_{}]+)+')
+# absolute names that are no topics: file system paths, the parameter services of every node
+FILE_SYSTEM = ('/proc/', '/sys/', '/dev/', '/usr/', '/tmp/', '/etc/', '/opt/', '/var/')
+PARAMETER_SERVICES = ('get_parameters', 'set_parameters', 'set_parameters_atomically', 'list_parameters',
+                      'describe_parameters', 'get_parameter_types')
+# under other work in progress when this check came in (issue 23): its topic names follow, then it is checked
+NOT_YET_CHECKED = {SRC / 'eyehand_common' / 'eyehand_common' / 'report.py'}
+
+
+def foxglove_channels():
+    """The live view's channels: Foxglove WebSocket channels, not DDS topics."""
+    from eyehand_viz import view
+    return {*view.ANNOTATIONS.values(), view.SCENE, view.TF, view.GAZE_RAYS, view.POSTURES, view.TRIALS,
+            view.ROBOT_DESCRIPTION} - set(TOPICS)
+
+
+def string_literals(tree):
+    """(line, text) of every string literal but docstrings; an f-string as its text with {} for each field."""
+    docstrings, in_fstrings = set(), set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                docstrings.add(id(first.value))
+        elif isinstance(node, ast.JoinedStr):
+            in_fstrings.update(id(v) for v in node.values)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.JoinedStr):
+            yield node.lineno, ''.join(v.value if isinstance(v, ast.Constant) else '{}' for v in node.values)
+        elif (isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings
+              and id(node) not in in_fstrings):
+            yield node.lineno, node.value
+
+
+def topic_name_defects(text, channels):
+    """Why a string literal must take its topic name from eyehand_common.interfaces, or None."""
+    found = MENTION.search(text)
+    if found:
+        return f'names {found.group(1)}'
+    if ROS_NAME.fullmatch(text) and not text.startswith(FILE_SYSTEM) \
+            and text.rsplit('/', 1)[1] not in PARAMETER_SERVICES:
+        pattern = re.escape(text).replace(re.escape('{}'), '[^/]+')
+        if not any(re.fullmatch(pattern, channel) for channel in channels):
+            return 'looks like a topic name'
+    return None
+
+
+def test_topic_names_come_only_from_the_contract():
+    channels = foxglove_channels()
+    sources = sorted(set(SRC.rglob('*.py')) | set((ROOT / 'scripts').glob('*.py')))
+    defects = []
+    for path in sources:
+        if path.name in ('interfaces.py', 'setup.py') or path in NOT_YET_CHECKED:
+            continue
+        for line, text in string_literals(ast.parse(path.read_text(), str(path))):
+            why = topic_name_defects(text, channels)
+            if why:
+                defects.append(f'{path.relative_to(ROOT)}:{line}: {text[:80]!r} {why}')
+    for path in sorted((ROOT / 'scripts').glob('*.sh')):
+        for line, text in enumerate(path.read_text().splitlines(), 1):
+            found = None if text.lstrip().startswith('#') else MENTION.search(text)
+            if found:
+                defects.append(f'{path.relative_to(ROOT)}:{line}: names {found.group(1)}')
+    assert len(sources) > 50 and not defects, 'take topic names from eyehand_common.interfaces:\n' + '\n'.join(defects)
+
+
+def test_the_topic_name_check_finds_what_it_is_for():
+    channels = foxglove_channels()
+    found = [(line, topic_name_defects(text, channels)) for line, text in string_literals(ast.parse(
+        'import x\n'
+        'def f(eye):\n'
+        '    """Publishes /joint_states."""\n'
+        '    x.pub("/joint_states")\n'
+        '    x.pub(f"/stereo/{eye}/image_raw")\n'
+        '    x.log(f"no {x.TOPIC} in the bag; see /sim/scene_state")\n'
+        '    x.pub("/my_node/topic")\n'
+        '    x.read("/proc/self/status"), x.call(f"/{eye}/get_parameters"), x.serve(f"/viz/{eye}/annotations")\n'
+        '    x.header("/raw"), x.f(f"{x.SCENE_STATE} at {eye} Hz")\n'))]
+    assert sorted((line, why) for line, why in found if why) == [
+        (4, 'names /joint_states'), (5, 'looks like a topic name'), (6, 'names /sim/scene_state'),
+        (7, 'looks like a topic name')]
 
 
 def test_time_messages_round_trip():

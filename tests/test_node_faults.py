@@ -264,7 +264,7 @@ class FoveationDriver:
         return got
 
     def results(self):
-        return [m for t, m in self.out if t == fn.RESULT]
+        return [m for t, m in self.out if t == fn.FOVEATION_RESULT]
 
 
 def _broken(kind, t):
@@ -294,7 +294,7 @@ def test_a_bad_image_while_idle_or_during_a_goal_is_dropped_and_the_goal_goes_on
     # stored while idle, this killed the node on the next goal
     assert d.feed(fn.LEFT_IMAGE, _broken(kind, 1.0)) == [] and d.feed(fn.RIGHT_IMAGE, _broken(kind, 1.0)) == []
     assert d.step.images == {'left': None, 'right': None}
-    d.feed(fn.GOAL, String(data='red'))
+    d.feed(fn.FOVEATION_GOAL, String(data='red'))
     for k in range(5):
         t = 1.1 + 0.1 * k
         d.feed(fn.JOINT_STATES, joint_state(t))
@@ -320,20 +320,20 @@ def test_a_joint_state_with_mismatched_arrays_or_a_nan_gaze_is_dropped_with_one_
     assert d.feed(fn.JOINT_STATES, joint_state(1.0, velocity=(0.0, 0.0, 0.0))) == []
     assert d.step.clock is None and d.step.gaze is None
     assert any('10 names and 2 position values' in e and fn.JOINT_STATES in e for e in d.log.errors), d.log.errors
-    d.feed(fn.GOAL, String(data='red'))
+    d.feed(fn.FOVEATION_GOAL, String(data='red'))
     assert d.feed(fn.JOINT_STATES, joint_state(1.1, pan=float('nan'))) == [] and d.step.active
     assert d.step.drop.counts[fn.JOINT_STATES] == 3
-    assert [t for t, _ in d.feed(fn.JOINT_STATES, joint_state(1.2))] == [fn.GAZE]
+    assert [t for t, _ in d.feed(fn.JOINT_STATES, joint_state(1.2))] == [fn.FOVEATION_GAZE]
 
 
 def test_a_huge_goal_is_dropped_with_a_short_line_and_does_not_end_the_goal_in_flight(tiny_models):
     d = FoveationDriver(tiny_models['foveation'])
-    d.feed(fn.GOAL, String(data='red'))
-    assert d.feed(fn.GOAL, String(data='x' * 1_000_000)) == [] and d.step.active
+    d.feed(fn.FOVEATION_GOAL, String(data='red'))
+    assert d.feed(fn.FOVEATION_GOAL, String(data='x' * 1_000_000)) == [] and d.step.active
     line, = [e for e in d.log.errors if 'dropped' in e]
-    assert len(line) < 200 and '1000000 characters' in line and fn.GOAL in line, line
+    assert len(line) < 200 and '1000000 characters' in line and fn.FOVEATION_GOAL in line, line
     # an unknown colour of sane length is still a goal, and a failure result
-    d.feed(fn.GOAL, String(data='chartreuse'))
+    d.feed(fn.FOVEATION_GOAL, String(data='chartreuse'))
     superseded, unknown = d.results()
     assert not unknown.success and unknown.goal_colour == 'chartreuse'
 
@@ -344,7 +344,7 @@ def test_a_sim_restart_ends_the_goal_saying_so_and_the_next_goal_runs_on_the_new
     d = FoveationDriver(tiny_models['foveation'])
     for k in range(5):
         d.feed(fn.JOINT_STATES, joint_state(12.0 + 0.02 * k, velocity=(0.5, 0.5)))   # moving: no step yet
-    d.feed(fn.GOAL, String(data='red'))
+    d.feed(fn.FOVEATION_GOAL, String(data='red'))
     d.feed(fn.JOINT_STATES, joint_state(12.3, velocity=(0.5, 0.5)))
     # a single stale message is dropped and changes nothing
     assert d.feed(fn.LEFT_IMAGE, image(0.2)) == [] and d.step.active
@@ -357,7 +357,7 @@ def test_a_sim_restart_ends_the_goal_saying_so_and_the_next_goal_runs_on_the_new
     assert not d.step.active and d.step.clock == pytest.approx(0.46)
     assert result.header.stamp == time_msg(0.46)
     # carries on: the next goal uses the new clock (its settle timeout counts from it)
-    d.feed(fn.GOAL, String(data='red'))
+    d.feed(fn.FOVEATION_GOAL, String(data='red'))
     for k in range(3):
         d.feed(fn.JOINT_STATES, joint_state(0.5 + 0.02 * k))
     assert d.step.active and d.step.settled_stamp == pytest.approx(0.5)
@@ -368,12 +368,12 @@ def test_a_sim_restart_ends_the_goal_saying_so_and_the_next_goal_runs_on_the_new
 
 def test_expire_ends_the_goal_and_is_an_input_of_the_step(tiny_models):
     d = FoveationDriver(tiny_models['foveation'])
-    assert d.feed(fn.EXPIRE, String(data='no result within 60 s of wall-clock time')) == []
-    d.feed(fn.GOAL, String(data='red'))
-    result, = [m for t, m in d.feed(fn.EXPIRE, String(data='no result within 60 s of wall-clock time'))
-               if t == fn.RESULT]
+    assert d.feed(fn.FOVEATION_EXPIRE, String(data='no result within 60 s of wall-clock time')) == []
+    d.feed(fn.FOVEATION_GOAL, String(data='red'))
+    result, = [m for t, m in d.feed(fn.FOVEATION_EXPIRE, String(data='no result within 60 s of wall-clock time'))
+               if t == fn.FOVEATION_RESULT]
     assert not result.success and not d.step.active
-    assert fn.EXPIRE in d.step.inputs and fn.EXPIRE in d.step.internal_inputs
+    assert fn.FOVEATION_EXPIRE in d.step.inputs and fn.FOVEATION_EXPIRE in d.step.internal_inputs
 
 
 # -- a simulator restart in the middle of a goal, over the real middleware ---------------------------------
@@ -496,13 +496,13 @@ def test_with_no_inputs_at_all_the_wall_bound_ends_the_goal_and_the_bag_replays_
     assert len(results) == 1 and not results[0].success
     assert 1.0 <= elapsed <= 2.0, elapsed
     report = replay(str(bag), [fn.replay_step(model_path)])
-    assert report.ok and report.inputs.get(fn.EXPIRE) == 1 and len(report.replayed[fn.RESULT]) == 1, \
+    assert report.ok and report.inputs.get(fn.FOVEATION_EXPIRE) == 1 and len(report.replayed[fn.FOVEATION_RESULT]) == 1, \
         report.summary()
 
 
 def test_a_flood_of_refused_goals_gets_a_result_each_and_one_log_line(tiny_models):
     d = FoveationDriver(tiny_models['foveation'])
     for _ in range(1000):
-        d.feed(fn.GOAL, String(data='no-such-colour'))
+        d.feed(fn.FOVEATION_GOAL, String(data='no-such-colour'))
     assert len(d.results()) == 1000 and not any(r.success for r in d.results())
     assert len(d.log.errors) <= 2, d.log.errors[:3]

@@ -9,13 +9,14 @@ import pytest
 
 from conftest import VENV_BIN
 from eyehand_common.bag import read_bag
+from eyehand_common.interfaces import (
+    ARM_TRAJECTORY, FOVEATION_RESULT, GRASP_PLAN, GRASP_RESULT, GRIPPER_COMMANDS, PAN_TILT_COMMANDS,
+)
 from eyehand_common.replay import compare_messages, main as replay_main, replay
 from eyehand_foveation.controller import FoveationController
-from eyehand_foveation.node import PAN_TILT_COMMANDS, RESULT as FOVEATION_RESULT
 from eyehand_foveation.node import replay_step as foveation_step
 from eyehand_experiments.combined import NODES, GraphProcesses
 from helpers import drive_graph
-from eyehand_grasp.grasp_node import ARM_TRAJECTORY, GRASP_PLAN, GRASP_RESULT, GRIPPER_COMMANDS
 from eyehand_grasp.grasp_node import replay_step as grasp_step
 from test_foveation_node import model_path  # noqa: F401  (the small foveation controller, trained in seconds)
 

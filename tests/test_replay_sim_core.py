@@ -3,9 +3,12 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from eyehand_common.interfaces import time_msg
+from eyehand_common.interfaces import (
+    FOVEATION_GAZE as GAZE, FOVEATION_GOAL as GOAL, FOVEATION_RESULT as RESULT, JOINT_STATES, PAN_TILT_COMMANDS,
+    time_msg,
+)
 from eyehand_common.replay import ReplayError, compare_streams, run_step
-from eyehand_foveation.node import GAZE, GOAL, JOINT_STATES, PAN_TILT_COMMANDS, RESULT, FoveationStep, replay_step
+from eyehand_foveation.node import FoveationStep, replay_step
 from test_foveation_node import model_path  # noqa: F401  (the small foveation controller, trained in seconds)
 
 

@@ -13,13 +13,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
-from eyehand_common.interfaces import TOPICS, stamp_seconds
+from eyehand_common.interfaces import CLOCK, FOVEATION_GOAL, IMAGE, PAN_TILT_COMMANDS, TOPICS, stamp_seconds
 from eyehand_experiments.foveation_collection import collect_geometric, make_geometry
 from eyehand_foveation.controller import FoveationController
 
 from .timing import console_script
 
-EYES = ('/stereo/left/image_raw', '/stereo/right/image_raw')
+EYES = tuple(IMAGE.values())
 
 
 def train_small_model(folder):
@@ -40,10 +40,10 @@ class CommandProbe:
         for eye in EYES:
             t = TOPICS[eye]
             node.create_subscription(t.type, t.name, self.on_image(eye), t.qos)
-        node.create_subscription(TOPICS['/clock'].type, '/clock', self.on_clock, TOPICS['/clock'].qos)
-        cmd = TOPICS['/pan_tilt_controller/commands']
+        node.create_subscription(TOPICS[CLOCK].type, CLOCK, self.on_clock, TOPICS[CLOCK].qos)
+        cmd = TOPICS[PAN_TILT_COMMANDS]
         node.create_subscription(cmd.type, cmd.name, self.on_command, cmd.qos)
-        goal = TOPICS['/foveation/goal']
+        goal = TOPICS[FOVEATION_GOAL]
         self.goal_pub = node.create_publisher(goal.type, goal.name, goal.qos)
 
     def on_image(self, topic):
@@ -171,13 +171,13 @@ def command_latency(args, env):
 def run_command(args, env):
     c = command_latency(args, env)
     if 'sim_p50_ms' in c:
-        print(f'rendered stereo pair stamp -> /pan_tilt_controller/commands: p50 {c["sim_p50_ms"]:.1f} ms, '
+        print(f'rendered stereo pair stamp -> {PAN_TILT_COMMANDS}: p50 {c["sim_p50_ms"]:.1f} ms, '
               f'p99 {c["sim_p99_ms"]:.1f} ms of sim time; wall-clock equivalent p50 '
               f'{c.get("wall_equiv_p50_ms", float("nan")):.1f} ms, p99 {c.get("wall_equiv_p99_ms", float("nan")):.1f} '
               f'ms (real-time factor {c["real_time_factor"] or float("nan"):.2f}); wall from the pair\'s arrival in '
               f'the bench: p50 {c["wall_p50_ms"]:.1f} ms, p99 {c["wall_p99_ms"]:.1f} ms; {c["commands"]} commands, '
               f'{c["goals_sent"]} goals in {c["seconds"]:g} s; cause = the newest complete pair seen before '
-              f'the command, sim time = the newest /clock seen at its arrival')
+              f'the command, sim time = the newest {CLOCK} seen at its arrival')
     else:
         print(f'rendered stereo pair -> command: no command in {c["seconds"]:g} s ({c["goals_sent"]} goals, '
               f'{c["stereo_pairs_seen"]} pairs seen)')

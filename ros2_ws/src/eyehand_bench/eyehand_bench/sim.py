@@ -15,7 +15,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from eyehand_common.interfaces import TOPICS, stamp_seconds
+from eyehand_common.interfaces import CLOCK, IMAGE, JOINT_STATES, TOPICS, stamp_seconds
 from eyehand_common.seeds import generator
 from eyehand_description import config
 from eyehand_sim import robot_model as rm
@@ -59,12 +59,12 @@ def node_run(seed, size, seconds, warm_s, params, label, images=True):
     def keep(eye):
         return lambda m: stamps[eye].append((time.perf_counter(), m.header.stamp.sec, m.header.stamp.nanosec))
     for eye in (stamps if images else ()):
-        t = TOPICS[f'/stereo/{eye}/image_raw']
+        t = TOPICS[IMAGE[eye]]
         node.create_subscription(t.type, t.name, keep(eye), t.qos)
-    t = TOPICS['/clock']
+    t = TOPICS[CLOCK]
     node.create_subscription(t.type, t.name, lambda m: clock.append((time.perf_counter(), stamp_seconds(m.clock))),
                              t.qos)
-    t = TOPICS['/joint_states']
+    t = TOPICS[JOINT_STATES]
     # when sim_node published each (its DDS source timestamp on this process's perf_counter), not when this
     # process, busy with the images and /clock, got round to it
     node.create_subscription(t.type, t.name, lambda m, info: joints.append(
@@ -204,7 +204,7 @@ def measure_sim(args):
                          ('raw render loop (after)', out['raw_after'], None)):
         print(f'{name:44s} {r["pairs_per_s"]:8.1f} {r["pairs_per_s"] / raw:5.2f} {r["cpu_ms_per_pair"]:11.1f} '
               f'{raw_cpu / r["cpu_ms_per_pair"]:5.2f} {"" if rtf is None else f"{rtf:6.3f}":>6s}')
-    print(f'defaults: {dflt["pairs_per_sim_s"]:.2f} pairs per sim second of 10 configured, longest /joint_states gap '
+    print(f'defaults: {dflt["pairs_per_sim_s"]:.2f} pairs per sim second of 10 configured, longest {JOINT_STATES} gap '
           f'{dflt["joint_states_max_gap_ms"]:.0f} ms; physics: sim_node {out["physics_node"]["steps_per_s"]:.0f} '
           f'steps/s, raw World.step {out["physics_raw"]["steps_per_s"]:.0f}')
     return out

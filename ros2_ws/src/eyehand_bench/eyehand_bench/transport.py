@@ -28,7 +28,7 @@ from std_msgs.msg import UInt64
 
 from eyehand_common import messages
 from eyehand_common.images import from_image_msg, to_image_msg
-from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
+from eyehand_common.interfaces import BENCH_ACK, BENCH_DONE, BENCH_IMAGE, LEFT_IMAGE, TOPICS, stamp_seconds, time_msg
 from eyehand_common.replay import attach_step
 
 from .timing import cpu_seconds, log, page_faults
@@ -40,10 +40,7 @@ ANCHORS = ('typed', 'raw')
 MODES = ('throughput', 'latency')
 ROLES = ('receiver', 'sender')
 TRIAL_PATH = 'graph+env'                 # the graph path with --graph-env added to its processes' environment
-BENCH_TOPIC = '/bench/image'
-GRAPH_TOPIC = '/stereo/left/image_raw'   # the graph path uses the contract's topic and type
-ACK_TOPIC = '/bench/ack'
-DONE_TOPIC = '/bench/done'               # the sender's last word: how many images it sent
+GRAPH_TOPIC = LEFT_IMAGE   # the graph path uses the contract's topic and type
 STAMP_OFFSET = 4                         # header.stamp.sec right after the 4-byte CDR encapsulation
 QOS_TEXT = 'reliable, keep all, volatile'
 DONE_GRACE_S = 1.0
@@ -94,7 +91,7 @@ class Receiver:
         self.n, self.first, self.last, self.lat, self.ok = 0, None, None, [], True
         self.pixels = int(np.prod(SIZES[args.size])) * 3
         self.sent = None      # from the sender's done message
-        node.create_subscription(UInt64, DONE_TOPIC, self.on_done, done_qos())
+        node.create_subscription(UInt64, BENCH_DONE, self.on_done, done_qos())
 
     def on_done(self, msg):
         self.sent = msg.data
@@ -144,14 +141,14 @@ def receiver_child(args):
     node = rclpy.create_node('bench_receiver')
     rx = Receiver(args, node)
     throughput = args.mode == 'throughput'
-    ack = node.create_publisher(UInt64, ACK_TOPIC, ack_qos()) if throughput else None
+    ack = node.create_publisher(UInt64, BENCH_ACK, ack_qos()) if throughput else None
     if args.path == 'typed':
         def on_typed(msg):
             rx.arrived(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, len(msg.data) == rx.pixels)
             if ack:
                 ack.publish(rx.ack_msg())
 
-        node.create_subscription(Image, BENCH_TOPIC, on_typed, lossless_qos())
+        node.create_subscription(Image, BENCH_IMAGE, on_typed, lossless_qos())
     elif args.path == 'raw':
         def on_raw(data):
             sec, nsec = struct.unpack_from('<iI', data, STAMP_OFFSET)
@@ -159,22 +156,22 @@ def receiver_child(args):
             if ack:
                 ack.publish(rx.ack_msg())
 
-        node.create_subscription(Image, BENCH_TOPIC, on_raw, lossless_qos(), raw=True)
+        node.create_subscription(Image, BENCH_IMAGE, on_raw, lossless_qos(), raw=True)
     else:
         expected = SIZES[args.size] + (3,)
 
         class ImageStep:
             """foveation_node's shape: a core step on the image topic (here: decode, check, ack)."""
             inputs = (GRAPH_TOPIC,)
-            outputs = (ACK_TOPIC,) if throughput else ()
-            types = {ACK_TOPIC: UInt64}
-            qos = {GRAPH_TOPIC: image_qos(args.path), ACK_TOPIC: ack_qos()}
+            outputs = (BENCH_ACK,) if throughput else ()
+            types = {BENCH_ACK: UInt64}
+            qos = {GRAPH_TOPIC: image_qos(args.path), BENCH_ACK: ack_qos()}
             name = 'bench_image_step'
 
             def __call__(self, topic, msg, t_ns):
                 image = from_image_msg(msg)
                 rx.arrived(stamp_seconds(msg.header.stamp), image.shape == expected)
-                return [(ACK_TOPIC, rx.ack_msg())] if throughput else []
+                return [(BENCH_ACK, rx.ack_msg())] if throughput else []
 
         attach_step(node, ImageStep())
     executor = SingleThreadedExecutor()
@@ -203,7 +200,7 @@ def image_sender(node, args, image):
         msg = Image(height=h, width=w, encoding='rgb8', is_bigendian=0, step=w * 3,
                     data=array.array('B', image.tobytes()))
         msg.header.frame_id = 'bench'
-        pub = node.create_publisher(Image, BENCH_TOPIC, lossless_qos())
+        pub = node.create_publisher(Image, BENCH_IMAGE, lossless_qos())
         if args.path == 'typed':
             def send():
                 msg.header.stamp = time_msg(time.time_ns())
@@ -230,9 +227,9 @@ def sender_child(args):
     executor.add_node(node)
     throughput = args.mode == 'throughput'
     acked = [0]
-    done = node.create_publisher(UInt64, DONE_TOPIC, done_qos())
+    done = node.create_publisher(UInt64, BENCH_DONE, done_qos())
     if throughput:
-        acks = node.create_subscription(UInt64, ACK_TOPIC, lambda m: acked.__setitem__(0, max(acked[0], m.data)),
+        acks = node.create_subscription(UInt64, BENCH_ACK, lambda m: acked.__setitem__(0, max(acked[0], m.data)),
                                         ack_qos())
     pub, send = image_sender(node, args, payload(args.size, args.seed))
     result = {'stalled': False}

@@ -3,10 +3,12 @@
 Nodes, the bag recorder, the experiment driver and the tests take topic
 names, types and QoS from here and nowhere else (as ros2_controllers'
 controllers declare their command and state interfaces in one place), so a
-publisher and its subscribers cannot disagree.
+publisher and its subscribers cannot disagree. Each topic's name is a
+constant of this module (``JOINT_STATES``), and ``TOPICS`` maps it to the
+topic's entry:
 
-    from eyehand_common.interfaces import TOPICS
-    t = TOPICS['/joint_states']
+    from eyehand_common.interfaces import JOINT_STATES, TOPICS
+    t = TOPICS[JOINT_STATES]
     node.create_publisher(t.type, t.name, t.qos)
 """
 import dataclasses
@@ -30,9 +32,30 @@ DEFAULT = QoSProfile(depth=10)
 # reliable, transient local, keep last 1: a late joiner gets the last value (a "latched" topic)
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # what rclpy's and rclcpp's TimeSource subscribe /clock with
-CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
-QOS_BY_NAME = {'sensor_data': SENSOR_DATA, 'default': DEFAULT, 'latched': LATCHED, 'clock': CLOCK}
+QOS_BY_NAME = {'sensor_data': SENSOR_DATA, 'default': DEFAULT, 'latched': LATCHED, 'clock': CLOCK_QOS}
+
+CLOCK = '/clock'
+LEFT_IMAGE = '/stereo/left/image_raw'
+RIGHT_IMAGE = '/stereo/right/image_raw'
+LEFT_CAMERA_INFO = '/stereo/left/camera_info'
+RIGHT_CAMERA_INFO = '/stereo/right/camera_info'
+JOINT_STATES = '/joint_states'
+ARM_TRAJECTORY = '/arm_controller/joint_trajectory'
+ARM_STATUS = '/arm_controller/status'
+PAN_TILT_COMMANDS = '/pan_tilt_controller/commands'
+GRIPPER_COMMANDS = '/gripper_controller/commands'
+FOVEATION_GOAL = '/foveation/goal'
+FOVEATION_GAZE = '/foveation/gaze'
+FOVEATION_RESULT = '/foveation/result'
+GRASP_PLAN = '/grasp/plan'
+GRASP_RESULT = '/grasp/result'
+SCENE_REQUEST = '/sim/scene_request'
+SCENE_STATE = '/sim/scene_state'
+TRIAL_TABLE = '/eval/trials'
+IMAGE = {'left': LEFT_IMAGE, 'right': RIGHT_IMAGE}
+CAMERA_INFO = {'left': LEFT_CAMERA_INFO, 'right': RIGHT_CAMERA_INFO}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,30 +76,36 @@ def _topics(*topics):
 
 
 TOPICS = _topics(
-    Topic('/clock', Clock, CLOCK, 'sim_node', 'sim time, every physics step'),
-    Topic('/stereo/left/image_raw', Image, SENSOR_DATA, 'sim_node', 'left camera, rgb8'),
-    Topic('/stereo/right/image_raw', Image, SENSOR_DATA, 'sim_node', 'right camera, rgb8'),
-    Topic('/stereo/left/camera_info', CameraInfo, SENSOR_DATA, 'sim_node', 'left camera, nominal calibration'),
-    Topic('/stereo/right/camera_info', CameraInfo, SENSOR_DATA, 'sim_node', 'right camera, nominal calibration'),
-    Topic('/joint_states', JointState, DEFAULT, 'sim_node', 'arm, fingers, pan and tilt'),
-    Topic('/arm_controller/joint_trajectory', JointTrajectory, DEFAULT, 'grasp_node',
+    Topic(CLOCK, Clock, CLOCK_QOS, 'sim_node', 'sim time, every physics step'),
+    Topic(LEFT_IMAGE, Image, SENSOR_DATA, 'sim_node', 'left camera, rgb8'),
+    Topic(RIGHT_IMAGE, Image, SENSOR_DATA, 'sim_node', 'right camera, rgb8'),
+    Topic(LEFT_CAMERA_INFO, CameraInfo, SENSOR_DATA, 'sim_node', 'left camera, nominal calibration'),
+    Topic(RIGHT_CAMERA_INFO, CameraInfo, SENSOR_DATA, 'sim_node', 'right camera, nominal calibration'),
+    Topic(JOINT_STATES, JointState, DEFAULT, 'sim_node', 'arm, fingers, pan and tilt'),
+    Topic(ARM_TRAJECTORY, JointTrajectory, DEFAULT, 'grasp_node',
           'arm trajectory (JointTrajectoryController convention)'),
-    Topic('/arm_controller/status', ArmControllerStatus, DEFAULT, 'sim_node',
-          'accepted, done, rejected or aborted, per trajectory'),
-    Topic('/pan_tilt_controller/commands', Float64MultiArray, DEFAULT, 'foveation_node',
+    Topic(ARM_STATUS, ArmControllerStatus, DEFAULT, 'sim_node', 'accepted, done, rejected or aborted, per trajectory'),
+    Topic(PAN_TILT_COMMANDS, Float64MultiArray, DEFAULT, 'foveation_node',
           '[pan, tilt] rad (forward_command_controller convention)'),
-    Topic('/gripper_controller/commands', Float64MultiArray, DEFAULT, 'grasp_node',
-          '[opening] m or [finger_left, finger_right] m'),
-    Topic('/foveation/goal', String, DEFAULT, 'eval_combined', 'colour to foveate'),
-    Topic('/foveation/gaze', GazeState, DEFAULT, 'foveation_node', 'pan, tilt and software vergence'),
-    Topic('/foveation/result', FoveationResult, DEFAULT, 'foveation_node', 'one per goal'),
-    Topic('/grasp/plan', GraspPlan, DEFAULT, 'grasp_node', 'recalled pre-grasp and grasp postures'),
-    Topic('/grasp/result', GraspResult, DEFAULT, 'grasp_node', 'one per grasp attempt'),
-    Topic('/sim/scene_request', SceneRequest, DEFAULT, 'eval_combined', 'new scene (evaluation only)'),
-    Topic('/sim/scene_state', SceneState, LATCHED, 'sim_node', 'ground truth of every object (evaluation only)'),
-    Topic('/eval/trials', String, LATCHED, 'eval_combined',
+    Topic(GRIPPER_COMMANDS, Float64MultiArray, DEFAULT, 'grasp_node', '[opening] m or [finger_left, finger_right] m'),
+    Topic(FOVEATION_GOAL, String, DEFAULT, 'eval_combined', 'colour to foveate'),
+    Topic(FOVEATION_GAZE, GazeState, DEFAULT, 'foveation_node', 'pan, tilt and software vergence'),
+    Topic(FOVEATION_RESULT, FoveationResult, DEFAULT, 'foveation_node', 'one per goal'),
+    Topic(GRASP_PLAN, GraspPlan, DEFAULT, 'grasp_node', 'recalled pre-grasp and grasp postures'),
+    Topic(GRASP_RESULT, GraspResult, DEFAULT, 'grasp_node', 'one per grasp attempt'),
+    Topic(SCENE_REQUEST, SceneRequest, DEFAULT, 'eval_combined', 'new scene (evaluation only)'),
+    Topic(SCENE_STATE, SceneState, LATCHED, 'sim_node', 'ground truth of every object (evaluation only)'),
+    Topic(TRIAL_TABLE, String, LATCHED, 'eval_combined',
           'the trial table so far, JSON: the summary eval_combined writes, after every trial (for viewers)'),
 )
+
+# Named here too, though outside the graph: the nodes' wall-clock bounds, inputs of a node's core step that exist
+# only in the node's own bag (never published), and the transport benchmark's own streams (eyehand_bench).
+FOVEATION_EXPIRE = '/foveation_node/expire'
+GRASP_EXPIRE = '/grasp_node/expire'
+BENCH_IMAGE = '/bench/image'
+BENCH_ACK = '/bench/ack'
+BENCH_DONE = '/bench/done'   # the bench sender's last word: how many images it sent
 
 
 def topic(name):

@@ -22,7 +22,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from eyehand_common import messages
 from eyehand_common.bag import BagError, BagRecorder
-from eyehand_common.interfaces import DEFAULT, QOS_BY_NAME, TOPICS
+from eyehand_common.interfaces import CLOCK, DEFAULT, QOS_BY_NAME, TOPICS
 from eyehand_common.node import EyehandNode
 
 # a recorder keeps more than a node: a burst (the 240 Hz /clock, two cameras) must not overwrite
@@ -60,6 +60,20 @@ def parse_topic(spec):
 def all_topics():
     """(topic, typename, QoS) of every topic in the interface contract."""
     return [(t.name, t.typename, t.qos) for t in TOPICS.values()]
+
+
+def selected_topics(specs=None, exclude_types=()):
+    """(topic, typename, QoS) of each of ``specs`` (as :func:`parse_topic` takes them; None: every topic of the
+    contract) but those of a message type in ``exclude_types``; BagError when that leaves none."""
+    try:
+        excluded = {messages.check_type(typename) for typename in exclude_types}
+    except messages.MessageTypeError as exc:
+        raise BagError(f'--exclude-topic-types: {exc}') from None
+    topics = all_topics() if specs is None else [parse_topic(spec) for spec in specs]
+    kept = [t for t in topics if t[1] not in excluded]
+    if not kept:
+        raise BagError(f'no topic left to record without {", ".join(sorted(excluded))}')
+    return kept
 
 
 def default_output():
@@ -129,10 +143,12 @@ def main(argv=None):
     which = parser.add_mutually_exclusive_group(required=True)
     which.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to record')
     which.add_argument('--all-known', action='store_true', help='record every topic of the eyehand graph')
+    parser.add_argument('--exclude-topic-types', nargs='+', default=[], metavar='TYPE',
+                        help='leave out the topics of these message types (e.g. sensor_msgs/msg/Image)')
     parser.add_argument('--output', '-o', help='bag directory to create (default rosbag2_<date>-<time>)')
     parser.add_argument('--storage', '-s', choices=('mcap', 'sqlite3'), default='mcap')
     parser.add_argument('--duration', type=float, help='stop after this many seconds (default: until Ctrl-C)')
-    parser.add_argument('--use-sim-time', action='store_true', help='stamp messages with /clock time')
+    parser.add_argument('--use-sim-time', action='store_true', help=f'stamp messages with {CLOCK} time')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     args = parser.parse_args(own)
     if args.duration is not None and not args.duration > 0:
@@ -141,7 +157,7 @@ def main(argv=None):
         ros_args = (ros_args or ['--ros-args']) + ['-p', 'use_sim_time:=true']
 
     try:
-        topics = all_topics() if args.all_known else [parse_topic(spec) for spec in args.topics]
+        topics = selected_topics(None if args.all_known else args.topics, args.exclude_topic_types)
     except BagError as exc:
         print(f'eyehand_record: {exc}', file=sys.stderr)
         return 2

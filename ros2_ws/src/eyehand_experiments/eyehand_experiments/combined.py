@@ -45,7 +45,10 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
-from eyehand_common.interfaces import TOPICS, stamp_seconds
+from eyehand_common.interfaces import (
+    CLOCK, FOVEATION_GOAL, FOVEATION_RESULT, GRASP_RESULT, SCENE_REQUEST, SCENE_STATE, TOPICS, TRIAL_TABLE,
+    stamp_seconds,
+)
 from eyehand_common.node import EyehandNode, StopRequest
 from eyehand_common.provenance import provenance
 from eyehand_common.seeds import generator
@@ -54,13 +57,6 @@ from eyehand_foveation.controller import default_model_path as default_foveation
 from eyehand_grasp.paths import default_model_path as default_grasp_model
 from eyehand_sim.true_robot import robot_seed_arg
 
-SCENE_REQUEST = '/sim/scene_request'
-SCENE_STATE = '/sim/scene_state'
-FOVEATION_GOAL = '/foveation/goal'
-FOVEATION_RESULT = '/foveation/result'
-GRASP_RESULT = '/grasp/result'
-TRIAL_TABLE = '/eval/trials'
-CLOCK = '/clock'
 
 PAPER = {'trials': 10, 'fixated': 9, 'grasped': 6, 'mean_saccades': 2.9, 'journal_fixated_and_grasped': 0.94}
 NODES = ('sim_node', 'foveation_node', 'grasp_node')

@@ -34,7 +34,10 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, Header, String
 
 from eyehand_common.images import check_image_msg, from_image_msg, to_image_msg
-from eyehand_common.interfaces import TOPICS, stamp_seconds, time_msg
+from eyehand_common.interfaces import (
+    FOVEATION_EXPIRE, FOVEATION_GAZE, FOVEATION_GOAL, FOVEATION_RESULT, JOINT_STATES, LEFT_IMAGE, PAN_TILT_COMMANDS,
+    RIGHT_IMAGE, TOPICS, stamp_seconds, time_msg,
+)
 from eyehand_common.io import ModelFileError
 from eyehand_common.log import DropLog, log_at, short_text
 from eyehand_common.node import StepNode, non_negative, positive, run
@@ -44,16 +47,6 @@ from .controller import FoveationController, default_model_path
 from .reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX
 from .saccade import PRECISE_REGION, ImageObserver, SaccadeLoop, controller_vision
 
-LEFT_IMAGE = '/stereo/left/image_raw'
-RIGHT_IMAGE = '/stereo/right/image_raw'
-JOINT_STATES = '/joint_states'
-GOAL = '/foveation/goal'
-PAN_TILT_COMMANDS = '/pan_tilt_controller/commands'
-GAZE = '/foveation/gaze'
-RESULT = '/foveation/result'
-
-
-EXPIRE = '/foveation_node/expire'   # the node's wall-clock bound, an input of the step in its bag only
 MAX_GOAL_CHARS = 64                # a colour name; a longer goal is malformed and dropped
 
 
@@ -84,16 +77,16 @@ class FoveationStep:
     (advancing ``clock_jump_confirm_s``): then the simulator restarted, the
     goal in flight fails saying so, and the step carries on with the new
     clock. The node's wall-clock bound arrives as a message on
-    :data:`EXPIRE` (``internal_inputs``), so it is in the bag and replays.
+    :data:`FOVEATION_EXPIRE` (``internal_inputs``), so it is in the bag and replays.
     """
 
     name = 'foveation_node'
-    outputs = (PAN_TILT_COMMANDS, GAZE, RESULT)
-    internal_inputs = (EXPIRE,)
+    outputs = (PAN_TILT_COMMANDS, FOVEATION_GAZE, FOVEATION_RESULT)
+    internal_inputs = (FOVEATION_EXPIRE,)
 
     def __init__(self, model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
                  settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
-                 goal_topic=GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
+                 goal_topic=FOVEATION_GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
                  max_row_difference_px=ROW_TOLERANCE_PX, precise_region=PRECISE_REGION):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.centre_region = float(centre_region)
@@ -108,10 +101,10 @@ class FoveationStep:
         self.goal_topic = goal_topic
         self.logger = logger
         self.drop = DropLog(logger, self.name)
-        self.inputs = (LEFT_IMAGE, RIGHT_IMAGE, JOINT_STATES, EXPIRE, goal_topic)
+        self.inputs = (LEFT_IMAGE, RIGHT_IMAGE, JOINT_STATES, FOVEATION_EXPIRE, goal_topic)
         # every topic is in the interface contract but a renamed goal topic: it takes the goal's type and QoS
-        self.types = {goal_topic: TOPICS[GOAL].type, EXPIRE: String}
-        self.qos = {goal_topic: TOPICS[GOAL].qos}
+        self.types = {goal_topic: TOPICS[FOVEATION_GOAL].type, FOVEATION_EXPIRE: String}
+        self.qos = {goal_topic: TOPICS[FOVEATION_GOAL].qos}
         self.loop = None
         self.goal_id = 0            # counts goals started: the node's wall-clock bound follows it
         self.clock = None           # stamp (s) of the latest joint state or image: the step's clock
@@ -158,7 +151,7 @@ class FoveationStep:
     def __call__(self, topic, msg, t_ns):
         if topic == self.goal_topic:
             return self._on_goal(msg)
-        if topic == EXPIRE:
+        if topic == FOVEATION_EXPIRE:
             return self.expire(str(msg.data))
         if topic not in (JOINT_STATES, LEFT_IMAGE, RIGHT_IMAGE):
             return []
@@ -278,7 +271,7 @@ class FoveationStep:
             centre_region=float(r['centre_region']), target_left=np.asarray(r['target_left'], dtype=float),
             target_right=np.asarray(r['target_right'], dtype=float), pan=float(r['pan']), tilt=float(r['tilt']),
             vergence=float(r['vergence']), foveated_image=image_msg)
-        return [(RESULT, msg)]
+        return [(FOVEATION_RESULT, msg)]
 
     def _check_timeout(self):
         if not self.active:
@@ -307,7 +300,8 @@ class FoveationStep:
         self.gaze = (pan, tilt, stamp)
         out = []
         if self.loop is not None:
-            out.append((GAZE, GazeState(header=msg.header, pan=pan, tilt=tilt, vergence=float(self.loop.vergence))))
+            out.append((FOVEATION_GAZE, GazeState(header=msg.header, pan=pan, tilt=tilt,
+                                                  vergence=float(self.loop.vergence))))
         if not self.active or self.settled_stamp is not None:
             return out
         at_command = self.commanded is None or (abs(pan - self.commanded[0]) <= self.settle_tolerance
@@ -344,9 +338,9 @@ class FoveationStep:
 
 
 def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
-                settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005, goal_topic=GOAL,
-                clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05, max_row_difference_px=ROW_TOLERANCE_PX,
-                precise_region=PRECISE_REGION):
+                settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
+                goal_topic=FOVEATION_GOAL, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
+                max_row_difference_px=ROW_TOLERANCE_PX, precise_region=PRECISE_REGION):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
     the keywords are the node's parameters."""
     step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
@@ -380,7 +374,7 @@ class FoveationNode(StepNode):
                                           'states and images)', check=positive)
             stereo_tolerance = self.declare('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps '
                                             'this close form a stereo pair (s)', range=(0.0, 1.0))
-            goal_topic = self.declare('goal_topic', GOAL, 'Goal colour topic (std_msgs/String)',
+            goal_topic = self.declare('goal_topic', FOVEATION_GOAL, 'Goal colour topic (std_msgs/String)',
                                       check=lambda v: None if v.startswith('/') else 'must be an absolute topic name')
             wall_timeout = self.declare('goal_wall_timeout_s', 60.0, 'Fail a goal that has no result after '
                                              'this much wall-clock time (s), whatever the inputs and their clock',
@@ -412,7 +406,7 @@ class FoveationNode(StepNode):
             except ModelFileError as exc:
                 raise ModelFileError(f'foveation_node: cannot load the foveation controller: {exc}') from None
             self.attach(self.step, bag_path, wall_timeout, lambda: self.step.goal_id if self.step.active else None,
-                        EXPIRE)
+                        FOVEATION_EXPIRE)
         except Exception:
             self.destroy_node()
             raise

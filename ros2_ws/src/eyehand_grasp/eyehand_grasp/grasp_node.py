@@ -44,7 +44,10 @@ from std_msgs.msg import Float64MultiArray, Header, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from eyehand_common.images import check_image_msg, from_image_msg
-from eyehand_common.interfaces import stamp_seconds, time_msg
+from eyehand_common.interfaces import (
+    ARM_STATUS, ARM_TRAJECTORY, FOVEATION_RESULT, GRASP_EXPIRE, GRASP_PLAN, GRASP_RESULT, GRIPPER_COMMANDS,
+    JOINT_STATES, LEFT_IMAGE, stamp_seconds, time_msg,
+)
 from eyehand_common.io import ModelFileError
 from eyehand_common.log import DropLog, log_at, short_text
 from eyehand_common.node import StepNode, non_negative, positive, run
@@ -54,16 +57,6 @@ from eyehand_foveation.salience import ColourGate
 
 from .model import EyeArmModel
 from .paths import default_model_path
-
-FOVEATION_RESULT = '/foveation/result'
-LEFT_IMAGE = '/stereo/left/image_raw'
-ARM_STATUS = '/arm_controller/status'
-JOINT_STATES = '/joint_states'
-ARM_TRAJECTORY = '/arm_controller/joint_trajectory'
-GRIPPER_COMMANDS = '/gripper_controller/commands'
-GRASP_PLAN = '/grasp/plan'
-GRASP_RESULT = '/grasp/result'
-EXPIRE = '/grasp_node/expire'   # the node's wall-clock bound, an input of the step in its bag only
 
 # Both fingers pressing on the 24 mm brick leave about 24 mm between the pads;
 # an empty grip closes to GRIPPER_CLOSED.
@@ -152,13 +145,13 @@ class GraspSequence:
     advance ``clock_jump_confirm_s`` on the lower clock: the simulator
     restarted, the attempt in flight fails (outcome ``clock_jump``) and the
     step carries on with the new clock. The node's wall-clock bound arrives
-    on :data:`EXPIRE` (``internal_inputs``), so it is in the bag and replays.
+    on :data:`GRASP_EXPIRE` (``internal_inputs``), so it is in the bag and replays.
     """
 
     name = 'grasp_node'
-    inputs = (FOVEATION_RESULT, LEFT_IMAGE, ARM_STATUS, JOINT_STATES, EXPIRE)
-    internal_inputs = (EXPIRE,)
-    types = {EXPIRE: String}
+    inputs = (FOVEATION_RESULT, LEFT_IMAGE, ARM_STATUS, JOINT_STATES, GRASP_EXPIRE)
+    internal_inputs = (GRASP_EXPIRE,)
+    types = {GRASP_EXPIRE: String}
     outputs = (ARM_TRAJECTORY, GRIPPER_COMMANDS, GRASP_PLAN, GRASP_RESULT)
 
     def __init__(self, model_path=None, target_colour='red', gripper_close_s=2.0,
@@ -229,7 +222,7 @@ class GraspSequence:
 
     # -- the step -------------------------------------------------------------
     def __call__(self, topic, msg, t_ns):
-        if topic == EXPIRE:
+        if topic == GRASP_EXPIRE:
             return self.expire(str(msg.data))
         handler = {JOINT_STATES: self._on_joint_states, FOVEATION_RESULT: self._on_foveation,
                    LEFT_IMAGE: self._on_image, ARM_STATUS: self._on_status}.get(topic)
@@ -533,7 +526,7 @@ class GraspNode(StepNode):
             except ModelFileError as exc:
                 raise ModelFileError(f'grasp_node: {exc}') from None
             self.attach(self.step, bag_path, wall_timeout,
-                        lambda: None if self.step.attempt is None else self.step.attempts, EXPIRE)
+                        lambda: None if self.step.attempt is None else self.step.attempts, GRASP_EXPIRE)
         except Exception:
             self.destroy_node()
             raise

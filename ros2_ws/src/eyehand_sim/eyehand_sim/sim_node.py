@@ -127,7 +127,10 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Time
 from eyehand_common.images import to_image_msg
-from eyehand_common.interfaces import TOPICS, time_msg
+from eyehand_common.interfaces import (
+    ARM_STATUS, ARM_TRAJECTORY, CAMERA_INFO, CLOCK, GRIPPER_COMMANDS, IMAGE, JOINT_STATES, PAN_TILT_COMMANDS,
+    SCENE_REQUEST, SCENE_STATE, TOPICS, time_msg,
+)
 from eyehand_common.log import LogThrottle, short_text
 from eyehand_common.node import EyehandNode, ParameterError, non_negative, positive, run
 from eyehand_msgs.msg import ArmControllerStatus, ObjectState, SceneState
@@ -164,15 +167,6 @@ MAX_SCENE_OBJECTS = 200      # largest num_objects of a scene request (as the nu
 LOG_BURST = 10               # log lines per topic at once; then LOG_RATE_HZ, the rest counted
 LOG_RATE_HZ = 1.0
 MAX_LOG_CHARS = 400          # characters of one log line
-
-TRAJECTORY_TOPIC = '/arm_controller/joint_trajectory'
-STATUS_TOPIC = '/arm_controller/status'
-PAN_TILT_TOPIC = '/pan_tilt_controller/commands'
-GRIPPER_TOPIC = '/gripper_controller/commands'
-SCENE_REQUEST_TOPIC = '/sim/scene_request'
-SCENE_STATE_TOPIC = '/sim/scene_state'
-CLOCK_TOPIC = '/clock'
-JOINT_STATES_TOPIC = '/joint_states'
 
 
 # ---------------------------------------------------------------- pure parts
@@ -555,7 +549,7 @@ class SimNode(EyehandNode):
             f'so {steps_per_s:g} runs in real time', check=positive)
         self.declare('image_rate_hz', 10.0, 'Stereo image (and camera_info) rate in sim time (Hz); at most one '
                      'render per physics step', check=positive, read_only=False)
-        self.declare('joint_state_rate_hz', 50.0, '/joint_states rate in sim time (Hz)', check=positive,
+        self.declare('joint_state_rate_hz', 50.0, f'{JOINT_STATES} rate in sim time (Hz)', check=positive,
                      read_only=False)
         width = self.declare('image_width', int(config.IMAGE_SIZE[0]), 'Rendered image width (px)',
                              range=(16, 4096))
@@ -570,7 +564,7 @@ class SimNode(EyehandNode):
                      check=positive, read_only=False)
         self.declare('goal_time', 2.0, "Sim seconds after a trajectory's end to come within goal_tolerance before "
                      'it is aborted', check=non_negative, read_only=False)
-        self.declare('scene_state_rate_hz', 1.0, 'Ground-truth /sim/scene_state rate in sim time (Hz); 0: only at '
+        self.declare('scene_state_rate_hz', 1.0, f'Ground-truth {SCENE_STATE} rate in sim time (Hz); 0: only at '
                      'start-up and after a scene request', check=non_negative, read_only=False)
         self.seed = self.declare('seed', 0, 'Scene seed at start-up', range=(0, 2**32 - 1))
         self.num_objects = self.declare('num_objects', int(config.NUM_OBJECTS), 'Objects besides the brick at '
@@ -583,7 +577,7 @@ class SimNode(EyehandNode):
         robot = self.declare_robot()
         if self.get_parameter('use_sim_time').value:
             raise ParameterError('sim_node: parameter use_sim_time=True rejected: sim_node is the clock; '
-                                 'it publishes /clock and runs on wall time')
+                                 f'it publishes {CLOCK} and runs on wall time')
         self.add_on_set_parameters_callback(self.refuse_sim_time)
         from .world import World  # PyBullet starts only after the parameters are accepted
         try:
@@ -606,7 +600,7 @@ class SimNode(EyehandNode):
                        'principal point and baseline errors, pan/tilt backlash and motor error, joint-state and '
                        'image noise, lighting per scene, arm joint offsets; logged at start-up), or \'ideal\' (the '
                        'nominal model exactly). The learners never see it: camera_info stays nominal, '
-                       '/joint_states are what the encoders report')
+                       f'{JOINT_STATES} are what the encoders report')
         value = self.declare_parameter('robot_seed', config.DEFAULT_ROBOT_SEED, ParameterDescriptor(
             description=description, read_only=True, dynamic_typing=True)).value
         try:
@@ -648,16 +642,16 @@ class SimNode(EyehandNode):
             t = TOPICS[name]
             return self.create_subscription(t.type, t.name, self.guarded(name, callback), t.qos, raw=raw)
 
-        self.image_pubs = {e: publisher(f'/stereo/{e}/image_raw') for e in EYES}
-        self.info_pubs = {e: publisher(f'/stereo/{e}/camera_info') for e in EYES}
-        self.joint_pub = publisher(JOINT_STATES_TOPIC)
-        self.clock_pub = publisher(CLOCK_TOPIC)
-        self.status_pub = publisher(STATUS_TOPIC)
-        self.scene_pub = publisher(SCENE_STATE_TOPIC)
-        subscribe(TRAJECTORY_TOPIC, self.on_trajectory, raw=True)   # its length is read before rclpy parses it
-        subscribe(PAN_TILT_TOPIC, self.on_pan_tilt)
-        subscribe(GRIPPER_TOPIC, self.on_gripper)
-        subscribe(SCENE_REQUEST_TOPIC, self.on_scene_request)
+        self.image_pubs = {e: publisher(IMAGE[e]) for e in EYES}
+        self.info_pubs = {e: publisher(CAMERA_INFO[e]) for e in EYES}
+        self.joint_pub = publisher(JOINT_STATES)
+        self.clock_pub = publisher(CLOCK)
+        self.status_pub = publisher(ARM_STATUS)
+        self.scene_pub = publisher(SCENE_STATE)
+        subscribe(ARM_TRAJECTORY, self.on_trajectory, raw=True)   # its length is read before rclpy parses it
+        subscribe(PAN_TILT_COMMANDS, self.on_pan_tilt)
+        subscribe(GRIPPER_COMMANDS, self.on_gripper)
+        subscribe(SCENE_REQUEST, self.on_scene_request)
         self.camera_info = {e: camera_info_msg(self.world.head, e, f) for e, f in zip(EYES, OPTICAL_FRAMES)}
         self.publish_scene_state()
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
@@ -753,7 +747,7 @@ class SimNode(EyehandNode):
         return run
 
     def reject_trajectory(self, stamp, reason):
-        self.report(TRAJECTORY_TOPIC, f'trajectory {stamp_text(stamp)} rejected: {reason}')
+        self.report(ARM_TRAJECTORY, f'trajectory {stamp_text(stamp)} rejected: {reason}')
         self.publish_status(stamp, ArmControllerStatus.REJECTED, short_text(reason, MAX_LOG_CHARS))
 
     def on_trajectory(self, data):
@@ -761,7 +755,7 @@ class SimNode(EyehandNode):
         try:
             reader = TrajectoryReader(data)
         except CommandRejected as exc:
-            self.report(TRAJECTORY_TOPIC, f'trajectory dropped: {exc}')
+            self.report(ARM_TRAJECTORY, f'trajectory dropped: {exc}')
             return
         if reader.count > MAX_TRAJECTORY_POINTS:
             self.reject_trajectory(reader.stamp, f'{reader.count} points, more than the limit of '
@@ -809,12 +803,12 @@ class SimNode(EyehandNode):
         return values
 
     def on_pan_tilt(self, msg):
-        values = self.parsed_command(PAN_TILT_TOPIC, parse_pan_tilt, msg.data)
+        values = self.parsed_command(PAN_TILT_COMMANDS, parse_pan_tilt, msg.data)
         if values is not None:   # the physical target: backlash and motor error of the true robot
             self.pan_tilt_target = np.array(self.world.command_pan_tilt(*values))
 
     def on_gripper(self, msg):
-        values = self.parsed_command(GRIPPER_TOPIC, parse_gripper, msg.data)
+        values = self.parsed_command(GRIPPER_COMMANDS, parse_gripper, msg.data)
         if values is not None:
             self.world.command_fingers(*values)
 
@@ -825,19 +819,19 @@ class SimNode(EyehandNode):
             on_table = (config.TABLE_X[0] + half <= brick[0] <= config.TABLE_X[1] - half
                         and config.TABLE_Y[0] + half <= brick[1] <= config.TABLE_Y[1] - half)
             if not (all(math.isfinite(v) for v in brick) and on_table):
-                self.report(SCENE_REQUEST_TOPIC, f'scene request rejected: brick pose ({num(brick[0])}, '
+                self.report(SCENE_REQUEST, f'scene request rejected: brick pose ({num(brick[0])}, '
                             f'{num(brick[1])}, {num(brick[2])}) is not finite or not on the table '
                             f'(x in {config.TABLE_X}, y in {config.TABLE_Y} m, {half:.3f} m from the edge)')
                 return
         if msg.num_objects > MAX_SCENE_OBJECTS:
-            self.report(SCENE_REQUEST_TOPIC, f'scene request rejected: num_objects {msg.num_objects}, more than '
+            self.report(SCENE_REQUEST, f'scene request rejected: num_objects {msg.num_objects}, more than '
                         f'{MAX_SCENE_OBJECTS}')
             return
         num_objects = int(msg.num_objects) or self.num_objects
         try:
             plan = self.world.plan_scene(int(msg.seed), num_objects, brick if msg.place_brick else None)
         except (RuntimeError, ValueError) as exc:
-            self.report(SCENE_REQUEST_TOPIC, f'scene request rejected: {short_text(exc, 200)}; '
+            self.report(SCENE_REQUEST, f'scene request rejected: {short_text(exc, 200)}; '
                         f'the scene stays seed {self.world.seed}')
             return
         self.cancel_check('scene reset before its check finished')
@@ -942,13 +936,13 @@ class SimNode(EyehandNode):
         stamp = self.sim_stamp()
         t0 = time.perf_counter()
         self.clock_pub.publish(ClockMsg(clock=stamp))
-        self.timed('publishing /clock', t0)
+        self.timed(f'publishing {CLOCK}', t0)
         if self.path is not None:
             self.check_goal()
         if self.joint_state_schedule.is_due(self.sim_time, self.param('joint_state_rate_hz')):
             t0 = time.perf_counter()
             self.publish_joint_states(stamp)
-            self.timed('publishing /joint_states', t0)
+            self.timed(f'publishing {JOINT_STATES}', t0)
         # a scene half built is neither shown nor reported (a frame is lost to a scene reset)
         if self.image_schedule.is_due(self.sim_time, self.param('image_rate_hz')) and self.building is None:
             self.request_images(stamp)

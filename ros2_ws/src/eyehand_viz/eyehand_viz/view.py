@@ -42,6 +42,10 @@ from foxglove.messages import (
     TextAnnotation, TextPrimitive, Timestamp, Vector3,
 )
 
+from eyehand_common.interfaces import (
+    CAMERA_INFO, FOVEATION_GAZE, FOVEATION_RESULT, GRASP_PLAN, GRASP_RESULT, IMAGE, JOINT_STATES, PAN_TILT_COMMANDS,
+    SCENE_STATE, TRIAL_TABLE,
+)
 from eyehand_foveation.controller import INPUT_SIZE
 from eyehand_foveation.vergence import SoftwareVergence
 from eyehand_description import config, urdf_model
@@ -49,8 +53,6 @@ from eyehand_description import config, urdf_model
 from .robot import WORLD, eyehand_robot, quaternion
 
 EYES = ('left', 'right')
-IMAGE = {eye: f'/stereo/{eye}/image_raw' for eye in EYES}
-CAMERA_INFO = {eye: f'/stereo/{eye}/camera_info' for eye in EYES}
 ANNOTATIONS = {eye: f'/viz/{eye}/annotations' for eye in EYES}
 SCENE, TF, GAZE_RAYS, POSTURES, TRIALS, ROBOT_DESCRIPTION = (
     '/viz/scene', '/viz/tf', '/viz/gaze', '/viz/postures', '/viz/trials', '/robot_description')
@@ -288,10 +290,9 @@ class View:
     HANDLERS = {
         IMAGE['left']: on_image, IMAGE['right']: on_image,
         CAMERA_INFO['left']: on_camera_info, CAMERA_INFO['right']: on_camera_info,
-        '/joint_states': on_joint_states, '/foveation/gaze': on_gaze,
-        '/pan_tilt_controller/commands': on_pan_tilt, '/foveation/result': on_foveation_result,
-        '/grasp/plan': on_plan, '/grasp/result': on_grasp_result, '/sim/scene_state': on_scene_state,
-        '/eval/trials': on_trials,
+        JOINT_STATES: on_joint_states, FOVEATION_GAZE: on_gaze, PAN_TILT_COMMANDS: on_pan_tilt,
+        FOVEATION_RESULT: on_foveation_result, GRASP_PLAN: on_plan, GRASP_RESULT: on_grasp_result,
+        SCENE_STATE: on_scene_state, TRIAL_TABLE: on_trials,
     }
 
     # -- geometry -------------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from foxglove import channels as fc
 from foxglove.websocket import ServerListener
 
 from eyehand_common.bag import BagError, read_bag
-from eyehand_common.interfaces import TOPICS
+from eyehand_common.interfaces import JOINT_STATES, TOPICS
 from eyehand_common.node import EyehandNode, ParameterError, positive, run
 
 from . import view as v
@@ -79,7 +79,7 @@ class VizNode(EyehandNode):
         history = self.declare('saccade_history', 20, 'Saccades of the current goal drawn on the images',
                                range=(1, 1000))
         transform_rate_hz = self.declare('transform_rate_hz', 30.0, 'Largest rate of link transforms and gaze rays '
-                                         '(sim time, Hz; 0: one per /joint_states)', range=(0.0, 1000.0))
+                                         f'(sim time, Hz; 0: one per {JOINT_STATES})', range=(0.0, 1000.0))
         self.view = v.View(centre_region=centre_region, gaze_ray_m=gaze_ray_m, history=history,
                            transform_rate_hz=transform_rate_hz)
         self.fox_context = foxglove.Context()
