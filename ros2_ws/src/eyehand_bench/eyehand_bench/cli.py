@@ -24,7 +24,10 @@ folder and prints a table of the ratios at the end. Parts (in this order):
   /joint_states gap), sim_node's physics timer flat out against a raw
   ``World.step`` loop; plus 640x480 render time, camera-model projection
   throughput and IK branches per brick placement (what the old bench_sim.py
-  measured). The node's CPU time is that of its process tree.
+  measured); one 320x240 image with the EGL renderer plugin against
+  TinyRenderer, on a 30-object scene and the empty grasp scene, interleaved
+  (also ``python -m eyehand_bench.render``). The node's CPU time is that of
+  its process tree.
 - ``recall``: the abstract RNN's recall (160 units, 60-d patterns, fitted here
   on the cached data/grasp_patterns_train_s0_n4069_fast_foveated.npz; missing,
   it is collected first, about 2 minutes) and
@@ -67,6 +70,7 @@ from .command import run_command
 from .learners import Grasp, run_fit, run_mlp, run_recall, run_scaling
 from .plots import plots
 from .ratios import ratio_table, ratios
+from .render import measure_render, table as render_table
 from .sim import run_sim
 from .timing import log
 from .transport import SIZES, TRIAL_PATH, run_transport
@@ -74,9 +78,9 @@ from .transport import SIZES, TRIAL_PATH, run_transport
 PARTS = ('transport', 'command', 'sim', 'recall', 'fit', 'mlp', 'scaling')
 GRASP_PARTS = {'recall', 'fit', 'scaling'}   # the parts that share one fitted eye-arm model
 QUICK = dict(count=300, latency_s=1.0, repeat=1, stall_s=5.0, command_s=8.0, goal_period=2.0, renders=4, steps=480,
-             node_s=1.5, warm_s=0.5, project=20000, placements=3, test_patterns=20, single=200, batched=5,
-             matmul_repeats=3, fit_patterns=1000, ng_steps=2, em_iter=5, epochs=200, movements=40000, mlp_train=1000,
-             mlp_test=300,
+             node_s=1.5, warm_s=0.5, project=20000, placements=3, render_images=6, test_patterns=20, single=200,
+             batched=5, matmul_repeats=3, fit_patterns=1000, ng_steps=2, em_iter=5, epochs=200, movements=40000,
+             mlp_train=1000, mlp_test=300,
              units=[40, 80, 160], patterns=[500, 1000, 2000], movement_counts=[5000, 10000, 20000])
 
 
@@ -115,6 +119,8 @@ def build_parser():
     g.add_argument('--warm-s', type=float, default=2.0, help='wait after the first message before measuring')
     g.add_argument('--project', type=int, default=100000, help='gazes projected by the camera model')
     g.add_argument('--placements', type=int, default=50, help='brick placements for the IK branch count')
+    g.add_argument('--render-images', type=int, default=40, help='images per renderer (EGL, TinyRenderer) and scene '
+                   '(30 objects, the empty grasp scene)')
     g = parser.add_argument_group('recall, fit, mlp, scaling')
     g.add_argument('--fit-patterns', type=int, default=0, help='fit the model on the first N patterns of the file '
                    '(default 0: all 4,069)')
@@ -175,7 +181,10 @@ def run_part(part, args, env, grasp):
     if part == 'command':
         return run_command(args, env)
     if part == 'sim':
-        return run_sim(args)
+        out = run_sim(args)
+        out['render'] = measure_render(args.render_images, tuple(out['size']), args.seed, log=log)
+        print(render_table(out['render']))
+        return out
     if part == 'recall':
         return run_recall(args, grasp)
     if part == 'fit':

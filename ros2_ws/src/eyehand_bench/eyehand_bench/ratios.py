@@ -21,6 +21,10 @@ def ratios(results):
                  ('sim_node real-time factor at defaults (goal >= 0.99)', s['defaults_real_time_factor']),
                  ('sim_node pairs per sim s / configured 10 Hz', s['defaults_pairs_over_configured']),
                  ('sim_node physics / raw World.step (steps/s)', s['physics_node_over_raw'])]
+        for scene, row in s.get('render', {}).get('scenes', {}).items():   # none where EGL does not load
+            if 'egl_over_tiny_wall_p50' in row:
+                rows += [(f'EGL / TinyRenderer image, {scene} scene (p50 wall)', row['egl_over_tiny_wall_p50']),
+                         (f'EGL / TinyRenderer image, {scene} scene (CPU)', row['egl_over_tiny_cpu'])]
     if 'recall' in results:
         r = results['recall']
         for n, label in (('rnn_single', 'AbstractRNN recall, single'), ('rnn_batched', 'AbstractRNN recall, batched'),

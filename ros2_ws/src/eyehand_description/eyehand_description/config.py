@@ -140,6 +140,14 @@ FAR_CLIP = 5.0
 # rendered sphere centroids, which sat 0.5 px right of and 0.5 px above
 # their projections without this correction.
 TINY_RENDERER_SAMPLE_OFFSET = (-0.5, 0.5)
+# PyBullet's EGL renderer (OpenGL) samples pixel centres: no correction.
+# Measured the same way (40 spheres, both eyes): centroids within
+# (-0.005, -0.018) px of their projections on average at 320 x 240, and
+# (-0.49, +0.51) px off with the tiny renderer's correction.
+EGL_RENDERER_SAMPLE_OFFSET = (0.0, 0.0)
+# TinyRenderer's light when none is given (z up; measured: the same image);
+# the ideal robot's light with the EGL renderer too.
+TINY_RENDERER_LIGHT_DIRECTION = (-50.0, 30.0, 100.0)
 
 # The brick (exactly one red object, so goal "red" selects it).
 BRICK_SIZE = (0.074, 0.024, 0.024)   # length (brick x), width, height

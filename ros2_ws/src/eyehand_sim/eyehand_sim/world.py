@@ -2,7 +2,8 @@
 
 One :class:`World` owns one PyBullet client (DIRECT by default, GUI on
 request), so several worlds can live in one process. Images are rendered
-with ER_TINY_RENDERER from the view and projection matrices of
+with PyBullet's EGL renderer or TinyRenderer (``renderer``, see
+eyehand_sim.renderer) from the view and projection matrices of
 :class:`eyehand_sim.camera_model.StereoHead`, so they agree with the
 geometric camera model. The arm is moved along linear joint paths by
 position-controlled motors in physics; a brick is held by the fingers'
@@ -21,6 +22,7 @@ robot. ``head`` is the nominal camera model (what the robot's owner has),
 nominal model.
 """
 import math
+import threading
 import time
 
 import cv2
@@ -33,6 +35,7 @@ from eyehand_description import config, joints
 from . import robot_model
 from eyehand_description import urdf_model
 from .camera_model import EYES, StereoHead
+from .renderer import connect, disconnect, egl_thread_error
 from .true_robot import TrueRobot, normal_noise
 
 _HELD_MIN_FORCE = 0.5   # N of normal force on each finger for the brick to count as held
@@ -104,9 +107,14 @@ class World:
         Default (width, height) of rendered images.
     robot : TrueRobot
         The robot as it really is (default: the ideal robot, the nominal model).
+    renderer : {'auto', 'egl', 'tiny'} or None
+        PyBullet's EGL renderer plugin ('egl': RuntimeError where it does not load), TinyRenderer ('tiny'), or
+        EGL where it loads and TinyRenderer elsewhere ('auto'); None: $EYEHAND_RENDERER, default 'auto'. The
+        attribute ``renderer`` is the one used, 'egl' or 'tiny'.
     """
 
-    def __init__(self, gui=False, seed=0, num_objects=config.NUM_OBJECTS, image_size=config.IMAGE_SIZE, robot=None):
+    def __init__(self, gui=False, seed=0, num_objects=config.NUM_OBJECTS, image_size=config.IMAGE_SIZE, robot=None,
+                 renderer=None):
         self.gui = bool(gui)
         self.num_objects = self._check_num_objects(num_objects)
         self.robot = TrueRobot.ideal() if robot is None else robot
@@ -118,15 +126,13 @@ class World:
         self._move_error = np.zeros(6)
         self._arm_urdf = self.robot.arm_urdf()
         self._render_counts = (None, {})
-        self.client = pb.connect(pb.GUI if self.gui else pb.DIRECT)
-        if self.client < 0:
-            raise RuntimeError('could not start a PyBullet client' + (' with a GUI (is there a display?)' if gui else ''))
+        self.renderer, self.client = connect(renderer, self.gui)
         self._objects = {}          # name -> dict(id, colour, shape, size)
         self._steps = 0
         try:
             self.reset(seed)
         except Exception:
-            pb.disconnect(self.client)
+            self.close()
             raise
 
     # ----------------------------------------------------------------- setup
@@ -148,7 +154,10 @@ class World:
         floor_z = -config.TABLE_HEIGHT
         # The floor is not drawn: in ER_TINY_RENDERER it added ~40 ms a frame at 320 x 240.
         plane = self._pb(pb.createCollisionShape, pb.GEOM_PLANE)
-        self.floor_id = self._pb(pb.createMultiBody, 0, plane, -1, basePosition=[0, 0, floor_z])
+        # The EGL plugin crashes drawing a plane without a visual shape: it gets a speck of one (not drawn either).
+        speck = self._pb(pb.createVisualShape, pb.GEOM_BOX, halfExtents=[1e-3] * 3) if self.renderer == 'egl' else -1
+        self._scene_thread = threading.get_ident()      # EGL's shapes are made in its GL context's thread only
+        self.floor_id = self._pb(pb.createMultiBody, 0, plane, speck, basePosition=[0, 0, floor_z])
         self._pb(pb.changeVisualShape, self.floor_id, -1, rgbaColor=(0, 0, 0, 0))
         half = [config.TABLE_SIZE_XY[0] / 2, config.TABLE_SIZE_XY[1] / 2, config.TABLE_THICKNESS / 2]
         top_col = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
@@ -640,20 +649,35 @@ class World:
         light, scaled by its gain and has noise added."""
         head = self._head_at(size)
         pan, tilt = self.pan_tilt()
-        light = {} if self.lighting is None else {'lightDirection': list(self.lighting.direction)}
+        egl = self.renderer == 'egl'
+        if egl and egl_thread_error(self._scene_thread):
+            raise RuntimeError(egl_thread_error(self._scene_thread))
+        direction = None if self.lighting is None else self.lighting.direction
+        if egl and direction is None:   # the process's EGL client keeps the light the last World gave it
+            direction = config.TINY_RENDERER_LIGHT_DIRECTION
+        light = {} if direction is None else {'lightDirection': list(direction)}
         w, h = head.width, head.height
         flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
+        offset = config.EGL_RENDERER_SAMPLE_OFFSET if egl else config.TINY_RENDERER_SAMPLE_OFFSET
         # The tiny renderer does not clip at the near plane: the head's own
         # geometry around the lenses would stall it, so it is hidden meanwhile.
-        for link, _ in self._head_visuals:
+        # EGL draws invisible shapes into the segmentation mask: there the head
+        # goes out of sight instead.
+        hidden = () if egl else self._head_visuals
+        if egl:
+            head_pose = self._pb(pb.getBasePositionAndOrientation, self.head_id)
+            self._pb(pb.resetBasePositionAndOrientation, self.head_id, (0.0, 0.0, -1000.0), head_pose[1])
+        for link, _ in hidden:
             self._pb(pb.changeVisualShape, self.head_id, link, rgbaColor=(0, 0, 0, 0))
         try:
             _, _, rgba, _, seg = self._pb(pb.getCameraImage, w, h, head.view_matrix(pan, tilt, eye),
-                                          head.projection_matrix(sample_offset=config.TINY_RENDERER_SAMPLE_OFFSET,
-                                                                 eye=eye),
-                                          renderer=pb.ER_TINY_RENDERER, shadow=0, flags=flags, **light)
+                                          head.projection_matrix(sample_offset=offset, eye=eye),
+                                          renderer=pb.ER_BULLET_HARDWARE_OPENGL if egl else pb.ER_TINY_RENDERER,
+                                          shadow=0, flags=flags, **light)
         finally:
-            for link, rgba_link in self._head_visuals:
+            if egl:
+                self._pb(pb.resetBasePositionAndOrientation, self.head_id, *head_pose)
+            for link, rgba_link in hidden:
                 self._pb(pb.changeVisualShape, self.head_id, link, rgbaColor=rgba_link)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
         seg = np.asarray(seg, dtype=np.int32).reshape(h, w) if segmentation else None
@@ -831,10 +855,7 @@ class World:
 
     def close(self):
         if self.client is not None and self.client >= 0:
-            try:
-                pb.disconnect(self.client)
-            except pb.error:
-                pass
+            disconnect(self.renderer, self.client)
             self.client = None
 
     def __enter__(self):
