@@ -47,7 +47,7 @@ def models(tmp_path_factory):
     s = collect_geometric(150000, seed=5, progress=False)
     fov = FoveationController(n_hidden=30, epochs=1000, random_state=0, vergence_geometry=sv).fit(s['X'], s['Y'])
     fov_path = fov.save(folder / 'foveation_controller.npz')
-    data = collect_patterns(GRASP_PATTERNS, seed=5, mode='fast', camera='foveated', progress=False, jobs=1)
+    data = collect_patterns(GRASP_PATTERNS, seed=5, mode='fast', camera='foveated', progress=False, jobs=None)
     grasp_path = train(data, units=GRASP_UNITS, components=3, min_variance=1e-4, seed=5, ng_steps_per_sample=20,
                        em_max_iter=100).save(folder / 'eye_arm_model.npz')
     return str(fov_path), str(grasp_path)

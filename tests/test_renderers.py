@@ -39,7 +39,7 @@ SCENES = (3, 7, 11, 19)
 
 def test_the_choice_comes_from_the_argument_or_the_environment(monkeypatch):
     monkeypatch.delenv(rendering.RENDERER_ENV, raising=False)
-    assert renderer_choice() == 'auto'
+    assert renderer_choice() == 'tiny'               # the default: faster at 320 x 240 on software Mesa
     monkeypatch.setenv(rendering.RENDERER_ENV, ' EGL ')
     assert renderer_choice() == 'egl'
     assert renderer_choice('tiny') == 'tiny'        # the argument first
@@ -77,7 +77,7 @@ def test_a_failed_probe_falls_back_to_tinyrenderer_or_refuses_egl(monkeypatch):
 
 @needs_egl
 def test_auto_takes_egl_where_it_loads(monkeypatch):
-    monkeypatch.delenv(rendering.RENDERER_ENV, raising=False)
+    monkeypatch.setenv(rendering.RENDERER_ENV, 'auto')
     ok, what = rendering.probe_egl()
     assert ok, f'the eglRenderer plugin is there but EGL does not work: {what} ({rendering.egl_packages_hint()})'
     with World(seed=0, num_objects=0) as world:

@@ -18,7 +18,7 @@ from conftest import ROOT
 VENV_BIN = ROOT / '.venv' / 'bin'
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 
-pytestmark = [pytest.mark.processes, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(480)]   # the first test builds the session's models
 
 
 def run(cmd, cwd, timeout_s=120, **env):
@@ -53,7 +53,8 @@ def check_embedded(page, folder, names):
 
 @pytest.fixture(scope='module')
 def eval_outputs(models, tmp_path_factory):
-    """eval_foveation (rendered, 3 trials, two regions) and eval_grasp (300 patterns, 20 units) as run by a user."""
+    """eval_foveation (rendered, 3 trials, two regions) and eval_grasp (300 patterns, 20 units; the fast shortcuts:
+    teleported labels, the geometric rule, for the report's inputs, not its numbers) as run by a user."""
     folder = tmp_path_factory.mktemp('evals')
     fov_model, _ = models
     for name, region in (('fov_1', '0.01'), ('fov_025', '0.0025')):
@@ -62,7 +63,8 @@ def eval_outputs(models, tmp_path_factory):
         assert done.returncode == 0, done.stderr[-2000:]
     done = run([VENV_BIN / 'eval_grasp', '--patterns', '300', '--test-patterns', '40', '--units', '20',
                 '--gmr-components', '4', '--mlp-hidden', '20', '--robot-seed', 'ideal', '--gaze', 'analytic',
-                '--second-solution', 'stored', '--json', folder / 'grasp.json'], folder,
+                '--second-solution', 'stored', '--mode', 'fast', '--graspability', 'geometric', '--jobs', '1',
+                '--json', folder / 'grasp.json'], folder,
                EYEHAND_DATA_DIR=str(folder / 'data'))
     assert done.returncode == 0, done.stderr[-2000:]
     return folder

@@ -71,7 +71,7 @@ def kind_of(data):
     return None
 
 
-def _read_json(path):
+def read_json(path):
     try:
         with open(path) as f:
             return json.load(f)
@@ -95,7 +95,7 @@ def load_inputs(paths):
             before = sum(len(found[k]) for k in ('foveation', 'eye_arm', 'combined', 'bags'))
             for j in sorted(p.glob('*.json')):
                 try:
-                    data = _read_json(j)
+                    data = read_json(j)
                 except ReportError as exc:
                     found['skipped'].append(str(exc))
                     continue
@@ -111,7 +111,7 @@ def load_inputs(paths):
                 raise ReportError(f'{p}: no results JSON of eval_foveation, eval_grasp or eval_combined '
                                   f'and no bag in this folder')
         elif p.is_file():
-            data = _read_json(p)
+            data = read_json(p)
             kind = kind_of(data)
             if kind is None:
                 keys = ', '.join(sorted(data)[:6]) if isinstance(data, dict) else type(data).__name__

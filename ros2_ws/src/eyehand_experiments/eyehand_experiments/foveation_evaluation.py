@@ -271,20 +271,10 @@ def sweep_main(a, robots, argv, prog):
     import functools
     options = dict(trials=a.trials, region=a.region, seed=a.seed, objects=a.objects, geometric=a.geometric,
                    start_vergence=a.start_vergence, jobs=1 if a.scheduler else a.jobs)
-    try:
-        summaries = sweep.run(functools.partial(sweep_task, options), robots, a.scheduler)
-    except ModelFileError as exc:
-        print(f'eval_foveation: {exc}', file=sys.stderr)
-        return 2
-    for robot, summary in zip(robots, summaries):
-        print(f'robot {robot}: {summary["successes"]}/{summary["trials"]} foveated to the {a.region:g} region, '
-              f'{summary["mean_saccades"]:.2f} saccades (SD {summary["sd_saccades"]:.2f})')
-        summary['provenance'] = provenance(argv, prog=prog, robot_seed=robot, eval_seed=a.seed)
-    if a.json:
-        save_json(a.json, sweep.merged(summaries, robots, a.scheduler,
-                                       provenance(argv, prog=prog, robot_seeds=robots, eval_seed=a.seed)))
-        print(f'wrote {a.json}')
-    return 0
+    return sweep.main(prog, functools.partial(sweep_task, options), robots, a.scheduler, a.json, argv,
+                      lambda robot, s: (f'robot {robot}: {s["successes"]}/{s["trials"]} foveated to the {a.region:g} '
+                                        f'region, {s["mean_saccades"]:.2f} saccades (SD {s["sd_saccades"]:.2f})'),
+                      eval_seed=a.seed)
 
 
 if __name__ == '__main__':

@@ -367,22 +367,9 @@ def sweep_task(options, robot):
 
 def sweep_main(args, robots, options, argv, prog):
     import functools
-    try:
-        reports = sweep.run(functools.partial(sweep_task, options), robots, args.scheduler)
-    except ModelFileError as exc:
-        print(f'eval_grasp: {exc}', file=sys.stderr)
-        return 2
-    for robot, report in zip(robots, reports):
-        print(f'robot {robot}:')
-        print(format_table(report))
-        report['provenance'] = provenance(argv, prog=prog, robot_seed=robot, train_seed=args.train_seed,
-                                          test_seed=args.test_seed)
-    if args.json:
-        save_json(args.json, sweep.merged(reports, robots, args.scheduler,
-                                          provenance(argv, prog=prog, robot_seeds=robots, train_seed=args.train_seed,
-                                                     test_seed=args.test_seed)))
-        print(f'wrote {args.json}')
-    return 0
+    return sweep.main(prog, functools.partial(sweep_task, options), robots, args.scheduler, args.json, argv,
+                      lambda robot, report: f'robot {robot}:\n{format_table(report)}', train_seed=args.train_seed,
+                      test_seed=args.test_seed)
 
 
 def main(argv=None):

@@ -30,7 +30,8 @@ from pathlib import Path
 
 from eyehand_common.io import atomic_write
 from eyehand_common.provenance import command_line
-from eyehand_common.report import kind_of
+from eyehand_common.report import ReportError, kind_of
+from eyehand_common.report import read_json as report_json
 
 BEGIN = '<!-- results:begin -->'
 END = '<!-- results:end -->'
@@ -93,12 +94,9 @@ class ResultsError(Exception):
 
 def read_json(path):
     try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ResultsError(f'{path}: cannot read it ({getattr(exc, "strerror", None) or exc})') from None
-    except json.JSONDecodeError as exc:
-        raise ResultsError(f'{path}: not JSON ({exc.msg}, line {exc.lineno})') from None
+        return report_json(path)
+    except ReportError as exc:
+        raise ResultsError(str(exc)) from None
 
 
 def find_inputs(paths):

@@ -6,7 +6,10 @@ eyehand_results reads run by run.
 """
 import argparse
 import contextlib
+import sys
 
+from eyehand_common.io import ModelFileError, save_json
+from eyehand_common.provenance import provenance
 from eyehand_sim.true_robot import robot_seed_arg
 
 
@@ -58,3 +61,21 @@ def merged(reports, robots, scheduler, provenance):
     """The sweep's one JSON."""
     return {'sweep': {'robot_seeds': list(robots), 'scheduler': scheduler, 'provenance': provenance},
             'runs': list(reports)}
+
+
+def main(prog, task, robots, scheduler, json_path, argv, describe, **seeds):
+    """A command's sweep: ``task(robot)`` for every robot (:func:`run`), ``describe(robot, report)`` printed for
+    each, each report with its provenance, the merged JSON written to ``json_path``; the exit code."""
+    try:
+        reports = run(task, robots, scheduler)
+    except ModelFileError as exc:
+        print(f'{prog}: {exc}', file=sys.stderr)
+        return 2
+    for robot, report in zip(robots, reports):
+        print(describe(robot, report))
+        report['provenance'] = provenance(argv, prog=prog, robot_seed=robot, **seeds)
+    if json_path:
+        save_json(json_path, merged(reports, robots, scheduler, provenance(argv, prog=prog, robot_seeds=robots,
+                                                                           **seeds)))
+        print(f'wrote {json_path}')
+    return 0

@@ -1,8 +1,10 @@
 """PyBullet's renderer for a World (EGL or TinyRenderer), and rendering in a process of its own.
 
 **Which renderer.** ``World(renderer=...)`` takes 'egl', 'tiny' or 'auto'
-(None: the environment variable ``EYEHAND_RENDERER``, default 'auto', so
-every command and node can be switched without options of its own). 'egl'
+(None: the environment variable ``EYEHAND_RENDERER``, default 'tiny': at the
+graph's 320 x 240 TinyRenderer was 10-25% faster than EGL on software Mesa and
+costs no 350 MB client per process; so every command and node can be switched
+without options of its own). 'egl'
 is PyBullet's eglRenderer plugin (OpenGL through EGL, headless: a GPU where
 there is one, else Mesa's llvmpipe, where it is no faster than TinyRenderer
 on these scenes: docs/benchmarks.md, Rendering). 'auto' takes EGL where it
@@ -56,6 +58,7 @@ import threading
 from multiprocessing.connection import Connection
 
 RENDERERS = ('auto', 'egl', 'tiny')
+DEFAULT_RENDERER = 'tiny'   # docs/benchmarks.md, Rendering: EGL pays off from 640 x 480 up, on this machine's Mesa
 RENDERER_ENV = 'EYEHAND_RENDERER'
 EGL_PROBE_ENV = 'EYEHAND_EGL_PROBE'     # the probe's verdict ('ok: <GL renderer>' or 'failed: <why>'), inherited
 EGL_PROBE_TIMEOUT_S = 120.0
@@ -74,10 +77,11 @@ _told = set()       # what was said on stderr already
 
 
 def renderer_choice(renderer=None):
-    """'auto', 'egl' or 'tiny': ``renderer``, or (None) $EYEHAND_RENDERER, default 'auto'; ValueError otherwise."""
+    """'auto', 'egl' or 'tiny': ``renderer``, or (None) $EYEHAND_RENDERER, default DEFAULT_RENDERER; ValueError
+    otherwise."""
     source = 'renderer'
     if renderer is None:
-        renderer, source = os.environ.get(RENDERER_ENV, '').strip() or 'auto', RENDERER_ENV
+        renderer, source = os.environ.get(RENDERER_ENV, '').strip() or DEFAULT_RENDERER, RENDERER_ENV
     value = str(renderer).strip().lower()
     if value not in RENDERERS:
         raise ValueError(f'{source} {renderer!r} rejected: expected one of {", ".join(RENDERERS)}')

@@ -109,7 +109,7 @@ class World:
         The robot as it really is (default: the ideal robot, the nominal model).
     renderer : {'auto', 'egl', 'tiny'} or None
         PyBullet's EGL renderer plugin ('egl': RuntimeError where it does not load), TinyRenderer ('tiny'), or
-        EGL where it loads and TinyRenderer elsewhere ('auto'); None: $EYEHAND_RENDERER, default 'auto'. The
+        EGL where it loads and TinyRenderer elsewhere ('auto'); None: $EYEHAND_RENDERER, default 'tiny'. The
         attribute ``renderer`` is the one used, 'egl' or 'tiny'.
     """
 
