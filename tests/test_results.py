@@ -93,7 +93,14 @@ def test_code_version_outside_a_checkout_is_unknown(tmp_path, monkeypatch):
     assert code_version(tmp_path) == 'unknown'
     monkeypatch.setenv('PATH', str(tmp_path))   # no git at all: still no failure
     assert code_version() == 'unknown'
-    assert provenance()['code_version'] == 'unknown'
+
+
+def test_the_code_version_is_the_one_the_process_started_with(monkeypatch):
+    from eyehand_common import provenance as module
+    started = module.CODE_VERSION_AT_START
+    assert started != 'unknown'                    # this test runs in the checkout
+    monkeypatch.setattr(module, 'code_version', lambda path=None: 'a-later-commit')
+    assert provenance()['code_version'] == started
 
 
 def test_tables_hold_the_files_numbers_and_commands(tmp_path):

@@ -91,6 +91,10 @@ def command_line(argv=None, prog=None):
     return [prog or running] + args
 
 
+# what the process runs is the code as it was when it started (a long evaluation outlives a commit or two)
+CODE_VERSION_AT_START = code_version()
+
+
 def provenance(argv=None, *, prog=None, started=None, **seeds):
     """The provenance block: a JSON-ready dict.
 
@@ -123,7 +127,7 @@ def provenance(argv=None, *, prog=None, started=None, **seeds):
         'parent_command': shlex.join(parent) if parent else None,
         'cwd': os.getcwd(),
         'seeds': {name: _seed(value) for name, value in seeds.items()},
-        'code_version': code_version(),
+        'code_version': CODE_VERSION_AT_START,
         'start_utc': _utc(start),
         'end_utc': _utc(end),
         'wall_seconds': round(end - start, 3),
