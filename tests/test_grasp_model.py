@@ -13,7 +13,7 @@ from sklearn.exceptions import NotFittedError
 
 from eyehand_common.io import ModelFileError
 from eyehand_experiments.grasp_collection import collect_patterns
-from eyehand_experiments.grasp_evaluation import evaluate_data, format_table, PAPER
+from eyehand_experiments.grasp_evaluation import add_complexity_arguments, evaluate_data, format_table, PAPER
 from eyehand_grasp.model import EyeArmModel, pattern_rows, select_complexity, validation_split
 from eyehand_description import config
 from eyehand_sim.camera_model import StereoHead
@@ -185,6 +185,16 @@ def test_select_complexity_takes_the_likeliest_candidate_on_held_out_placements(
     again = EyeArmModel(n_units=20, ng_steps_per_sample=5, em_max_iter=30, random_state=np.random.default_rng(2),
                         **chosen).fit(pattern_rows(train, fit))
     assert again.score(pattern_rows(train, held)) == pytest.approx(best['validation_log_likelihood'], rel=1e-9)
+
+
+def test_principal_directions_is_the_option_and_components_its_old_name():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_complexity_arguments(parser)
+    assert parser.parse_args(['--principal-directions', '3']).principal_directions == 3
+    assert parser.parse_args(['--components', '2']).principal_directions == 2
+    assert parser.parse_args([]).principal_directions is None
 
 
 def test_evaluate_data_reports_the_chosen_complexity_and_keeps_a_given_one(small_sets):

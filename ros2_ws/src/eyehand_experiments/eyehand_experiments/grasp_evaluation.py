@@ -17,7 +17,7 @@ rule (:mod:`eyehand_experiments.graspability`) is reported beside it as
 ``graspable_geometric``.  Model fitting draws from ``generator(train_seed, 'init')``.  The
 abstract RNN's principal directions and variance floor are chosen by the
 likelihood of held-out training placements (``generator(train_seed,
-'validation')``; :func:`fit_model`) unless ``--components`` and
+'validation')``; :func:`fit_model`) unless ``--principal-directions`` and
 ``--min-variance`` are given; its ``fit_seconds`` include that choice.
 
 ``--gaze learned`` collects train and test patterns with the learned gaze
@@ -119,11 +119,14 @@ def format_selection(table):
 
 
 def add_complexity_arguments(parser):
-    """--components, --min-variance (eval_grasp, train_grasp)."""
+    """--principal-directions (and --components, its old name), --min-variance (eval_grasp, train_grasp)."""
     grid = COMPLEXITY_GRID
-    parser.add_argument('--components', type=int, default=None,
+    # not --components alone: MixtureOfPPCA.n_components counts units
+    parser.add_argument('--principal-directions', '--components', dest='principal_directions', type=int,
+                        default=None, metavar='Q',
                         help='principal directions per unit (default: chosen by held-out likelihood from '
-                             f'{"/".join(str(v) for v in grid["n_principal"])}; the paper: 3)')
+                             f'{"/".join(str(v) for v in grid["n_principal"])}; the paper: 3); --components is '
+                             'its old name')
     parser.add_argument('--min-variance', type=float, default=None,
                         help='variance floor of the mixture of PPCA (default: chosen by held-out likelihood from '
                              f'{"/".join(f"{v:g}" for v in grid["min_variance"])}; before the choice: 1e-4)')
@@ -222,6 +225,7 @@ def evaluate(train_seed=0, test_seed=0, n_patterns=PAPER_PATTERNS, n_test=PAPER_
                  'coded_patterns_file': outputs_prefix + '_coded_patterns.npz'}
     return {'train_seed': train_seed, 'test_seed': test_seed, 'patterns': int(len(train['grasp_postures'])),
             'test_patterns': int(len(test['grasp_postures'])), 'units': units, 'components': components,
+            'principal_directions': components,
             'min_variance': min_variance,
             'mode': mode, 'camera': camera, 'gmr_components': gmr_components, 'mlp_hidden': list(mlp_hidden),
             'train_file': str(train_path), 'test_file': str(test_path), 'models': results, 'paper': PAPER,
@@ -410,7 +414,7 @@ def main(argv=None):
         parser.error('--offset-inputs needs --gaze learned (only the foveation leaves an offset)')
     robots = args.robot_seed
     options = dict(train_seed=args.train_seed, test_seed=args.test_seed, n_patterns=args.patterns,
-                   n_test=args.test_patterns, units=args.units, components=args.components, mode=args.mode,
+                   n_test=args.test_patterns, units=args.units, components=args.principal_directions, mode=args.mode,
                    camera=args.camera, gmr_components=args.gmr_components, mlp_hidden=args.mlp_hidden,
                    models=args.models, gaze=args.gaze, foveation_model=args.foveation_model,
                    offset_inputs=args.offset_inputs, region=args.foveation_region,

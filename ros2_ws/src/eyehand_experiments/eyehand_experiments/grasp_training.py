@@ -7,7 +7,7 @@ cached file for (``--seed``, ``--patterns``, ``--mode``, ``--camera``) under
 ``--foveation-model PATH`` select (and collect when missing) the learned-gaze
 patterns of a true robot (:mod:`eyehand_experiments.grasp_collection`);
 ``--offset-inputs`` fits a model that takes the target's remaining image
-offsets as inputs too.  ``--components`` and ``--min-variance`` left out are
+offsets as inputs too.  ``--principal-directions`` and ``--min-variance`` left out are
 chosen by the likelihood of held-out placements' patterns
 (:func:`eyehand_grasp.model.select_complexity`; placements drawn from
 ``generator(seed, 'validation')``).
@@ -108,7 +108,7 @@ def main(argv=None):
     if units < args.units:
         print(f'train_grasp: only {n} patterns, using {units} units', file=sys.stderr)
     start = time.perf_counter()
-    model = train(data, units, args.components, args.seed, args.ng_steps_per_sample, args.em_max_iter,
+    model = train(data, units, args.principal_directions, args.seed, args.ng_steps_per_sample, args.em_max_iter,
                   args.offset_inputs, args.shape_values == 'shares', args.gaze_input, controller, args.min_variance)
     seconds = time.perf_counter() - start
     out = args.model or default_model_path(robot)
@@ -116,8 +116,8 @@ def main(argv=None):
     mix = model.rnn_.mixture_
     if model.complexity_selection_:
         print(f'train_grasp: {format_selection(model.complexity_selection_)}')
-    print(f'{out}: {units} units x {model.n_principal} components, variance floor {model.min_variance:g}, from {n} '
-          f'patterns ({path}), gaze input {args.gaze_input}; '
+    print(f'{out}: {units} units x {model.n_principal} principal directions, variance floor {model.min_variance:g}, '
+          f'from {n} patterns ({path}), gaze input {args.gaze_input}; '
           f'fit {seconds:.1f} s, EM {mix.n_iter_} iterations, log-likelihood {mix.log_likelihoods_[-1]:.2f}')
     return 0
 
