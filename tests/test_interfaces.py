@@ -60,8 +60,6 @@ ROS_NAME = re.compile(r'/[A-Za-z_{][A-Za-z0-9_{}]*(/[A-Za-z0-9_{}]+)+')
 FILE_SYSTEM = ('/proc/', '/sys/', '/dev/', '/usr/', '/tmp/', '/etc/', '/opt/', '/var/')
 PARAMETER_SERVICES = ('get_parameters', 'set_parameters', 'set_parameters_atomically', 'list_parameters',
                       'describe_parameters', 'get_parameter_types')
-# under other work in progress when this check came in (issue 23): its topic names follow, then it is checked
-NOT_YET_CHECKED = {SRC / 'eyehand_common' / 'eyehand_common' / 'report.py'}
 
 
 def foxglove_channels():
@@ -107,7 +105,7 @@ def test_topic_names_come_only_from_the_contract():
     sources = sorted(set(SRC.rglob('*.py')) | set((ROOT / 'scripts').glob('*.py')))
     defects = []
     for path in sources:
-        if path.name in ('interfaces.py', 'setup.py') or path in NOT_YET_CHECKED:
+        if path.name in ('interfaces.py', 'setup.py'):
             continue
         for line, text in string_literals(ast.parse(path.read_text(), str(path))):
             why = topic_name_defects(text, channels)

@@ -45,8 +45,6 @@ PAPER_COMBINED = {'fixated': 0.9, 'grasped': 0.6}
 METHOD_NAMES = {'abstract_rnn': 'abstract RNN', 'lut': 'look-up table', 'gmr': 'GMR', 'mlp': 'MLP'}
 ERROR_AXES = (('error_x_mm', 'x error (mm)'), ('error_y_mm', 'y error (mm)'), ('error_z_mm', 'z error (mm)'),
               ('orientation_error_deg', 'orientation error (deg)'))
-BAG_TOPICS = ('/foveation/goal', '/pan_tilt_controller/commands', '/foveation/gaze', '/foveation/result',
-              '/stereo/left/image_raw', '/stereo/left/camera_info')
 
 
 class ReportError(Exception):
@@ -203,31 +201,35 @@ def path_from_bag(bag):
     """Trial 0 of a recorded graph run: the first left image after the first goal, the gaze at each stage
     (the /foveation/gaze before each pan/tilt command, then the result's) and the camera intrinsics."""
     from eyehand_common.bag import read_bag
+    from eyehand_common.interfaces import (
+        FOVEATION_GAZE, FOVEATION_GOAL, FOVEATION_RESULT, LEFT_CAMERA_INFO, LEFT_IMAGE, PAN_TILT_COMMANDS,
+    )
     from eyehand_common.messages import deserialize
 
+    topics = (FOVEATION_GOAL, PAN_TILT_COMMANDS, FOVEATION_GAZE, FOVEATION_RESULT, LEFT_IMAGE, LEFT_CAMERA_INFO)
     goal = False
     k = None
     last_left = first_left = None
     gaze = None
     gazes, result = [], None
     try:
-        for topic, typename, _t, data in read_bag(bag, topics=BAG_TOPICS, raw=True):
-            if topic == '/stereo/left/camera_info' and k is None:
+        for topic, typename, _t, data in read_bag(bag, topics=topics, raw=True):
+            if topic == LEFT_CAMERA_INFO and k is None:
                 k = np.asarray(deserialize(data, typename).k, dtype=float).reshape(3, 3)
-            elif topic == '/foveation/goal':
+            elif topic == FOVEATION_GOAL:
                 goal = True
             elif not goal:
                 continue
-            elif topic == '/stereo/left/image_raw' and first_left is None:
+            elif topic == LEFT_IMAGE and first_left is None:
                 last_left = (data, typename)
-            elif topic == '/foveation/gaze':
+            elif topic == FOVEATION_GAZE:
                 g = deserialize(data, typename)
                 gaze = (g.pan, g.tilt, g.vergence)
-            elif topic == '/pan_tilt_controller/commands' and gaze is not None:
+            elif topic == PAN_TILT_COMMANDS and gaze is not None:
                 if first_left is None:
                     first_left = last_left
                 gazes.append(gaze)
-            elif topic == '/foveation/result':
+            elif topic == FOVEATION_RESULT:
                 result = deserialize(data, typename)
                 if first_left is None:
                     first_left = last_left
@@ -235,11 +237,11 @@ def path_from_bag(bag):
     except Exception as exc:   # a damaged or foreign bag: one line
         raise LeftOut(f'the bag {bag} could not be read ({type(exc).__name__}: {" ".join(str(exc).split())[:120]})')
     if result is None:
-        raise LeftOut(f'the bag {bag} holds no /foveation/result after a goal')
+        raise LeftOut(f'the bag {bag} holds no {FOVEATION_RESULT} after a goal')
     if first_left is None:
-        raise LeftOut(f'the bag {bag} holds no /stereo/left/image_raw (record it without --bag-without-images)')
+        raise LeftOut(f'the bag {bag} holds no {LEFT_IMAGE} (record it without --bag-without-images)')
     if k is None:
-        raise LeftOut(f'the bag {bag} holds no /stereo/left/camera_info')
+        raise LeftOut(f'the bag {bag} holds no {LEFT_CAMERA_INFO}')
     from eyehand_common.images import from_image_msg
     image = np.array(from_image_msg(deserialize(*first_left)))
     gazes.append((result.pan, result.tilt, result.vergence))
