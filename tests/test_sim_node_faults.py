@@ -311,26 +311,24 @@ def test_floods_of_bad_commands_log_bounded_rate_limited_lines_and_the_node_runs
 
 
 @pytest.mark.processes
-def test_a_newer_trajectory_or_a_scene_reset_cancels_a_pending_check_and_a_goal_then_succeeds(watcher):
+def test_a_newer_trajectory_or_a_scene_reset_aborts_a_long_running_one_and_a_goal_then_succeeds(watcher):
+    """A 999-point trajectory is read and accepted at once (the controller checks the message, not the scene) and
+    runs for minutes; a newer trajectory or a scene reset aborts it, and a goal after that succeeds."""
     w = watcher
     home = np.array(config.ARM_HOME)
-    # the base swung +-0.5 rad 999 times: about 55,000 configurations, seconds of checking in slices
-    swing = np.tile(home, (999, 1))
+    swing = np.tile(home, (999, 1))     # the base swung +-0.5 rad 999 times, 0.5 s a point
     swing[:, 0] += 0.5 * (-1.0) ** np.arange(999)
-    for sec, cancel, reason in ((11, 'trajectory', 'replaced by trajectory 12.000000000 before its check finished'),
-                                (13, 'scene', 'scene reset before its check finished')):
+    for sec, cancel, reason in ((11, 'trajectory', 'replaced by trajectory 12.000000000'), (13, 'scene', 'scene reset')):
         w.pubs['/arm_controller/joint_trajectory'].publish(_trajectory(sec, swing, dt=0.5))
-        t0 = time.time()
-        w.spin_until(lambda: time.time() > t0 + 0.2)
-        assert not w.status_of(sec, (ACCEPTED, REJECTED)), 'the check finished before it could be cancelled'
+        w.spin_until(lambda: w.status_of(sec, (ACCEPTED, REJECTED)), what=f'trajectory {sec} accepted')
+        assert w.status_of(sec, (ACCEPTED, REJECTED))[0].status == ACCEPTED
         if cancel == 'trajectory':
             w.pubs['/arm_controller/joint_trajectory'].publish(_trajectory(12, [home + 0.05], dt=1.0))
             w.spin_until(lambda: w.status_of(12, (DONE,)), what='the newer trajectory done')
         else:
             w.pubs['/sim/scene_request'].publish(SceneRequest(seed=5))
-        w.spin_until(lambda: w.status_of(sec, (REJECTED, ACCEPTED)), what=f'status of trajectory {sec}')
-        status = w.status_of(sec, (REJECTED, ACCEPTED))[0]
-        assert (status.status, status.reason) == (REJECTED, reason)
+        w.spin_until(lambda: w.status_of(sec, (ArmControllerStatus.ABORTED,)), what=f'trajectory {sec} aborted')
+        assert w.status_of(sec, (ArmControllerStatus.ABORTED,))[0].reason == reason
     w.pubs['/arm_controller/joint_trajectory'].publish(_trajectory(14, [home + 0.1], dt=1.0))
     w.spin_until(lambda: w.status_of(14, (DONE,)), what='a goal after the cancellations')
     assert w.proc.poll() is None
