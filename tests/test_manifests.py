@@ -33,6 +33,7 @@ ROSDEP_KEYS = {
     'scipy': 'python3-scipy',
     'sklearn': 'python3-sklearn',
     'threadpoolctl': 'python3-sklearn',   # scikit-learn's own dependency (no key of its own)
+    'joblib': 'python3-joblib',
     'matplotlib': 'python3-matplotlib',
     'cv2': 'python3-opencv',
     'tqdm': 'python3-tqdm',
@@ -42,6 +43,7 @@ ROSDEP_KEYS = {
 # imports with no rosdep key anywhere: the pip name, which the manifest must name in a comment
 NO_ROSDEP_KEY = {
     'foxglove': 'foxglove-sdk',
+    'distributed': 'distributed',
 }
 # (package, key): declared although no module of the package imports it, and why
 DECLARED_WITHOUT_IMPORT = {

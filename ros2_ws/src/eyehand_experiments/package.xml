@@ -19,6 +19,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
+  <exec_depend>python3-joblib</exec_depend>
+  <!-- sweeps on a cluster (sweep.py, the scheduler option): the pip packages dask and distributed, no rosdep key -->
 
   <test_depend>python3-pytest</test_depend>
 
