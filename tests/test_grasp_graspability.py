@@ -23,13 +23,16 @@ def _check(T, yaw=0.3, xy=(0.05, -0.2)):
 
 def test_ideal_grasp_and_small_errors_are_graspable():
     assert all(_check(_pose()))
-    assert all(_check(_pose(dx=0.008, dy=0.01, dz=0.003, dyaw=math.radians(8))))
+    # the 40 mm gripper leaves 8 mm a side for the 24 mm brick: 4 mm across and 3 deg (37 mm x sin 3 deg = 2 mm
+    # more at the brick's ends) still clear it
+    assert all(_check(_pose(dx=0.004, dy=0.01, dz=0.003, dyaw=math.radians(3))))
+    assert not all(_check(_pose(dx=0.008, dy=0.01, dz=0.003, dyaw=math.radians(8))))   # cleared by the 60 mm one
 
 
 def test_fingers_landing_on_the_brick_are_not_clear():
     clear, between, contact = _check(_pose(dx=0.025))
     assert not clear
-    clear, _, _ = _check(_pose(dyaw=math.radians(90)))  # closing along the 74 mm length, opening 60 mm
+    clear, _, _ = _check(_pose(dyaw=math.radians(90)))  # closing along the 74 mm length, opening 40 mm
     assert not clear
 
 
