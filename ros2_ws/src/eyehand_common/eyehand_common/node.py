@@ -33,11 +33,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from eyehand_common.io import ModelFileError
-from eyehand_common.replay import attach_step, step_recorder
-
-
-class ParameterError(ValueError):
-    """A parameter value of the wrong type or failing its check."""
+from eyehand_common.replay import ParameterError, attach_step, step_recorder
 
 
 def positive(value):

@@ -34,6 +34,10 @@ from eyehand_common.log import DropLog
 ARRAY_ELEMENTS_SHOWN = 3  # an image that differs everywhere must not flood the report
 
 
+class ParameterError(ValueError):
+    """A parameter value of the wrong type or failing its check (a node's, or a core step's in a replay)."""
+
+
 class ReplayError(RuntimeError):
     """A step that cannot be replayed as declared."""
 
@@ -107,7 +111,6 @@ def step_recorder(bag_path):
     if not bag_path:
         return None
     from eyehand_common.bag import BagError, BagRecorder
-    from eyehand_common.node import ParameterError
 
     try:
         return BagRecorder(bag_path)
