@@ -38,7 +38,7 @@ Facts about the plugin (PyBullet 3.2.7) that shape :func:`egl_client`:
 **Rendering in a process of its own.** PyBullet holds the GIL while it renders (about 20 ms an image at 320 x 240
 with the tiny renderer), so a render on sim_node's spin thread stalls
 physics, /clock and /joint_states for that long. :class:`RenderProcess`
-starts ``python -m eyehand_sim.renderer``: a replica :class:`World` of the
+starts ``python -m eyehand_sim.render_replica``: a replica :class:`World` of the
 same scene, the same true robot (its seed is passed on the command line)
 and the same renderer, posed from :meth:`World.pose` snapshots and rendered
 there. The two talk over a socket pair with multiprocessing's Connection; the replica
@@ -50,7 +50,6 @@ import ctypes
 import glob
 import importlib.util
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -355,7 +354,7 @@ class RenderProcess:
         renderer = renderer_choice(renderer)
         try:
             self.process = subprocess.Popen(
-                [sys.executable, '-m', 'eyehand_sim.renderer', str(theirs.fileno()), str(width), str(height), robot,
+                [sys.executable, '-m', 'eyehand_sim.render_replica', str(theirs.fileno()), str(width), str(height), robot,
                  renderer],
                 pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
         finally:
@@ -433,29 +432,6 @@ class RenderProcess:
             self.process.wait()
 
 
-def serve(conn, image_size, robot_seed='ideal', renderer=None):
-    """The replica's loop: the first message is a pose (the scene), then (token, eyes, pose) requests."""
-    from .true_robot import TrueRobot
-    from .world import World
-    pose = conn.recv()
-    scene = pose[0]
-    world = World(seed=scene[0], num_objects=scene[1], image_size=image_size, robot=TrueRobot.parse(robot_seed),
-                  renderer=renderer)
-    world.set_pose(pose)
-    conn.send(('ready', None))
-    while True:
-        try:
-            token, eyes, pose = conn.recv()
-        except EOFError:
-            break
-        try:
-            world.set_pose(pose)
-            conn.send(('frame', {eye: world.render(eye) for eye in eyes}))
-        except Exception as exc:   # reported to sim_node, which logs it; the replica goes on
-            conn.send(('error', f'{type(exc).__name__}: {exc}'))
-    world.close()
-
-
 def probe_main():
     """``python -m eyehand_sim.renderer --probe-egl``: load the eglRenderer plugin and check a test image; the
     verdict as the last line 'eyehand-egl-probe: ok' (exit code 0) or 'eyehand-egl-probe: <why not>'."""
@@ -490,22 +466,8 @@ def main():
         probe_main()
     if sys.argv[1:2] == ['--check']:
         sys.exit(check_main())
-    signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C reaches the whole group: sim_node ends us
-    try:    # started again by a physics thread with real-time priority: rendering is not real-time work
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (PermissionError, OSError, AttributeError):
-        pass
-    fd, width, height = (int(v) for v in sys.argv[1:4])
-    robot_seed = sys.argv[4] if len(sys.argv) > 4 else 'ideal'
-    renderer = sys.argv[5] if len(sys.argv) > 5 else None
-    conn = Connection(fd)
-    try:
-        serve(conn, (width, height), robot_seed, renderer)
-    except (EOFError, BrokenPipeError, ConnectionResetError):
-        pass
-    finally:
-        conn.close()
-    os._exit(0)
+    sys.exit('usage: python -m eyehand_sim.renderer --check | --probe-egl '
+             '(the render process itself is python -m eyehand_sim.render_replica)')
 
 
 if __name__ == '__main__':
