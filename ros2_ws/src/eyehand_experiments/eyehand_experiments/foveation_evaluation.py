@@ -139,7 +139,7 @@ def evaluate(model, trials=100, region=0.01, seed=0, objects=30, geometric=False
             ok, n, _ = foveate_geometric(model, geom, sv, points[target], pan, tilt, verg, region)
             results.append({'success': ok, 'saccades': n})
     else:
-        from .grasp_collection import resolve_jobs
+        from .parallel import resolve_jobs
         jobs = resolve_jobs(jobs)
         chunks = [range(k, min(int(trials), k + TRIALS_PER_TASK)) for k in range(0, int(trials), TRIALS_PER_TASK)]
         key = f'{os.getpid()}:{id(model)}:{time.monotonic()}'    # this evaluation's model, in any worker

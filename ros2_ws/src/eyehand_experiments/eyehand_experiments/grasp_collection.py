@@ -107,6 +107,7 @@ from eyehand_sim.true_robot import TrueRobot, robot_seed_arg
 from eyehand_foveation.saccade import PRECISE_REGION, PRECISE_SACCADES
 
 from .graspability import brick_yaw_for_grasp_yaw
+from .parallel import resolve_jobs, worker_world
 from eyehand_grasp.paths import default_foveation_model_path, default_patterns_path
 from eyehand_grasp.shape_features import REDNESS_MODES, shape_features
 
@@ -492,37 +493,13 @@ def placement_rng(seed, split, robot_name, placement):
         list(base.entropy) + [zlib.crc32(str(robot_name).encode()), int(placement)]))
 
 
-def resolve_jobs(jobs):
-    """The number of worker processes: ``jobs``, or every core when None (joblib's count)."""
-    import joblib
-    jobs = joblib.cpu_count() if jobs is None else int(jobs)
-    if jobs < 1:
-        raise ValueError(f'jobs must be >= 1, got {jobs}')
-    return jobs
-
-
-_WORKER_WORLDS = {}
-
-
-def _worker_world(robot, image_size):
-    """This process's World of ``robot`` (one kept per worker process, rebuilt for another robot)."""
-    key = (robot.name, tuple(image_size))
-    if key not in _WORKER_WORLDS:
-        for old in _WORKER_WORLDS.values():
-            old.close()
-        _WORKER_WORLDS.clear()
-        from eyehand_sim.world import World
-        _WORKER_WORLDS[key] = World(gui=False, seed=0, num_objects=0, image_size=tuple(image_size), robot=robot)
-    return _WORKER_WORLDS[key]
-
-
 def collect_placements(placements, settings, world=None):
     """[(k, patterns, why)] for placement numbers ``placements``: each in a scene of its own, reset first, with its
     own Generator, so a placement's patterns are the same whichever process collects it and whatever it
     collected before."""
     from threadpoolctl import threadpool_limits
     with threadpool_limits(1):      # one BLAS thread a process: the processes share the cores
-        world = world if world is not None else _worker_world(settings['robot'], settings['image_size'])
+        world = world if world is not None else worker_world(settings['robot'], settings['image_size'])
         collector = PatternCollector(world, **settings['collector'])
         out = []
         fresh = settings['collector']['mode'] == 'physical' or not settings['robot'].is_ideal

@@ -49,9 +49,10 @@ def lift_once(world, brick_pose, pre, grasp, opening_m=None):
 def judge_chunk(indices, robot_seed, seed, brick_poses, pre, grasp, world=None, opening_m=None):
     """[(index, graspable, lift m)] for the patterns ``indices``."""
     from threadpoolctl import threadpool_limits
-    from .grasp_collection import _worker_world, parse_robot
+    from .grasp_collection import parse_robot
+    from .parallel import worker_world
     with threadpool_limits(1):
-        world = world if world is not None else _worker_world(parse_robot(robot_seed), config.IMAGE_SIZE)
+        world = world if world is not None else worker_world(parse_robot(robot_seed), config.IMAGE_SIZE)
         out = []
         for i in indices:
             world.reset(_pattern_scene(seed, i), num_objects=0)
@@ -64,7 +65,7 @@ def physics_graspable(pre_postures, grasp_postures, data, seed=0, jobs=None, wor
     """(graspable (n,) bool, lift (n,) m) of recalled postures for the patterns ``data`` (its robot and
     ``brick_pose``), judged in physics by ``jobs`` processes (None: every core), the gripper opened to
     ``opening_m`` (None: the robot's 40 mm; an ablation may ask for another)."""
-    from .grasp_collection import resolve_jobs
+    from .parallel import resolve_jobs
     robot_seed = str(data['robot_seed']) if 'robot_seed' in data else 'ideal'
     pre = np.asarray(pre_postures, dtype=float)
     grasp = np.asarray(grasp_postures, dtype=float)
