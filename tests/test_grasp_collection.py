@@ -416,3 +416,60 @@ def test_graspable_in_physics_lifts_a_labelled_grasp_and_not_a_displaced_one(tru
     wide, _ = physics_graspable([m[0] for m in moved], [m[1] for m in moved], data, world=true_world,
                                 opening_m=0.07)
     assert wide.sum() > bad.sum()
+
+
+def test_the_physical_guarded_descent_labels_where_the_brick_lies_from_the_arms_efforts(true_world):
+    """The guarded descent in physics ('descent'): the arm lowers the held brick until its joints' noisy effort
+    estimates feel the table, and that posture is the label. On a true robot whose nominal-height postures put
+    the physical gripper about 3 mm above or below the grasp, the labels' grasp lies within a mm of where the
+    brick was released and settled."""
+    from eyehand_sim.true_robot import TrueRobot
+    robot = TrueRobot.draw(LEARNED_ROBOT)
+    runs = {h: collect_patterns(8, seed=5, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
+                                second_solution='executed', grasp_height=h, mode='physical')
+            for h in ('ik', 'descent')}
+    miss = {h: robot.grasp_pose(d['grasp_postures'])[:, 2, 3] - d['grasp_position'][:, 2] for h, d in runs.items()}
+    assert np.median(np.abs(miss['descent'])) < 1e-3
+    assert np.mean(np.abs(miss['descent'])) < 0.5 * np.mean(np.abs(miss['ik']))
+    descent = runs['descent']
+    assert str(descent['grasp_height_mode']) == 'descent'
+    assert np.all(np.abs(descent['grasp_height'] - config.BRICK_GRASP_Z) < 0.010)
+    assert not np.all(descent['grasp_height'] == config.BRICK_GRASP_Z)
+    pre = rm.forward_kinematics(descent['pre_grasp_postures'])[:, 2, 3]
+    assert np.allclose(pre - descent['grasp_height'], config.PRE_GRASP_HEIGHT, atol=2e-4)
+
+
+def test_the_guarded_descent_feels_nothing_in_free_air_and_stops_at_the_table(true_world):
+    """Effort noise alone never reads as a touch (a descent that ends 20 mm above the table finds none); the
+    same descent continued to the table stops there, the arm held where it felt it."""
+    from eyehand_experiments.descent import GuardedDescent
+    w = true_world
+    w.reset(3, num_objects=0)
+    x, y, yaw = 0.0, -0.25, 0.3
+    branch = sorted(postures_for((x, y, config.BRICK_GRASP_Z), yaw))[0]
+    at = {h: postures_for((x, y, h), yaw)[branch] for h in (0.046, 0.036, config.BRICK_GRASP_Z - 0.01)}
+    descent = GuardedDescent()
+    assert w.hold_brick()
+    w.move_arm(at[0.046][1], check_collision=False)
+    height, why = descent.run(w, at[0.046][1], at[0.036][1], 0.046, 0.036)
+    assert height is None and why.startswith('descent: no touch felt')
+    height, q = descent.run(w, at[0.036][1], at[config.BRICK_GRASP_Z - 0.01][1], 0.036, config.BRICK_GRASP_Z - 0.01)
+    assert height is not None and abs(height - config.BRICK_GRASP_Z) < 0.008
+    brick_bottom = w.brick_pose()[0][2] - config.BRICK_SIZE[2] / 2
+    assert abs(brick_bottom) < 1e-3                             # on the table, not pressed into it
+    with pytest.raises(ValueError, match='mode must be'):
+        collect_patterns(1, world=w, progress=False, robot_seed=str(LEARNED_ROBOT), grasp_height='descent',
+                         mode='fast')
+    with pytest.raises(ValueError):
+        GuardedDescent(threshold=0.0)
+
+
+def test_arm_efforts_are_the_motor_torques_with_the_robots_noise(true_world, world):
+    w = true_world
+    w.reset(2, num_objects=0)
+    readings = np.array([w.arm_efforts() for _ in range(200)])
+    sd = readings.std(axis=0)
+    assert np.all(np.abs(sd - w.robot.arm_effort_noise_sd) < 0.25 * w.robot.arm_effort_noise_sd)
+    assert np.all(world.arm_efforts() == world.arm_efforts())   # the ideal robot's are exact
+    names, _, _, efforts = w.joint_states()
+    assert len(efforts) == len(names)

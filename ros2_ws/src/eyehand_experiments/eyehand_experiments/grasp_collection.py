@@ -5,8 +5,7 @@ rectangle (``REACHABLE_RECT_X/Y``), a gripper yaw uniform in 0-360 deg,
 gripper facing down; one inverse-kinematics solution chosen at random and
 the pre-grasp posture 60 mm above it (same IK branch); the sequence
 home -> pre-grasp -> grasp -> release -> pre-grasp -> home, each move a
-linear joint path; then the left camera image of the brick.  Sequences that
-would collide are skipped.  Stored per pattern: the 12 angles (pre-grasp,
+linear joint path; then the left camera image of the brick.  Stored per pattern: the 12 angles (pre-grasp,
 grasp), the pan and tilt that foveate the brick (computed analytically by
 ``StereoHead.gaze_at``) and the shape features.  For every placement a
 second, different IK solution (drawn at random from the others) is stored
@@ -67,13 +66,18 @@ brick), so image and commanded postures agree as on a real robot, and
 (ground truth for the evaluation only; the learners see postures, pan/tilt
 and images).
 
-Grasp height (``grasp_height``): ``'ik'`` (the paper) executes the IK posture at the nominal grasp height;
-``'touch'`` (the commands' default) finds an executed solution's grasp by a guarded descent: holding the
-brick, the arm lowers it along nominal IK postures of the same branch until the gripper's touch sensor
-(``World.held_brick_touches_table``) feels the table, and that posture (and the pre-grasp 60 mm above it) is
-the label. On a true robot the nominal height's posture puts the physical gripper a few mm above or below the
-grasp, differently per IK branch (``scripts/measure_ik_heights.py``); a touched label is where the brick lies.
-On the ideal robot the two are the same posture. A stored (unexecuted) second solution keeps the nominal height.
+Grasp height (``grasp_height``): on a true robot the nominal height's IK posture puts the physical gripper a few
+mm above or below the grasp, differently per IK branch (``scripts/measure_ik_heights.py``).
+- ``'ik'`` (the paper) executes the IK posture at the nominal grasp height: a brick let go above the table drops,
+  one below it presses the fingertips on the table (and the gripper may not open).
+- ``'descent'`` (physical mode only): the guarded descent of :mod:`eyehand_experiments.descent`: holding the
+  brick, the arm lowers it in physics from 10 mm above that height until its joints' effort estimates (with the
+  robot's noise) feel the table; the posture commanded there is the grasp label, the pre-grasp 60 mm above it.
+- ``'touch'`` (an oracle, off by default): the same descent without motion, force or noise, along nominal IK
+  postures in 1 mm steps and then halved to 0.1 mm until the simulator's collision query
+  (``World.held_brick_touches_table``) says the held brick touches the table.
+On the ideal robot the three are the same posture (files say 'ik'). A stored (unexecuted) second solution keeps
+the nominal height.
 
 Learned gaze, ``precise_region``: the loop foveates on towards this smaller region before the pattern is taken
 (``SaccadeLoop``'s precise region; None: it stops in the centre region).
@@ -106,6 +110,7 @@ from eyehand_sim.true_robot import TrueRobot, robot_seed_arg
 
 from eyehand_foveation.saccade import PRECISE_REGION, PRECISE_SACCADES
 
+from .descent import GuardedDescent
 from .graspability import brick_yaw_for_grasp_yaw
 from .parallel import resolve_jobs, worker_world
 from eyehand_grasp.paths import default_foveation_model_path, default_patterns_path
@@ -130,7 +135,7 @@ SHAPE_THRESHOLD = 1.5
 SHAPE_REDNESS = 'absolute'    # the paper's; 'target': normalised by the target's own redness (shape_features.edge_maps)
 SECOND_SOLUTIONS = ('stored', 'executed')
 SECOND_SOLUTION = 'stored'    # the paper: the second IK solution stored with the first one's view, not executed
-GRASP_HEIGHTS = ('touch', 'ik')
+GRASP_HEIGHTS = ('touch', 'ik', 'descent')
 GRASP_HEIGHT = 'ik'           # the paper: the IK posture at the nominal grasp height
 TOUCH_START = 0.005           # m: the guarded descent starts this far above the nominal grasp height (or lower, within
 TOUCH_STEP = 0.001            #    reach, in its steps down of this), gives up TOUCH_RANGE below it
@@ -267,6 +272,9 @@ class PatternCollector:
         robot = getattr(world, 'robot', None)
         self.ideal = robot is None or robot.is_ideal
         self.grasp_height = resolve_grasp_height(grasp_height, robot)
+        if self.grasp_height == 'descent' and mode != 'physical':
+            raise ValueError("the guarded descent ('descent') runs in physics: mode must be 'physical'")
+        self.descent = GuardedDescent()
         self.learned = None
         if gaze == 'learned':
             if foveation_controller is None:
@@ -379,7 +387,7 @@ class PatternCollector:
         gripper is (the physical one on a true robot) and the sequence; then the view. (the pattern's view and
         pose fields, None) or (None, why it was skipped)."""
         if self.mode == 'physical':
-            truth, why = self.cycle(pre, grasp)
+            truth, _, why = self.cycle(pre, grasp)
             if why is not None:
                 return None, why
             return self._view(np.array(truth['brick_pose'][:3]), truth)
@@ -395,25 +403,36 @@ class PatternCollector:
         return self._view(brick_xyz, {'brick_pose': [x, y, BRICK_CENTRE_Z, brick_yaw], 'grasp_position': position,
                                       'grasp_yaw': yaw, 'release_position': position})
 
-    def cycle(self, pre, grasp):
+    def cycle(self, pre, grasp, descent=None):
         """The paper's training cycle in physics, from home with the brick in the hand: pre-grasp, grasp, open,
-        settle, pre-grasp, home. (the ground truth of where the brick lies and where it was let go, None) or
-        (None, why it was skipped, from what the robot senses)."""
+        settle, pre-grasp, home. With ``descent`` (the start and end heights and the end posture of a
+        :class:`~eyehand_experiments.descent.GuardedDescent` plan), ``grasp`` is where the descent starts and
+        the arm lowers the brick from there until it feels the touch. (the ground truth of where the brick lies
+        and where it was let go, the touch's (nominal height, posture) or None, None) or (None, None, why it was
+        skipped, from what the robot senses)."""
         w = self.world
         if not w.hold_brick():
-            return None, 'brick not held at the start'
+            return None, None, 'brick not held at the start'
         w.move_arm(pre, check_collision=False)
         w.move_arm(grasp, check_collision=False)
+        touched = None
+        if descent is not None:
+            height, found = self.descent.run(w, grasp, descent[2], descent[0], descent[1])
+            if height is None:
+                w.gripper(open=True)
+                w.move_arm(ARM_HOME, check_collision=False)
+                return None, None, found
+            touched = (height, found)
         if w.gripper_opening() < LOST_OPENING:
             w.gripper(open=True)
             w.move_arm(ARM_HOME, check_collision=False)
-            return None, 'brick lost on the way'
+            return None, None, 'brick lost on the way'
         release = w.grasp_pose()[:3, 3].copy()
         if w.gripper(open=True) < 2 * config.GRIPPER_OPEN - OPEN_SLACK:
             # fingertips pressed on the table cannot slide open, and a brick that turned can wedge between them:
             # the finger joints say so, and a brick carried off in an open hand is no label
             w.move_arm(ARM_HOME, check_collision=False)
-            return None, 'gripper did not open at the release'
+            return None, None, 'gripper did not open at the release'
         w.step(SETTLE_STEPS)
         w.move_arm(pre, check_collision=False)
         w.move_arm(ARM_HOME, check_collision=False)
@@ -422,7 +441,39 @@ class PatternCollector:
         grasp_yaw = float(np.mod(brick_yaw - math.pi / 2, 2 * math.pi))
         position = np.array([bx, by, bz + config.BRICK_GRASP_Z - BRICK_CENTRE_Z])
         return {'brick_pose': [float(bx), float(by), float(bz), brick_yaw], 'grasp_position': position,
-                'grasp_yaw': grasp_yaw, 'release_position': release}, None
+                'grasp_yaw': grasp_yaw, 'release_position': release}, touched, None
+
+    def descend(self, branch, x, y, yaw):
+        """Execute IK ``branch`` of the grasp at (x, y, yaw) with the guarded descent: ((nominal height,
+        (pre-grasp, grasp)) of the touch, the pattern's view and pose fields, None) or (None, None, why).
+        The grasp label is the posture commanded where the touch was felt, the pre-grasp label the branch's
+        pre-grasp above that height."""
+        def at(height):
+            return postures_for((x, y, height), yaw)
+        plan = self.descent.plan(at, branch)
+        if plan is None:
+            return None, None, 'descent: the IK branch reaches no start or end'
+        start_height, (pre, start), end_height, end = plan
+        truth, touched, why = self.cycle(pre, start, descent=(start_height, end_height, end))
+        if why is not None:
+            return None, None, why
+        height, grasp = touched
+        label_pre = at(height).get(branch, (pre,))[0]
+        seen, why = self._view(np.array(truth['brick_pose'][:3]), truth)
+        if why is not None:
+            return None, None, why
+        return (height, (label_pre, grasp)), seen, None
+
+    def run_branch(self, options, branch, x, y, yaw):
+        """Execute IK ``branch``: (its label (nominal height, (pre-grasp, grasp)), the view, None) or
+        (None, None, why it was skipped)."""
+        if self.grasp_height == 'descent':
+            return self.descend(branch, x, y, yaw)
+        label = self.grasp_for(options, branch, x, y, yaw)
+        if label is None:
+            return None, None, f'no touch within {TOUCH_RANGE * 1e3:g} mm of the grasp height'
+        seen, why = self._execute(*label[1], x, y, yaw)
+        return (None, None, why) if why is not None else (label, seen, None)
 
     def _view(self, brick_xyz, truth):
         """The pattern's view (learned or analytic gaze) of the brick at ``brick_xyz`` and the ground truth:
@@ -455,12 +506,8 @@ class PatternCollector:
         if len(branches) < 2:
             return [], 'fewer than 2 IK solutions'
         first, second = rng.choice(branches, 2, replace=False)
-        no_touch = f'no touch within {TOUCH_RANGE * 1e3:g} mm of the grasp height'
         labels = {second: (config.BRICK_GRASP_Z, options[second])}
-        labels[first] = self.grasp_for(options, first, x, y, yaw)
-        if labels[first] is None:
-            return [], no_touch
-        seen, why = self._execute(*labels[first][1], x, y, yaw)
+        labels[first], seen, why = self.run_branch(options, first, x, y, yaw)
         if why is not None:
             return [], why
 
@@ -470,12 +517,10 @@ class PatternCollector:
                     'grasp_height': height, **view}
         patterns = [pattern(first, True, seen)]
         if self.second_solution == 'executed':
-            labels[second] = self.grasp_for(options, second, x, y, yaw)
-            if labels[second] is None:
-                return patterns, 'second solution: ' + no_touch
-            seen_second, why = self._execute(*labels[second][1], x, y, yaw)
+            label, seen_second, why = self.run_branch(options, second, x, y, yaw)
             if why is not None:
                 return patterns, 'second solution: ' + why
+            labels[second] = label
             patterns.append(pattern(second, True, seen_second))
         else:
             patterns.append(pattern(second, False, seen))
@@ -752,9 +797,11 @@ def add_gaze_arguments(parser, robot_seeds=None):
                              "the time)")
     parser.add_argument('--grasp-height', choices=GRASP_HEIGHTS, default=GRASP_HEIGHT,
                         help="the executed grasp postures: 'ik' (default: the IK posture at the nominal grasp height, "
-                             "the paper) or 'touch' (an oracle, off by default: a guarded descent lowers the held brick "
-                             "along nominal IK postures until the simulator's collision query says it touches the "
-                             "table, at 0.1 mm, without motion or noise)")
+                             "the paper), 'descent' (a guarded descent in physics: the arm lowers the held brick from "
+                             "10 mm above that height until its joints' effort estimates, with their noise, feel the "
+                             "table; the posture there is the label) or 'touch' (an oracle, off by default: the same "
+                             "descent without motion, force or noise, the simulator's collision query saying where "
+                             "the held brick touches the table, at 0.1 mm)")
 
 
 def add_mode_arguments(parser):

@@ -32,6 +32,8 @@ arm repeatability           per move and joint: normal, sd 0.03 deg, cut at 3 sd
                             the joint settles; its encoder does not see it
 arm link lengths            shoulder height, upper arm, forearm and wrist-to-grasp:
                             each uniform in +-1 mm of the nominal length
+arm joint efforts           the motors' torque estimates (as from their currents): the
+                            applied torque plus normal noise, sd 0.1 N m per reading
 ==========================  ==========================================================
 
 Plain numpy, no ROS and no PyBullet.
@@ -69,6 +71,7 @@ MAGNITUDES = {
     'arm_repeatability_sd': _d(0.03),     # rad per move and joint
     'link_length_max': 0.001,             # m per link
     'k1_max': 0.05,                       # radial distortion, normalised image coordinates
+    'arm_effort_noise_sd': 0.1,           # N m per reading of an arm joint's effort
 }
 
 
@@ -120,6 +123,7 @@ class TrueRobot:
     arm_offsets: tuple = (0.0,) * 6     # rad, physical - reported
     arm_repeatability_sd: float = 0.0   # rad per move and joint
     link_errors: tuple = (0.0,) * 4     # m: shoulder height, upper arm, forearm, wrist to grasp (true - nominal)
+    arm_effort_noise_sd: float = 0.0    # N m per reading of an arm joint's effort
 
     @classmethod
     def ideal(cls):
@@ -159,7 +163,7 @@ class TrueRobot:
                    backlash=tuple(float(v) for v in backlash), motor_error_sd=m['motor_error_sd'],
                    joint_noise_sd=m['joint_noise_sd'], image_noise_sd=m['image_noise_sd'], lighting_varies=True,
                    arm_offsets=tuple(float(v) for v in arm), arm_repeatability_sd=m['arm_repeatability_sd'],
-                   link_errors=tuple(float(v) for v in links))
+                   link_errors=tuple(float(v) for v in links), arm_effort_noise_sd=m['arm_effort_noise_sd'])
 
     @classmethod
     def parse(cls, text):
@@ -253,6 +257,7 @@ class TrueRobot:
         lines.append(f'  arm repeatability sd {deg(self.arm_repeatability_sd):.3f} deg per move; link lengths '
                      '(shoulder, upper arm, forearm, wrist to grasp) '
                      + ', '.join(f'{1000 * v:+.2f}' for v in self.link_errors) + ' mm')
+        lines.append(f'  arm joint efforts: noise sd {self.arm_effort_noise_sd:g} N m per reading')
         return '\n'.join(lines)
 
 

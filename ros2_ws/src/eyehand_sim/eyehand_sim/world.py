@@ -254,6 +254,7 @@ class World:
         self._motor_rng = self.robot.noise_generator('motor', self.seed)
         self._reading_rng = self.robot.noise_generator('joint_noise', self.seed)
         self._repeatability_rng = self.robot.noise_generator('arm_repeatability', self.seed)
+        self._effort_rng = self.robot.noise_generator('arm_effort', self.seed)
         self._move_error = np.zeros(6)
         self._render_counts = (None, {})
 
@@ -395,6 +396,13 @@ class World:
         """Current arm joint positions (6,), as the encoders report them (physical - offset)."""
         return self._encoders([s[0] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)])
 
+    def arm_efforts(self):
+        """The arm motors' torque estimates (6,) in N m: the torque each motor applies, plus the robot's reading
+        noise (a new draw per call; none on the ideal robot)."""
+        efforts = np.array([s[3] for s in self._pb(pb.getJointStates, self.arm_id, self._arm_idx)], dtype=float)
+        sd = self.robot.arm_effort_noise_sd
+        return efforts + self._effort_rng.normal(0.0, sd, 6) if sd > 0.0 else efforts
+
     def get_joints(self):
         """name -> position for the arm, gripper, pan and tilt joints."""
         names, positions, _, _ = self.joint_states()
@@ -404,15 +412,18 @@ class World:
         """(names, positions, velocities, efforts) of the arm, gripper, pan and
         tilt joints, in the order of config.JOINT_NAMES (for sensor_msgs/JointState).
         Positions are the reported ones: arm joints without their offsets, pan and
-        tilt from :meth:`reported_pan_tilt` (with a new noise draw per call)."""
+        tilt from :meth:`reported_pan_tilt` (with a new noise draw per call); the arm's
+        efforts are :meth:`arm_efforts`' estimates."""
         names = config.JOINT_NAMES
         states = list(self._pb(pb.getJointStates, self.arm_id, self._arm_idx + self._finger_idx))
         states += list(self._pb(pb.getJointStates, self.head_id, [self._pan_idx, self._tilt_idx]))
         positions = [float(s[0]) for s in states]
+        efforts = [float(s[3]) for s in states]
         if not self.robot.is_ideal:
             positions[:6] = [float(v) for v in self._encoders(positions[:6])]
             positions[-2:] = self.reported_pan_tilt()
-        return (list(names), positions, [float(s[1]) for s in states], [float(s[3]) for s in states])
+            efforts[:6] = [float(v) for v in self.arm_efforts()]
+        return (list(names), positions, [float(s[1]) for s in states], efforts)
 
     def command_arm(self, q, qd=None):
         """Set the arm motors' targets without stepping (for a node that steps
