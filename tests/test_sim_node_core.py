@@ -9,10 +9,11 @@ import pytest
 from builtin_interfaces.msg import Time
 
 from eyehand_description import config, joints
-from eyehand_sim.sim_node import (
-    ARM_JOINTS, MAX_JOINT_NAMES, CommandRejected, RateSchedule, RealTimePacer, TrajectoryReader, _next_due,
-    camera_info_msg, num, parse_gripper, parse_pan_tilt, parse_trajectory, stamp_text, step_towards,
-    trajectory_points, values_text,
+from eyehand_sim.pacing import RateSchedule, RealTimePacer, _next_due
+from eyehand_sim.sim_node import camera_info_msg, step_towards
+from eyehand_sim.trajectory import (
+    ARM_JOINTS, MAX_JOINT_NAMES, CommandRejected, TrajectoryReader, num, parse_gripper, parse_pan_tilt,
+    parse_trajectory, stamp_text, trajectory_points, values_text,
 )
 
 HOME = np.array(config.ARM_HOME)

@@ -117,6 +117,19 @@ class EyehandNode(Node):
             raise ParameterError(f'{node_name}: parameter {name} rejected: {reason}') from None
         return _coerce(kind, value)[0]
 
+    def declare_table(self, table):
+        """Declare every :class:`~eyehand_common.params.Parameter` of ``table`` in order; name -> value."""
+        values = {}
+        for p in table:
+            check = p.check
+            if p.relation is not None:
+                own, relation, before = check, p.relation, dict(values)
+                check = (lambda v, own=own, relation=relation, before=before:
+                         (own(v) if own is not None else None) or relation(v, before))
+            values[p.name] = self.declare(p.name, p.default, p.description, check=check, read_only=p.read_only,
+                                          range=p.range)
+        return values
+
     def _refusal(self, name, value):
         """Why ``value`` is refused for ``name`` ('name=value: reason'), or None."""
         kind, check = self._checks[name]

@@ -41,6 +41,7 @@ from eyehand_common.interfaces import (
 from eyehand_common.io import ModelFileError
 from eyehand_common.log import DropLog, log_at, short_text
 from eyehand_common.node import StepNode, non_negative, positive, run
+from eyehand_common.params import Parameter, defaults, step_keywords
 from eyehand_common.replay import ClockRestart, ReplayError
 
 from .controller import FoveationController, default_model_path
@@ -58,6 +59,49 @@ def _stamp_defect(header):
     if not 0 <= header.stamp.nanosec < 1_000_000_000:
         return f'header stamp nanosec {header.stamp.nanosec} outside [0, 1e9)'
     return None
+
+
+def _absolute_topic(value):
+    return None if value.startswith('/') else 'must be an absolute topic name'
+
+
+def _below_centre_region(value, values):
+    region = values['centre_region']
+    return None if value == 0 or value < region else f'must be 0 (off) or smaller than centre_region ({region:g})'
+
+
+PARAMETERS = (
+    Parameter('model_path', '', f'Foveation controller file (empty: {default_model_path()}, the one learned on the '
+                                'default robot; $EYEHAND_DATA_DIR overrides data/)'),
+    Parameter('centre_region', 0.0025, 'Centre region as a fraction of the input image area', check=positive,
+              range=(0.0, 1.0)),
+    Parameter('max_saccades', 10, 'Saccades before a goal fails', range=(1, 1000)),
+    Parameter('settle_tolerance_rad', 0.002, 'Head settled: |joint - command| below this (rad)', check=positive),
+    Parameter('settle_velocity_rad_s', 0.02, 'Head settled: |joint velocity| below this (rad/s)', check=positive),
+    Parameter('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled and delivered fresh images '
+                                        'within this time (s, stamps of the joint states and images)',
+              check=positive),
+    Parameter('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps this close form a stereo pair '
+                                                 '(s)', range=(0.0, 1.0)),
+    Parameter('goal_topic', FOVEATION_GOAL, 'Goal colour topic (std_msgs/String)', check=_absolute_topic),
+    Parameter('goal_wall_timeout_s', 60.0, 'Fail a goal that has no result after this much wall-clock time (s), '
+                                           'whatever the inputs and their clock', check=positive, step=False),
+    Parameter('clock_jump_tolerance_s', 1.0, 'Input stamps lower than the latest by more than this (s) are a clock '
+                                             'jump or a stale message', check=positive),
+    Parameter('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance this much (s) are a '
+                                            'restarted simulator: the goal in flight fails and the node carries on '
+                                            'with the new clock', check=non_negative),
+    Parameter('max_row_difference_px', ROW_TOLERANCE_PX, "Largest distance (px) of the target in the right image "
+              "from the row the controller file's learned vertical disparity predicts (without one: at least "
+              f'{UNCALIBRATED_ROW_TOLERANCE_PX:g} px around the same row)', check=positive),
+    Parameter('precise_region', PRECISE_REGION, 'Foveate on towards this smaller centre region before the result '
+              '(at most a few more saccades; it succeeds in the centre region all the same; the eye-arm model '
+              'learned on this one: train_grasp --precise-region); 0: off, stop at the centre region (the paper)',
+              range=(0.0, 1.0), relation=_below_centre_region),
+    Parameter('bag_path', '', 'Record the inputs and outputs in the order this node saw them to a new rosbag2 '
+                              '(MCAP) bag here, for an exact offline replay (empty: off)', step=False),
+)
+DEFAULTS = defaults(PARAMETERS)
 
 
 class FoveationStep:
@@ -84,10 +128,15 @@ class FoveationStep:
     outputs = (PAN_TILT_COMMANDS, FOVEATION_GAZE, FOVEATION_RESULT)
     internal_inputs = (FOVEATION_EXPIRE,)
 
-    def __init__(self, model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
-                 settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
-                 goal_topic=FOVEATION_GOAL, logger=None, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
-                 max_row_difference_px=ROW_TOLERANCE_PX, precise_region=PRECISE_REGION):
+    def __init__(self, model_path=None, centre_region=DEFAULTS['centre_region'],
+                 max_saccades=DEFAULTS['max_saccades'], settle_tolerance_rad=DEFAULTS['settle_tolerance_rad'],
+                 settle_velocity_rad_s=DEFAULTS['settle_velocity_rad_s'],
+                 settle_timeout_s=DEFAULTS['settle_timeout_s'],
+                 stereo_stamp_tolerance_s=DEFAULTS['stereo_stamp_tolerance_s'], goal_topic=DEFAULTS['goal_topic'],
+                 logger=None, clock_jump_tolerance_s=DEFAULTS['clock_jump_tolerance_s'],
+                 clock_jump_confirm_s=DEFAULTS['clock_jump_confirm_s'],
+                 max_row_difference_px=DEFAULTS['max_row_difference_px'],
+                 precise_region=DEFAULTS['precise_region']):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
         self.centre_region = float(centre_region)
         self.precise_region = float(precise_region) or None   # 0: off
@@ -337,16 +386,10 @@ class FoveationStep:
         return [(PAN_TILT_COMMANDS, Float64MultiArray(data=[float(v) for v in step.command]))]
 
 
-def replay_step(model_path=None, centre_region=0.0025, max_saccades=10, settle_tolerance_rad=0.002,
-                settle_velocity_rad_s=0.02, settle_timeout_s=10.0, stereo_stamp_tolerance_s=0.005,
-                goal_topic=FOVEATION_GOAL, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05,
-                max_row_difference_px=ROW_TOLERANCE_PX, precise_region=PRECISE_REGION):
+def replay_step(**params):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
-    the keywords are the node's parameters."""
-    step = FoveationStep(model_path, centre_region, max_saccades, settle_tolerance_rad, settle_velocity_rad_s,
-                         settle_timeout_s, stereo_stamp_tolerance_s, goal_topic,
-                         clock_jump_tolerance_s=clock_jump_tolerance_s, clock_jump_confirm_s=clock_jump_confirm_s,
-                         max_row_difference_px=max_row_difference_px, precise_region=precise_region)
+    the keywords are the node's step parameters (:data:`PARAMETERS`)."""
+    step = FoveationStep(**step_keywords(PARAMETERS, params))
     try:
         return step.load_model()
     except ModelFileError as exc:
@@ -359,53 +402,15 @@ class FoveationNode(StepNode):
     def __init__(self, **kwargs):
         super().__init__('foveation_node', **kwargs)
         try:
-            model_path = self.declare('model_path', '', f'Foveation controller file (empty: {default_model_path()}, '
-                                      'the one learned on the default robot; $EYEHAND_DATA_DIR overrides data/)') \
-                or default_model_path()
-            region = self.declare('centre_region', 0.0025, 'Centre region as a fraction of the input image area',
-                                  check=positive, range=(0.0, 1.0))
-            max_saccades = self.declare('max_saccades', 10, 'Saccades before a goal fails', range=(1, 1000))
-            settle_tolerance = self.declare('settle_tolerance_rad', 0.002,
-                                            'Head settled: |joint - command| below this (rad)', check=positive)
-            settle_velocity = self.declare('settle_velocity_rad_s', 0.02,
-                                           'Head settled: |joint velocity| below this (rad/s)', check=positive)
-            settle_timeout = self.declare('settle_timeout_s', 10.0, 'Fail the goal when the head has not settled '
-                                          'and delivered fresh images within this time (s, stamps of the joint '
-                                          'states and images)', check=positive)
-            stereo_tolerance = self.declare('stereo_stamp_tolerance_s', 0.005, 'Left and right images with stamps '
-                                            'this close form a stereo pair (s)', range=(0.0, 1.0))
-            goal_topic = self.declare('goal_topic', FOVEATION_GOAL, 'Goal colour topic (std_msgs/String)',
-                                      check=lambda v: None if v.startswith('/') else 'must be an absolute topic name')
-            wall_timeout = self.declare('goal_wall_timeout_s', 60.0, 'Fail a goal that has no result after '
-                                             'this much wall-clock time (s), whatever the inputs and their clock',
-                                             check=positive)
-            jump_tolerance = self.declare('clock_jump_tolerance_s', 1.0, 'Input stamps lower than the latest by more '
-                                          'than this (s) are a clock jump or a stale message', check=positive)
-            jump_confirm = self.declare('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance '
-                                        'this much (s) are a restarted simulator: the goal in flight fails and the '
-                                        'node carries on with the new clock', check=non_negative)
-            row_difference = self.declare('max_row_difference_px', ROW_TOLERANCE_PX,
-                                          'Largest distance (px) of the target in the right image from the row '
-                                          'the controller file\'s learned vertical disparity predicts (without '
-                                          f'one: at least {UNCALIBRATED_ROW_TOLERANCE_PX:g} px around the same '
-                                          'row)', check=positive)
-            precise = self.declare('precise_region', PRECISE_REGION, 'Foveate on towards this smaller centre '
-                                   'region before the result (at most a few more saccades; it succeeds in the '
-                                   'centre region all the same; the eye-arm model learned on this one: '
-                                   'train_grasp --precise-region); 0: off, stop at the centre region (the paper)',
-                                   range=(0.0, 1.0), check=lambda v: None if v == 0 or v < region else
-                                   f'must be 0 (off) or smaller than centre_region ({region:g})')
-            bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
-                                    'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
-            self.step = FoveationStep(model_path, region, max_saccades, settle_tolerance, settle_velocity,
-                                      settle_timeout, stereo_tolerance, goal_topic, logger=self.get_logger(),
-                                      clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm,
-                                      max_row_difference_px=row_difference, precise_region=precise)
+            values = self.declare_table(PARAMETERS)
+            self.step = FoveationStep(**{p.name: values[p.name] for p in PARAMETERS if p.step},
+                                      logger=self.get_logger())
+            bag_path = values['bag_path']
             try:
                 self.step.load_model()
             except ModelFileError as exc:
                 raise ModelFileError(f'foveation_node: cannot load the foveation controller: {exc}') from None
-            self.attach(self.step, bag_path, wall_timeout, lambda: self.step.goal_id if self.step.active else None,
+            self.attach(self.step, bag_path, values['goal_wall_timeout_s'], lambda: self.step.goal_id if self.step.active else None,
                         FOVEATION_EXPIRE)
         except Exception:
             self.destroy_node()

@@ -51,6 +51,7 @@ from eyehand_common.interfaces import (
 from eyehand_common.io import ModelFileError
 from eyehand_common.log import DropLog, log_at, short_text
 from eyehand_common.node import StepNode, non_negative, positive, run
+from eyehand_common.params import Parameter, defaults, step_keywords
 from eyehand_common.replay import ClockRestart
 from eyehand_description import config, joints
 from eyehand_foveation.salience import ColourGate
@@ -127,6 +128,36 @@ def joint_trajectory(postures, start, header, max_velocity=config.ARM_MAX_VELOCI
     return JointTrajectory(header=header, joint_names=list(config.ARM_JOINTS), points=points)
 
 
+def _known_colour(value):
+    colours = ColourGate().colours
+    return None if value.strip() in colours else f'unknown colour {value!r}; known colours: {", ".join(colours)}'
+
+
+PARAMETERS = (
+    Parameter('model_path', '', f'Eye-arm model file (empty: {default_model_path()}; $EYEHAND_DATA_DIR overrides '
+                                'the folder)'),
+    Parameter('target_colour', 'red', 'Goal colour of the brick: foveation results for it are grasped, and it '
+                                      'chooses the colour gate of the shape features', check=_known_colour),
+    Parameter('gripper_close_s', 2.0, 'Longest wait for the closing fingers to stop before the lift (s)',
+              check=positive),
+    Parameter('image_timeout_s', 2.0, 'Fail when no left image comes within this time after the foveation result '
+                                      '(s, joint-state clock)', check=positive),
+    Parameter('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within this time (s, '
+                                        'joint-state clock)', check=positive),
+    Parameter('attempt_wall_timeout_s', 120.0, 'Fail a grasp attempt that has no result after this much '
+                                               'wall-clock time (s), whatever the inputs and their clock',
+              check=positive, step=False),
+    Parameter('clock_jump_tolerance_s', 1.0, 'Joint states stamped lower than the latest by more than this (s) are '
+                                             'a clock jump or a stale message', check=positive),
+    Parameter('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance this much (s) are a '
+                                            'restarted simulator: the attempt in flight fails and the node '
+                                            'carries on with the new clock', check=non_negative),
+    Parameter('bag_path', '', 'Record the inputs and outputs in the order this node saw them to a new rosbag2 '
+                              '(MCAP) bag here, for an exact offline replay (empty: off)', step=False),
+)
+DEFAULTS = defaults(PARAMETERS)
+
+
 class GraspSequence:
     """The grasp node's work as a core step (see :mod:`eyehand_common.replay`).
 
@@ -154,12 +185,14 @@ class GraspSequence:
     types = {GRASP_EXPIRE: String}
     outputs = (ARM_TRAJECTORY, GRIPPER_COMMANDS, GRASP_PLAN, GRASP_RESULT)
 
-    def __init__(self, model_path=None, target_colour='red', gripper_close_s=2.0,
-                 image_timeout_s=2.0, motion_timeout_s=30.0, held_min_opening=HELD_MIN_OPENING,
+    def __init__(self, model_path=None, target_colour=DEFAULTS['target_colour'],
+                 gripper_close_s=DEFAULTS['gripper_close_s'], image_timeout_s=DEFAULTS['image_timeout_s'],
+                 motion_timeout_s=DEFAULTS['motion_timeout_s'], held_min_opening=HELD_MIN_OPENING,
                  max_velocity=config.ARM_MAX_VELOCITY, logger=None,
-                 clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
+                 clock_jump_tolerance_s=DEFAULTS['clock_jump_tolerance_s'],
+                 clock_jump_confirm_s=DEFAULTS['clock_jump_confirm_s']):
         self.model_path = os.fspath(model_path) if model_path else os.fspath(default_model_path())
-        self.target_colour = target_colour
+        self.target_colour = target_colour.strip()
         self.gripper_close_s = float(gripper_close_s)
         self.image_timeout_s = float(image_timeout_s)
         self.motion_timeout_s = float(motion_timeout_s)
@@ -478,17 +511,10 @@ class GraspSequence:
         return []
 
 
-def replay_step(model_path=None, target_colour='red', gripper_close_s=2.0, image_timeout_s=2.0,
-                motion_timeout_s=30.0, clock_jump_tolerance_s=1.0, clock_jump_confirm_s=0.05):
-    """The grasp node's core step, for ``eyehand_replay --step eyehand_grasp.grasp_node:replay_step``."""
-    return GraspSequence(model_path, target_colour, gripper_close_s, image_timeout_s, motion_timeout_s,
-                         clock_jump_tolerance_s=clock_jump_tolerance_s,
-                         clock_jump_confirm_s=clock_jump_confirm_s)
-
-
-def _known_colour(value):
-    colours = ColourGate().colours
-    return None if value.strip() in colours else f'unknown colour {value!r}; known colours: {", ".join(colours)}'
+def replay_step(**params):
+    """The grasp node's core step, for ``eyehand_replay --step grasp``; the keywords are the node's step
+    parameters (:data:`PARAMETERS`)."""
+    return GraspSequence(**step_keywords(PARAMETERS, params))
 
 
 class GraspNode(StepNode):
@@ -497,35 +523,15 @@ class GraspNode(StepNode):
     def __init__(self, **kwargs):
         super().__init__('grasp_node', **kwargs)
         try:
-            model_path = self.declare('model_path', '', f'Eye-arm model file (empty: {default_model_path()}; '
-                                                        f'$EYEHAND_DATA_DIR overrides the folder)')
-            colour = self.declare('target_colour', 'red', 'Goal colour of the brick: foveation results for it '
-                                  'are grasped, and it chooses the colour gate of the shape features',
-                                  check=_known_colour)
-            close_s = self.declare('gripper_close_s', 2.0, 'Longest wait for the closing fingers to stop before '
-                                   'the lift (s)', check=positive)
-            image_s = self.declare('image_timeout_s', 2.0, 'Fail when no left image comes within this time after '
-                                   'the foveation result (s, joint-state clock)', check=positive)
-            motion_s = self.declare('motion_timeout_s', 30.0, 'Fail when the arm controller reports nothing within '
-                                    'this time (s, joint-state clock)', check=positive)
-            wall_timeout = self.declare('attempt_wall_timeout_s', 120.0, 'Fail a grasp attempt that has no '
-                                             'result after this much wall-clock time (s), whatever the inputs and '
-                                             'their clock', check=positive)
-            jump_tolerance = self.declare('clock_jump_tolerance_s', 1.0, 'Joint states stamped lower than the latest '
-                                          'by more than this (s) are a clock jump or a stale message', check=positive)
-            jump_confirm = self.declare('clock_jump_confirm_s', 0.05, 'Joint states on a lower clock that advance '
-                                        'this much (s) are a restarted simulator: the attempt in flight fails and '
-                                        'the node carries on with the new clock', check=non_negative)
-            bag_path = self.declare('bag_path', '', 'Record the inputs and outputs in the order this node saw them '
-                                    'to a new rosbag2 (MCAP) bag here, for an exact offline replay (empty: off)')
-            self.step = GraspSequence(model_path or None, colour.strip(), close_s, image_s, motion_s,
-                                      logger=self.get_logger(),
-                                      clock_jump_tolerance_s=jump_tolerance, clock_jump_confirm_s=jump_confirm)
+            values = self.declare_table(PARAMETERS)
+            self.step = GraspSequence(**{p.name: values[p.name] for p in PARAMETERS if p.step},
+                                      logger=self.get_logger())
+            bag_path, colour = values['bag_path'], self.step.target_colour
             try:
                 self.step._model()
             except ModelFileError as exc:
                 raise ModelFileError(f'grasp_node: {exc}') from None
-            self.attach(self.step, bag_path, wall_timeout,
+            self.attach(self.step, bag_path, values['attempt_wall_timeout_s'],
                         lambda: None if self.step.attempt is None else self.step.attempts, GRASP_EXPIRE)
         except Exception:
             self.destroy_node()

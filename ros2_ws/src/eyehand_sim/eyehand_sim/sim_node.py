@@ -87,11 +87,12 @@ Per topic at most LOG_BURST lines at once and LOG_RATE_HZ lines per second
 after that; the next line logged says how many were not. An exception that
 no check foresaw is caught the same way: nothing a peer sends ends the node.
 
-The robot: ``robot_seed`` 'ideal' (the default for now) simulates the
-nominal robot exactly; a non-negative integer draws a true robot that
-differs from it (eyehand_sim.true_robot: miscalibrated cameras, per-scene
-lighting and image noise, pan/tilt backlash and motor error, noisy head
-joint states, arm joint offsets), logged once at start-up. The images come
+The robot: ``robot_seed`` (default config.DEFAULT_ROBOT_SEED, robot 0) draws
+a true robot that differs from the nominal one (eyehand_sim.true_robot:
+miscalibrated cameras with lens distortion, per-scene lighting and image
+noise, pan/tilt backlash and motor error, noisy head joint states, arm joint
+offsets, link lengths and repeatability), logged once at start-up; 'ideal'
+simulates the nominal robot exactly. The images come
 from the true cameras; camera_info stays the NOMINAL calibration (what a
 robot's owner would have); a pan/tilt command sets the physical target
 (World.command_pan_tilt) that the physical joints move to at
@@ -116,16 +117,13 @@ FASTDDS_BUILTIN_TRANSPORTS, DEFAULT_FASTRTPS_PROFILES.xml in the working
 directory) is kept; the start-up log says which applies.
 """
 import array
-import dataclasses
 import functools
 import gc
 import math
 import os
-import struct
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from eyehand_common.images import to_image_msg
 from eyehand_common.interfaces import (
     ARM_STATUS, ARM_TRAJECTORY, CAMERA_INFO, CLOCK, GRIPPER_COMMANDS, IMAGE, JOINT_STATES, PAN_TILT_COMMANDS,
@@ -141,302 +139,28 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Header
 
-from eyehand_description import config, joints
-from . import robot_model
+from eyehand_description import config
+from .pacing import RateSchedule, RealTimePacer, _period
 from .renderer import RenderError, RenderProcess
+from .trajectory import (
+    MAX_TRAJECTORY_POINTS, CommandRejected, PendingTrajectory, TrajectoryReader, _fmt_deg, num, parse_gripper,
+    parse_pan_tilt, parse_trajectory, stamp_text,
+)
 from .true_robot import TrueRobot
 from eyehand_description.urdf_model import OPTICAL_FRAMES
 
 ARM_JOINTS = config.ARM_JOINTS
 JOINT_STATE_NAMES = config.JOINT_NAMES
 EYES = ('left', 'right')
-FINGER_LIMITS = config.FINGER_TRAVEL
-MIN_SEGMENT_S = 0.1          # shortest auto-timed segment, as World.move_arm
-START_TOLERANCE = 1e-3       # rad: a t = 0 first point this close to the posture is the start itself
 GC_PAUSE_LOG_S = 0.005       # a garbage collection this long is logged
 STALL_LOG_S = 0.03           # a physics timer that comes this much after its last run is logged
 MAX_BURST_S = 0.02           # wall s of catch-up steps in one timer callback: commands are handled in between
 BODIES_PER_SLICE = 8         # of a scene built between physics steps: about 3 ms of createMultiBody
-MAX_BACKLOG_S = 0.25         # wall s of due steps kept; an older backlog is dropped, not burst through
-# Longest trajectory: rclpy takes about 9 ms to turn a 1,000-point message into Python objects on the
-# spin thread (0.87 s for 100,000), so a longer one is rejected from its serialised length alone.
-MAX_TRAJECTORY_POINTS = 1000
-MAX_JOINT_NAMES = 64         # a trajectory with more names is rejected before they are read
 CHECK_SLICE_S = 0.002        # wall s of trajectory reading per physics timer callback
 MAX_SCENE_OBJECTS = 200      # largest num_objects of a scene request (as the num_objects parameter)
 LOG_BURST = 10               # log lines per topic at once; then LOG_RATE_HZ, the rest counted
 LOG_RATE_HZ = 1.0
 MAX_LOG_CHARS = 400          # characters of one log line
-
-
-# ---------------------------------------------------------------- pure parts
-class CommandRejected(ValueError):
-    """A command the node does not execute; the message is the one logged reason."""
-
-
-def num(value, spec='.4f'):
-    """A number in ``spec`` (None: repr), or in 4 significant digits when that is long (1e308 in .4f has 309 digits)."""
-    text = repr(float(value)) if spec is None else format(float(value), spec)
-    return text if len(text) <= 12 else format(float(value), '.4g')
-
-
-def values_text(values, first=6):
-    """At most ``first`` values of a sequence, short, and how many there are: '[0.1, nan, ... (1000 values)]'."""
-    n = len(values)
-    items = [num(v, 'g') for v in list(values[:first])]
-    return '[' + ', '.join(items) + (f', ... ({n} values)]' if n > first else ']')
-
-
-def names_text(names, first=6):
-    names = [short_text(n, 40) for n in list(names)[:first + 1]]
-    return ', '.join(names[:first]) + (', ...' if len(names) > first else '')
-
-
-# ---------------------------------------------------------------- pure parts
-@dataclasses.dataclass(frozen=True)
-class JointPath:
-    """Waypoints of the arm, joined by linear, simultaneous joint changes.
-
-    ``times`` (n,) seconds from the start, ``times[0] == 0``; ``postures``
-    (n, 6) rad, ``postures[0]`` the posture the path starts from.
-    """
-
-    times: np.ndarray
-    postures: np.ndarray
-
-    @property
-    def duration(self):
-        return float(self.times[-1])
-
-    @property
-    def goal(self):
-        return self.postures[-1]
-
-    def sample(self, t):
-        """(posture (6,), joint velocity (6,)) at ``t`` s; held at the ends."""
-        if t <= 0.0:
-            return self.postures[0].copy(), np.zeros(6)
-        if t >= self.duration:
-            return self.goal.copy(), np.zeros(6)
-        k = int(np.searchsorted(self.times, t, side='right')) - 1
-        t0, t1 = self.times[k], self.times[k + 1]
-        q0, q1 = self.postures[k], self.postures[k + 1]
-        velocity = (q1 - q0) / (t1 - t0)
-        return q0 + (t - t0) * velocity, velocity
-
-    def segments(self):
-        return list(zip(self.postures[:-1], self.postures[1:]))
-
-
-def _fmt_deg(rad):
-    return f'{math.degrees(rad):.2f} deg'
-
-
-def parse_trajectory(joint_names, points, start, max_velocity=config.ARM_MAX_VELOCITY,
-                     limits=joints.JOINT_LIMITS):
-    """The :class:`JointPath` of a trajectory from ``start``, or CommandRejected.
-
-    ``joint_names``: the trajectory's names (the six arm joints in any
-    order); ``points``: [(positions, time_from_start_s)]; ``start`` (6,):
-    the current arm posture. All times zero: each segment lasts its largest
-    joint change over ``max_velocity`` (at least 0.1 s). Otherwise times
-    must increase strictly; a first point at t = 0 is allowed only when it
-    is the start posture.
-    """
-    names = [str(n) for n in joint_names]
-    unknown = [n for n in names if n not in ARM_JOINTS]
-    if unknown:
-        raise CommandRejected(f'unknown joint name(s) {names_text(unknown)}; the arm joints are {", ".join(ARM_JOINTS)}')
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise CommandRejected(f'joint name(s) given twice: {names_text(repeated)}')
-    missing = [n for n in ARM_JOINTS if n not in names]
-    if missing:
-        raise CommandRejected(f'missing joint name(s) {", ".join(missing)}: a trajectory moves all six arm joints')
-    if len(points) == 0:
-        raise CommandRejected('the trajectory has no points')
-    order = [names.index(n) for n in ARM_JOINTS]
-    # physics may leave a joint a hair past its limit; the path starts at the limit
-    start = np.clip(np.asarray(start, dtype=float).reshape(6), limits[:, 0], limits[:, 1])
-    # whole arrays, not a loop per point; the first defect of the lowest point is the reason
-    sizes = np.fromiter((len(p) for p, _ in points), dtype=np.int64, count=len(points))
-    wrong_size = np.flatnonzero(sizes != len(names))
-    n = int(wrong_size[0]) if wrong_size.size else len(points)
-    postures = np.array([np.asarray(p, dtype=float) for p, _ in points[:n]], dtype=float).reshape(n, len(names))
-    times = np.array([float(t) for _, t in points[:n]], dtype=float)
-    defects = []   # (point, check order, reason)
-    bad = np.flatnonzero(~np.all(np.isfinite(postures), axis=1))
-    if bad.size:
-        i = int(bad[0])
-        defects.append((i, 1, f'point {i} has a non-finite position ({values_text(postures[i])})'))
-    bad = np.flatnonzero(~np.isfinite(times) | (times < 0.0))
-    if bad.size:
-        i = int(bad[0])
-        defects.append((i, 2, f'point {i} has time_from_start {num(times[i], None)} s; it must be finite and >= 0'))
-    postures = postures[:, order]
-    with np.errstate(invalid='ignore'):
-        outside = (postures < limits[:, 0]) | (postures > limits[:, 1])
-    rows = np.flatnonzero(np.any(outside, axis=1))
-    if rows.size:
-        i = int(rows[0])
-        j = int(np.flatnonzero(outside[i])[0])
-        defects.append((i, 3, f'point {i}: {ARM_JOINTS[j]} = {num(postures[i, j])} rad outside its limits '
-                              f'[{limits[j, 0]:.4f}, {limits[j, 1]:.4f}]'))
-    if n < len(points):
-        defects.append((n, 0, f'point {n} has {int(sizes[n])} positions for {len(names)} joint names'))
-    if defects:
-        raise CommandRejected(min(defects)[2])
-    if np.all(times == 0.0):
-        previous, t, timed = start, 0.0, []
-        for q in postures:
-            t += max(MIN_SEGMENT_S, float(np.max(np.abs(q - previous))) / max_velocity)
-            timed.append(t)
-            previous = q
-        times = np.array(timed)
-    elif times[0] == 0.0:
-        gap = float(np.max(np.abs(postures[0] - start)))
-        if gap > START_TOLERANCE:
-            raise CommandRejected(f'point 0 has time_from_start 0 s but is {_fmt_deg(gap)} away from the current '
-                                  f'posture; give it a time_from_start > 0')
-        times, postures = times[1:], postures[1:]
-        if times.size == 0:
-            return JointPath(np.zeros(1), start[None, :].copy())
-    steps = np.diff(times)
-    if np.any(steps <= 0.0):
-        i = int(np.flatnonzero(steps <= 0.0)[0]) + 1
-        raise CommandRejected(f'time_from_start must increase: point {i} at {num(times[i], "g")} s '
-                              f'after point {i - 1} at {num(times[i - 1], "g")} s')
-    return JointPath(np.concatenate([[0.0], times]), np.vstack([start[None, :], postures]))
-
-
-def trajectory_points(msg):
-    """[(positions, time_from_start_s)] of a trajectory_msgs/JointTrajectory."""
-    return [(p.positions, p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec) for p in msg.points]
-
-
-class TrajectoryReader:
-    """A serialised trajectory_msgs/JointTrajectory (CDR bytes) read in slices.
-
-    rclpy takes about 13 ms to turn a 1,000-point trajectory into Python
-    objects in one call on the spin thread (0.87 s for 100,000 points); this
-    reads the header at once (``stamp``, ``joint_names``, ``count`` of
-    points), so an oversized trajectory is refused from its length alone,
-    and then ``read(deadline_s)`` takes the points' positions and
-    time_from_start until the deadline (velocities, accelerations and
-    efforts are skipped, as the node ignores them). ``points`` are
-    [(positions, time_from_start_s)] as :func:`parse_trajectory` takes
-    them. CommandRejected when the bytes are not such a message.
-    """
-
-    def __init__(self, data):
-        self.data = memoryview(data)
-        if len(self.data) < 12 or self.data[0] != 0 or self.data[1] not in (0, 1):
-            raise CommandRejected(f'malformed message ({len(self.data)} bytes, not a CDR JointTrajectory)')
-        self.e = '<' if self.data[1] == 1 else '>'
-        self.body = self.data[4:]
-        self.pos = 8
-        sec, nanosec = struct.unpack_from(self.e + 'iI', self.body, 0)
-        self.stamp = Time(sec=sec, nanosec=nanosec)
-        self._string()                     # header.frame_id
-        names = self._uint32()
-        if names > MAX_JOINT_NAMES:
-            raise CommandRejected(f'{names} joint names, more than {MAX_JOINT_NAMES}; the arm joints are '
-                                  f'{", ".join(ARM_JOINTS)}')
-        self.joint_names = [self._string() for _ in range(names)]
-        self.count = self._uint32()
-        self.points = []
-
-    def _need(self, size, what):
-        if size < 0 or self.pos + size > len(self.body):
-            raise CommandRejected(f'malformed message: {what} of {size} bytes at byte {self.pos + 4} '
-                                  f'of {len(self.data)}')
-
-    def _uint32(self):
-        self.pos = (self.pos + 3) & ~3
-        self._need(4, 'a length')
-        value = struct.unpack_from(self.e + 'I', self.body, self.pos)[0]
-        self.pos += 4
-        return value
-
-    def _string(self):
-        length = self._uint32()
-        self._need(length, 'a string')
-        text = bytes(self.body[self.pos:self.pos + length]).rstrip(b'\0').decode('utf-8', 'replace')
-        self.pos += length
-        return text
-
-    def _doubles(self, keep):
-        n = self._uint32()
-        if n == 0:
-            return np.zeros(0)
-        self.pos = (self.pos + 7) & ~7
-        self._need(8 * n, f'{n} doubles')
-        values = np.frombuffer(self.body, dtype=self.e + 'f8', count=n, offset=self.pos) if keep else None
-        self.pos += 8 * n
-        return values
-
-    @property
-    def done(self):
-        return len(self.points) == self.count
-
-    def read(self, deadline_s=None):
-        """Read points until ``deadline_s`` (perf_counter s; None: all); returns ``done``."""
-        while len(self.points) < self.count:
-            positions = self._doubles(True)
-            for _ in range(3):             # velocities, accelerations, effort
-                self._doubles(False)
-            self.pos = (self.pos + 3) & ~3
-            self._need(8, 'a time_from_start')
-            sec, nanosec = struct.unpack_from(self.e + 'iI', self.body, self.pos)
-            self.pos += 8
-            self.points.append((positions, sec + 1e-9 * nanosec))
-            if deadline_s is not None and len(self.points) % 50 == 0 and time.perf_counter() >= deadline_s:
-                break
-        return self.done
-
-
-def stamp_text(stamp):
-    """A builtin_interfaces/Time as ``<sec>.<nanosec, 9 digits>`` (how logs name a trajectory)."""
-    return f'{stamp.sec}.{stamp.nanosec:09d}'
-
-
-def parse_pan_tilt(data):
-    """(pan, tilt, warning or None), clamped to the unit's limits; CommandRejected on a wrong length or NaN."""
-    data = np.asarray(data, dtype=float).reshape(-1)
-    if data.size != 2:
-        raise CommandRejected(f'pan/tilt command has {data.size} values, expected 2 ([pan, tilt] in rad); ignored')
-    if not np.all(np.isfinite(data)):
-        raise CommandRejected(f'pan/tilt command {values_text(data)} is not finite; ignored')
-    pan = float(np.clip(data[0], *config.PAN_LIMITS))
-    tilt = float(np.clip(data[1], *config.TILT_LIMITS))
-    warning = None
-    if (pan, tilt) != (float(data[0]), float(data[1])):
-        warning = (f'pan/tilt command ({num(data[0])}, {num(data[1])}) rad clamped to ({pan:.4f}, {tilt:.4f}): '
-                   f'pan limits [{config.PAN_LIMITS[0]:.4f}, {config.PAN_LIMITS[1]:.4f}], '
-                   f'tilt limits [{config.TILT_LIMITS[0]:.4f}, {config.TILT_LIMITS[1]:.4f}]')
-    return pan, tilt, warning
-
-
-def parse_gripper(data):
-    """(finger_left, finger_right targets in m, warning or None) of a gripper command.
-
-    One value: the opening between the pads (0 closes); two: the finger
-    joint positions. CommandRejected on another length or NaN.
-    """
-    data = np.asarray(data, dtype=float).reshape(-1)
-    if data.size not in (1, 2):
-        raise CommandRejected(f'gripper command has {data.size} values, expected 1 ([opening] in m) '
-                              f'or 2 ([finger_left, finger_right] in m); ignored')
-    if not np.all(np.isfinite(data)):
-        raise CommandRejected(f'gripper command {values_text(data)} is not finite; ignored')
-    targets = np.repeat(data / 2.0, 2) if data.size == 1 else data
-    clamped = np.clip(targets, *FINGER_LIMITS)
-    warning = None
-    if not np.array_equal(clamped, targets):
-        lo, hi = FINGER_LIMITS
-        warning = (f'gripper command {values_text(data)} clamped to finger positions {values_text(clamped)} m '
-                   f'(each finger {lo:g} .. {hi:g} m, opening {2 * lo:g} .. {2 * hi:g} m)')
-    return float(clamped[0]), float(clamped[1]), warning
 
 
 def step_towards(current, target, max_step):
@@ -452,85 +176,6 @@ def camera_info_msg(head, eye, frame_id):
                       distortion_model=info['distortion_model'], d=[float(v) for v in info['d']],
                       k=np.asarray(info['k'], dtype=float), r=np.asarray(info['r'], dtype=float),
                       p=np.asarray(info['p'], dtype=float))
-
-
-def _next_due(due, now, period):
-    """The next multiple of ``period`` after ``now`` on the grid through ``due`` (no bursts after a stall).
-
-    ``now`` may be a hair before ``due`` (is_due's 1e-9 s tolerance): without the max the grid point was
-    ``due`` itself, published again at the next step; where the steps' and the grid's rounding errors have
-    that sign (sim time 175 to 290 s at 240 steps/s) the default 50 Hz /joint_states came at 60 Hz."""
-    return due + period * (max(0, math.floor((now - due) / period + 1e-9)) + 1)
-
-
-def _period(rate_hz):
-    return 1.0 / rate_hz if rate_hz > 0 else math.inf
-
-
-class RateSchedule:
-    """Publication times every 1 / rate_hz s of sim time on a fixed grid; the rate may change between calls.
-
-    ``rate_hz`` 0 never publishes. A new rate applies from the last
-    publication on (or from ``now`` if there was none), so a slower rate
-    does not wait for the old grid and 0 -> 2 Hz starts at once.
-    """
-
-    def __init__(self, rate_hz, first_due):
-        self.rate_hz = rate_hz
-        self.due = first_due
-        self.last = None
-
-    def is_due(self, now, rate_hz):
-        """True (and the next time scheduled) when a publication is due at sim time ``now``."""
-        if rate_hz != self.rate_hz:
-            self.rate_hz = rate_hz
-            self.due = (self.last if self.last is not None else now) + _period(rate_hz)
-        if now + 1e-9 < self.due:
-            return False
-        self.last = now
-        self.due = _next_due(self.due, now, _period(self.rate_hz))
-        return True
-
-
-class RealTimePacer:
-    """Physics steps due at a wall time, at ``steps_per_s`` steps per wall second.
-
-    ``due(now_s)`` says how many steps are owed since the start; steps owed
-    beyond ``max_backlog_s`` of wall time are forgiven (``dropped`` counts
-    them) so that a long stall slows sim time down instead of being burst
-    through afterwards.
-    """
-
-    def __init__(self, steps_per_s, now_s, max_backlog_s=MAX_BACKLOG_S):
-        self.steps_per_s = float(steps_per_s)
-        self.origin_s = float(now_s)
-        self.max_backlog = max(1, int(math.ceil(self.steps_per_s * max_backlog_s)))
-        self.steps = 0            # steps done since origin_s
-        self.dropped = 0
-
-    def due(self, now_s):
-        owed = int((now_s - self.origin_s) * self.steps_per_s + 1e-6) - self.steps
-        if owed > self.max_backlog:
-            self.dropped += owed - self.max_backlog
-            self.origin_s += (owed - self.max_backlog) / self.steps_per_s
-            owed = self.max_backlog
-        return max(owed, 0)
-
-    def done(self, n=1):
-        self.steps += n
-
-
-@dataclasses.dataclass
-class PendingTrajectory:
-    """A trajectory being read (TrajectoryReader) and parsed in slices."""
-
-    reader: TrajectoryReader
-    path: JointPath = None
-    start: np.ndarray = None   # the arm posture the path was parsed from
-
-    @property
-    def stamp(self):
-        return self.reader.stamp
 
 
 # ------------------------------------------------------------------ node
