@@ -138,7 +138,8 @@ def main(argv=None):
     from tqdm import tqdm
 
     from eyehand_common.node import StopRequest
-    from eyehand_experiments.combined import GraphError, GraphProcesses, TrialDriver, brick_poses, write_json
+    from eyehand_experiments.combined import TrialDriver, brick_poses, write_json
+    from eyehand_experiments.graph_processes import GraphError, GraphProcesses
 
     log_dir = Path(args.log_dir or ROOT / 'runs' / datetime.datetime.now().strftime('soak-%Y%m%d-%H%M%S'))
     graph = GraphProcesses(log_dir, args.foveation_model, args.grasp_model,

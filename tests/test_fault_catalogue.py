@@ -184,7 +184,7 @@ class Catalogue:
             return f.read().decode('utf-8', 'replace').splitlines()
 
     def restart_dead(self):
-        from eyehand_experiments.combined import NODES
+        from eyehand_experiments.graph_processes import NODES
         restarted = []
         for name in NODES:
             p = self.graph.procs[name]
@@ -299,7 +299,7 @@ class Catalogue:
         return failures, notes, rate, gap, own, max(stolen.values(), default=0.0) / (t1 - t0)
 
     def attempt(self, name):
-        from eyehand_experiments.combined import NODES
+        from eyehand_experiments.graph_processes import NODES
         case = CASES[name]
         failures = []
         notes = self.prepare()
@@ -391,7 +391,8 @@ def summary_table(results):
 
 @pytest.fixture(scope='module')
 def catalogue(ros, models, tmp_path_factory, request):
-    from eyehand_experiments.combined import GraphProcesses, TrialDriver, brick_poses
+    from eyehand_experiments.combined import TrialDriver, brick_poses
+    from eyehand_experiments.graph_processes import GraphProcesses
 
     log_dir = tmp_path_factory.mktemp('fault_catalogue')
     fov_path, grasp_path = models

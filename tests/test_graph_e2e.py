@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import VENV_BIN
-from eyehand_experiments.combined import NODES, GraphProcesses
+from eyehand_experiments.graph_processes import NODES, GraphProcesses
 from helpers import drive_graph
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(600)]   # may build the session's models

@@ -14,7 +14,7 @@ from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from conftest import VENV_BIN
-from eyehand_experiments.combined import NODES, GraphProcesses
+from eyehand_experiments.graph_processes import NODES, GraphProcesses
 from helpers import wait_for
 
 pytestmark = [pytest.mark.processes]

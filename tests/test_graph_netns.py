@@ -12,7 +12,7 @@ import pytest
 
 import netns
 from conftest import VENV_BIN
-from eyehand_experiments.combined import NODES, GraphProcesses
+from eyehand_experiments.graph_processes import NODES, GraphProcesses
 from eyehand_description import config
 from helpers import drive_graph
 

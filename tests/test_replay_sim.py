@@ -15,7 +15,7 @@ from eyehand_common.interfaces import (
 from eyehand_common.replay import compare_messages, main as replay_main, replay
 from eyehand_foveation.controller import FoveationController
 from eyehand_foveation.node import replay_step as foveation_step
-from eyehand_experiments.combined import NODES, GraphProcesses
+from eyehand_experiments.graph_processes import NODES, GraphProcesses
 from helpers import drive_graph
 from eyehand_grasp.grasp_node import replay_step as grasp_step
 from test_foveation_node import model_path  # noqa: F401  (the small foveation controller, trained in seconds)

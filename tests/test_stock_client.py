@@ -16,7 +16,8 @@ import tempfile
 import pytest
 
 from conftest import ROOT, VENV_BIN
-from eyehand_experiments.combined import NODES, GraphProcesses, TrialDriver
+from eyehand_experiments.combined import TrialDriver
+from eyehand_experiments.graph_processes import NODES, GraphProcesses
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes, pytest.mark.timeout(420)]
 
