@@ -267,3 +267,24 @@ def test_a_sweep_file_is_read_run_by_run(tmp_path):
     (tmp_path / 'sweep.json').write_text(json.dumps(dict(sweep, runs=[run, {'what': 1}])))
     with pytest.raises(Exception, match='run 1 of the sweep'):
         find_inputs([tmp_path])
+
+
+def test_the_readme_table_has_a_row_per_robot_and_what_each_option_is_worth(tmp_path):
+    """Each measure gets one row per robot (its newest run under the defaults); a robot with more than one
+    eye-arm run gets the comparison table, each run named by the options it changed."""
+    other = grasp_json(x=4.1, end='2026-12-23T00:00:00Z')
+    other['robot_seed'] = '9'
+    other['provenance']['argv'] = ['eval_grasp', '--models', 'abstract_rnn', 'lut', '--robot-seed', '9']
+    changed = grasp_json(x=7.7, end='2026-12-24T00:00:00Z',
+                         argv=['--models', 'abstract_rnn', 'lut', '--robot-seed', '3', '--gripper-opening-mm', '60'])
+    write(tmp_path, 'a.json', grasp_json(end='2026-12-22T00:00:00Z'))
+    write(tmp_path, 'b.json', other)
+    write(tmp_path, 'c.json', changed)
+    runs, _ = results.read_runs([tmp_path])
+    text = results.readme_table(runs)
+    assert readme_row(text, 'eye-arm model, x error on the table, mm (eval_grasp), robot 3')[1].startswith('2.56')
+    assert readme_row(text, 'eye-arm model, x error on the table, mm (eval_grasp), robot 9')[1].startswith('4.10')
+    rows = [r for r in rows_of(text) if r[0].startswith('robot 3: ')]
+    assert [r[0] for r in rows] == ['robot 3: the defaults', 'robot 3: --gripper-opening-mm 60']
+    assert rows[1][1].startswith('7.70 / ')
+    assert not any(r[0].startswith('robot 9: ') for r in rows_of(text))   # one run: nothing to compare

@@ -357,25 +357,89 @@ def _newest(runs):
     return unknown[0] if unknown else None
 
 
+def _robot(run):
+    return str(run.data.get('robot_seed', 'unknown'))
+
+
+def _per_robot(runs):
+    """The run to show for each robot (:func:`_newest` of its runs), in the order of the robots' newest runs;
+    [None] when there is none."""
+    robots = {}
+    for r in runs:
+        robots.setdefault(_robot(r), []).append(r)
+    shown = [run for run in (_newest(rs) for rs in robots.values()) if run is not None]
+    return sorted(shown, key=lambda r: r.end) or [None]
+
+
+def _label(name, run, several):
+    return f'{name}, robot {_robot(run)}' if several and run is not None else name
+
+
 def readme_rows(runs):
-    """The README's rows: [measure, result, paper, command, version and date]."""
+    """The README's rows: [measure, result, paper, command, version and date], per measure one row for each
+    robot with a run under the defaults (its newest)."""
     fov = {region: [r for r in runs if r.kind == 'foveation' and r.path_kind == 'rendered'
                     and math.isclose(r.region, region, rel_tol=1e-6)] for region in PAPER_FOVEATION}
     rows = []
     for region, paper in PAPER_FOVEATION.items():
-        run = _newest(fov[region])
-        name = f'foveation, {100 * region:g}% centre region (rendered, eval_foveation)'
-        rows.append(_row(name, run, foveation_value(run) if run else None, paper, MAKE[f'foveation_{region:g}']))
-    grasp = _newest([r for r in runs if r.kind == 'eye_arm'
-                     and ('abstract_rnn' in r.models)])
+        shown = _per_robot(fov[region])
+        for run in shown:
+            name = _label(f'foveation, {100 * region:g}% centre region (rendered, eval_foveation)', run, True)
+            rows.append(_row(name, run, foveation_value(run) if run else None, paper,
+                             MAKE[f'foveation_{region:g}']))
+    grasps = _per_robot([r for r in runs if r.kind == 'eye_arm' and ('abstract_rnn' in r.models)])
     for key, name, unit, rnn, lut in GRASP_MEASURES:
-        label = f'eye-arm model, {name} (eval_grasp)'
-        rows.append(_row(label, grasp, grasp_value(grasp, key, unit) if grasp else None, grasp_paper(rnn, lut, unit),
-                         MAKE['eye_arm']))
-    combined = _newest([r for r in runs if r.kind == 'combined'])
-    rows.append(_row('combined: grasped, lifted 5 cm and held 1 s (eval_combined)', combined,
-                     combined_value(combined) if combined else None, PAPER_COMBINED, MAKE['combined']))
+        for grasp in grasps:
+            label = _label(f'eye-arm model, {name} (eval_grasp)', grasp, True)
+            rows.append(_row(label, grasp, grasp_value(grasp, key, unit) if grasp else None,
+                             grasp_paper(rnn, lut, unit), MAKE['eye_arm']))
+    for combined in _per_robot([r for r in runs if r.kind == 'combined']):
+        rows.append(_row(_label('combined: grasped, lifted 5 cm and held 1 s (eval_combined)', combined, True),
+                         combined, combined_value(combined) if combined else None, PAPER_COMBINED,
+                         MAKE['combined']))
     return rows
+
+
+def changed_options(run):
+    """The options of a run's command that change the defaults ('the defaults' when none do)."""
+    argv = [str(a) for a in ((run.provenance or {}).get('argv') or [])]
+    allowed = NEUTRAL_OPTIONS.get(os.path.basename(argv[0]) if argv else '', {})
+    out, i = [], 1
+    while i < len(argv):
+        a = argv[i]
+        name, eq, value = a.partition('=')
+        if a.startswith('--') and not eq and name not in FLAGS and i + 1 < len(argv) \
+                and not argv[i + 1].startswith('--'):
+            value = argv[i + 1]
+            i += 1
+        if a.startswith('--') and (name not in allowed or (allowed[name] is not None
+                                                            and value not in allowed[name])):
+            out.append(f'{name} {value}'.strip())
+        i += 1
+    return ' '.join(out) or 'the defaults'
+
+
+def crutch_rows(runs):
+    """The eye-arm runs of every robot that has more than one, each with the options it changed: what each
+    shortcut or choice is worth on the same robot."""
+    robots = {}
+    for r in runs:
+        if r.kind == 'eye_arm' and 'abstract_rnn' in r.models and r.provenance:
+            robots.setdefault(_robot(r), []).append(r)
+    rows = []
+    for robot, rs in robots.items():
+        if len(rs) < 2:
+            continue
+        for r in sorted(rs, key=lambda r: r.end):
+            m = r.models['abstract_rnn']
+            rows.append([f'robot {robot}: {changed_options(r)}',
+                         ' / '.join(_f(m.get(k)) for k, *_ in GRASP_MEASURES[:4]), _pct(m.get('graspable_fraction')),
+                         _code(r.command), r.version_date()])
+    return rows
+
+
+CRUTCH_HEAD = ['eye-arm run (options that change the defaults)', 'abstract RNN x / y / z mm, orientation deg',
+               'graspable', 'command', 'code version, date']
 
 
 def _row(name, run, value, paper, make):
@@ -390,7 +454,12 @@ README_HEAD = ['measure', 'this project', 'paper', 'command', 'code version, dat
 
 
 def readme_table(runs):
-    return table(README_HEAD, readme_rows(runs))
+    text = table(README_HEAD, readme_rows(runs))
+    crutches = crutch_rows(runs)
+    if crutches:
+        text += ('\n\nWhat each option is worth, on the same robot (the abstract RNN of eval_grasp; paper: 3.5 / 4.2 / '
+                 '1.6 mm, 2.9 deg, 92.5%):\n\n' + table(CRUTCH_HEAD, crutches))
+    return text
 
 
 def results_markdown(runs, generated_by, passed_over=0):
