@@ -33,6 +33,8 @@ from eyehand_common.provenance import command_line
 from eyehand_common.report import ReportError, kind_of
 from eyehand_common.report import read_json as report_json
 
+from .grasp_collection import GRASP_HEIGHT
+
 BEGIN = '<!-- results:begin -->'
 END = '<!-- results:end -->'
 KINDS = {'foveation': 'eval_foveation', 'eye_arm': 'eval_grasp', 'combined': 'eval_combined'}
@@ -77,7 +79,8 @@ NEUTRAL_OPTIONS = {
     'eval_foveation': {'--trials': None, '--region': None, '--seed': None, '--robot-seed': None, '--json': None,
                        '--no-progress': None, '--jobs': None, '--scheduler': None},
     'eval_grasp': {'--train-seed': None, '--test-seed': None, '--robot-seed': None, '--json': None,
-                   '--models': None, '--jobs': None, '--scheduler': None, '--no-progress': None},
+                   '--models': None, '--jobs': None, '--scheduler': None, '--no-progress': None,
+                   '--grasp-height': {GRASP_HEIGHT}},   # set to today's default, it changes nothing
     'eval_combined': {'--trials': None, '--seed': None, '--robot-seed': None, '--num-objects': {'0'},
                       '--recorded': None, '--json': None, '--no-progress': None, '--timeout-s': None,
                       '--graph-timeout-s': None, '--start-graph': None, '--log-dir': None, '--jobs': None,
