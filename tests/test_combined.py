@@ -268,9 +268,10 @@ def test_a_lost_node_that_does_not_come_back_is_an_error_naming_it(ros):
 
 
 def test_exit_status_names_the_signal_and_restart_only_knows_the_graphs_nodes(tmp_path):
-    assert combined.exit_status(-9) == 'killed by SIGKILL' and combined.exit_status(2) == 'exit code 2'
-    with pytest.raises(combined.GraphError, match='not a node of the graph: sim'):
-        combined.GraphProcesses(tmp_path).restart('sim')
+    from eyehand_experiments import graph_processes
+    assert graph_processes.exit_status(-9) == 'killed by SIGKILL' and graph_processes.exit_status(2) == 'exit code 2'
+    with pytest.raises(graph_processes.GraphError, match='not a node of the graph: sim'):
+        graph_processes.GraphProcesses(tmp_path).restart('sim')
 
 
 def test_a_result_stamped_before_the_trials_scene_is_a_restarted_sim(ros):

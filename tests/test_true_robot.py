@@ -27,7 +27,7 @@ def test_a_seed_always_draws_the_same_robot_and_seeds_differ():
         with pytest.raises(ValueError, match="neither 'ideal' nor a non-negative integer"):
             TrueRobot.parse(bad)
     text = TrueRobot.draw(3).describe()
-    assert text.startswith('robot seed 3') and len(text.splitlines()) == 8
+    assert text.startswith('robot seed 3') and len(text.splitlines()) == 9
     for unit in ('deg', 'px', 'mm', 'left camera', 'right camera', 'backlash', 'arm joint offsets'):
         assert unit in text
     assert 'ideal' in TrueRobot.ideal().describe()

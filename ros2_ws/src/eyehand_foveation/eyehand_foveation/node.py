@@ -386,10 +386,10 @@ class FoveationStep:
         return [(PAN_TILT_COMMANDS, Float64MultiArray(data=[float(v) for v in step.command]))]
 
 
-def replay_step(**params):
+def replay_step(model_path=None, **params):
     """The foveation node's core step with its controller loaded, for ``eyehand_replay --step foveation``;
     the keywords are the node's step parameters (:data:`PARAMETERS`)."""
-    step = FoveationStep(**step_keywords(PARAMETERS, params))
+    step = FoveationStep(**step_keywords(PARAMETERS, {'model_path': model_path or '', **params}))
     try:
         return step.load_model()
     except ModelFileError as exc:

@@ -511,10 +511,10 @@ class GraspSequence:
         return []
 
 
-def replay_step(**params):
+def replay_step(model_path=None, **params):
     """The grasp node's core step, for ``eyehand_replay --step grasp``; the keywords are the node's step
     parameters (:data:`PARAMETERS`)."""
-    return GraspSequence(**step_keywords(PARAMETERS, params))
+    return GraspSequence(**step_keywords(PARAMETERS, {'model_path': model_path or '', **params}))
 
 
 class GraspNode(StepNode):
