@@ -152,34 +152,38 @@ def _optional(value, what):
     return None if value is None else _number(value, what)
 
 
-def neutral(argv):
-    """True when the command line ``argv`` (program first) sets only options that leave the conditions at
-    the defaults (NEUTRAL_OPTIONS); False when it sets another; None for an unknown program."""
+def changed(argv):
+    """The options (as 'name value') of the command line ``argv`` (program first) that change the conditions
+    from the defaults (NEUTRAL_OPTIONS); None for an unknown program."""
     if not argv:
         return None
-    prog = os.path.basename(str(argv[0]))
-    allowed = NEUTRAL_OPTIONS.get(prog)
+    allowed = NEUTRAL_OPTIONS.get(os.path.basename(str(argv[0])))
     if allowed is None:
         return None
     args = [str(a) for a in argv[1:]]
     if '--ros-args' in args:
         args = args[:args.index('--ros-args')]
-    i = 0
+    out, i = [], 0
     while i < len(args):
         a = args[i]
         if not a.startswith('--'):   # a value of a multi-value option (--models abstract_rnn lut)
             i += 1
             continue
         name, eq, value = a.partition('=')
-        if name not in allowed:
-            return False
         if not eq and name not in FLAGS:
             value = args[i + 1] if i + 1 < len(args) else ''
             i += 1
-        if allowed[name] is not None and value not in allowed[name]:
-            return False
+        if name not in allowed or (allowed[name] is not None and value not in allowed[name]):
+            out.append(f'{name} {value}'.strip())
         i += 1
-    return True
+    return out
+
+
+def neutral(argv):
+    """True when the command line ``argv`` (program first) sets only options that leave the conditions at
+    the defaults (NEUTRAL_OPTIONS); False when it sets another; None for an unknown program."""
+    options = changed(argv)
+    return None if options is None else not options
 
 
 class Run:
@@ -405,21 +409,7 @@ def readme_rows(runs):
 
 def changed_options(run):
     """The options of a run's command that change the defaults ('the defaults' when none do)."""
-    argv = [str(a) for a in ((run.provenance or {}).get('argv') or [])]
-    allowed = NEUTRAL_OPTIONS.get(os.path.basename(argv[0]) if argv else '', {})
-    out, i = [], 1
-    while i < len(argv):
-        a = argv[i]
-        name, eq, value = a.partition('=')
-        if a.startswith('--') and not eq and name not in FLAGS and i + 1 < len(argv) \
-                and not argv[i + 1].startswith('--'):
-            value = argv[i + 1]
-            i += 1
-        if a.startswith('--') and (name not in allowed or (allowed[name] is not None
-                                                            and value not in allowed[name])):
-            out.append(f'{name} {value}'.strip())
-        i += 1
-    return ' '.join(out) or 'the defaults'
+    return ' '.join(changed((run.provenance or {}).get('argv')) or []) or 'the defaults'
 
 
 def crutch_rows(runs):
