@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from eyehand_common.io import ModelFileError
-from eyehand_experiments.grasp_collection import collect_patterns, load_patterns, postures_for, save_patterns
+from eyehand_experiments.grasp_collection import collect_patterns, postures_for
+from eyehand_experiments.pattern_files import load_patterns, save_patterns
 from eyehand_experiments.graspability import orientation_error
 from eyehand_description import config, joints
 from eyehand_sim import robot_model as rm
@@ -93,7 +94,7 @@ def test_file_round_trip_and_wrong_kind(tmp_path, data):
 
 
 def test_shape_redness_is_stored_and_a_cache_of_the_other_kind_is_refused(tmp_path, world, data):
-    from eyehand_experiments.grasp_collection import patterns
+    from eyehand_experiments.pattern_files import patterns
     assert str(data['shape_redness']) == 'absolute'                              # the paper's by default
     target = collect_patterns(8, seed=3, split='train', world=world, progress=False, shape_redness='target', mode='fast')
     assert np.array_equal(target['grasp_postures'], data['grasp_postures'])     # the same placements ...
@@ -247,7 +248,8 @@ def test_executed_second_solution_reaches_its_own_brick_on_a_true_robot(true_wor
 def test_the_guarded_descent_grasps_at_the_table_where_the_nominal_height_does_not(true_world):
     """On a true robot the IK posture at the nominal grasp height puts the physical gripper mm above or below
     it, by IK branch; the guarded descent lowers the held brick until the gripper feels the table."""
-    from eyehand_experiments.grasp_collection import TOUCH_RANGE, shape_suffix
+    from eyehand_experiments.grasp_collection import TOUCH_RANGE
+    from eyehand_experiments.pattern_files import shape_suffix
     from eyehand_sim.true_robot import TrueRobot
     robot = TrueRobot.draw(LEARNED_ROBOT)
     runs = {h: collect_patterns(10, seed=4, world=true_world, progress=False, robot_seed=str(LEARNED_ROBOT),
@@ -303,7 +305,7 @@ def test_failed_foveation_skips_the_placement_with_its_reason(true_world, foveat
 
 
 def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
-    from eyehand_experiments.grasp_collection import file_tag, patterns_path
+    from eyehand_experiments.pattern_files import file_tag, patterns_path
     from eyehand_grasp.paths import default_patterns_path
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
     assert default_patterns_path('train', 0, 10).name == 'grasp_patterns_train_s0_n10_physical_fixed.npz'
@@ -336,7 +338,7 @@ def test_cache_file_names_carry_gaze_and_robot(tmp_path, monkeypatch, models):
 @pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])
 def test_bad_foveation_model_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, command):
     import importlib
-    module = {'collect_grasp': 'grasp_collection', 'train_grasp': 'grasp_training', 'eval_grasp': 'grasp_evaluation'}[command]
+    module = {'collect_grasp': 'collect_grasp', 'train_grasp': 'grasp_training', 'eval_grasp': 'grasp_evaluation'}[command]
     main = importlib.import_module(f'eyehand_experiments.{module}').main
     monkeypatch.setenv('EYEHAND_DATA_DIR', str(tmp_path))
     bad = tmp_path / 'damaged.npz'
@@ -353,14 +355,14 @@ def test_bad_foveation_model_is_one_line_and_exit_2(tmp_path, monkeypatch, capsy
 @pytest.mark.parametrize('command', ['collect_grasp', 'train_grasp', 'eval_grasp'])
 def test_a_precise_region_not_inside_the_centre_region_is_refused(capsys, command):
     import importlib
-    module = {'collect_grasp': 'grasp_collection', 'train_grasp': 'grasp_training', 'eval_grasp': 'grasp_evaluation'}[command]
+    module = {'collect_grasp': 'collect_grasp', 'train_grasp': 'grasp_training', 'eval_grasp': 'grasp_evaluation'}[command]
     with pytest.raises(SystemExit) as exc:
         importlib.import_module(f'eyehand_experiments.{module}').main(['--precise-region', '0.0025'])
     assert exc.value.code == 2 and 'must be smaller than --foveation-region' in capsys.readouterr().err
 
 
 def test_bad_robot_seed_is_refused(capsys):
-    from eyehand_experiments.grasp_collection import main
+    from eyehand_experiments.collect_grasp import main
     with pytest.raises(SystemExit) as exc:
         main(['--robot-seed', 'bogus'])
     assert exc.value.code == 2

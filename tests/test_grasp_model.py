@@ -98,7 +98,7 @@ def test_predict_postures_save_load_and_image_checks(small_sets, tmp_path):
     with pytest.raises(ValueError, match='160 x 120 px, the model was trained on 320 x 240'):
         model.predict_postures(pan, tilt, image[::2, ::2])
     with pytest.raises(ModelFileError, match='m.npz'):
-        from eyehand_experiments.grasp_collection import load_patterns
+        from eyehand_experiments.pattern_files import load_patterns
         load_patterns(path)
     with pytest.raises(NotFittedError):
         EyeArmModel().predict_postures(0.0, 0.0, image)

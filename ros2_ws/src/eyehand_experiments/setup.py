@@ -22,7 +22,7 @@ setup(
             'collect_foveation = eyehand_experiments.collect_foveation:main',
             'train_foveation = eyehand_experiments.foveation_training:main',
             'eval_foveation = eyehand_experiments.foveation_evaluation:main',
-            'collect_grasp = eyehand_experiments.grasp_collection:main',
+            'collect_grasp = eyehand_experiments.collect_grasp:main',
             'train_grasp = eyehand_experiments.grasp_training:main',
             'eval_grasp = eyehand_experiments.grasp_evaluation:main',
             'eval_combined = eyehand_experiments.combined:main',

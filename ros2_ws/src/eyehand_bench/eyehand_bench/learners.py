@@ -20,7 +20,8 @@ from sklearn.neural_network import MLPRegressor
 
 from eyehand_common.seeds import generator
 from eyehand_experiments.foveation_collection import collect_geometric
-from eyehand_experiments.grasp_collection import PAPER_PATTERNS, patterns
+from eyehand_experiments.grasp_collection import PAPER_PATTERNS
+from eyehand_experiments.pattern_files import patterns
 from eyehand_foveation.rprop import RpropMLP
 from eyehand_grasp.abstract_rnn import AbstractRNN
 from eyehand_grasp.model import EyeArmModel, pattern_variables

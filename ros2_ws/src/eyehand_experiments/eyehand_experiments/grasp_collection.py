@@ -88,10 +88,8 @@ never repeats training placements, each robot gets placements of its own, and
 the patterns are the same whatever the number of processes collecting them
 (``jobs``, joblib; every core by default).  Files: ``eyehand_common.io`` kind ``'grasp_patterns'``.
 """
-import argparse
 import json
 import math
-import os
 import re
 import sys
 import time
@@ -101,19 +99,16 @@ import zlib
 import numpy as np
 from tqdm import tqdm
 
-from eyehand_common.io import load_npz, save_npz
-from eyehand_common.seeds import generator, seed_sequence
+from eyehand_common.seeds import seed_sequence
 from eyehand_description import config, joints
 from eyehand_sim import robot_model as rm
 from eyehand_sim.camera_model import StereoHead
-from eyehand_sim.true_robot import TrueRobot, robot_seed_arg
-
-from eyehand_foveation.saccade import PRECISE_REGION, PRECISE_SACCADES
+from eyehand_sim.true_robot import TrueRobot
 
 from .descent import GuardedDescent
 from .graspability import brick_yaw_for_grasp_yaw
 from .parallel import resolve_jobs, worker_world
-from eyehand_grasp.paths import default_foveation_model_path, default_patterns_path
+from eyehand_grasp.paths import default_foveation_model_path
 from eyehand_grasp.shape_features import REDNESS_MODES, shape_features
 
 KIND = 'grasp_patterns'
@@ -149,12 +144,6 @@ ARRAYS = ('pre_grasp_postures', 'grasp_postures', 'pan_tilt', 'shape', 'brick_po
 RELEASE_ARRAYS = ('release_position',)   # files from before the physical cycle lack it
 HEIGHT_ARRAYS = ('grasp_height',)   # files from before the guarded descent lack it
 LEARNED_ARRAYS = ('target_offset', 'vergence', 'saccades')
-
-
-def file_tag(path):
-    """8 hex digits of a file's CRC-32 (which foveation model made a learned-gaze patterns file)."""
-    with open(path, 'rb') as f:
-        return f'{zlib.crc32(f.read()):08x}'
 
 
 def load_foveation_model(path=None, robot_seed=None):
@@ -679,209 +668,3 @@ def collect_patterns(n_patterns, seed=0, split='train', mode=MODE, camera='fixed
         if foveation_model is not None:
             data['foveation_model'] = np.array(str(foveation_model))
     return data
-
-
-def save_patterns(path, data):
-    return save_npz(path, KIND, VERSION, **data)
-
-
-def load_patterns(path):
-    return load_npz(path, KIND, VERSION, required=ARRAYS + ('camera_mode', 'image_size', 'shape_threshold'))
-
-
-def shape_suffix(shape_redness, second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT):
-    """The cache name's end: '' for the paper's absolute redness, stored second solution and IK grasp height
-    (today's names), '_redtarget' for features normalised by the target's own redness, then '_second-executed'
-    when the second IK solution was executed too, then '_touch' for grasps found by the guarded descent."""
-    if shape_redness not in REDNESS_MODES:
-        raise ValueError(f'shape_redness must be one of {REDNESS_MODES}, got {shape_redness!r}')
-    if second_solution not in SECOND_SOLUTIONS:
-        raise ValueError(f'second_solution must be one of {SECOND_SOLUTIONS}, got {second_solution!r}')
-    if grasp_height not in GRASP_HEIGHTS:
-        raise ValueError(f'grasp_height must be one of {GRASP_HEIGHTS}, got {grasp_height!r}')
-    return ('' if shape_redness == 'absolute' else '_red' + shape_redness) + \
-        ('' if second_solution == 'stored' else '_second-' + second_solution) + \
-        ('' if grasp_height == 'ik' else '_' + grasp_height)
-
-
-def patterns_path(split, seed, n_patterns, mode=MODE, camera='fixed', gaze='analytic', robot_seed=None,
-                  foveation_model=None, region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS,
-                  second_solution=SECOND_SOLUTION, grasp_height=GRASP_HEIGHT, precise_region=None):
-    """The cache file of these settings (the learned gaze's names the foveation model file's CRC-32, shape
-    features normalised by the target's redness end in '_redtarget')."""
-    tag = None
-    if gaze == 'learned':
-        tag = file_tag(foveation_model_path(foveation_model, robot_seed))
-        if float(region) != FOVEATION_REGION:
-            tag += f'_c{float(region):g}'   # another centre region
-        if precise_region is not None:
-            tag += f'_p{float(precise_region):g}'
-    return default_patterns_path(split, seed, n_patterns, mode, resolve_camera(camera, gaze), gaze,
-                                 parse_robot(robot_seed).name, tag,
-                                 shape_suffix(shape_redness, second_solution,
-                                              resolve_grasp_height(grasp_height, robot_seed)))
-
-
-def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode=MODE, camera='fixed',
-             image_size=config.IMAGE_SIZE, progress=True, gaze='analytic', robot_seed=None, foveation_model=None,
-             region=FOVEATION_REGION, shape_redness=SHAPE_REDNESS, second_solution=SECOND_SOLUTION,
-             grasp_height=GRASP_HEIGHT, precise_region=None, jobs=None):
-    """Load the patterns file, collecting (and saving) it first when missing (``jobs`` processes).
-
-    The learned gaze loads the foveation model first (ModelFileError, one line, when it is missing or bad)."""
-    controller = None
-    grasp_height = resolve_grasp_height(grasp_height, robot_seed)
-    if gaze == 'learned':
-        foveation_model = foveation_model_path(foveation_model, robot_seed)
-        controller = load_foveation_model(foveation_model)
-    path = path or patterns_path(split, seed, n_patterns, mode, camera, gaze, robot_seed, foveation_model, region,
-                                 shape_redness, second_solution, grasp_height, precise_region)
-    if os.path.exists(path):
-        data = load_patterns(path)
-        if tuple(data['image_size']) != tuple(image_size):
-            raise ValueError(f'{path}: patterns of {tuple(int(v) for v in data["image_size"])} px images, asked for '
-                             f'{tuple(image_size)}; delete the file or name another one')
-        found = str(data['shape_redness']) if 'shape_redness' in data else 'absolute'
-        if found != shape_redness:
-            raise ValueError(f'{path}: shape features with {found} redness, asked for {shape_redness}; delete the '
-                             f'file or name another one')
-        found = str(data['second_solution']) if 'second_solution' in data else 'stored'
-        if found != second_solution:
-            raise ValueError(f'{path}: second IK solution {found}, asked for {second_solution}; delete the file or '
-                             f'name another one')
-        found = str(data['grasp_height_mode']) if 'grasp_height_mode' in data else 'ik'
-        if found != grasp_height:
-            raise ValueError(f'{path}: grasp height {found}, asked for {grasp_height}; delete the file or name '
-                             f'another one')
-        return data, path
-    data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
-                            robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
-                            region=region, shape_redness=shape_redness, second_solution=second_solution,
-                            grasp_height=grasp_height, precise_region=precise_region, jobs=jobs)
-    save_patterns(path, data)
-    return data, path
-
-
-def add_gaze_arguments(parser, robot_seeds=None):
-    """--gaze, --robot-seed and --foveation-model (collect_grasp, train_grasp, eval_grasp); ``robot_seeds``: the
-    argparse type of a --robot-seed that takes several robots (eval_grasp's sweep), a list then."""
-    parser.add_argument('--gaze', choices=GAZES, default='learned',
-                        help="where the patterns' pan/tilt come from: 'learned' (default: the robot's trained "
-                             "foveation controller foveates the brick to the 0.25%% criterion; the pan/tilt it ends "
-                             "at, the paper's Discussion) or 'analytic' (the nominal camera model's gaze at the "
-                             "brick, the paper's training)")
-    parser.add_argument('--robot-seed', type=robot_seeds if robot_seeds else robot_seed_arg,
-                        default=[config.DEFAULT_ROBOT_SEED] if robot_seeds else config.DEFAULT_ROBOT_SEED,
-                        help="the simulated robot: the seed of a true robot (default "
-                             f"{config.DEFAULT_ROBOT_SEED}) or 'ideal' (the nominal model)"
-                             + ("; a range A-B or a list A,B,C runs one evaluation per robot (a sweep)"
-                                if robot_seeds else ''))
-    parser.add_argument('--foveation-model', default=None,
-                        help='foveation controller of the learned gaze (default: the one learned on the robot, '
-                             f'{default_foveation_model_path("S")}, trained first when missing)')
-    parser.add_argument('--foveation-region', type=region_arg, default=FOVEATION_REGION,
-                        help='centre region the learned gaze foveates to, a fraction of the input image area '
-                             f'(default {FOVEATION_REGION:g}, the paper\'s tighter criterion)')
-    parser.add_argument('--precise-region', type=precise_region_arg, default=PRECISE_REGION,
-                        help='the learned gaze foveates on towards this smaller centre region before the pattern is '
-                             f'taken (at most {PRECISE_SACCADES} more saccades; default {PRECISE_REGION:g}; the '
-                             "grasp node's foveation_node precise_region must match), 'none': stop at the centre "
-                             'region (the paper)')
-    parser.add_argument('--shape-redness', choices=REDNESS_MODES, default='target',
-                        help="shape features: 'target' (default: the colour image normalised by the target's own "
-                             "level, so a scene's brightness does not change them) or 'absolute' (the paper's)")
-    parser.add_argument('--second-solution', choices=SECOND_SOLUTIONS, default='executed',
-                        help="the placement's second IK solution: 'executed' too (default: the brick released where "
-                             "its gripper is and viewed again; on a true robot an unexecuted one misses the brick by "
-                             "a few mm) or 'stored' with the first one's view, not executed (the paper, which saved "
-                             "the time)")
-    parser.add_argument('--grasp-height', choices=GRASP_HEIGHTS, default=GRASP_HEIGHT,
-                        help="the executed grasp postures: 'ik' (default: the IK posture at the nominal grasp height, "
-                             "the paper), 'descent' (a guarded descent in physics: the arm lowers the held brick from "
-                             "10 mm above that height until its joints' effort estimates, with their noise, feel the "
-                             "table; the posture there is the label) or 'touch' (an oracle, off by default: the same "
-                             "descent without motion, force or noise, the simulator's collision query saying where "
-                             "the held brick touches the table, at 0.1 mm)")
-
-
-def add_mode_arguments(parser):
-    """--mode and --jobs (collect_grasp, train_grasp, eval_grasp)."""
-    parser.add_argument('--mode', choices=MODES, default=MODE,
-                        help="how the patterns are made: 'physical' (default: the paper's training cycle in physics, "
-                             "the brick carried down, let go and looked at where it lies), 'fast' (the brick "
-                             "teleported to where the gripper is, the sequence checked against the true scene: a "
-                             "shortcut, off by default) or 'faithful' (the sequence in physics, the brick then put "
-                             "back where the labels say)")
-    parser.add_argument('--jobs', type=int, default=None,
-                        help='worker processes collecting the patterns (default: every core); the patterns are the '
-                             'same for any number')
-
-
-def check_gaze_arguments(parser, args):
-    """parser.error when --precise-region is not smaller than --foveation-region."""
-    if args.precise_region is not None and args.precise_region >= args.foveation_region:
-        parser.error(f'--precise-region ({args.precise_region:g}) must be smaller than --foveation-region '
-                     f'({args.foveation_region:g}), or none')
-
-
-def region_arg(text):
-    try:
-        value = float(text)
-    except ValueError:
-        value = float('nan')
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f'the centre region is a fraction in (0, 1], got {text!r}')
-    return value
-
-
-def precise_region_arg(text):
-    """--precise-region: a fraction in (0, 1) or 'none'."""
-    if text.strip().lower() in ('none', 'off', '0'):
-        return None
-    return region_arg(text)
-
-
-def main(argv=None):
-    from eyehand_common.io import ModelFileError
-    parser = argparse.ArgumentParser(prog='collect_grasp', description=__doc__.split('\n\n')[0])
-    parser.add_argument('--split', choices=tuple(SPLITS), default='train',
-                        help="'train' or 'test' (independent seed streams)")
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--patterns', type=int, default=None,
-                        help=f'number of patterns (default {PAPER_PATTERNS} for train, {PAPER_TEST_PATTERNS} for test)')
-    add_mode_arguments(parser)
-    parser.add_argument('--camera', choices=CAMERAS, default=None,
-                        help="'fixed' (default with the analytic gaze) or 'foveated' (the learned gaze's only one)")
-    parser.add_argument('--image-size', type=int, nargs=2, default=list(config.IMAGE_SIZE), metavar=('W', 'H'))
-    add_gaze_arguments(parser)
-    parser.add_argument('--output', default=None, help='npz file (default under data/, $EYEHAND_DATA_DIR overrides)')
-    args = parser.parse_args(argv)
-    check_gaze_arguments(parser, args)
-    n = args.patterns or (PAPER_PATTERNS if args.split == 'train' else PAPER_TEST_PATTERNS)
-    camera = resolve_camera(args.camera, args.gaze)
-    try:
-        controller = None
-        fov_path = None
-        if args.gaze == 'learned':
-            fov_path = foveation_model_path(args.foveation_model, args.robot_seed)
-            controller = load_foveation_model(fov_path)
-        path = args.output or patterns_path(args.split, args.seed, n, args.mode, camera, args.gaze, args.robot_seed,
-                                            fov_path, args.foveation_region, args.shape_redness, args.second_solution,
-                                            args.grasp_height, args.precise_region)
-        data = collect_patterns(n, args.seed, args.split, args.mode, camera, tuple(args.image_size), gaze=args.gaze,
-                                robot_seed=args.robot_seed, foveation_controller=controller,
-                                foveation_model=fov_path if args.gaze == 'learned' else None,
-                                region=args.foveation_region, shape_redness=args.shape_redness,
-                                second_solution=args.second_solution, grasp_height=args.grasp_height,
-                                precise_region=args.precise_region, jobs=args.jobs)
-    except (ModelFileError, ValueError, RuntimeError) as exc:
-        print(f'collect_grasp: {exc}', file=sys.stderr)
-        return 2
-    save_patterns(path, data)
-    print(f'{path}: {n} patterns from {int(data["placements"])} placements, skipped {data["skipped"]}, '
-          f'{float(data["seconds"]):.1f} s')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

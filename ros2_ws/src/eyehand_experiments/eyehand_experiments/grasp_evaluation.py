@@ -49,10 +49,10 @@ from eyehand_sim import robot_model as rm
 from eyehand_grasp.baselines import GaussianMixtureRegression, LookUpTable, MLPBaseline
 from eyehand_grasp.fixation import GAZE_INPUTS, with_gaze_input
 from .grasp_collection import (CAMERAS, FOVEATION_REGION, GRASP_HEIGHT, MODE, PAPER_PATTERNS, PAPER_TEST_PATTERNS,
-                               SECOND_SOLUTION, SHAPE_REDNESS, add_gaze_arguments, add_mode_arguments,
-                               check_gaze_arguments,
-                               foveation_model_path, load_foveation_model, parse_robot, patterns, resolve_camera,
-                               resolve_grasp_height)
+                               SECOND_SOLUTION, SHAPE_REDNESS, foveation_model_path, load_foveation_model, parse_robot,
+                               resolve_camera, resolve_grasp_height)
+from .grasp_options import add_gaze_arguments, add_mode_arguments, check_gaze_arguments
+from .pattern_files import patterns
 from .graspability import GraspabilityModel, orientation_error
 from .physical_grasp import physics_graspable
 from . import sweep

@@ -20,8 +20,9 @@ import time
 from eyehand_common.io import ModelFileError
 from eyehand_common.seeds import generator
 
-from .grasp_collection import (CAMERAS, PAPER_PATTERNS, add_gaze_arguments, add_mode_arguments, check_gaze_arguments,
-                               foveation_model_path, load_foveation_model, load_patterns, patterns, resolve_camera)
+from .grasp_collection import CAMERAS, PAPER_PATTERNS, foveation_model_path, load_foveation_model, resolve_camera
+from .grasp_options import add_gaze_arguments, add_mode_arguments, check_gaze_arguments
+from .pattern_files import load_patterns, patterns
 from .grasp_evaluation import (UNITS, add_complexity_arguments, add_gaze_input_argument, add_shape_values_argument,
                               fit_model, format_selection, resolve_gaze_input)
 from eyehand_grasp.fixation import with_gaze_input
