@@ -119,3 +119,12 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
         assert (install / 'share' / package / 'package.xml').is_file()
         for name in console_scripts(package):
             assert (install / 'lib' / package / name).is_file(), f'ros2 run {package} {name} would not find it'
+
+
+@pytest.mark.parametrize('package', AMENT_PYTHON_PACKAGES)
+def test_the_package_readme_has_a_row_for_every_module(package):
+    root = SRC / package
+    text = (root / 'README.md').read_text()
+    rows = {line.split('|')[1].strip().strip('`') for line in text.splitlines() if line.startswith('| `')}
+    modules = {p.stem for p in (root / package).glob('*.py') if p.stem != '__init__'}
+    assert modules <= rows, f'{package}/README.md has no table row for: {sorted(modules - rows)}'
