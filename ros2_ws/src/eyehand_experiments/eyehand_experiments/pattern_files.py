@@ -34,12 +34,11 @@ def shape_suffix(shape_redness, second_solution=SECOND_SOLUTION, grasp_height=GR
     """The cache name's end: '' for the paper's absolute redness, stored second solution and IK grasp height
     (today's names), '_redtarget' for features normalised by the target's own redness, then '_second-executed'
     when the second IK solution was executed too, then '_touch' for grasps found by the guarded descent."""
-    if shape_redness not in REDNESS_MODES:
-        raise ValueError(f'shape_redness must be one of {REDNESS_MODES}, got {shape_redness!r}')
-    if second_solution not in SECOND_SOLUTIONS:
-        raise ValueError(f'second_solution must be one of {SECOND_SOLUTIONS}, got {second_solution!r}')
-    if grasp_height not in GRASP_HEIGHTS:
-        raise ValueError(f'grasp_height must be one of {GRASP_HEIGHTS}, got {grasp_height!r}')
+    for name, value, choices in (('shape_redness', shape_redness, REDNESS_MODES),
+                                 ('second_solution', second_solution, SECOND_SOLUTIONS),
+                                 ('grasp_height', grasp_height, GRASP_HEIGHTS)):
+        if value not in choices:
+            raise ValueError(f'{name} must be one of {choices}, got {value!r}')
     return ('' if shape_redness == 'absolute' else '_red' + shape_redness) + \
         ('' if second_solution == 'stored' else '_second-' + second_solution) + \
         ('' if grasp_height == 'ik' else '_' + grasp_height)
@@ -82,18 +81,14 @@ def patterns(path=None, n_patterns=PAPER_PATTERNS, seed=0, split='train', mode=M
         if tuple(data['image_size']) != tuple(image_size):
             raise ValueError(f'{path}: patterns of {tuple(int(v) for v in data["image_size"])} px images, asked for '
                              f'{tuple(image_size)}; delete the file or name another one')
-        found = str(data['shape_redness']) if 'shape_redness' in data else 'absolute'
-        if found != shape_redness:
-            raise ValueError(f'{path}: shape features with {found} redness, asked for {shape_redness}; delete the '
-                             f'file or name another one')
-        found = str(data['second_solution']) if 'second_solution' in data else 'stored'
-        if found != second_solution:
-            raise ValueError(f'{path}: second IK solution {found}, asked for {second_solution}; delete the file or '
-                             f'name another one')
-        found = str(data['grasp_height_mode']) if 'grasp_height_mode' in data else 'ik'
-        if found != grasp_height:
-            raise ValueError(f'{path}: grasp height {found}, asked for {grasp_height}; delete the file or name '
-                             f'another one')
+        # files from before a setting was stored were made with the paper's choice of it
+        for key, asked, before, what in (('shape_redness', shape_redness, 'absolute', 'shape features with {} redness'),
+                                         ('second_solution', second_solution, 'stored', 'second IK solution {}'),
+                                         ('grasp_height_mode', grasp_height, 'ik', 'grasp height {}')):
+            found = str(data[key]) if key in data else before
+            if found != asked:
+                raise ValueError(f'{path}: {what.format(found)}, asked for {asked}; delete the file or name '
+                                 f'another one')
         return data, path
     data = collect_patterns(n_patterns, seed, split, mode, camera, image_size, progress=progress, gaze=gaze,
                             robot_seed=robot_seed, foveation_controller=controller, foveation_model=foveation_model,
