@@ -1,120 +1,13 @@
 """``sim_node``: the PyBullet world of the eye-hand setup as an rclpy node.
 
-Topic names, types and QoS come from eyehand_common.interfaces.TOPICS. Publishes
-(stamps are sim time):
-
-- ``/stereo/left/image_raw``, ``/stereo/right/image_raw`` (sensor_msgs/Image,
-  rgb8, sensor-data QoS) and ``/stereo/{left,right}/camera_info``
-  (sensor_msgs/CameraInfo, K and P from the camera model, frame ids
-  ``left_camera_optical_frame`` / ``right_camera_optical_frame``) at
-  ``image_rate_hz`` of sim time; an eye nobody subscribes to is not rendered.
-  The images are rendered in a process of their own (renderer.RenderProcess:
-  a replica of the world posed as it was at the image's stamp), so physics
-  goes on meanwhile; they are published when done, about one render time
-  (20 ms an image at 320 x 240) after their stamp, with their camera_info.
-- ``/joint_states`` (sensor_msgs/JointState, reliable) at
-  ``joint_state_rate_hz``: ``arm_joint_1`` .. ``arm_joint_6`` (rad),
-  ``finger_left_joint``, ``finger_right_joint`` (m, each pad's distance from
-  the gripper centre; their sum is the opening), ``pan_joint``,
-  ``tilt_joint`` (rad); positions and velocities (rad/s, m/s: the physics'
-  for the arm and fingers, the commanded speed of the last physics step for
-  pan and tilt), no efforts.
-- ``/clock`` (rosgraph_msgs/Clock) every physics step. Sim time starts at 0,
-  advances config.TIME_STEP per step and never jumps back, also not on a
-  scene reset. The node paces the steps at ``physics_rate_hz`` per wall
-  second (240 = real time): a timer callback runs every step that wall time
-  says is due, so a slow step is caught up; a backlog beyond
-  MAX_BACKLOG_S of wall time is dropped (sim time then runs slower than
-  asked, with a warning) instead of bursting.
-- ``/arm_controller/status`` (eyehand_msgs/ArmControllerStatus): per
-  trajectory ACCEPTED, DONE, REJECTED or ABORTED, ``trajectory_stamp`` the
-  trajectory's header.stamp, ``reason`` why it was rejected or aborted,
-  header stamped with sim time.
-- ``/sim/scene_state`` (eyehand_msgs/SceneState, latched): ground truth of
-  every object at start-up, once a requested scene is built and every
-  1 / ``scene_state_rate_hz`` s of sim time (not while one is being built);
-  ``request_id`` is that of the request that made the scene, ``arm_contacts``
-  how often the arm has touched the brick or the table with its gripper open
-  since then (World.arm_contacts); read only by evaluation code.
-
-Subscribes:
-
-- ``/arm_controller/joint_trajectory`` (trajectory_msgs/JointTrajectory):
-  all six arm joints, any order. Executed by linear, simultaneous change of
-  all joint angles between waypoints (the paper's movement), from the
-  current posture, at the points' ``time_from_start`` (all zero: each
-  segment timed by ``arm_max_velocity``); header.stamp does not delay it.
-  A new trajectory replaces a running one (ABORTED). REJECTED, with no
-  motion, when joint names are unknown, missing or repeated, a value is
-  NaN/inf, a target is outside the joint limits or times do not increase:
-  the checks of ros2_controllers' JointTrajectoryController, on the message
-  alone. The controller does not look at the scene: what the arm meets on
-  its way, physics decides (a finger that comes down on the brick pushes
-  it). DONE when every joint is within ``goal_tolerance`` of the last
-  point, ABORTED if that takes longer than ``goal_time`` or a scene request
-  resets the scene.
-  The subscription takes the serialised message: more than
-  MAX_TRAJECTORY_POINTS (1,000) points or MAX_JOINT_NAMES names is
-  REJECTED from the header alone, before anything is parsed. The rest is
-  read and parsed in slices of CHECK_SLICE_S (2 ms) of wall time between
-  physics steps, so physics, /clock and /joint_states go on; ACCEPTED comes
-  when it is parsed (a short trajectory usually in the callback it arrives
-  in). If the arm moved meanwhile, the way from its posture to the first
-  point is parsed again at acceptance. A newer trajectory or a scene
-  request cancels a pending one (REJECTED, ``replaced by trajectory ...
-  before its check finished`` / ``scene reset before its check finished``).
-- ``/pan_tilt_controller/commands`` (std_msgs/Float64MultiArray [pan, tilt],
-  rad): clamped to the limits with a warning, reached at
-  ``pan_tilt_max_speed``; another length or NaN is logged and ignored.
-- ``/gripper_controller/commands`` (std_msgs/Float64MultiArray): ``[opening]``
-  (m between the finger pads, 0 closes) or ``[finger_left, finger_right]``
-  (joint positions, the forward_command_controller convention). Clamped to
-  0 .. 0.07 m with a warning. Fingers stopped by an object are held 3 mm
-  inside (config.GRIPPER_SQUEEZE): the brick is held by contact friction.
-- ``/sim/scene_request`` (eyehand_msgs/SceneRequest): a new scene from
-  ``seed`` (``num_objects`` 0 = the node's ``num_objects``, at most
-  MAX_SCENE_OBJECTS), optionally the brick at (brick_x, brick_y,
-  brick_yaw); the arm goes home. The world is rebuilt at once and its
-  objects are added a few per physics step (BODIES_PER_SLICE), so physics,
-  /clock and /joint_states go on; a scene that cannot be placed is refused
-  and the current one stays.
-
-A message that is malformed or refused is dropped with one logged line
-(error; warning for a clamp) that names the topic and the defect: numbers
-short (4 digits, 1e+308 not 309 digits), a peer's strings cut at 80
-characters, at most 6 values of an array, the line at most MAX_LOG_CHARS.
-Per topic at most LOG_BURST lines at once and LOG_RATE_HZ lines per second
-after that; the next line logged says how many were not. An exception that
-no check foresaw is caught the same way: nothing a peer sends ends the node.
-
-The robot: ``robot_seed`` (default config.DEFAULT_ROBOT_SEED, robot 0) draws
-a true robot that differs from the nominal one (eyehand_sim.true_robot:
-miscalibrated cameras with lens distortion, per-scene lighting and image
-noise, pan/tilt backlash and motor error, noisy head joint states, arm joint
-offsets, link lengths and repeatability), logged once at start-up; 'ideal'
-simulates the nominal robot exactly. The images come
-from the true cameras; camera_info stays the NOMINAL calibration (what a
-robot's owner would have); a pan/tilt command sets the physical target
-(World.command_pan_tilt) that the physical joints move to at
-``pan_tilt_max_speed``; /joint_states report the encoders (World.joint_states:
-the commanded angle at rest plus noise for pan and tilt, the arm's angles
-without their offsets). Nothing the node publishes but images and
-/sim/scene_state (ground truth, for evaluation) shows the true robot.
-
-Parameters: ``ros2 param describe /sim_node <name>`` gives each one's
-description and range. The rates, speeds and tolerances can be set while
-the node runs (``ros2 param set``) and take effect at once; image size,
-physics rate, seed, num_objects, robot_seed and gui are read-only. ``use_sim_time`` is
-refused: the node is the clock.
-
-Middleware: on Fast DDS (Jazzy's default) the node's participant takes
-``fastdds_profile.xml`` beside this module: Fast DDS's own transports with a
-16 MiB shared-memory segment instead of 512 KiB (two stereo images), so that
-image subscribers busy on a loaded machine never make a write wait for a free
-buffer (physics, /clock and /joint_states stalled 57-120 ms). A Fast DDS
-configuration of your own (FASTRTPS_DEFAULT_PROFILES_FILE,
-FASTDDS_BUILTIN_TRANSPORTS, DEFAULT_FASTRTPS_PROFILES.xml in the working
-directory) is kept; the start-up log says which applies.
+What it publishes and subscribes, its parameters, how it treats bad input and how it keeps real time are in
+the package README (eyehand_sim/README.md, "sim_node"); topic names, types and QoS come from
+eyehand_common.interfaces.TOPICS. In short: it is the clock (/clock every physics step, paced at
+``physics_rate_hz`` per wall second), renders the true cameras in a process of its own (renderer.RenderProcess)
+and publishes what a robot's drivers would: images, the nominal camera_info, encoder joint states (no
+efforts), and the arm controller's status. Its arm controller checks a trajectory as ros2_controllers'
+JointTrajectoryController does, on the message alone, and physics decides what the arm meets. Nothing it
+publishes but the images and /sim/scene_state (ground truth, for evaluation) shows the true robot.
 """
 import array
 import functools
