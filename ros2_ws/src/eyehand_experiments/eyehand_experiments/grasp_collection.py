@@ -107,6 +107,7 @@ from eyehand_sim.true_robot import TrueRobot
 
 from .descent import GuardedDescent
 from .graspability import brick_yaw_for_grasp_yaw
+from .learned_gaze import BRICK_COLOUR, FOVEATION_REGION, LearnedGaze
 from .parallel import resolve_jobs, worker_world
 from eyehand_grasp.paths import default_foveation_model_path
 from eyehand_grasp.shape_features import REDNESS_MODES, shape_features
@@ -123,9 +124,6 @@ LOST_OPENING = 0.5 * config.BRICK_SIZE[1]   # m: fingers closer than this hold n
 OPEN_SLACK = 0.002             # m: a release whose fingers open less than this short of GRIPPER_OPEN each failed
 CAMERAS = ('fixed', 'foveated')
 GAZES = ('analytic', 'learned')
-FOVEATION_REGION = 0.0025      # the paper's tighter criterion
-MAX_SACCADES = 10
-BRICK_COLOUR = 'red'
 SHAPE_THRESHOLD = 1.5
 SHAPE_REDNESS = 'absolute'    # the paper's; 'target': normalised by the target's own redness (shape_features.edge_maps)
 SECOND_SOLUTIONS = ('stored', 'executed')
@@ -159,52 +157,6 @@ def foveation_model_path(path=None, robot_seed=None):
     from .foveation_training import trained_model_path
     robot = parse_robot(robot_seed).name
     return trained_model_path(path, robot, default_foveation_model_path(robot))
-
-
-class LearnedGaze:
-    """The trained foveation controller foveates the brick on the robot of ``world``.
-
-    eyehand_foveation's saccade loop decides (select the goal-coloured blob, re-identify it after each
-    saccade, stop inside the centre region of both input images, at most ``max_saccades``); this class only
-    moves the head and takes the pictures: a saccade is a command through the head's backlash and motor
-    error (``command_pan_tilt``, the joint then put at its target: the head at rest), a stereo pair is
-    rendered by the true cameras and given to the loop with the encoders' pan/tilt.
-    """
-
-    def __init__(self, world, controller, start, region=FOVEATION_REGION, max_saccades=MAX_SACCADES,
-                 vision=None, colour=BRICK_COLOUR, precise_region=None):
-        from eyehand_foveation.saccade import controller_vision
-        self.size = tuple(int(v) for v in controller.vergence_geometry_.camera_size)
-        self.world = world
-        self.controller = controller
-        self.start = tuple(float(v) for v in start)
-        self.region = region
-        self.precise_region = precise_region
-        self.max_saccades = max_saccades
-        self.vision = controller_vision(controller) if vision is None else vision
-        self.colour = colour
-
-    def foveate(self):
-        """(the loop's result dict, the left image at the end); result['success'] False with its reason
-        when the brick was not foveated."""
-        from eyehand_foveation.saccade import ImageObserver, SaccadeLoop
-        loop = SaccadeLoop(self.controller, ImageObserver(self.size, self.vision), self.region, self.max_saccades,
-                           self.precise_region)
-        loop.start(self.colour)
-        self.world.saccade_to(*self.start)
-        while True:
-            pan, tilt = self.world.reported_pan_tilt()
-            left, right = self.world.render_stereo(self.size)
-            step = loop.step((left, right), pan, tilt)
-            if step.done:
-                return step.result, left
-            self.world.saccade_to(*step.command)
-
-    def target_offset(self, result):
-        """(x left, y left, x right, y right) of the target in the input images, px from their centre."""
-        cx, cy = self.controller.vergence_geometry_.centre
-        (xl, yl), (xr, yr) = result['target_left'], result['target_right']
-        return np.array([xl - cx, yl - cy, xr - cx, yr - cy], dtype=float)
 
 
 def postures_for(position, yaw):
