@@ -31,13 +31,13 @@ def test_ament_python_layout(package):
 
 
 CONSOLE_SCRIPTS = {
-    'eyehand_common': ['eyehand_record', 'eyehand_replay', 'eyehand_report'],
+    'eyehand_common': ['eyehand_record', 'eyehand_replay'],
     'eyehand_sim': ['sim_node'],
     'eyehand_description': [],
     'eyehand_foveation': ['foveation_node'],
     'eyehand_grasp': ['grasp_node'],
     'eyehand_experiments': ['collect_foveation', 'collect_grasp', 'eval_combined', 'eval_foveation', 'eval_grasp',
-                            'eyehand_results', 'train_foveation', 'train_grasp'],
+                            'eyehand_report', 'eyehand_results', 'train_foveation', 'train_grasp'],
     'eyehand_viz': ['eyehand_viz'],
     'eyehand_bench': ['eyehand_bench'],
 }

@@ -192,7 +192,7 @@ def test_report_of_a_run_folder_draws_the_first_image_from_its_bag(tmp_path):
     assert 'Error histograms: left out; an eval_grasp --json results file gives it' in page
 
     # the path starts at the first gaze's left input-region centre and follows the gazes
-    from eyehand_common.report import fixations_in_first_image, path_from_bag
+    from eyehand_experiments.report import fixations_in_first_image, path_from_bag
     info = path_from_bag(run_dir / 'bag')
     np.testing.assert_array_equal(info['image'], image)   # the image before the first command, not after it
     np.testing.assert_allclose(info['gazes'], gazes)
@@ -223,7 +223,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, case):
 
 
 def test_the_report_module_imports_no_ros_at_load():
-    code = ('import sys, eyehand_common.report; '
+    code = ('import sys, eyehand_experiments.report; '
             'bad = [m for m in sys.modules if m.split(".")[0] in ("rclpy", "rosbags") or m.endswith("_msgs")]; '
             'print(bad); sys.exit(1 if bad else 0)')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)

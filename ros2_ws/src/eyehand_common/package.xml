@@ -16,7 +16,6 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>eyehand_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 

@@ -22,7 +22,6 @@ setup(
         'console_scripts': [
             'eyehand_record = eyehand_common.record:main',
             'eyehand_replay = eyehand_common.replay:main',
-            'eyehand_report = eyehand_common.report:main',
         ],
     },
 )

@@ -27,6 +27,7 @@ setup(
             'eval_grasp = eyehand_experiments.grasp_evaluation:main',
             'eval_combined = eyehand_experiments.combined:main',
             'eyehand_results = eyehand_experiments.results:main',
+            'eyehand_report = eyehand_experiments.report:main',
         ],
     },
 )

@@ -30,8 +30,8 @@ from pathlib import Path
 
 from eyehand_common.io import atomic_write
 from eyehand_common.provenance import command_line
-from eyehand_common.report import ReportError, kind_of
-from eyehand_common.report import read_json as report_json
+from .report import ReportError, kind_of
+from .report import read_json as report_json
 
 from .grasp_collection import GRASP_HEIGHT
 
