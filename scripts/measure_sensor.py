@@ -30,7 +30,8 @@ import numpy as np
 
 OUTLIER_PX = 2.0
 LOSS_BINS_PX = (0.0, 5.0, 10.0, 20.0, 40.0)       # the border distance bins of the tables (below 0: out of view)
-ROW_BINS_PX = (0.0, 5.5, 6.0, 6.5, 7.0, 8.0)
+ROW_BINS_PX = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0)
+MIN_BEYOND = 20          # targets within 0.5 px of the row tolerance or beyond it, to fit the rows' loss
 CROWD_PX = (15.0, 20.0, 25.0, 35.0)                # other objects this near the target in either image
 ARRAYS = ('true', 'measured', 'in_view', 'found', 'physical', 'command', 'points', 'others', 'others_same_colour')
 
@@ -147,7 +148,7 @@ def fit(paths):
     error per border-distance bin, and the crowding terms' likelihood-ratio tests."""
     from scipy.optimize import minimize
     from scipy.stats import chi2
-    from eyehand_sim.fast_sensor import EDGE_BINS_PX, FastSensor
+    from eyehand_sim.fast_sensor import EDGE_BINS_PX, ROW_TOLERANCE_PX, FastSensor
     parts = []
     for path in paths:
         s = load_rendered(path)
@@ -160,11 +161,17 @@ def fit(paths):
     y, e, r = found[inside], edge[inside], row[inside]
     near = {k: cat(lambda s, t, k=k: t['near'][k])[inside] for k in ('any', 'in_front', 'same_colour')}
 
+    # the rows' loss is fitted where the renders have targets near or beyond the row tolerance; within it
+    # the re-identification finds the partner, and a curve fitted without such targets would be made up
+    beyond = int((r >= ROW_TOLERANCE_PX - 0.5).sum())
+    rows = beyond >= MIN_BEYOND
+
     def p_found(theta, extra=()):
         p_edge = 1.0 / (1.0 + np.exp((e - theta[0]) / np.exp(theta[1])))
-        p_row = 1.0 / (1.0 + np.exp(-theta[5])) / (1.0 + np.exp(-(r - theta[2]) / np.exp(theta[3])))
-        p = (1.0 - p_edge) * (1.0 - p_row) / (1.0 + np.exp(theta[4]))
-        for x, t in zip(extra, theta[6:]):
+        p = (1.0 - p_edge) / (1.0 + np.exp(theta[2]))
+        if rows:
+            p = p * (1.0 - 1.0 / (1.0 + np.exp(-theta[5])) / (1.0 + np.exp(-(r - theta[3]) / np.exp(theta[4]))))
+        for x, t in zip(extra, theta[6 if rows else 3:]):
             p = p * (1.0 - x / (1.0 + np.exp(-t)))
         return np.clip(p, 1e-12, 1.0 - 1e-12)
 
@@ -172,12 +179,13 @@ def fit(paths):
         p = p_found(theta, extra)
         return -float(np.sum(np.where(y, np.log(p), np.log1p(-p))))
 
-    theta0 = np.array([6.0, np.log(1.5), 6.5, np.log(0.3), -5.0, 1.0])
+    theta0 = np.array([6.0, np.log(1.5), -5.0] + ([ROW_TOLERANCE_PX + 0.5, np.log(0.3), 1.0] if rows else []))
     best = minimize(nll, theta0, method='Nelder-Mead', options={'maxiter': 20000, 'xatol': 1e-6, 'fatol': 1e-8})
     th = best.x
     model = {'edge_loss': [float(th[0]), float(np.exp(th[1]))],
-             'row_loss': [float(th[2]), float(np.exp(th[3])), float(1.0 / (1.0 + np.exp(-th[5])))],
-             'lost_rate': float(1.0 / (1.0 + np.exp(-th[4]))), 'neg_log_likelihood': float(best.fun)}
+             'row_loss': [float(th[3]), float(np.exp(th[4])), float(1.0 / (1.0 + np.exp(-th[5])))] if rows else None,
+             'row_tolerance_px': ROW_TOLERANCE_PX, 'targets_near_the_row_tolerance': beyond,
+             'lost_rate': float(1.0 / (1.0 + np.exp(-th[2]))), 'neg_log_likelihood': float(best.fun)}
     crowding = []
     for kind in ('any', 'in_front', 'same_colour'):
         for px in CROWD_PX:
@@ -279,7 +287,8 @@ def fit(paths):
         'CENTROID_TAIL_DF': round(tail_df, 2), 'CENTROID_EYE_CORRELATION': [round(v, 2) for v in eye_corr],
         'OUTLIER_SHARE': [round(c['outlier_share'], 4) if c['n'] else None for c in centroid],
         'OUTLIER_PX': [round(c['outlier_rms_px'], 1) if c['n'] else None for c in centroid[:-2]] + [round(interior, 1)] * 2,
-        'EDGE_LOSS': [round(v, 2) for v in model['edge_loss']], 'ROW_LOSS': [round(v, 2) for v in model['row_loss']],
+        'EDGE_LOSS': [round(v, 2) for v in model['edge_loss']],
+        'ROW_LOSS': None if model['row_loss'] is None else [round(v, 2) for v in model['row_loss']],
         'LOST_RATE': round(model['lost_rate'], 4)}
     return {'kind': 'fast_sensor_fit', 'files': list(map(str, paths)), 'runs': per_robot,
             'targets_in_view': int(inside.sum()), 'lost_in_view': int((~y).sum()),
@@ -431,13 +440,21 @@ def report(paths):
                 lines.append(f"- {g['renderer']}: {g['targets_in_view']} targets in view, lost {rates}; "
                              f"sd {sd[0]:.3f}, {sd[1]:.3f} px")
         mdl = d['model']
-        lines += ['', f"Fitted (maximum likelihood, independent causes): P(lost) = 1 - (1 - p_edge)(1 - p_row)(1 - "
-                  f"{mdl['lost_rate']:.4f}), p_edge = 1 / (1 + exp((d - {mdl['edge_loss'][0]:.2f}) / "
-                  f"{mdl['edge_loss'][1]:.2f})) of the smaller border distance d, p_row = {mdl['row_loss'][2]:.2f} / (1 + exp(-(|r| - "
-                  f"{mdl['row_loss'][0]:.2f}) / {mdl['row_loss'][1]:.2f})) of the true row difference r. The row "
-                  "losses are the rendered collection's row tolerance (6 px, before the vertical disparity is "
-                  "learned): the true cameras' rotations and lens distortions make up to 7-8 px near the top and "
-                  "bottom borders.", '',
+        tol = mdl.get('row_tolerance_px', 6.0)
+        if mdl['row_loss'] is not None:
+            row_text = (f"(1 - p_row)(1 - {mdl['lost_rate']:.4f}), p_edge = 1 / (1 + exp((d - {mdl['edge_loss'][0]:.2f}) / "
+                        f"{mdl['edge_loss'][1]:.2f})) of the smaller border distance d, p_row = {mdl['row_loss'][2]:.2f} / "
+                        f"(1 + exp(-(|r| - {mdl['row_loss'][0]:.2f}) / {mdl['row_loss'][1]:.2f})) of the true row "
+                        f"difference r. The row losses are the rendered collection's row tolerance ({tol:g} px, before "
+                        "the vertical disparity is learned).")
+        else:
+            row_text = (f"(1 - {mdl['lost_rate']:.4f}), p_edge = 1 / (1 + exp((d - {mdl['edge_loss'][0]:.2f}) / "
+                        f"{mdl['edge_loss'][1]:.2f})) of the smaller border distance d. No rows' loss: the rendered "
+                        f"collection pairs the images within {tol:g} px of the same row (before the vertical disparity "
+                        f"is learned), and {mdl.get('targets_near_the_row_tolerance', 0)} targets came within 0.5 px "
+                        f"of it, too few to fit one (at least {MIN_BEYOND}); the true robots' cameras differ by up "
+                        "to 10 px on robots 0-9.")
+        lines += ['', "Fitted (maximum likelihood, independent causes): P(lost) = 1 - (1 - p_edge)" + row_text, '',
                   'Other objects near the target (the nearest other object\'s centre within N px in either image; '
                   'any, nearer to the camera, or of the target\'s colour), each term added to the fitted model '
                   '(likelihood-ratio test, 1 degree of freedom):', '',
@@ -474,10 +491,10 @@ def report(paths):
                          f"{c['outlier_rms_px']:.1f} |")
         lines += ['', 'The constants in `fast_sensor.py` are these, rounded (`tests/test_fast_sensor.py` checks '
                   'that they are): `' + json.dumps(d['constants']) + '`.', '',
-                  'What it means for the learner: a found pair never differs by more than the collection\'s '
-                  'row tolerance (6 px) in its rows, in rendering and now in the fast mode, so a robot whose '
-                  'cameras differ by more (robot 4: up to 7.6 px) learns a vertical disparity that saturates '
-                  'near 6 px (`tests/test_fast_sensor.py`, the strict xfail).', '']
+                  f"What it means for the learner: a found pair never differs by more than the collection's "
+                  f"row tolerance ({tol:g} px) in its rows, in rendering and in the fast mode; a robot whose "
+                  "cameras differed by more would learn a vertical disparity saturated near it "
+                  "(`tests/test_fast_sensor.py` checks that robot 5's, up to 10 px, is learned in full).", '']
     if checks:
         lines += ['## The check against rendering, in short', '',
                   'The same random movements rendered and in the fast mode (same robot, physical gazes and target '
@@ -496,7 +513,8 @@ def report(paths):
                              ('x, KS', c['x']['ks_p']), ('y, KS', c['y']['ks_p']), ('x, AD', c['x']['ad_p']),
                              ('y, AD', c['y']['ad_p'])):
                 if pv is not None and pv < 0.01:
-                    gap = (f" (mean {c[name[0]]['rendered_mean']:+.3f} rendered, {c[name[0]]['fast_mean']:+.3f} fast)"
+                    gap = (f" (mean {c[name[0]]['rendered_mean']:+.3f} rendered, {c[name[0]]['fast_mean']:+.3f} fast; sd "
+                           f"{c[name[0]]['rendered_sd']:.2f} rendered, {c[name[0]]['fast_sd']:.2f} fast)"
                            if name[0] in 'xy' else '')
                     below.append(f"robot {d['robot_seed']} {name} p = {_p(pv)}{gap}")
         lines += ['', f"{6 * len(checks)} tests; below p = 0.01: " + ('; '.join(below) if below else 'none') + '.', '']

@@ -152,12 +152,12 @@ def test_the_fast_sensor_mode_agrees_with_the_rendered_pipeline_on_the_same_move
 
 
 @pytest.fixture(scope='module')
-def robot4():
-    """Robot 4's controller trained on 20,000 fast-mode movements, and the truth: its true cameras' row
+def robot5():
+    """Robot 5's controller trained on 20,000 fast-mode movements, and the truth: its true cameras' row
     difference (right - left) at the left-image positions of points in view at random gazes."""
     from eyehand_experiments.foveation_training import train
-    robot = TrueRobot.draw(4)            # 4-10 px of vertical disparity: beyond the uncalibrated tolerance
-    model, _, samples = train(movements=20000, epochs=20, robot_seed='4', progress=False, log=lambda *a: None)
+    robot = TrueRobot.draw(5)            # +5.6..+10.1 px of vertical disparity, the most of robots 0-9
+    model, _, samples = train(movements=20000, epochs=20, robot_seed='5', progress=False, log=lambda *a: None)
     head, rng = robot.head(*config.IMAGE_SIZE), np.random.default_rng(1)
     points = np.c_[rng.uniform(0.0, 0.3, 400), rng.uniform(-0.25, 0.25, 400), np.full(400, 0.02)]
     gaze = np.c_[rng.uniform(-0.3, 0.3, 400), rng.uniform(0.5, 0.8, 400)]
@@ -168,20 +168,21 @@ def robot4():
     return model, samples, left[inside], right[inside, 1] - left[inside, 1]
 
 
-def test_the_controller_learns_a_true_robots_vertical_disparity_from_its_collection(tmp_path, robot4):
+def test_the_controller_learns_a_true_robots_vertical_disparity_from_its_collection(tmp_path, robot5):
     from eyehand_foveation.controller import FoveationController
     from eyehand_foveation.saccade import controller_vision
     from eyehand_foveation.reidentification import ROW_TOLERANCE_PX, UNCALIBRATED_ROW_TOLERANCE_PX
-    model, samples, left, truth = robot4
+    model, samples, left, truth = robot5
     assert samples['stereo_rows'].shape == (len(samples['X']), 3)
-    assert np.abs(truth).max() > UNCALIBRATED_ROW_TOLERANCE_PX
+    assert np.abs(truth).max() > 9.0       # far beyond the 6 px the collection's tolerance was
+    assert np.abs(truth).max() < UNCALIBRATED_ROW_TOLERANCE_PX - 2.0
     learned = model.vertical_disparity_.predict(left)
-    within = np.abs(truth) <= UNCALIBRATED_ROW_TOLERANCE_PX - 0.5
-    print(f"vertical disparity {truth.min():+.2f}..{truth.max():+.2f} px, learned within "
-          f"{np.abs(learned - truth)[within].max():.3f} px where it is within the collection's row tolerance, "
-          f"{np.abs(learned - truth).max():.3f} px everywhere")
-    assert within.sum() > 50
-    assert np.abs(learned - truth)[within].max() < 0.5      # the centroid bias is the same in both images
+    error = np.abs(learned - truth)
+    print(f"vertical disparity {truth.min():+.2f}..{truth.max():+.2f} px, learned within {error.max():.3f} px "
+          f"(mean {error.mean():.3f})")
+    # a disparity saturated at the old 6 px tolerance would be 4 px off at the far end; the quadratic leaves
+    # tenths of a pixel of the lens distortion's rows
+    assert error.max() < 0.75 and error.mean() < 0.25
     # kept in the controller file, and given to the vision
     again = FoveationController.load(model.save(tmp_path / 'fov.npz'))
     np.testing.assert_allclose(again.vertical_disparity_.predict(left), learned)
@@ -193,14 +194,3 @@ def test_the_controller_learns_a_true_robots_vertical_disparity_from_its_collect
     assert plain.vertical_disparity_ is None
     assert FoveationController.load(plain.save(tmp_path / 'plain.npz')).vertical_disparity_ is None
     assert controller_vision(plain).max_row_difference_px == UNCALIBRATED_ROW_TOLERANCE_PX
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "the collection's vision pairs the images only within UNCALIBRATED_ROW_TOLERANCE_PX (6 px) of the same row; "
-    "beyond it the rendered pipeline loses the target or puts the right centre on the last allowed row "
-    "(measured: docs/fast_sensor.md), and the fast sensor mode does the same, so robot 4's learned vertical "
-    "disparity saturates near 6 px where its true one reaches 7 px and more. Passes once the collection's "
-    "tolerance covers the robots' disparities."))
-def test_the_learned_vertical_disparity_holds_beyond_the_collections_row_tolerance(robot4):
-    model, _, left, truth = robot4
-    assert np.abs(model.vertical_disparity_.predict(left) - truth).max() < 0.5

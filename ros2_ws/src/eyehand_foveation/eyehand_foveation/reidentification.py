@@ -77,11 +77,13 @@ class Target:
     area: tuple = (0, 0)  # pixels of the target's blob (left, right), to notice merged blobs
 
 
-# Without a learned vertical disparity (a controller file from before it was learned): the true robots' cameras
-# are not row-aligned (each camera's pitch and roll are off by tenths of a degree: 4-6 px of vertical disparity
-# on robot seed 0, up to 13 px on others), where 2 px lost the brick after the first saccade in 18 of 20
-# placements. A tolerance, not a correction; it fails on robots beyond it (robot 4: 74 of 100 combined trials).
-UNCALIBRATED_ROW_TOLERANCE_PX = 6.0
+# Without a learned vertical disparity (the foveation collection, which learns it, or a controller file from
+# before it was learned): the true robots' cameras are not row-aligned (each camera's pitch and roll are off
+# by tenths of a degree: 4-6 px of vertical disparity on robot seed 0, up to 10 px on robots 0-9 and 12.5 px
+# among 60 others), where 2 px lost the brick after the first saccade in 18 of 20 placements. At 6 px the
+# collection lost or mis-paired every target beyond it, so robots past it learned a disparity saturated near
+# 6 px and foveated the 0.25% region in 79 and 90 of 100 trials: the tolerance covers the whole spread.
+UNCALIBRATED_ROW_TOLERANCE_PX = 14.0
 # Around the learned vertical disparity, which leaves 0.3 px (sd) of the centroids' noise: the aligned
 # cameras' 2 px (a partly hidden target's centroids differ between the views) plus a pixel for the fit.
 ROW_TOLERANCE_PX = 3.0

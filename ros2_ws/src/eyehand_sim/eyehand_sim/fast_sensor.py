@@ -18,15 +18,14 @@ Both are drawn per observation from where the target is in the true images
   must fit in the image and the blob is cut, so a target whose centre is
   within a few px of the nearest border of either image is mostly lost
   (:data:`EDGE_LOSS`, a logistic curve in that distance);
-- **losses from the rows**: the rendered collection's vision accepts a
-  left/right pair only if their rows differ by at most
-  :data:`ROW_TOLERANCE_PX` (the re-identification's tolerance for a true
-  robot's cameras before their vertical disparity is learned). The true
-  cameras' rotations and lens distortions give up to 7-8 px of vertical
-  disparity near the top and bottom borders, and a target beyond the
-  tolerance is lost (:data:`ROW_LOSS`, logistic in the true row difference)
-  or, when found, the right image's centre comes from the correlation peak
-  on the last allowed row (the row difference clipped to within
+- **the rows**: the rendered collection's vision accepts a left/right pair
+  only if their rows differ by at most :data:`ROW_TOLERANCE_PX` (the
+  re-identification's tolerance for a true robot's cameras before their
+  vertical disparity is learned, 14 px: the true robots' cameras differ by
+  up to 10-13 px). A pair beyond it would be lost (:data:`ROW_LOSS`, a
+  logistic curve in the true row difference: none measured, no rendered
+  target came near it) or, when found, have the right image's centre on the
+  last allowed row (the row difference clipped to within
   :data:`ROW_CLIP_PX` of the tolerance);
 - a small rate of losses anywhere (:data:`LOST_RATE`);
 - the centroid error: a bias that grows away from the principal point
@@ -46,34 +45,35 @@ from eyehand_description import config
 from .true_robot import TrueRobot
 
 # ------------------------------------------------------------------------------------------------------------
-# The measured model, all in one place: 7,500 rendered random movements of the development robots 0, 1, 2
-# (7,369 with the target selected first, 3,235 of them with it in view after the movement), made by
-#   scripts/measure_sensor.py --robot-seed S --movements 1500 --seed Q --save-rendered rS_sQ.npz
-#       for (S, Q) in (0, 0), (1, 0) with TinyRenderer and (2, 0), (0, 2), (1, 2) with EGL (alike: the doc)
+# The measured model, all in one place: 7,500 rendered random movements of the development robots 0, 1, 4, 5
+# and 9 (robots 5 and 9: cameras 6-10 px apart in row; 7,357 with the target selected first, 3,184 of them
+# with it in view after the movement), made with EGL by
+#   scripts/measure_sensor.py --robot-seed S --movements 1500 --seed 0 --save-rendered rS_s0.npz
 # and fitted by
-#   scripts/measure_sensor.py --fit r0_s0.npz r1_s0.npz r2_s0.npz r0_s2.npz r1_s2.npz \
-#       --json docs/runs/fast_sensor_fit.json
-# which prints these constants (2026-12-22; the tables are in docs/fast_sensor.md, with the check against
-# rendering on other movements). Error = the rendered vision core's centre minus the true projection of the
-# object's centre, per image; its bins are that image's distance from the true centre to its nearest border
-# (EDGE_BINS_PX: 0-5, 5-10, 10-20, 20-40, >40 px).
+#   scripts/measure_sensor.py --fit r0_s0.npz r1_s0.npz r4_s0.npz r5_s0.npz r9_s0.npz --json fit.json
+# (copied to docs/runs/fast_sensor_fit.json)
+# which prints these constants (2026-12-22, the collection's row tolerance 14 px; the tables are in
+# docs/fast_sensor.md, with the check against rendering on other movements and robots). Error = the rendered
+# vision core's centre minus the true projection of the object's centre, per image; its bins are that image's
+# distance from the true centre to its nearest border (EDGE_BINS_PX: 0-5, 5-10, 10-20, 20-40, >40 px).
 CENTROID_BIAS_PX = (0.0, -0.15)        # x, y: the blob's centre sits a little above the object's (its top face)
 # The mean error grows away from the principal point: (gain + gain_k1 k1) (true px - principal point) / (W / 2)
 # per coordinate, k1 the camera's lens distortion (in images 10 px or more inside; nearer, the bias alone)
-CENTROID_GAIN = (0.25, 0.14)
-CENTROID_GAIN_K1 = (-2.95, -6.64)
+CENTROID_GAIN = (0.27, 0.14)
+CENTROID_GAIN_K1 = (-2.86, -3.97)
 EDGE_BINS_PX = (5.0, 10.0, 20.0, 40.0)
-CENTROID_NOISE_PX = (1.05, 0.60, 0.33, 0.25, 0.18)   # sd per coordinate of the errors within 2 px about their mean, per bin
-CENTROID_TAIL_DF = 4.67    # their shape: Student's t, one scale per observation for both images (a hard object)
-CENTROID_EYE_CORRELATION = (0.24, 0.54)   # x, y: of the left and right images' errors within 2 px
-OUTLIER_SHARE = (0.818, 0.076, 0.0087, 0.0043, 0.003)   # errors beyond 2 px (a cut blob, part of another blob)
-OUTLIER_PX = (2.8, 2.1, 2.2, 9.0, 9.0)            # their rms per coordinate (beyond 20 px: the pooled look-alikes)
-EDGE_LOSS = (4.97, 1.12)   # (px, px): P(lost) = 1 / (1 + exp((d - d50) / s)), d = the smaller border distance
-ROW_TOLERANCE_PX = 6.0     # eyehand_foveation.reidentification.UNCALIBRATED_ROW_TOLERANCE_PX (a test keeps them equal)
-ROW_LOSS = (6.06, 0.12, 0.43)   # (px, px, -): P(lost) = top / (1 + exp(-(|r| - r50) / s)), r = true right - left row
+CENTROID_NOISE_PX = (1.09, 0.60, 0.27, 0.21, 0.16)   # sd per coordinate of the errors within 2 px about their mean, per bin
+CENTROID_TAIL_DF = 5.36    # their shape: Student's t, one scale per observation for both images (a hard object)
+CENTROID_EYE_CORRELATION = (0.23, 0.52)   # x, y: of the left and right images' errors within 2 px
+OUTLIER_SHARE = (0.7879, 0.1351, 0.0117, 0.0022, 0.006)   # errors beyond 2 px (a cut blob, part of another blob)
+OUTLIER_PX = (7.3, 6.1, 8.6, 7.9, 7.9)            # their rms per coordinate (beyond 20 px: the pooled look-alikes)
+EDGE_LOSS = (4.79, 1.19)   # (px, px): P(lost) = 1 / (1 + exp((d - d50) / s)), d = the smaller border distance
+ROW_TOLERANCE_PX = 14.0    # eyehand_foveation.reidentification.UNCALIBRATED_ROW_TOLERANCE_PX (a test keeps them equal)
+ROW_LOSS = None            # no rows' loss: no rendered target came within 0.5 px of the tolerance (the fit's
+                           # form, where there were: (r50, s, top), P(lost) = top / (1 + exp(-(|r| - r50) / s)))
 ROW_CLIP_PX = 0.5          # a pair found beyond the tolerance: its row difference ends up to this within it
-LOST_RATE = 0.0            # losses anywhere else: none beyond what the borders and rows explain (12 of 1,782
-                           # targets 40 px or more inside were lost, the rows' model gives 0.71 %)
+LOST_RATE = 0.0            # losses anywhere else: none beyond what the borders explain (0 of 1,750 targets 40 px
+                           # or more inside were lost)
 # ------------------------------------------------------------------------------------------------------------
 
 
@@ -128,7 +128,7 @@ class FastSensor:
         self.bias_px = np.asarray(bias_px, dtype=float)
         self.edge_loss = None if edge_loss is None else tuple(float(v) for v in edge_loss)
         self.row_loss = None if row_loss is None else tuple(float(v) for v in row_loss)
-        self.row_tolerance_px = float(row_tolerance_px)
+        self.row_tolerance_px = None if row_tolerance_px is None else float(row_tolerance_px)
         self.row_clip_px = float(row_clip_px)
         self.gain = np.asarray(gain, dtype=float)
         self.gain_k1 = np.asarray(gain_k1, dtype=float)
@@ -144,7 +144,8 @@ class FastSensor:
     def exact(cls, robot, image_size=config.IMAGE_SIZE, seed=0):
         """The true projections themselves, lost only outside an image or behind a camera."""
         return cls(robot, image_size, seed, centroid_noise_px=0.0, lost_rate=0.0, outlier_share=0.0,
-                   bias_px=(0.0, 0.0), edge_loss=None, row_loss=None, gain=(0.0, 0.0), gain_k1=(0.0, 0.0))
+                   bias_px=(0.0, 0.0), edge_loss=None, row_loss=None, row_tolerance_px=None, gain=(0.0, 0.0),
+                   gain_k1=(0.0, 0.0))
 
     def settle(self, command):
         """The head come to rest at ``command`` (n, 2) from an unknown side: (play, physical)."""
@@ -215,7 +216,7 @@ class FastSensor:
             wide = self.outlier_px[b][:, None] * self.rng.normal(0.0, 1.0, uv.shape)
             out.append(uv + self.mean_error(uv, k, edges[:, k]) + np.where(far, wide, core))
         left, right = out
-        if self.row_loss is not None:
+        if self.row_tolerance_px is not None:
             # Found beyond the row tolerance: the right centre is the correlation peak on the last allowed row.
             diff = right[:, 1] - left[:, 1]
             limit = self.row_tolerance_px - self.row_clip_px * self.rng.uniform(size=n)
