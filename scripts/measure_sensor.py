@@ -164,14 +164,14 @@ def fit(paths):
     # the rows' loss is fitted where the renders have targets near or beyond the row tolerance; within it
     # the re-identification finds the partner, and a curve fitted without such targets would be made up
     beyond = int((r >= ROW_TOLERANCE_PX - 0.5).sum())
-    rows = beyond >= MIN_BEYOND
+    fit_rows = beyond >= MIN_BEYOND
 
     def p_found(theta, extra=()):
         p_edge = 1.0 / (1.0 + np.exp((e - theta[0]) / np.exp(theta[1])))
         p = (1.0 - p_edge) / (1.0 + np.exp(theta[2]))
-        if rows:
+        if fit_rows:
             p = p * (1.0 - 1.0 / (1.0 + np.exp(-theta[5])) / (1.0 + np.exp(-(r - theta[3]) / np.exp(theta[4]))))
-        for x, t in zip(extra, theta[6 if rows else 3:]):
+        for x, t in zip(extra, theta[6 if fit_rows else 3:]):
             p = p * (1.0 - x / (1.0 + np.exp(-t)))
         return np.clip(p, 1e-12, 1.0 - 1e-12)
 
@@ -179,11 +179,11 @@ def fit(paths):
         p = p_found(theta, extra)
         return -float(np.sum(np.where(y, np.log(p), np.log1p(-p))))
 
-    theta0 = np.array([6.0, np.log(1.5), -5.0] + ([ROW_TOLERANCE_PX + 0.5, np.log(0.3), 1.0] if rows else []))
+    theta0 = np.array([6.0, np.log(1.5), -5.0] + ([ROW_TOLERANCE_PX + 0.5, np.log(0.3), 1.0] if fit_rows else []))
     best = minimize(nll, theta0, method='Nelder-Mead', options={'maxiter': 20000, 'xatol': 1e-6, 'fatol': 1e-8})
     th = best.x
     model = {'edge_loss': [float(th[0]), float(np.exp(th[1]))],
-             'row_loss': [float(th[3]), float(np.exp(th[4])), float(1.0 / (1.0 + np.exp(-th[5])))] if rows else None,
+             'row_loss': [float(th[3]), float(np.exp(th[4])), float(1.0 / (1.0 + np.exp(-th[5])))] if fit_rows else None,
              'row_tolerance_px': ROW_TOLERANCE_PX, 'targets_near_the_row_tolerance': beyond,
              'lost_rate': float(1.0 / (1.0 + np.exp(-th[2]))), 'neg_log_likelihood': float(best.fun)}
     crowding = []
